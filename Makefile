@@ -1,0 +1,28 @@
+# Two entry points, each bootstrapping a local virtual environment (.venv) from the package registries.
+#   make demo   set up, then run the main job on the paper's sparse pattern
+#   make test   set up, then run the whole test suite
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+DEMO_PROBLEM := problems/paper_sparse.toml
+DEMO_OUT := out/paper_sparse
+
+.PHONY: demo test setup clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/coordplan check $(DEMO_PROBLEM)
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

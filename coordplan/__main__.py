@@ -1,0 +1,5 @@
+import sys
+
+from coordplan.cli import main
+
+sys.exit(main())

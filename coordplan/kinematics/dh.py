@@ -1,0 +1,42 @@
+"""Standard (distal) Denavit-Hartenberg transforms, for numpy and CasADi alike."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+def dh_matrix(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
+    """A = Rz(theta) Tz(d) Tx(a) Rx(alpha) as a 4x4 numpy array (mm, rad)."""
+    ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
+    return np.array(
+        [
+            [ct, -st * ca, st * sa, a * ct],
+            [st, ct * ca, -ct * sa, a * st],
+            [0.0, sa, ca, d],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
+def dh_matrix_symbolic(theta: Any, d: float, a: float, alpha: float) -> Any:
+    """The same transform with a CasADi symbolic ``theta`` (alpha, d, a are numbers)."""
+    import casadi as ca
+
+    ct, st = ca.cos(theta), ca.sin(theta)
+    cal, sal = float(np.cos(alpha)), float(np.sin(alpha))
+    return ca.vertcat(
+        ca.horzcat(ct, -st * cal, st * sal, a * ct),
+        ca.horzcat(st, ct * cal, -ct * sal, a * st),
+        ca.horzcat(0, sal, cal, d),
+        ca.horzcat(0, 0, 0, 1),
+    )
+
+
+def fk_numpy(robot: Any, q: np.ndarray) -> np.ndarray:
+    """Tool pose in the world frame (4x4, mm) by plain numpy: the reference the others are tested on."""
+    T = robot.base_in_world.copy()
+    for qk, row in zip(q, robot.dh):
+        T = T @ dh_matrix(qk + row.theta_offset, row.d, row.a, row.alpha)
+    return T @ robot.tool_in_flange

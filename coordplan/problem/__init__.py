@@ -1,0 +1,19 @@
+"""Problem definition: the workcell and the job, as frozen, validated dataclasses."""
+
+from coordplan.problem.job import Hole, Job, Problem
+from coordplan.problem.loading import load_holes_csv, load_problem, load_workcell
+from coordplan.problem.workcell import (
+    Bench,
+    DHRow,
+    Fixture,
+    LocomotionTiming,
+    Process,
+    Robot,
+    Sheet,
+    Workcell,
+)
+
+__all__ = [
+    "Bench", "DHRow", "Fixture", "Hole", "Job", "LocomotionTiming", "Problem", "Process", "Robot",
+    "Sheet", "Workcell", "load_holes_csv", "load_problem", "load_workcell",
+]

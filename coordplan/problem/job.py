@@ -1,0 +1,122 @@
+"""The job (holes to drill, in order) and the Problem = workcell + job."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from coordplan.errors import ProblemError
+from coordplan.problem import checks
+from coordplan.problem.workcell import Sheet, Workcell
+
+
+@dataclass(frozen=True)
+class Hole:
+    """One hole to drill.
+
+    Attributes:
+        id: Unique name of the hole.
+        x: World x [mm].
+        y: World y [mm].
+        z: World z of the sheet surface at the hole [mm]; None: the sheet's height.
+        diameter: Hole diameter [mm]; None: the process default.
+    """
+
+    id: str
+    x: float
+    y: float
+    z: float | None = None
+    diameter: float | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, str) or not self.id.strip():
+            raise ProblemError("holes[].id", self.id, "must be a non-empty string")
+        checks.finite(f"holes[{self.id}].x_mm", self.x)
+        checks.finite(f"holes[{self.id}].y_mm", self.y)
+        if self.z is not None:
+            checks.finite(f"holes[{self.id}].z_mm", self.z)
+        if self.diameter is not None:
+            checks.positive(f"holes[{self.id}].diameter_mm", self.diameter)
+
+
+@dataclass(frozen=True)
+class Job:
+    """What to drill.
+
+    Attributes:
+        name: Job name.
+        holes: Holes in drilling order.
+        sheet: The job's sheet; None: the workcell's default sheet.
+        description: Free text (how the problem was made).
+    """
+
+    name: str
+    holes: tuple[Hole, ...]
+    sheet: Sheet | None = None
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.holes:
+            raise ProblemError("holes", [], "the hole list is empty")
+        seen: set[str] = set()
+        for h in self.holes:
+            if h.id in seen:
+                raise ProblemError(f"holes[{h.id}].id", h.id, "duplicate hole id")
+            seen.add(h.id)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A workcell and a job: everything a planner needs.
+
+    Attributes:
+        workcell: The cell.
+        job: The holes.
+        source: Path of the file the job came from ("" when built in code).
+    """
+
+    workcell: Workcell
+    job: Job
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        p = self.workcell.process
+        sheet = self.sheet
+        for h in self.job.holes:
+            if not sheet.contains(h.x, h.y):
+                raise ProblemError(f"holes[{h.id}]", (h.x, h.y), "lies off the sheet outline")
+            d = sheet.edge_distance(h.x, h.y)
+            # A supporting head lies within max_support_d of the hole and edge_margin inside the edge.
+            need = p.edge_margin - p.max_support_d
+            if d < max(need, p.hole_diameter / 2.0):
+                raise ProblemError(
+                    f"holes[{h.id}]", (h.x, h.y),
+                    f"is {d:.1f} mm from the sheet edge; a head cannot be placed within "
+                    f"{p.max_support_d:g} mm of it at {p.edge_margin:g} mm from the edge",
+                )
+        # Two holes closer than min_hole_spacing cannot be told apart by the drill.
+        pts = sorted(((h.x, h.y, h.id) for h in self.job.holes))
+        for i in range(len(pts)):
+            j = i + 1
+            while j < len(pts) and pts[j][0] - pts[i][0] < p.min_hole_spacing:
+                if math.hypot(pts[j][0] - pts[i][0], pts[j][1] - pts[i][1]) < p.min_hole_spacing:
+                    raise ProblemError(
+                        f"holes[{pts[j][2]}]", (pts[j][0], pts[j][1]),
+                        f"is {math.hypot(pts[j][0] - pts[i][0], pts[j][1] - pts[i][1]):.2f} mm from hole "
+                        f"{pts[i][2]}, closer than process.min_hole_spacing_mm ({p.min_hole_spacing:g})",
+                    )
+                j += 1
+
+    @property
+    def sheet(self) -> Sheet:
+        """The sheet in use: the job's own, else the workcell's."""
+        return self.job.sheet if self.job.sheet is not None else self.workcell.sheet
+
+    @property
+    def name(self) -> str:
+        """The job's name."""
+        return self.job.name
+
+    def hole_z(self, hole: Hole) -> float:
+        """World z of the sheet surface at ``hole`` [mm]."""
+        return self.sheet.height if hole.z is None else hole.z

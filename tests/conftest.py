@@ -1,0 +1,33 @@
+"""Shared fixtures: the reference problems in problems/ and a --slow switch."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PROBLEMS = ROOT / "problems"
+WORKCELL = PROBLEMS / "workcell_default.toml"
+JOBS = sorted(p for p in PROBLEMS.glob("*.toml") if p.name != "workcell_default.toml")
+SMALL_JOBS = [p for p in JOBS if not p.name.startswith("scale_")]
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--slow", action="store_true", default=False, help="also run tests marked slow")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption("--slow"):
+        return
+    skip = pytest.mark.skip(reason="slow: run with --slow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
+
+
+@pytest.fixture(scope="session")
+def workcell():
+    from coordplan.problem import load_workcell
+
+    return load_workcell(WORKCELL)

@@ -1,0 +1,121 @@
+"""NS16 kinematics: CasADi chain vs Pinocchio model vs finite differences vs the DH table."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import tolerances as tol
+from coordplan.kinematics import fk_function, fk_jacobian_function, fk_numpy
+from coordplan.kinematics.pinocchio_model import build_model, tool_jacobian, tool_pose
+from coordplan.kinematics.urdf import model_from_urdf, to_urdf
+
+N_RANDOM = 1000
+
+
+def _random_q(robot, n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.uniform(np.array(robot.lower), np.array(robot.upper), size=(n, 6))
+
+
+def _rot_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
+    # acos is ill-conditioned near 1; use the norm of the skew part for small angles.
+    S = Ra.T @ Rb - Rb.T @ Ra
+    s = np.linalg.norm([S[2, 1], S[0, 2], S[1, 0]]) / 2.0
+    return math.atan2(s, c)
+
+
+def test_casadi_matches_pinocchio_on_1000_configurations(workcell) -> None:
+    robot = workcell.robot
+    fk = fk_function(robot)
+    worst_p = worst_r = 0.0
+    for q in _random_q(robot, N_RANDOM, seed=1):
+        p, R = fk(q)
+        M = tool_pose(robot, q)
+        worst_p = max(worst_p, float(np.max(np.abs(np.asarray(p).ravel() - M.translation))))
+        worst_r = max(worst_r, _rot_angle(np.asarray(R), M.rotation))
+    assert worst_p < tol.FK_POSITION_MM
+    assert worst_r < tol.FK_ROTATION_RAD
+
+
+def test_casadi_jacobian_matches_finite_differences(workcell) -> None:
+    robot = workcell.robot
+    fk, jac = fk_function(robot), fk_jacobian_function(robot)
+    h = tol.FD_STEP_RAD
+    for q in _random_q(robot, 50, seed=2):
+        Jp = np.asarray(jac(q)[0])
+        fd = np.zeros((3, 6))
+        for k in range(6):
+            e = np.zeros(6)
+            e[k] = h
+            fd[:, k] = (np.asarray(fk(q + e)[0]).ravel() - np.asarray(fk(q - e)[0]).ravel()) / (2 * h)
+        assert np.max(np.abs(Jp - fd)) < tol.JACOBIAN_FD_MM_PER_RAD
+
+
+def test_casadi_jacobian_matches_pinocchio(workcell) -> None:
+    robot = workcell.robot
+    jac = fk_jacobian_function(robot)
+    for q in _random_q(robot, 50, seed=3):
+        Jp, Jw = (np.asarray(m) for m in jac(q))
+        J = tool_jacobian(robot, q)
+        assert np.max(np.abs(Jp - J[:3])) < tol.JACOBIAN_PIN
+        assert np.max(np.abs(Jw - J[3:])) < tol.JACOBIAN_PIN
+
+
+def _rz(t: float) -> np.ndarray:
+    T = np.eye(4)
+    T[:2, :2] = [[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]]
+    return T
+
+
+def _rx(t: float) -> np.ndarray:
+    T = np.eye(4)
+    T[1:3, 1:3] = [[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]]
+    return T
+
+
+def _tr(x: float, y: float, z: float) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+def test_home_pose_is_what_the_dh_table_implies(workcell) -> None:
+    """Paper Table 1 at the home pose (180, 0, -90, 0, 0, 0) deg, multiplied out by hand."""
+    robot = workcell.robot
+    d = math.radians
+    rows = [(180 + 0, -600, 300, -90), (0 - 90, 0, -700, 0), (-90 + 0, 0, -185, -90),
+            (0, 624, 0, 90), (0, 0, 0, -90), (0, 255, 0, 0), (0, 0, -120, 0)]
+    T = np.eye(4)
+    for th, dd, a, al in rows:
+        T = T @ _rz(d(th)) @ _tr(0, 0, dd) @ _tr(a, 0, 0) @ _rx(d(al))
+    # In the base frame the TCP sits 605 mm from the axis and 421 mm below the mounting, tool z up.
+    np.testing.assert_allclose(T[:3, 3], [-605.0, 0.0, -421.0], atol=1e-9)
+    np.testing.assert_allclose(T[:3, :3], np.eye(3), atol=1e-12)
+    p, R = fk_function(robot)(np.array(robot.home))
+    expected = robot.base_in_world @ T
+    np.testing.assert_allclose(np.asarray(p).ravel(), expected[:3, 3], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(R), expected[:3, :3], atol=1e-12)
+    np.testing.assert_allclose(fk_numpy(robot, np.array(robot.home)), expected, atol=1e-9)
+
+
+def test_urdf_round_trip(workcell) -> None:
+    robot = workcell.robot
+    model = model_from_urdf(to_urdf(robot))
+    data = model.createData()
+    fid = model.getFrameId("tool")
+    for q in _random_q(robot, 20, seed=4):
+        pin.framesForwardKinematics(model, data, q)
+        np.testing.assert_allclose(data.oMf[fid].translation * 1000.0, fk_numpy(robot, q)[:3, 3],
+                                   atol=tol.URDF_POSITION_MM)
+    assert model.nq == 6
+    np.testing.assert_allclose(model.upperPositionLimit, robot.upper)
+
+
+def test_fk_function_is_built_once(workcell) -> None:
+    assert fk_function(workcell.robot) is fk_function(workcell.robot)
+    assert build_model(workcell.robot) is build_model(workcell.robot)

@@ -1,0 +1,129 @@
+"""Problem-definition API: loading, validation and one-line errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import JOBS, PROBLEMS, WORKCELL
+from coordplan.errors import ProblemError
+from coordplan.problem import Bench, Hole, Job, Problem, load_holes_csv, load_problem, load_workcell
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "coordplan", *args], capture_output=True, text=True)
+
+
+@pytest.mark.parametrize("path", [WORKCELL, *JOBS, *sorted(PROBLEMS.glob("*.csv"))], ids=lambda p: p.name)
+def test_every_problem_file_passes_check(path: Path) -> None:
+    r = run_cli("check", str(path))
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().endswith("check     ok")
+
+
+def test_units_are_converted_to_radians(workcell) -> None:
+    assert workcell.robot.home[0] == pytest.approx(3.141592653589793)
+    assert workcell.robot.dh[1].theta_offset == pytest.approx(-3.141592653589793 / 2)
+    assert workcell.process.axis_tolerance == pytest.approx(0.5 * 3.141592653589793 / 180)
+
+
+def test_dataclasses_are_frozen(workcell) -> None:
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        workcell.bench.pitch = 1.0  # type: ignore[misc]
+
+
+def test_negative_pitch_refused_with_one_line(tmp_path: Path) -> None:
+    bad = tmp_path / "wc.toml"
+    bad.write_text(WORKCELL.read_text().replace("pitch_mm = 340.0", "pitch_mm = -340.0"))
+    r = run_cli("check", str(bad))
+    assert r.returncode == 2
+    line = r.stderr.strip()
+    assert "\n" not in line and "Traceback" not in line
+    assert line == f"coordplan check: error: {bad}: bench.pitch_mm = -340.0: must be > 0"
+
+
+def test_non_numeric_hole_coordinate_refused(tmp_path: Path) -> None:
+    csv = tmp_path / "h.csv"
+    csv.write_text("id,x_mm,y_mm\nA,1200,1100\nB,12o0,1150\n")
+    r = run_cli("check", "--workcell", str(WORKCELL), "--holes", str(csv))
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"coordplan check: error: {csv}: holes[B].x_mm = '12o0': expected a number"
+
+
+def test_csv_positional_uses_workcell_beside_it() -> None:
+    holes = load_holes_csv(PROBLEMS / "mrroc_m3_holes.csv")
+    assert len(holes) == 19 and holes[0].id == "H1" and holes[0].z == pytest.approx(1574.0)
+
+
+def test_reference_problem_sizes() -> None:
+    sizes = {p.stem: len(load_problem(p).job.holes) for p in JOBS}
+    assert sizes["mrroc_m3"] == 19
+    assert sizes["mrroc_50x100"] == 37
+    assert sizes["scale_100"] == 100
+    assert sizes["scale_1000"] == 1000
+    assert {"paper_close_even", "paper_close_uneven", "paper_sparse"} <= set(sizes)
+
+
+def test_mrroc_holes_keep_their_spacing() -> None:
+    # The rigid motion keeps the real job's 44.72 mm spacing on its first line (DOMAIN.md).
+    hs = load_problem(PROBLEMS / "mrroc_m3.toml").job.holes
+    import math
+
+    assert math.hypot(hs[1].x - hs[0].x, hs[1].y - hs[0].y) == pytest.approx(44.721, abs=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("replace", "message"),
+    [
+        ("rows = 8", "bench.rows = 0: must be an integer [2, 100]"),
+        ("tool_feed_mm_s = 5.0", "process.tool_feed_mm_s = 0.0: must be > 0"),
+    ],
+)
+def test_bad_workcell_values(tmp_path: Path, replace: str, message: str) -> None:
+    new = replace.replace("8", "0") if "rows" in replace else replace.replace("5.0", "0.0")
+    bad = tmp_path / "wc.toml"
+    bad.write_text(WORKCELL.read_text().replace(replace, new, 1))
+    with pytest.raises(ProblemError) as e:
+        load_workcell(bad)
+    assert str(e.value) == f"{bad}: {message}"
+
+
+def test_unknown_field_refused(tmp_path: Path) -> None:
+    bad = tmp_path / "wc.toml"
+    bad.write_text(WORKCELL.read_text().replace("rows = 8", "rows = 8\nrowz = 8"))
+    with pytest.raises(ProblemError, match=r"bench.rowz = 8: unknown field"):
+        load_workcell(bad)
+
+
+def test_duplicate_and_empty_holes(workcell) -> None:
+    with pytest.raises(ProblemError, match=r"holes\[A\].id = 'A': duplicate hole id"):
+        Job("j", (Hole("A", 1200, 1100), Hole("A", 1300, 1100)))
+    with pytest.raises(ProblemError, match="the hole list is empty"):
+        Job("j", ())
+
+
+def test_hole_off_sheet_and_too_close(workcell) -> None:
+    with pytest.raises(ProblemError, match=r"holes\[F\] = \(5000.0, 1100.0\): lies off the sheet outline"):
+        Problem(workcell, Job("j", (Hole("F", 5000.0, 1100.0),)))
+    with pytest.raises(ProblemError, match=r"holes\[B\].*closer than process.min_hole_spacing_mm"):
+        Problem(workcell, Job("j", (Hole("A", 1200.0, 1100.0), Hole("B", 1203.0, 1100.0))))
+
+
+def test_bench_lattice_geometry() -> None:
+    b = Bench(pitch=340.0, rows=8, cols=8, origin=(170.0, 170.0))
+    (x11, y11), (x12, y12), (x21, y21) = b.pin_xy(1, 1), b.pin_xy(1, 2), b.pin_xy(2, 1)
+    import math
+
+    assert (x11, y11) == (170.0, 170.0)
+    assert math.hypot(x12 - x11, y12 - y11) == pytest.approx(340.0)
+    assert math.hypot(x21 - x11, y21 - y11) == pytest.approx(340.0)  # triangle of adjacent pins
+    assert y21 - y11 == pytest.approx(294.449, abs=1e-3)
+
+
+def test_check_help() -> None:
+    r = run_cli("check", "--help")
+    assert r.returncode == 0 and "--workcell" in r.stdout

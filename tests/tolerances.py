@@ -1,0 +1,15 @@
+"""Every tolerance the tests use, in one place, each with its unit and reason."""
+
+#: CasADi vs Pinocchio tool position [mm]: both are double-precision products of the same
+#: transforms; 2 m lever arms give ~1e-12 mm round-off, so 1e-9 mm leaves a wide margin.
+FK_POSITION_MM = 1e-9
+#: CasADi vs Pinocchio tool orientation [rad]: angle of R_a^T R_b.
+FK_ROTATION_RAD = 1e-12
+#: Finite-difference step for Jacobians [rad].
+FD_STEP_RAD = 1e-6
+#: Central differences with h = 1e-6 rad: truncation ~ h^2 * 2e3 mm, round-off ~ 2e3 * 1e-16 / h.
+JACOBIAN_FD_MM_PER_RAD = 1e-5
+#: CasADi vs Pinocchio Jacobians [mm/rad] and [rad/rad]: analytic on both sides.
+JACOBIAN_PIN = 1e-8
+#: URDF stores lengths in metres with 9 significant digits: 1e-6 mm.
+URDF_POSITION_MM = 1e-6
