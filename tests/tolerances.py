@@ -13,3 +13,9 @@ JACOBIAN_FD_MM_PER_RAD = 1e-5
 JACOBIAN_PIN = 1e-8
 #: URDF stores lengths in metres with 9 significant digits: 1e-6 mm.
 URDF_POSITION_MM = 1e-6
+#: Whole-path NLP: TCP residual at every waypoint [mm] (issue target: below 1e-6 mm).
+PATH_POSITION_MM = 1e-6
+#: Drill-axis error beyond the allowed cone [rad]: acos near 1 resolves only ~1.5e-8 rad.
+PATH_AXIS_RAD = 1e-7
+#: Slack on eta and the joint limits [rad]: IPOPT meets bounds to its constraint tolerance.
+PATH_BOUND_RAD = 1e-8

@@ -1,0 +1,130 @@
+"""Whole-path NLP on every reference problem, its checks, the infeasibility report and the baseline."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tolerances as tol
+from conftest import JOBS
+from coordplan.errors import InfeasibleError
+from coordplan.kinematics.pinocchio_model import tool_pose
+from coordplan.manipulator import Kind, PathSettings, build_waypoints, solve_path, solve_per_waypoint
+from coordplan.problem import Hole, Job, Problem, Sheet, load_problem
+
+FAST_JOBS = [p for p in JOBS if p.stem != "scale_1000"]
+
+
+@pytest.fixture(scope="module")
+def solved() -> dict[str, tuple[Problem, object]]:
+    out = {}
+    for p in FAST_JOBS:
+        pr = load_problem(p)
+        out[p.stem] = (pr, solve_path(pr))
+    return out
+
+
+def _check_result(pr: Problem, r, settings: PathSettings = PathSettings()) -> None:
+    assert r.status.ok, r.messages
+    c = r.checks
+    assert c.max_position_residual < tol.PATH_POSITION_MM
+    assert c.max_axis_error < tol.PATH_AXIS_RAD
+    assert c.max_step_over_eta <= 1.0 + tol.PATH_BOUND_RAD / settings.eta
+    robot = pr.workcell.robot
+    assert np.all(r.q >= np.array(robot.lower_effective) - tol.PATH_BOUND_RAD)
+    assert np.all(r.q <= np.array(robot.upper) + tol.PATH_BOUND_RAD)
+    assert r.q[:, 1].min() >= -tol.PATH_BOUND_RAD  # Eq. 3
+    for move in (r.home_in, r.home_out):
+        steps = np.abs(np.diff(move, axis=0))
+        assert steps.max() <= settings.eta + 1e-12
+    np.testing.assert_allclose(r.home_in[0], robot.home)
+    np.testing.assert_allclose(r.home_out[-1], robot.home)
+
+
+@pytest.mark.parametrize("path", FAST_JOBS, ids=lambda p: p.stem)
+def test_every_reference_problem_solves(path: Path, solved) -> None:
+    pr, r = solved[path.stem]
+    _check_result(pr, r)
+
+
+@pytest.mark.parametrize("path", FAST_JOBS, ids=lambda p: p.stem)
+def test_pinocchio_lands_on_every_hole_with_the_drill_normal(path: Path, solved) -> None:
+    pr, r = solved[path.stem]
+    wps = r.waypoints
+    proc = pr.workcell.process
+    for w in range(wps.count):
+        if wps.kinds[w] not in (Kind.APPROACH, Kind.BOTTOM):
+            continue
+        h = pr.job.holes[int(wps.holes[w])]
+        offset = proc.clearance if wps.kinds[w] == Kind.APPROACH else -proc.drill_depth
+        M = tool_pose(pr.workcell.robot, r.q[w])
+        expected = np.array([h.x, h.y, pr.hole_z(h) + offset])
+        assert np.linalg.norm(M.translation - expected) < tol.PATH_POSITION_MM
+        angle = math.acos(min(1.0, float(-M.rotation[:, 2] @ np.array([0.0, 0.0, 1.0]))))
+        assert angle < tol.PATH_AXIS_RAD
+
+
+def test_every_hole_has_one_stroke(solved) -> None:
+    pr, r = solved["mrroc_50x100"]
+    strokes = [s for s in r.waypoints.segments if s.kind == "stroke"]
+    assert [s.hole for s in strokes] == list(range(len(pr.job.holes)))
+
+
+def test_solver_is_built_once_per_structure(solved) -> None:
+    pr, _ = solved["paper_sparse"]
+    again = solve_path(pr)
+    assert again.build_time == 0.0
+    np.testing.assert_allclose(again.q, solved["paper_sparse"][1].q, atol=1e-9)
+
+
+def test_cone_mode_uses_its_freedom(solved) -> None:
+    pr, exact = solved["paper_close_even"]
+    settings = PathSettings(axis_cone=math.radians(0.5))
+    cone = solve_path(pr, settings)
+    _check_result(pr, cone, settings)
+    assert cone.objective <= exact.objective + 1e-9
+
+
+def test_hole_out_of_reach_is_named(workcell) -> None:
+    big = Sheet(outline=((0.0, 0.0), (2700.0, 0.0), (2700.0, 2400.0), (0.0, 2400.0)), height=1570.0, thickness=1.6)
+    holes = (Hole("A1", 1200.0, 1100.0), Hole("FAR", 2500.0, 2250.0), Hole("A2", 1250.0, 1100.0))
+    pr = Problem(workcell, Job("far", holes, sheet=big))
+    with pytest.raises(InfeasibleError) as e:
+        solve_path(pr)
+    assert str(e.value).startswith("hole FAR: out of reach")
+    assert e.value.culprits == ["FAR"]
+
+
+def test_eta_too_tight_is_named(workcell) -> None:
+    pr = load_problem(JOBS[0].parent / "paper_close_even.toml")
+    with pytest.raises(InfeasibleError) as e:
+        solve_path(pr, PathSettings(eta=math.radians(0.05)))
+    assert "eta" in str(e.value) and "between waypoints" in str(e.value)
+
+
+def test_baseline_runs_the_same_waypoints(solved) -> None:
+    pr, whole = solved["paper_sparse"]
+    base = solve_per_waypoint(pr)
+    assert base.method == "per-waypoint IK (paper)"
+    assert base.q.shape == whole.q.shape
+    assert base.checks.max_position_residual < tol.PATH_POSITION_MM
+    # The paper constrains the position only: its drill axis wanders off the normal.
+    assert base.checks.max_axis_error > math.radians(1.0)
+
+
+def test_waypoint_spacing(solved) -> None:
+    pr, r = solved["mrroc_m3"]
+    wps = r.waypoints
+    for w in range(1, wps.count):
+        d = np.linalg.norm(wps.positions[w] - wps.positions[wps.prev[w]])
+        limit = PathSettings().waypoints.stroke_spacing if wps.kinds[w] in (Kind.STROKE, Kind.BOTTOM) else 10.0
+        assert d <= limit + 1e-9
+
+
+@pytest.mark.slow
+def test_scale_1000_solves() -> None:
+    pr = load_problem(JOBS[0].parent / "scale_1000.toml")
+    _check_result(pr, solve_path(pr))
