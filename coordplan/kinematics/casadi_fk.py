@@ -28,6 +28,15 @@ def fk_function(robot: Robot) -> ca.Function:
 
 
 @functools.lru_cache(maxsize=16)
+def tcp_velocity_function(robot: Robot) -> ca.Function:
+    """``v(q, qd) -> Jp(q) qd``: TCP velocity in the world frame [mm/s] (SX, built once)."""
+    q = ca.SX.sym("q", 6)
+    qd = ca.SX.sym("qd", 6)
+    p, _ = fk_function(robot)(q)
+    return ca.Function("ns16_tcp_vel", [q, qd], [ca.jtimes(p, q, qd)], ["q", "qd"], ["v"])
+
+
+@functools.lru_cache(maxsize=16)
 def fk_jacobian_function(robot: Robot) -> ca.Function:
     """``jac(q) -> (Jp, Jw)``: position Jacobian [mm/rad] and angular (world-frame) Jacobian."""
     q = ca.SX.sym("q", 6)

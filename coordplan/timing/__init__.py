@@ -1,0 +1,9 @@
+"""Robot timing: constant-feed strokes checked with TOPP-RA, Ruckig or TOPP-RA transfers, the dense trajectory."""
+
+from coordplan.timing.checks import TrajectoryChecks, check_trajectory
+from coordplan.timing.robot import RobotSegment, RobotTiming, time_robot
+from coordplan.timing.settings import Mode, TimingSettings
+from coordplan.timing.trajectory import SegmentRow, Trajectory, sample_trajectory
+
+__all__ = ["Mode", "RobotSegment", "RobotTiming", "SegmentRow", "TimingSettings", "Trajectory",
+           "TrajectoryChecks", "check_trajectory", "sample_trajectory", "time_robot"]

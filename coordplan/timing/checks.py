@@ -1,0 +1,116 @@
+"""Checks on the sampled trajectory; a trajectory that fails one is an error, not a result."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from coordplan.kinematics.casadi_fk import fk_function, tcp_velocity_function
+from coordplan.manipulator.result import PathResult
+from coordplan.problem.job import Problem
+from coordplan.timing.robot import RobotTiming
+from coordplan.timing.settings import Mode, TimingSettings
+from coordplan.timing.trajectory import Trajectory
+
+#: Slack on limits for floating-point round-off (relative).
+LIMIT_SLACK = 1e-6
+
+
+@dataclass
+class TrajectoryChecks:
+    """What the checks found: ``violations`` is empty for a valid trajectory."""
+
+    violations: list[str] = field(default_factory=list)
+    max_velocity_ratio: float = 0.0
+    max_acceleration_ratio: float = 0.0
+    max_jerk_ratio: float = 0.0
+    max_feed_error: float = 0.0
+    max_waypoint_error: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return not self.violations
+
+
+def tcp_positions(robot, q: np.ndarray) -> np.ndarray:
+    """TCP positions (N, 3) [mm] for joint rows q (N, 6)."""
+    return np.asarray(fk_function(robot).map(q.shape[0])(q.T)[0]).T
+
+
+def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, traj: Trajectory,
+                     settings: TimingSettings) -> TrajectoryChecks:
+    """Joint limits, speeds, accelerations (jerk on Ruckig segments in fast mode), stroke feed
+    within tolerance, and the TCP through every NLP waypoint on path-following segments."""
+    robot = problem.workcell.robot
+    res = TrajectoryChecks()
+    lo, hi = np.array(robot.lower_effective), np.array(robot.upper)
+    vmax, amax, jmax = np.array(robot.velocity), np.array(robot.acceleration), np.array(robot.jerk)
+    tol_q = 1e-8
+    bad = np.where((traj.q < lo - tol_q) | (traj.q > hi + tol_q))
+    if len(bad[0]):
+        i, j = bad[0][0], bad[1][0]
+        res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} at {traj.q[i, j]:.4f} rad outside its limits")
+    vr = np.abs(traj.qd) / vmax
+    ar = np.abs(traj.qdd) / amax
+    res.max_velocity_ratio = float(vr.max())
+    res.max_acceleration_ratio = float(ar.max())
+    for ratio, what in ((vr, "velocity"), (ar, "acceleration")):
+        if ratio.max() > 1.0 + LIMIT_SLACK:
+            i, j = np.unravel_index(np.argmax(ratio), ratio.shape)
+            res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} {what} at {ratio[i, j]:.3f} x its limit")
+    # Velocity steps between samples (the paper's instant start at constant feed) must be
+    # reachable within velocity_step_periods controller periods at the acceleration limit.
+    dqd = np.abs(np.diff(traj.qd, axis=0))
+    allowed = amax * settings.period * settings.velocity_step_periods
+    dt = np.diff(traj.t)[:, None]
+    step = np.where(dqd > amax * dt * (1 + LIMIT_SLACK) + 1e-12, dqd / allowed, 0.0)
+    if step.max() > 1.0 + LIMIT_SLACK:
+        i, j = np.unravel_index(np.argmax(step), step.shape)
+        res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} velocity jumps by {dqd[i, j]:.4f} rad/s")
+    bounds = np.append(np.searchsorted(traj.t, [r.start for r in traj.segments], side="left"), len(traj.t))
+    if settings.mode == Mode.FAST:
+        for k, seg in enumerate(timing.segments):
+            if not seg.method.startswith("ruckig"):
+                continue
+            m = np.arange(bounds[k], bounds[k + 1])
+            m = m[traj.segment_of[m] == k]
+            if len(m) < 3:
+                continue
+            jerk = np.abs(np.diff(traj.qdd[m], axis=0) / np.diff(traj.t[m])[:, None])
+            # Ruckig's jerk is piecewise constant: the finite difference between samples is exact
+            # inside a phase; a sample pair straddling a phase switch averages two phases.
+            r = float((jerk / jmax).max())
+            res.max_jerk_ratio = max(res.max_jerk_ratio, r)
+            if r > 1.0 + 1e-3:
+                res.violations.append(f"segment {k} ({seg.kind}): jerk at {r:.3f} x its limit")
+    # Stroke feed: TCP speed |Jp(q) qd| at every sample of every stroke (dwell samples excluded).
+    v = problem.workcell.process.tool_feed
+    stroke_idx = [k for k, s in enumerate(timing.segments) if s.kind == "stroke"]
+    m = np.where(np.isin(traj.segment_of, stroke_idx) & (np.abs(traj.qd).max(axis=1) > 0))[0]
+    if len(m):
+        vel = np.asarray(tcp_velocity_function(robot).map(len(m))(traj.q[m].T, traj.qd[m].T))
+        spd = np.linalg.norm(vel, axis=0)
+        err = np.abs(spd - v) / v
+        res.max_feed_error = float(err.max())
+        if res.max_feed_error > settings.feed_tolerance:
+            i = m[int(np.argmax(err))]
+            res.violations.append(f"stroke of hole {timing.segments[traj.segment_of[i]].hole_id}: TCP speed "
+                                  f"{spd[int(np.argmax(err))]:.3f} mm/s at t = {traj.t[i]:.3f} s, off tool_v by "
+                                  f"{100 * res.max_feed_error:.2f} %")
+    # Waypoints: path-following segments pass through their NLP waypoints' configurations.
+    wps = path.waypoints
+    worst = 0.0
+    for seg in timing.segments:
+        if seg.method.startswith("ruckig") or not seg.waypoints:
+            continue
+        spline = seg.piece.parts[0].path if seg.kind == "stroke" else getattr(seg.piece, "path", None)  # type: ignore[attr-defined]
+        if spline is None:  # TOPP-RA: the spline through the waypoints is the path it times
+            continue
+        qs = spline.spline(spline.s)
+        p = tcp_positions(robot, qs)
+        worst = max(worst, float(np.linalg.norm(p - wps.positions[list(spline.waypoints)], axis=1).max()))
+    res.max_waypoint_error = worst
+    if worst > problem.workcell.process.position_tolerance:
+        res.violations.append(f"TCP misses an NLP waypoint by {worst:.3g} mm")
+    return res

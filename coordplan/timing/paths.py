@@ -1,0 +1,51 @@
+"""Joint paths through the NLP's waypoints, parametrised by TCP arc length s [mm]."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import toppra as ta
+
+from coordplan.manipulator.waypoints import Segment, Waypoints, segment_waypoints
+
+
+@dataclass(frozen=True)
+class JointPath:
+    """q(s) through waypoint configurations, s the TCP arc length from the segment start [mm].
+
+    Attributes:
+        s: Arc length at each waypoint [mm].
+        q: (n, 6) configurations [rad].
+        spline: TOPP-RA cubic spline interpolator q(s).
+        waypoints: The waypoint indices, in order.
+    """
+
+    s: np.ndarray
+    q: np.ndarray
+    spline: ta.SplineInterpolator
+    waypoints: tuple[int, ...]
+
+    @property
+    def length(self) -> float:
+        """Path length [mm]."""
+        return float(self.s[-1])
+
+    def unit_spline(self) -> ta.SplineInterpolator:
+        """The same path over u = s / length in [0, 1]: TOPP-RA is numerically happy with path
+        speeds of order one (its internal caps assume so), not with mm/s over 100 mm paths."""
+        bc = "not-a-knot" if len(self.s) > 3 else "natural"
+        return ta.SplineInterpolator(self.s / self.length, self.q, bc_type=bc)
+
+
+def joint_path(wps: Waypoints, Q: np.ndarray, seg: Segment, reverse: bool = False) -> JointPath:
+    """The joint path of ``seg`` (optionally walked backwards, e.g. a stroke's way up)."""
+    idx = segment_waypoints(wps, seg)
+    if reverse:
+        idx = idx[::-1]
+    pts = wps.positions[idx]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    q = Q[idx]
+    # not-a-knot needs 4 points; with 2 or 3 the natural spline is the line or parabola through them.
+    bc = "not-a-knot" if len(idx) > 3 else "natural"
+    return JointPath(s, q, ta.SplineInterpolator(s, q, bc_type=bc), tuple(idx))

@@ -1,0 +1,184 @@
+"""Timed pieces of robot motion: constant feed along a path, TOPP-RA along a path, Ruckig moves.
+
+A piece knows its duration and samples q, qd, qdd at local times in [0, duration].
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import ruckig
+import toppra as ta
+import toppra.algorithm as talgo
+import toppra.constraint as tcon
+
+from coordplan.errors import SolverError
+from coordplan.problem.workcell import Robot
+from coordplan.timing.paths import JointPath
+
+logging.getLogger("toppra").setLevel(logging.WARNING)
+
+
+class Sampler(Protocol):
+    """Anything that samples a motion at local times."""
+
+    duration: float
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, qd, qdd), each (len(t), 6), at local times ``t`` [s]."""
+        ...  # pragma: no cover
+
+
+@dataclass
+class ConstantFeed:
+    """TCP at constant speed ``v`` [mm/s] along a joint path parametrised by arc length."""
+
+    path: JointPath
+    v: float
+
+    @property
+    def duration(self) -> float:
+        return self.path.length / self.v
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s = np.clip(np.asarray(t) * self.v, 0.0, self.path.length)
+        sp = self.path.spline
+        return sp(s), sp(s, 1) * self.v, sp(s, 2) * self.v**2
+
+
+@dataclass
+class Hold:
+    """Standing still at ``q`` for ``duration`` [s] (a dwell or a wait)."""
+
+    q: np.ndarray
+    duration: float
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n = len(np.atleast_1d(t))
+        return np.tile(self.q, (n, 1)), np.zeros((n, 6)), np.zeros((n, 6))
+
+
+@dataclass
+class Sequence_:
+    """Pieces one after the other (a stroke: down, dwell, up)."""
+
+    parts: list
+
+    @property
+    def duration(self) -> float:
+        return float(sum(p.duration for p in self.parts))
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        q, qd, qdd = (np.zeros((len(t), 6)) for _ in range(3))
+        start = 0.0
+        for i, p in enumerate(self.parts):
+            end = start + p.duration
+            last = i == len(self.parts) - 1
+            m = (t >= start) & ((t <= end) if last else (t < end))
+            if m.any():
+                q[m], qd[m], qdd[m] = p.sample(t[m] - start)
+            start = end
+        return q, qd, qdd
+
+
+@dataclass
+class ToppraPath:
+    """Time-optimal, rest-to-rest motion along a joint path under velocity and acceleration limits."""
+
+    traj: object
+    duration: float
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.clip(np.atleast_1d(t), 0.0, self.duration)
+        tr = self.traj
+        return tr(t), tr(t, 1), tr(t, 2)  # type: ignore[operator]
+
+
+@dataclass
+class RuckigMove:
+    """A jerk-limited joint-space move computed by Ruckig."""
+
+    traj: ruckig.Trajectory
+    duration: float
+
+    def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.clip(np.atleast_1d(t), 0.0, self.duration)
+        out = [self.traj.at_time(float(ti)) for ti in t]
+        return (np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out]))
+
+
+def _limits(robot: Robot, fraction: float) -> tuple[np.ndarray, np.ndarray]:
+    v = fraction * np.array(robot.velocity)
+    a = fraction * np.array(robot.acceleration)
+    return np.stack([-v, v], axis=1), np.stack([-a, a], axis=1)
+
+
+def toppra_instance(robot: Robot, path: JointPath, gridpoints_per_waypoint: int, fraction: float = 1.0
+                    ) -> talgo.TOPPRA:
+    """A TOPP-RA problem on ``path`` (over u = s / length) with the joint velocity and
+    acceleration limits."""
+    vlim, alim = _limits(robot, fraction)
+    n = max(len(path.s) * gridpoints_per_waypoint, 10)
+    grid = np.linspace(0.0, 1.0, n)
+    cons = [tcon.JointVelocityConstraint(vlim), tcon.JointAccelerationConstraint(alim)]
+    return talgo.TOPPRA(cons, path.unit_spline(), gridpoints=grid, parametrizer="ParametrizeConstAccel")
+
+
+def toppra_move(robot: Robot, path: JointPath, gridpoints_per_waypoint: int, fraction: float) -> ToppraPath:
+    """Time-optimal rest-to-rest timing of ``path``.
+
+    Raises:
+        SolverError: when TOPP-RA finds no parametrisation.
+    """
+    inst = toppra_instance(robot, path, gridpoints_per_waypoint, fraction)
+    traj = inst.compute_trajectory(0.0, 0.0)
+    if traj is None:
+        raise SolverError("TOPP-RA", f"no time parametrisation along a {path.length:.1f} mm path")
+    return ToppraPath(traj, float(traj.duration))
+
+
+#: Ruckig results that are errors, with what they mean.
+RUCKIG_ERRORS = {
+    ruckig.Result.Error: "error",
+    ruckig.Result.ErrorInvalidInput: "invalid input",
+    ruckig.Result.ErrorExecutionTimeCalculation: "execution time calculation failed",
+    ruckig.Result.ErrorSynchronizationCalculation: "synchronisation failed",
+    ruckig.Result.ErrorPositionalLimits: "positional limits violated",
+}
+
+
+def ruckig_move(robot: Robot, q0: np.ndarray, q1: np.ndarray, minimum_duration: float | None = None) -> RuckigMove:
+    """Time-optimal (or at least ``minimum_duration`` long) rest-to-rest jerk-limited move.
+
+    Raises:
+        SolverError: with Ruckig's result when it fails.
+    """
+    otg = ruckig.Ruckig(6)
+    inp = ruckig.InputParameter(6)
+    inp.current_position = list(map(float, q0))
+    inp.current_velocity = [0.0] * 6
+    inp.current_acceleration = [0.0] * 6
+    inp.target_position = list(map(float, q1))
+    inp.target_velocity = [0.0] * 6
+    inp.target_acceleration = [0.0] * 6
+    inp.max_velocity = list(robot.velocity)
+    inp.max_acceleration = list(robot.acceleration)
+    inp.max_jerk = list(robot.jerk)
+    if minimum_duration is not None:
+        inp.minimum_duration = float(minimum_duration)
+    traj = ruckig.Trajectory(6)
+    try:
+        res = otg.calculate(inp, traj)
+    except RuntimeError as exc:  # ruckig raises on invalid input in some builds
+        raise SolverError("Ruckig", str(exc)) from None
+    if res in RUCKIG_ERRORS:
+        raise SolverError("Ruckig", RUCKIG_ERRORS[res])
+    return RuckigMove(traj, float(traj.duration))
+
+
+__all__ = ["ConstantFeed", "Hold", "RuckigMove", "Sampler", "Sequence_", "ToppraPath", "ruckig_move",
+           "toppra_instance", "toppra_move", "ta"]

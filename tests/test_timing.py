@@ -1,0 +1,110 @@
+"""Timing: both modes on every reference problem, the trajectory checks, and a too-fast feed."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import JOBS
+from coordplan.errors import InfeasibleError
+from coordplan.manipulator import solve_path
+from coordplan.problem import load_problem
+from coordplan.timing import Mode, TimingSettings, check_trajectory, sample_trajectory, time_robot
+from coordplan.timing.robot import RobotTiming
+
+FAST_JOBS = [p for p in JOBS if p.stem != "scale_1000"]
+#: Relative tolerance of the stroke feed (issue: 1 %).
+FEED_TOL = 0.01
+
+
+@pytest.fixture(scope="module")
+def paths():
+    return {p.stem: (load_problem(p), solve_path(load_problem(p))) for p in FAST_JOBS}
+
+
+@pytest.mark.parametrize("mode", [Mode.PAPER, Mode.FAST], ids=lambda m: m.value)
+@pytest.mark.parametrize("path", FAST_JOBS, ids=lambda p: p.stem)
+def test_both_modes_time_every_problem(path: Path, mode: Mode, paths) -> None:
+    pr, r = paths[path.stem]
+    s = TimingSettings(mode=mode)
+    timing = time_robot(pr, r, s)
+    traj = sample_trajectory(timing, s.period)
+    checks = check_trajectory(pr, r, timing, traj, s)
+    assert checks.ok, checks.violations
+    assert checks.max_velocity_ratio <= 1.0 + 1e-6
+    assert checks.max_acceleration_ratio <= 1.0 + 1e-6
+    assert checks.max_feed_error < FEED_TOL
+    # Every hole has exactly one stroke, timed at constant feed, 2 x stroke length / tool_v long.
+    strokes = [sg for sg in timing.segments if sg.kind == "stroke"]
+    assert [sg.hole_id for sg in strokes] == [h.id for h in pr.job.holes]
+    proc = pr.workcell.process
+    for sg in strokes:
+        assert sg.method == "constant feed"
+        assert sg.duration == pytest.approx(proc.time_per_hole, rel=1e-9)
+    # The samples are at the controller period (plus each segment's exact ends).
+    assert np.diff(traj.t).max() <= s.period + 1e-9
+    assert traj.t[-1] == pytest.approx(timing.duration)
+    np.testing.assert_allclose(traj.q[0], pr.workcell.robot.home, atol=1e-12)
+    np.testing.assert_allclose(traj.q[-1], pr.workcell.robot.home, atol=1e-9)
+    if mode == Mode.FAST:
+        assert checks.max_jerk_ratio <= 1.0 + 1e-3
+        assert {sg.method for sg in timing.segments} <= {"ruckig", "toppra", "constant feed"}
+
+
+def test_paper_mode_transfers_at_tool_feed(paths) -> None:
+    pr, r = paths["paper_close_even"]
+    timing = time_robot(pr, r, TimingSettings(mode=Mode.PAPER))
+    v = pr.workcell.process.tool_feed
+    for sg in timing.segments:
+        if sg.kind == "transfer":
+            assert sg.duration == pytest.approx(sg.piece.path.length / v, rel=1e-12)  # type: ignore[attr-defined]
+
+
+def test_fast_mode_is_faster(paths) -> None:
+    pr, r = paths["mrroc_m3"]
+    paper = time_robot(pr, r, TimingSettings(mode=Mode.PAPER)).duration
+    fast = time_robot(pr, r, TimingSettings(mode=Mode.FAST)).duration
+    assert fast < paper / 2
+
+
+def test_too_fast_feed_names_stroke_and_joint(paths) -> None:
+    pr, r = paths["paper_sparse"]
+    proc = dataclasses.replace(pr.workcell.process, tool_feed=20000.0)
+    wc = dataclasses.replace(pr.workcell, process=proc)
+    pr2 = dataclasses.replace(pr, workcell=wc)
+    with pytest.raises(InfeasibleError) as e:
+        time_robot(pr2, r, TimingSettings(mode=Mode.FAST))
+    msg = str(e.value)
+    assert msg.startswith(f"stroke of hole {pr.job.holes[0].id}: feed 20000 mm/s exceeds the fastest feasible")
+    assert "joint J" in msg
+
+
+def test_a_broken_trajectory_is_caught(paths) -> None:
+    pr, r = paths["paper_close_uneven"]
+    s = TimingSettings(mode=Mode.FAST)
+    timing = time_robot(pr, r, s)
+    traj = sample_trajectory(timing, s.period)
+    bad_qd = traj.qd.copy()
+    bad_qd[len(bad_qd) // 2, 0] = 10.0  # rad/s, far above J1's 170 deg/s
+    broken = dataclasses.replace(traj, qd=bad_qd)
+    checks = check_trajectory(pr, r, timing, broken, s)
+    assert not checks.ok
+    assert any("J1 velocity" in v for v in checks.violations)
+
+
+def test_waits_hold_still(paths) -> None:
+    pr, r = paths["paper_close_even"]
+    s = TimingSettings(mode=Mode.FAST)
+    timing: RobotTiming = time_robot(pr, r, s)
+    starts, t = [], 0.0
+    for sg in timing.segments:
+        starts.append(t)
+        t += sg.duration + 1.0  # a one-second wait after every segment
+    traj = sample_trajectory(timing, s.period, starts)
+    waiting = traj.segment_of < 0
+    assert waiting.any()
+    assert np.abs(traj.qd[waiting]).max() == 0.0
+    assert check_trajectory(pr, r, timing, traj, s).ok
