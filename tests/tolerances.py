@@ -19,3 +19,7 @@ PATH_POSITION_MM = 1e-6
 PATH_AXIS_RAD = 1e-7
 #: Slack on eta and the joint limits [rad]: IPOPT meets bounds to its constraint tolerance.
 PATH_BOUND_RAD = 1e-8
+#: Fixture geometry: support distances and reach compare floats built from mm values [mm].
+FIXTURE_MM = 1e-6
+#: SaD step geometry: rotated pins land on lattice pins [mm].
+LATTICE_MM = 1e-6
