@@ -20,6 +20,8 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/coordplan check $(DEMO_PROBLEM)
+	$(BIN)/coordplan plan $(DEMO_PROBLEM) --out $(DEMO_OUT) --mode paper
+	$(BIN)/coordplan validate $(DEMO_OUT)/plan.json
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

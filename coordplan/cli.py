@@ -10,7 +10,10 @@ from pathlib import Path
 from coordplan.errors import CoordplanError
 
 EXIT_OK = 0
+#: A bad input (file, field, value) or a problem that cannot be planned.
 EXIT_INVALID = 2
+#: A plan file that parses but breaks the plan's rules.
+EXIT_VIOLATIONS = 1
 
 
 def _add_problem_args(p: argparse.ArgumentParser) -> None:
@@ -83,6 +86,80 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _summary_lines(plan: dict, timings: dict[str, float]) -> list[str]:
+    diag = plan["diagnostics"]
+    fx = diag["fixture"]
+    nlp = diag["nlp"]
+    tp = diag["time_plan"]
+    stage = "  ".join(f"{k.removesuffix('_s')} {v:.2f}" for k, v in timings.items())
+    return [
+        f"plan      {plan['problem']['name']}: {plan['problem']['holes']} holes, mode {plan['mode']}",
+        f"makespan  {plan['makespan_s']:.2f} s (drilling span {plan['drilling_span_s']:.2f} s), "
+        f"robot idle {plan['robot_idle_s']:.2f} s",
+        f"fixture   {fx['supports']} supports, {fx['base_steps']} base steps, locomotion {fx['locomotion_time_s']:.1f} s, "
+        f"SARSA gaps {fx['sarsa_nonzero_gaps']}/{fx['sarsa_moves']} ({fx['placement']['method']})",
+        f"nlp       {nlp['status']} in {nlp['iterations']} iterations, {nlp['waypoints']} waypoints, "
+        f"residual {nlp['max_position_residual_mm']:.1e} mm",
+        f"time plan {tp['solved']} {tp['status']}",
+        f"solvers   {stage} (s)",
+    ]
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    """Plan a problem and write plan.json, trajectory.csv (and the report with --report)."""
+    import time as _time
+
+    from coordplan.errors import CoordplanError as _CE
+    from coordplan.fixture.settings import FixtureSettings
+    from coordplan.plan import PlanSettings, make_plan, write_diagnostics, write_plan
+    from coordplan.plan.io import split_timings
+    from coordplan.timing.settings import Mode, TimingSettings
+
+    problem = _load(args)
+    settings = PlanSettings(
+        timing=TimingSettings(mode=Mode(args.mode), period=args.period),
+        fixture=FixtureSettings(placement=args.placement, goal_rule=args.goal_rule, seed=args.seed),
+    )
+    out: Path = args.out
+    say = (lambda m: None) if args.quiet else (lambda m: print(f"  ... {m}", file=sys.stderr, flush=True))
+    t0 = _time.perf_counter()
+    try:
+        bundle = make_plan(problem, settings, progress=say)
+    except _CE as exc:
+        details = {"error": exc.one_line(), "kind": type(exc).__name__, "problem": problem.source,
+                   "culprits": getattr(exc, "culprits", []), "constraint": getattr(exc, "constraint", ""),
+                   "details": getattr(exc, "details", {}),
+                   "violations": [str(v) for v in getattr(exc, "violations", [])]}
+        write_diagnostics(out, details)
+        raise
+    _, timings = split_timings(bundle.plan)
+    write_plan(out, bundle.plan, {"total_s": _time.perf_counter() - t0})
+    if not args.quiet:
+        for line in _summary_lines(bundle.plan, bundle.stage_times):
+            print(line)
+        print(f"wrote     {out / 'plan.json'}, {out / 'trajectory.csv'}")
+    if args.report:
+        from coordplan.report import write_report
+
+        write_report(out / "plan.json", quiet=args.quiet)
+    return EXIT_OK
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    """Re-check a plan file independently; print every violation."""
+    from coordplan.plan import load_plan, validate_plan
+
+    plan = load_plan(args.plan)
+    violations = validate_plan(plan)
+    if violations:
+        for v in violations:
+            print(f"violation: {v}")
+        print(f"{args.plan}: {len(violations)} violation(s)", file=sys.stderr)
+        return EXIT_VIOLATIONS
+    print(f"{args.plan}: valid ({len(plan['holes'])} holes, makespan {plan['makespan_s']:.2f} s)")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command."""
     ap = argparse.ArgumentParser(
@@ -95,6 +172,28 @@ def build_parser() -> argparse.ArgumentParser:
                        "valid, 2 with a one-line reason when not.")
     _add_problem_args(p)
     p.set_defaults(func=cmd_check)
+    p = sub.add_parser("plan", help="plan a problem: writes DIR/plan.json and DIR/trajectory.csv",
+                       description="Plan both robots and their time plan; the plan is validated before it is "
+                       "written. Exit 0 only for a valid plan; otherwise exit 2 with a one-line reason and "
+                       "DIR/diagnostics.json.")
+    _add_problem_args(p)
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--mode", choices=["paper", "fast"], default="fast",
+                   help="paper: TCP at constant tool feed between holes (Eq. 12); fast: Ruckig/TOPP-RA transfers")
+    p.add_argument("--placement", choices=["program", "eq5"], default="program",
+                   help="support placement: the constrained program (default) or the paper's Eq. 5 rule")
+    p.add_argument("--goal-rule", choices=["lookahead", "nearest-head", "stay"], default="lookahead",
+                   help="which qualifying base pose (Eq. 6-8) an agent takes")
+    p.add_argument("--period", type=float, default=0.004, help="controller sampling period of the trajectory [s]")
+    p.add_argument("--seed", type=int, default=0, help="seed of SARSA's exploration")
+    p.add_argument("--report", action="store_true", help="also write the report (report.html, figures)")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=cmd_plan)
+    p = sub.add_parser("validate", help="re-check a plan file independently",
+                       description="Re-check a plan file from its contents alone (Pinocchio for the kinematics). "
+                       "Prints every violation; exit 0 when there is none, 1 when there are, 2 for an unreadable file.")
+    p.add_argument("plan", type=Path, help="plan.json")
+    p.set_defaults(func=cmd_validate)
     p = sub.add_parser("export-urdf", help="write the robot of a workcell as URDF (metres)",
                        description="Write the NS16 DH chain of a workcell as URDF (lengths in metres).")
     p.add_argument("workcell", type=Path, help="workcell TOML")

@@ -53,7 +53,8 @@ def sample_trajectory(timing: RobotTiming, period: float, starts: list[float] | 
     ends = [st + s.duration for st, s in zip(starts, segs)]
     T = ends[-1]
     grid = np.arange(0.0, T, period)
-    times = np.unique(np.concatenate([grid, np.array(starts), np.array(ends), [T]]))
+    # Rounded to 1e-9 s (the plan file's resolution) so no two samples share a written time.
+    times = np.unique(np.round(np.concatenate([grid, np.array(starts), np.array(ends), [T]]), 9))
     q = np.zeros((len(times), 6))
     qd = np.zeros_like(q)
     qdd = np.zeros_like(q)

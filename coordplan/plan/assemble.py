@@ -1,0 +1,220 @@
+"""Run every stage and assemble the plan: problem -> path -> timing; -> fixture; -> time plan -> plan.
+
+The plan is a plain dict in the documented file format (docs/plan_format.md, plan.schema.json),
+mm, rad and s, world frame. :func:`make_plan` validates it with the same checks as
+``coordplan validate`` before returning it; a plan that fails raises ValidationError.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from coordplan import __version__
+from coordplan.errors import ValidationError
+from coordplan.fixture import FixturePlan, plan_fixture
+from coordplan.kinematics.casadi_fk import tool_pose
+from coordplan.manipulator import PathResult, solve_path
+from coordplan.plan.settings import PlanSettings
+from coordplan.problem.job import Problem
+from coordplan.schedule import RobotSeg, Schedule, plan_time
+from coordplan.timing import RobotTiming, Trajectory, check_trajectory, sample_trajectory, time_robot
+
+log = logging.getLogger(__name__)
+
+#: Decimal places kept in the plan file: 1e-9 s, mm, rad (well inside every tolerance).
+DIGITS = 9
+#: Robot idle time below this is LP round-off, written as 0 [s].
+IDLE_FLOOR_S = 1e-6
+
+
+def _r(x: float) -> float:
+    v = round(float(x), DIGITS)
+    return 0.0 if v == 0.0 else v
+
+
+def _rl(a) -> list:  # noqa: ANN001
+    """Nested list of floats rounded to DIGITS places (-0.0 written as 0.0)."""
+    arr = np.round(np.asarray(a, dtype=float), DIGITS) + 0.0
+    return arr.tolist()
+
+
+@dataclass
+class PlanBundle:
+    """Everything one run produced: the plan dict, the sampled trajectory and each stage's result."""
+
+    plan: dict[str, Any]
+    trajectory: Trajectory
+    path: PathResult
+    timing: RobotTiming
+    fixture: FixturePlan
+    schedule: Schedule
+    stage_times: dict[str, float] = field(default_factory=dict)
+
+
+def _pins(problem: Problem) -> list[dict[str, Any]]:
+    b = problem.workcell.bench
+    return [{"row": r, "col": c, "xy": _rl(b.pin_xy(r, c))} for r, c in b.pins()]
+
+
+def _robot_block(problem: Problem, traj: Trajectory, eta: float) -> dict[str, Any]:
+    r = problem.workcell.robot
+    return {
+        "name": r.name,
+        "dh": [{"theta_offset_rad": _r(d.theta_offset), "d_mm": _r(d.d), "a_mm": _r(d.a), "alpha_rad": _r(d.alpha)}
+               for d in r.dh],
+        "tool_dh": {"theta_rad": _r(r.tool.theta_offset), "d_mm": _r(r.tool.d), "a_mm": _r(r.tool.a),
+                    "alpha_rad": _r(r.tool.alpha)},
+        "tool": _rl(r.tool_in_flange),
+        "base_in_world": _rl(r.base_in_world),
+        "joint_limits": [[_r(lo), _r(hi)] for lo, hi in zip(r.lower_effective, r.upper)],
+        "velocity_limits": _rl(r.velocity),
+        "acceleration_limits": _rl(r.acceleration),
+        "jerk_limits": _rl(r.jerk),
+        "home": _rl(r.home),
+        "eta": _r(eta),
+        "trajectory": {"t": _rl(traj.t), "q": _rl(traj.q)},
+    }
+
+
+def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
+              progress: Callable[[str], None] | None = None) -> PlanBundle:
+    """Plan ``problem`` end to end and validate the result.
+
+    Raises:
+        InfeasibleError, SolverError: a stage cannot plan it (naming holes and constraints).
+        ValidationError: the assembled plan failed the independent checks (a planner bug).
+    """
+    say = progress or (lambda _m: None)
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    say("whole-path NLP")
+    path = solve_path(problem, settings.path)
+    times["nlp_s"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    say("timing")
+    timing = time_robot(problem, path, settings.timing, settings.path.transfer_cone)
+    times["timing_s"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    say("fixture (placement, base goals, SARSA)")
+    fixture = plan_fixture(problem, settings.fixture)
+    times["fixture_s"] = time.perf_counter() - t2
+    t3 = time.perf_counter()
+    say("time plan")
+    segs = [RobotSeg(s.kind, s.hole, s.duration) for s in timing.segments]
+    sched = plan_time(problem, segs, fixture, settings.fixture.head_separation)
+    times["time_plan_s"] = time.perf_counter() - t3
+    t4 = time.perf_counter()
+    traj = sample_trajectory(timing, settings.timing.period, sched.robot_starts)
+    tchecks = check_trajectory(problem, path, timing, traj, settings.timing)
+    if not tchecks.ok:
+        raise ValidationError(tchecks.violations)
+    times["trajectory_s"] = time.perf_counter() - t4
+    plan = _assemble(problem, settings, path, timing, fixture, sched, traj, tchecks, times)
+    t5 = time.perf_counter()
+    say("validation")
+    from coordplan.plan.validate import validate_plan
+
+    violations = validate_plan(plan)
+    times["validation_s"] = time.perf_counter() - t5
+    plan["diagnostics"]["stage_times_s"] = {k: _r(v) for k, v in times.items()}
+    if violations:
+        raise ValidationError(violations)
+    return PlanBundle(plan, traj, path, timing, fixture, sched, times)
+
+
+def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing: RobotTiming,
+              fixture: FixturePlan, sched: Schedule, traj: Trajectory, tchecks, times: dict[str, float]
+              ) -> dict[str, Any]:
+    wc = problem.workcell
+    proc, fx = wc.process, wc.fixture
+    seg_rows = traj.segments
+    holes = []
+    stroke_rows = {r.hole_id: r for r in seg_rows if r.kind == "stroke"}
+    for h in problem.job.holes:
+        row = stroke_rows[h.id]
+        holes.append({"id": h.id, "position": _rl([h.x, h.y, problem.hole_z(h)]), "normal": _rl(problem.sheet.normal),
+                      "drill_start_s": _r(row.start), "drill_end_s": _r(row.end)})
+    supports = []
+    for s, (eng, rel) in zip(fixture.supports, sched.engaged):
+        supports.append({"index": s.index, "agent": s.agent, "head_position": _rl(s.head),
+                         "base_pins": [list(p) for p in s.base], "pkm_theta_rad": _r(s.pkm_theta),
+                         "engaged_s": _r(eng), "released_s": _r(rel),
+                         "holes": [problem.job.holes[i].id for i in s.holes]})
+    base_moves = []
+    actions_out = []
+    for mi, mv in enumerate(fixture.moves):
+        starts = sched.action_starts[mi]
+        acts = []
+        for a, st in zip(mv.actions, starts):
+            acts.append({"name": a.name, "start_s": _r(st), "end_s": _r(st + a.duration)})
+        actions_out.append({"agent": mv.agent, "to_support": mv.to_support, "from_support": mv.from_support,
+                            "actions": acts})
+        steps = [(a, st) for a, st in zip(mv.actions, starts) if a.name == "sad-step"]
+        if steps:
+            base_moves.append({
+                "agent": mv.agent, "to_support": mv.to_support,
+                "start_s": _r(steps[0][1]), "end_s": _r(steps[-1][1] + steps[-1][0].duration),
+                "from_pins": [list(p) for p in steps[0][0].from_pins],  # type: ignore[union-attr]
+                "to_pins": [list(p) for p in steps[-1][0].to_pins],  # type: ignore[union-attr]
+                "steps": [{"pivot": list(a.step.pivot), "k": a.step.k, "angle_deg": 60 * a.step.k,  # type: ignore[union-attr]
+                           "from_pins": [list(p) for p in a.from_pins], "to_pins": [list(p) for p in a.to_pins],  # type: ignore[union-attr]
+                           "start_s": _r(st), "end_s": _r(st + a.duration)} for a, st in steps],
+            })
+    strokes = [r for r in seg_rows if r.kind == "stroke"]
+    home_p = tool_pose(wc.robot, np.array(wc.robot.home))[0]
+    learning = [{"agent": mv.agent, "to_support": mv.to_support, "sarsa_s": _r(mv.learning.sarsa_duration),
+                 "optimum_s": _r(mv.learning.optimum_duration), "gap_s": _r(mv.learning.gap),
+                 "learning_time_s": mv.learning.learning_time, "episodes": mv.learning.episodes,
+                 "used": mv.learning.used, "curve": _rl(mv.learning.curve)}
+                for mv in fixture.moves if mv.learning is not None]
+    nlp = path.summary()
+    nlp["history"] = {k: _rl(v) for k, v in path.history.items()}
+    return {
+        "format": "coordplan-plan",
+        "format_version": 1,
+        "coordplan_version": __version__,
+        "units": {"length": "mm", "time": "s", "angle": "rad", "frame": "world: origin at the bench's front-right corner, z up"},
+        "mode": settings.mode.value,
+        "makespan_s": _r(sched.makespan),
+        "drilling_span_s": _r(strokes[-1].end - strokes[0].start),
+        "robot_idle_s": _r(sched.robot_idle) if sched.robot_idle > IDLE_FLOOR_S else 0.0,
+        "problem": {"name": problem.name, "path": problem.source, "holes": len(problem.job.holes)},
+        "robot": _robot_block(problem, traj, settings.path.eta),
+        "holes": holes,
+        "process": {"tool_v_mm_s": _r(proc.tool_feed), "safe_d_mm": _r(proc.safe_d),
+                    "max_support_d_mm": _r(proc.max_support_d), "clearance_mm": _r(proc.clearance),
+                    "drill_depth_mm": _r(proc.drill_depth), "dwell_s": _r(proc.dwell),
+                    "position_tolerance_mm": _r(proc.position_tolerance),
+                    "axis_tolerance_rad": _r(proc.axis_tolerance), "feed_tolerance": _r(settings.timing.feed_tolerance)},
+        "bench": {"pitch_mm": _r(wc.bench.pitch), "rows": wc.bench.rows, "cols": wc.bench.cols, "pins": _pins(problem)},
+        "fixture": {"agents": fx.agents, "head_side_mm": _r(fx.head_side), "reach_mm": [_r(fx.reach_min), _r(fx.reach_max)],
+                    "sad_fixed_s": _r(fx.timing.sad_fixed), "sad_per_60deg_s": _r(fx.timing.sad_per_60deg),
+                    "max_steps": fx.max_steps},
+        "segments": [{"kind": r.kind, "hole": r.hole_id, "start_s": _r(r.start), "end_s": _r(r.end), "method": r.method}
+                     for r in seg_rows],
+        "supports": supports,
+        "base_moves": base_moves,
+        "fixture_actions": actions_out,
+        "diagnostics": {
+            "nlp": nlp,
+            "timing": {**timing.summary(), "checks": {
+                "max_velocity_ratio": tchecks.max_velocity_ratio, "max_acceleration_ratio": tchecks.max_acceleration_ratio,
+                "max_jerk_ratio": tchecks.max_jerk_ratio, "max_feed_error": tchecks.max_feed_error,
+                "max_waypoint_error_mm": tchecks.max_waypoint_error}},
+            "fixture": fixture.summary(),
+            "sarsa": learning,
+            "time_plan": {"solved": sched.problem_kind, "status": sched.status.value, "makespan_s": _r(sched.makespan),
+                          "robot_idle_s": _r(sched.robot_idle), "solve_time_s": sched.solve_time,
+                          "critical": sched.critical[:50],
+                          "waits": [{"before_segment": k, "wait_s": _r(w)} for k, w in enumerate(sched.waits) if w > 1e-6]},
+            "home_tcp_mm": _rl(home_p),
+        },
+    }
+
+
+__all__ = ["PlanBundle", "make_plan"]

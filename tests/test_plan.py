@@ -1,0 +1,194 @@
+"""The time plan, the plan file and the independent validator, on every reference problem."""
+
+from __future__ import annotations
+
+import copy
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import JOBS, PROBLEMS
+from coordplan.errors import PlanFileError
+from coordplan.kinematics import tool_pose
+from coordplan.plan import PlanSettings, load_plan, make_plan, validate_plan, write_plan
+from coordplan.plan.io import SCHEMA_PATH, check_schema, split_timings
+from coordplan.problem import load_problem
+from coordplan.schedule import paper_engagement_times
+from coordplan.timing import Mode, TimingSettings
+
+FAST_JOBS = [p for p in JOBS if p.stem != "scale_1000"]
+#: Eq. 12-13 reproduction (issue: 1e-6 s).
+EQ12_TOL_S = 1e-6
+
+
+def _settings(mode: Mode, problem_name: str) -> PlanSettings:
+    # The 100-hole paper-mode plan lasts ~30 min: sample it at 20 ms to keep the test light.
+    period = 0.02 if problem_name.startswith("scale_") else 0.004
+    return PlanSettings(timing=TimingSettings(mode=mode, period=period))
+
+
+@pytest.fixture(scope="module")
+def bundles():
+    out = {}
+    for p in FAST_JOBS:
+        pr = load_problem(p)
+        for mode in (Mode.PAPER, Mode.FAST):
+            out[(p.stem, mode)] = (pr, make_plan(pr, _settings(mode, p.stem)))
+    return out
+
+
+@pytest.mark.parametrize("mode", [Mode.PAPER, Mode.FAST], ids=lambda m: m.value)
+@pytest.mark.parametrize("path", FAST_JOBS, ids=lambda p: p.stem)
+def test_every_problem_plans_and_validates(path: Path, mode: Mode, bundles) -> None:
+    pr, b = bundles[(path.stem, mode)]
+    plan, _ = split_timings(b.plan)
+    assert validate_plan(plan) == []
+    check_schema(plan)  # jsonschema on all but the trajectory's rows, which it shape-checks
+    assert plan["mode"] == mode.value
+    assert len(plan["holes"]) == len(pr.job.holes)
+    assert plan["makespan_s"] == pytest.approx(plan["robot"]["trajectory"]["t"][-1])
+    # Every hole drilled while a head supports it (the real plans leave the first and last unsupported).
+    for h in plan["holes"]:
+        assert any(s["engaged_s"] <= h["drill_start_s"] and s["released_s"] >= h["drill_end_s"] and h["id"] in s["holes"]
+                   for s in plan["supports"])
+
+
+@pytest.mark.parametrize("name", ["paper_close_even", "paper_close_uneven", "paper_sparse"])
+def test_paper_mode_reproduces_eq12_13(name: str, bundles) -> None:
+    pr, b = bundles[(name, Mode.PAPER)]
+    home = tool_pose(pr.workcell.robot, np.array(pr.workcell.robot.home))[0]
+    expected = paper_engagement_times(pr, (home[0], home[1]), [s.holes for s in b.fixture.supports])
+    got = [s["engaged_s"] for s in b.plan["supports"]]
+    assert b.plan["robot_idle_s"] == 0.0
+    assert np.max(np.abs(np.array(got) - np.array(expected))) < EQ12_TOL_S
+
+
+def test_fast_mode_at_least_twice_as_fast_as_the_real_planner(bundles) -> None:
+    # The real SwarmItFIX planner: 221.9 s (M3) and 361.4 s (50x100), first drill start to last drill end.
+    for name, real in (("mrroc_m3", 221.915), ("mrroc_50x100", 361.425)):
+        _, b = bundles[(name, Mode.FAST)]
+        assert b.plan["drilling_span_s"] <= real / 2
+
+
+def test_paper_mode_matches_the_real_planners_span(bundles) -> None:
+    # Same travel speed and 3 s per hole, every hole supported, no waits: the span is path / v + 3 s
+    # per hole. 50x100 is flat: at most the real 361.425 s; M3 rises 8 mm along its path, which the
+    # real planner's clock (x, y run length) ignores: within 0.05 s. The real figure is rounded
+    # to the millisecond: 1 ms slack.
+    _, b = bundles[("mrroc_50x100", Mode.PAPER)]
+    assert b.plan["drilling_span_s"] <= 361.425 + 0.001
+    _, b = bundles[("mrroc_m3", Mode.PAPER)]
+    assert b.plan["drilling_span_s"] <= 221.915 + 0.05
+
+
+@pytest.fixture(scope="module")
+def m3_fast_plan(bundles) -> dict:
+    plan, _ = split_timings(bundles[("mrroc_m3", Mode.FAST)][1].plan)
+    assert plan["base_moves"], "the M3 fast plan needs base moves for the broken-step test"
+    return plan
+
+
+def test_head_released_early_is_caught(m3_fast_plan) -> None:
+    plan = copy.deepcopy(m3_fast_plan)
+    s = plan["supports"][1]
+    first = next(h for h in plan["holes"] if h["id"] == s["holes"][0])
+    s["released_s"] = first["drill_start_s"] + 0.5
+    msgs = [str(v) for v in validate_plan(plan)]
+    assert any(f"hole {first['id']}: no head engaged" in m for m in msgs), msgs
+
+
+def test_joint_past_its_limit_is_caught(m3_fast_plan) -> None:
+    plan = copy.deepcopy(m3_fast_plan)
+    q = plan["robot"]["trajectory"]["q"]
+    i = len(q) // 2
+    q[i][2] = plan["robot"]["joint_limits"][2][1] + 0.1
+    msgs = [str(v) for v in validate_plan(plan)]
+    assert any("joint J3: at" in m and "outside its limits" in m for m in msgs), msgs
+
+
+def test_base_step_of_70_degrees_is_caught(m3_fast_plan) -> None:
+    plan = copy.deepcopy(m3_fast_plan)
+    step = plan["base_moves"][0]["steps"][0]
+    step["angle_deg"] = 70
+    msgs = [str(v) for v in validate_plan(plan)]
+    assert any("rotates 70 deg: a swing-and-dock step turns by k x 60 deg" in m for m in msgs), msgs
+
+
+def test_shared_pins_are_caught(m3_fast_plan) -> None:
+    plan = copy.deepcopy(m3_fast_plan)
+    a = next(s for s in plan["supports"] if s["agent"] == 0)
+    b = next(s for s in plan["supports"] if s["agent"] == 1)
+    b["base_pins"] = a["base_pins"]
+    msgs = [str(v) for v in validate_plan(plan)]
+    assert any("start on shared pins" in m for m in msgs), msgs
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "coordplan", *args], capture_output=True, text=True)
+
+
+def test_cli_plan_validate_and_refusals(tmp_path: Path, m3_fast_plan) -> None:
+    out = tmp_path / "out"
+    r = _cli("plan", str(PROBLEMS / "paper_close_uneven.toml"), "--out", str(out), "--mode", "fast", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert (out / "plan.json").exists() and (out / "trajectory.csv").exists()
+    r = _cli("validate", str(out / "plan.json"))
+    assert r.returncode == 0 and "valid" in r.stdout
+    header = (out / "trajectory.csv").read_text().splitlines()[0]
+    assert header == "t_s,q1_rad,q2_rad,q3_rad,q4_rad,q5_rad,q6_rad"
+    # A hand-edited plan: violations printed, exit 1.
+    bad = copy.deepcopy(m3_fast_plan)
+    bad["base_moves"][0]["steps"][0]["angle_deg"] = 70
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    r = _cli("validate", str(tmp_path / "bad.json"))
+    assert r.returncode == 1 and "rotates 70 deg" in r.stdout
+    # A truncated plan: exit 2, one line.
+    text = (out / "plan.json").read_text()
+    (tmp_path / "cut.json").write_text(text[: len(text) // 2])
+    r = _cli("validate", str(tmp_path / "cut.json"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip().startswith(f"coordplan validate: error: {tmp_path / 'cut.json'}: not valid JSON")
+
+
+def test_infeasible_problem_gives_one_line_and_diagnostics(tmp_path: Path) -> None:
+    csv = tmp_path / "far.csv"
+    wc_text = (PROBLEMS / "workcell_default.toml").read_text()
+    wc = tmp_path / "wc.toml"
+    wc.write_text(wc_text.replace("[[650.0, 700.0], [1850.0, 700.0], [1850.0, 1700.0], [650.0, 1700.0]]",
+                                  "[[0.0, 0.0], [2700.0, 0.0], [2700.0, 2400.0], [0.0, 2400.0]]"))
+    csv.write_text("id,x_mm,y_mm\nA,1200,1100\nFAR,2500,2250\n")
+    out = tmp_path / "out"
+    r = _cli("plan", "--workcell", str(wc), "--holes", str(csv), "--out", str(out), "--quiet")
+    assert r.returncode == 2
+    assert r.stderr.strip() == r.stderr.strip().splitlines()[0]
+    assert "hole FAR: out of reach" in r.stderr
+    assert (out / "diagnostics.json").exists() and not (out / "plan.json").exists()
+    diag = json.loads((out / "diagnostics.json").read_text())
+    assert diag["culprits"] == ["FAR"]
+
+
+def test_load_plan_refuses_a_schema_break(tmp_path: Path, m3_fast_plan) -> None:
+    bad = copy.deepcopy(m3_fast_plan)
+    del bad["supports"][0]["engaged_s"]
+    (tmp_path / "p.json").write_text(json.dumps(bad))
+    with pytest.raises(PlanFileError, match=r"supports\.0: 'engaged_s' is a required property"):
+        load_plan(tmp_path / "p.json")
+
+
+def test_written_plan_round_trips(tmp_path: Path, bundles) -> None:
+    _, b = bundles[("paper_close_even", Mode.FAST)]
+    files = write_plan(tmp_path, b.plan)
+    plan = load_plan(files[0])
+    assert validate_plan(plan) == []
+    assert "time_s" not in json.dumps(plan)  # wall-clock figures live in timings.json
+
+
+def test_full_schema_on_a_small_plan(bundles) -> None:
+    import jsonschema
+
+    plan, _ = split_timings(bundles[("paper_close_uneven", Mode.FAST)][1].plan)
+    jsonschema.validate(plan, json.loads(SCHEMA_PATH.read_text()))
