@@ -160,6 +160,46 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Run the benchmark and write results.csv and summary.md."""
+    import json as _json
+
+    from coordplan.bench import (Case, dask_executor, default_cases, execute, local_executor, plan_tasks, read_rows,
+                                 scaling_cases, summarise, sweep_cases)
+    from coordplan.bench.runner import machine
+
+    problems_dir = args.problems_dir
+    if args.problems:
+        cases = [Case(Path(p).stem, str(p)) for p in args.problems]
+    else:
+        cases = default_cases(problems_dir)
+    if args.scaling:
+        names = {c.name for c in cases}
+        cases += [c for c in scaling_cases() if c.name not in names]
+    if args.sweep:
+        cases = sweep_cases(cases, args.sweep)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    results = out / "results.csv"
+    if args.force and results.exists():
+        results.unlink()
+    rows = read_rows(results)
+    done = {(r["case"], r["mode"], r["repeat"]) for r in rows if r["stage"] in ("plan", "error")}
+    tasks = plan_tasks(cases, args.modes, args.repeats, problems_dir, done)
+    executor = local_executor if args.executor == "local" else dask_executor(args.scheduler, args.workers)
+    say = (lambda m: None) if args.quiet else (lambda m: print(m, file=sys.stderr, flush=True))
+    say(f"{len(tasks)} tasks to run ({len(done)} already measured in {results})")
+    execute(tasks, executor, results, say)
+    rows = read_rows(results)
+    info = machine()
+    (out / "machine.json").write_text(_json.dumps(info, indent=1) + "\n")
+    text = summarise(rows, info, plot=out / "scaling.png")
+    (out / "summary.md").write_text(text)
+    if not args.quiet:
+        print(f"wrote {results} and {out / 'summary.md'}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command."""
     ap = argparse.ArgumentParser(
@@ -194,6 +234,25 @@ def build_parser() -> argparse.ArgumentParser:
                        "Prints every violation; exit 0 when there is none, 1 when there are, 2 for an unreadable file.")
     p.add_argument("plan", type=Path, help="plan.json")
     p.set_defaults(func=cmd_validate)
+    p = sub.add_parser("bench", help="benchmark every problem and baseline; results CSV and Markdown summary",
+                       description="Time every stage on every problem (default: all of problems/) in both modes, "
+                       "with repeats, next to the baselines; resumable (rows already in the CSV are skipped "
+                       "unless --force). Runs in-process or on a Dask cluster.")
+    p.add_argument("problems", nargs="*", type=Path, help="job TOML files (default: every job in --problems-dir)")
+    p.add_argument("--problems-dir", type=Path, default=Path("problems"), help="folder of the reference problems")
+    p.add_argument("--modes", nargs="+", choices=["paper", "fast"], default=["paper", "fast"])
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--scaling", action="store_true", help="add generated problems of 10, 30, 100, 300, 1000 holes")
+    p.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2",
+                   help="sweep a parameter: process.safe_d_mm, process.max_support_d_mm, process.tool_feed_mm_s, "
+                   "fixture.agents, path.eta_deg (repeatable)")
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results"), help="output folder")
+    p.add_argument("--force", action="store_true", help="measure again rows already in the CSV")
+    p.add_argument("--executor", choices=["local", "dask"], default="local")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (default: start a local cluster)")
+    p.add_argument("--workers", type=int, default=2, help="workers of the local Dask cluster")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_bench)
     p = sub.add_parser("export-urdf", help="write the robot of a workcell as URDF (metres)",
                        description="Write the NS16 DH chain of a workcell as URDF (lengths in metres).")
     p.add_argument("workcell", type=Path, help="workcell TOML")

@@ -1,0 +1,170 @@
+"""The benchmark summary (Markdown, medians) with the side-by-side comparisons and the scaling fit."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from coordplan.bench.cases import PAPER_SARSA_S, REAL_PLANNER_SPAN_S
+from coordplan.bench.runner import median
+
+
+def _group(rows: list[dict[str, Any]]) -> dict[tuple[str, str, str], list[dict[str, Any]]]:
+    g: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        g[(r["case"], r["mode"], r["stage"])].append(r)
+    return g
+
+
+def _med(rs: list[dict[str, Any]], key: str | None = None) -> float:
+    if key is None:
+        return median([r["seconds"] for r in rs])
+    vals = [r["figures"][key] for r in rs if isinstance(r["figures"].get(key), (int, float))]
+    return median([float(v) for v in vals])
+
+
+def fit_exponent(ns: list[float], ts: list[float]) -> float:
+    """Slope of log t against log n (nan with fewer than 2 points)."""
+    pts = [(n, t) for n, t in zip(ns, ts) if n > 0 and t > 0 and math.isfinite(t)]
+    if len(pts) < 2:
+        return math.nan
+    x = np.log([p[0] for p in pts])
+    y = np.log([p[1] for p in pts])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def summarise(rows: list[dict[str, Any]], machine: dict[str, Any], plot: Path | None = None) -> str:
+    """The Markdown summary of every row measured so far."""
+    g = _group(rows)
+    cases = sorted({r["case"] for r in rows}, key=lambda c: (c.startswith("scale_"), c))
+    modes = sorted({r["mode"] for r in rows})
+    holes = {r["case"]: r["holes"] for r in rows}
+    reps = max((r["repeat"] for r in rows), default=0) + 1
+    v = machine.get("versions", {})
+    out = [
+        f"Measured {time.strftime('%Y-%m-%d')} on {machine.get('cpu')} ({machine.get('cores')} cores), "
+        f"Python {machine.get('python')}; " + ", ".join(f"{k} {val}" for k, val in v.items()) + ".",
+        f"Medians over up to {reps} repeats; every stage of a case ran in the same process, one after the other.",
+        "",
+        "## Per problem and mode",
+        "",
+        "| case | holes | mode | makespan s | drilling span s | robot idle s | supports | base steps | NLP s | timing s | fixture s | time plan s | plan s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in cases:
+        for m in modes:
+            p = g.get((c, m, "plan"))
+            if not p:
+                e = g.get((c, m, "error"))
+                if e:
+                    out.append(f"| {c} | {holes[c]} | {m} | refused: {e[0]['figures']['error']} |||||||||")
+                continue
+            out.append(
+                f"| {c} | {holes[c]} | {m} | {_med(p, 'makespan_s'):.2f} | {_med(p, 'drilling_span_s'):.2f} | "
+                f"{_med(p, 'robot_idle_s'):.2f} | {_med(p, 'supports'):.0f} | {_med(p, 'base_steps'):.0f} | "
+                f"{_med(g[(c, m, 'nlp')]):.3f} | {_med(g[(c, m, 'timing')]):.3f} | "
+                f"{_med(g[(c, m, 'fixture:program')]):.3f} | {_med(g[(c, m, 'time_plan:program')]):.3f} | {_med(p):.3f} |")
+    m0 = modes[0] if modes else "paper"
+    out += ["", "## Whole-path NLP against the paper's per-waypoint IK", "",
+            "| case | waypoints | NLP status | NLP s | NLP ms/waypoint | NLP joint travel rad | NLP max step rad | "
+            "baseline status | baseline s | baseline ms/waypoint | baseline joint travel rad | baseline max step rad | baseline axis error deg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for c in cases:
+        mb = next((m for m in modes if (c, m, "baseline") in g), m0)
+        nl = g.get((c, mb, "nlp"))
+        bl = g.get((c, mb, "baseline"))
+        if not nl or not bl:
+            continue
+        w = nl[0]["figures"]["waypoints"]
+        out.append(
+            f"| {c} | {w} | {nl[0]['figures']['status']} | {_med(nl):.3f} | {1e3 * _med(nl) / w:.2f} | "
+            f"{_med(nl, 'joint_travel_rad'):.2f} | {_med(nl, 'max_step_rad'):.3f} | {bl[0]['figures']['status']} | "
+            f"{_med(bl):.3f} | {1e3 * _med(bl) / w:.2f} | {_med(bl, 'joint_travel_rad'):.2f} | "
+            f"{_med(bl, 'max_step_rad'):.3f} | {math.degrees(_med(bl, 'max_axis_error_rad')):.1f} |")
+    out += ["", "## SARSA against the exact shortest path", "",
+            "| case | moves with base steps | nonzero gaps | largest gap s | SARSA ms/move (median) | SARSA s per problem | paper's learning time s |",
+            "|---|---|---|---|---|---|---|"]
+    for c in cases:
+        f = g.get((c, m0, "fixture:program"))
+        if not f:
+            continue
+        per = [x for r in f for x in r["figures"]["sarsa_per_move_ms"]]
+        paper = PAPER_SARSA_S.get(c)
+        out.append(f"| {c} | {f[0]['figures']['sarsa_moves']} | {f[0]['figures']['sarsa_nonzero_gaps']} | "
+                   f"{f[0]['figures']['sarsa_max_gap_s']:.3f} | {median(per):.2f} | {_med(f, 'sarsa_s'):.4f} | "
+                   f"{paper if paper else '-'} |")
+    out += ["", "## The Eq. 5 support rule against the constrained program", "",
+            "| case | mode | supports (program / Eq. 5) | locomotion s | robot waiting s | makespan s | placement s (program) |",
+            "|---|---|---|---|---|---|---|"]
+    for c in cases:
+        for m in modes:
+            fp, fe = g.get((c, m, "fixture:program")), g.get((c, m, "fixture:eq5"))
+            tp, te = g.get((c, m, "time_plan:program")), g.get((c, m, "time_plan:eq5"))
+            if not (fp and fe and tp and te):
+                continue
+            out.append(f"| {c} | {m} | {_med(fp, 'supports'):.0f} / {_med(fe, 'supports'):.0f} | "
+                       f"{_med(fp, 'locomotion_s'):.1f} / {_med(fe, 'locomotion_s'):.1f} | "
+                       f"{_med(tp, 'robot_idle_s'):.1f} / {_med(te, 'robot_idle_s'):.1f} | "
+                       f"{_med(tp, 'makespan_s'):.1f} / {_med(te, 'makespan_s'):.1f} | {_med(fp, 'placement_s'):.3f} |")
+    if "paper" in modes and "fast" in modes:
+        out += ["", "## Paper mode against fast mode", "",
+                "| case | makespan s (paper / fast) | drilling span s | robot idle s | robot motion alone s |",
+                "|---|---|---|---|---|"]
+        for c in cases:
+            pp, pf = g.get((c, "paper", "plan")), g.get((c, "fast", "plan"))
+            tp, tf = g.get((c, "paper", "timing")), g.get((c, "fast", "timing"))
+            if not (pp and pf and tp and tf):
+                continue
+            out.append(f"| {c} | {_med(pp, 'makespan_s'):.1f} / {_med(pf, 'makespan_s'):.1f} | "
+                       f"{_med(pp, 'drilling_span_s'):.1f} / {_med(pf, 'drilling_span_s'):.1f} | "
+                       f"{_med(pp, 'robot_idle_s'):.1f} / {_med(pf, 'robot_idle_s'):.1f} | "
+                       f"{_med(tp, 'robot_motion_s'):.1f} / {_med(tf, 'robot_motion_s'):.1f} |")
+    real = [c for c in cases if c in REAL_PLANNER_SPAN_S]
+    if real:
+        out += ["", "## The real SwarmItFIX jobs against the real planner", "",
+                "| case | real planner span s (first and last holes unsupported) | coordplan paper mode span s | coordplan fast mode span s | fast / real |",
+                "|---|---|---|---|---|"]
+        for c in real:
+            pp, pf = g.get((c, "paper", "plan")), g.get((c, "fast", "plan"))
+            sp = _med(pp, "drilling_span_s") if pp else math.nan
+            sf = _med(pf, "drilling_span_s") if pf else math.nan
+            out.append(f"| {c} | {REAL_PLANNER_SPAN_S[c]} | {sp:.3f} | {sf:.3f} | {sf / REAL_PLANNER_SPAN_S[c]:.2f} |")
+    scal = [c for c in cases if c.startswith("scale_") and "[" not in c]
+    if len(scal) >= 2:
+        out += ["", "## Scaling", "", "| stage | " + " | ".join(f"{holes[c]} holes" for c in scal) + " | exponent |",
+                "|---|" + "---|" * (len(scal) + 1)]
+        curves = {}
+        for stage, label in (("nlp", "NLP (build + seed + solve)"), ("timing", "timing"),
+                             ("fixture:program", "fixture"), ("time_plan:program", "time plan"), ("plan", "whole plan")):
+            ts = [_med(g.get((c, m0, stage), [])) for c in scal]
+            ns = [holes[c] for c in scal]
+            curves[label] = (ns, ts)
+            out.append(f"| {label} | " + " | ".join(f"{t:.3f}" for t in ts) + f" | {fit_exponent(ns, ts):.2f} |")
+        if plot is not None:
+            _plot(curves, plot)
+            out += ["", f"![scaling]({plot.name})"]
+    return "\n".join(out) + "\n"
+
+
+def _plot(curves: dict[str, tuple[list[float], list[float]]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=110)
+    for label, (ns, ts) in curves.items():
+        ax.loglog(ns, ts, marker="o", label=label)
+    ax.set_xlabel("holes")
+    ax.set_ylabel("time [s] (median)")
+    ax.set_title("coordplan: time per stage against the number of holes")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -1,0 +1,64 @@
+"""The benchmark harness: a tiny run, resuming, and a batch on a local Dask cluster."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import PROBLEMS
+from coordplan.bench import Case, dask_executor, local_executor, plan_tasks, read_rows, sweep_cases
+from coordplan.bench.summary import fit_exponent
+
+
+def _bench(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "coordplan", "bench", *args], capture_output=True, text=True)
+
+
+def test_tiny_benchmark_runs_and_resumes(tmp_path: Path) -> None:
+    out = tmp_path / "b"
+    prob = str(PROBLEMS / "paper_close_uneven.toml")
+    r = _bench(prob, "--modes", "fast", "--repeats", "1", "--out", str(out), "--problems-dir", str(PROBLEMS))
+    assert r.returncode == 0, r.stderr
+    rows = read_rows(out / "results.csv")
+    stages = {row["stage"] for row in rows}
+    assert {"nlp", "baseline", "timing", "fixture:program", "fixture:eq5", "time_plan:program", "plan"} <= stages
+    summary = (out / "summary.md").read_text()
+    assert "## Whole-path NLP against the paper's per-waypoint IK" in summary
+    assert "| paper_close_uneven | 16 | fast |" in summary
+    # Resume: nothing new to measure.
+    r = _bench(prob, "--modes", "fast", "--repeats", "1", "--out", str(out), "--problems-dir", str(PROBLEMS))
+    assert "0 tasks to run" in r.stderr
+    assert len(read_rows(out / "results.csv")) == len(rows)
+    r = _bench(prob, "--modes", "fast", "--repeats", "1", "--out", str(out), "--force", "--quiet",
+               "--problems-dir", str(PROBLEMS))
+    assert r.returncode == 0 and len(read_rows(out / "results.csv")) == len(rows)
+
+
+def _deterministic(rows: list[dict]) -> dict:
+    keep = {}
+    for r in rows:
+        f = r["figures"]
+        for k in ("makespan_s", "supports", "base_steps", "drilling_span_s", "waypoints", "iterations"):
+            if k in f:
+                keep[(r["case"], r["mode"], r["stage"], k)] = round(float(f[k]), 6)
+    return keep
+
+
+def test_dask_batch_equals_in_process(tmp_path: Path) -> None:
+    pytest.importorskip("dask.distributed")
+    cases = sweep_cases([Case("paper_close_uneven", str(PROBLEMS / "paper_close_uneven.toml"))],
+                        ["process.safe_d_mm=35,45"])
+    tasks = plan_tasks(cases, ["fast"], 1, PROBLEMS, set())
+    assert len(tasks) == 2
+    local = [row for rows in local_executor(tasks) for row in rows]
+    remote = [row for rows in dask_executor(None, workers=2)(tasks) for row in rows]
+    assert _deterministic(local) == _deterministic(remote)
+    assert len(_deterministic(local)) > 5
+
+
+def test_fit_exponent() -> None:
+    assert fit_exponent([10, 100, 1000], [1.0, 10.0, 100.0]) == pytest.approx(1.0)
+    assert fit_exponent([10, 100], [1.0, 100.0]) == pytest.approx(2.0)
