@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 DEMO_PROBLEM := problems/paper_sparse.toml
 DEMO_OUT := out/paper_sparse
 
-.PHONY: demo test setup clean
+.PHONY: demo test setup clean chromium
 
 setup: $(STAMP)
 
@@ -20,10 +20,17 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(BIN)/coordplan check $(DEMO_PROBLEM)
-	$(BIN)/coordplan plan $(DEMO_PROBLEM) --out $(DEMO_OUT) --mode paper
+	$(BIN)/coordplan plan $(DEMO_PROBLEM) --out $(DEMO_OUT) --mode paper --report
 	$(BIN)/coordplan validate $(DEMO_OUT)/plan.json
 
-test: $(STAMP)
+# Debian's chromium for the report's browser test (as root, from the package registry); without it
+# that one test is skipped.
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ] && \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium \
+	  >/dev/null; } || echo "chromium not installed: the browser test will be skipped"
+
+test: $(STAMP) chromium
 	$(BIN)/python -m pytest -q
 
 clean:

@@ -200,6 +200,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    """Write report.html, report.md and the figures next to a plan.json (or diagnostics.json)."""
+    from coordplan.report import write_report
+
+    write_report(args.plan, quiet=args.quiet, animation=not args.no_animation)
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command."""
     ap = argparse.ArgumentParser(
@@ -234,6 +242,14 @@ def build_parser() -> argparse.ArgumentParser:
                        "Prints every violation; exit 0 when there is none, 1 when there are, 2 for an unreadable file.")
     p.add_argument("plan", type=Path, help="plan.json")
     p.set_defaults(func=cmd_validate)
+    p = sub.add_parser("report", help="write DIR/report.html (figures embedded), report.md and the PNGs",
+                       description="Draw a plan and explain every solver's work in one self-contained HTML page "
+                       "(opens offline), with each figure as a PNG and a short report.md. Given a failed run's "
+                       "diagnostics.json, the page names the holes and constraints that made it infeasible.")
+    p.add_argument("plan", type=Path, help="DIR/plan.json or DIR/diagnostics.json")
+    p.add_argument("--no-animation", action="store_true", help="skip the animated GIF")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_report)
     p = sub.add_parser("bench", help="benchmark every problem and baseline; results CSV and Markdown summary",
                        description="Time every stage on every problem (default: all of problems/) in both modes, "
                        "with repeats, next to the baselines; resumable (rows already in the CSV are skipped "

@@ -50,6 +50,10 @@ def check_path(robot: Robot, wps: Waypoints, Q: np.ndarray, settings: PathSettin
         worst_position_waypoint=int(np.argmax(pos_err)),
         worst_axis_waypoint=int(np.argmax(axis_err)),
         worst_step_pair=(int(ps[i_step]), int(ws[i_step])),
+        residuals=tuple(float(x) for x in pos_err),
+        axis_errors=tuple(float(x) for x in axis_err),
+        margins=tuple(float(x) for x in np.minimum(Q - lo, hi - Q).min(axis=1)),
+        eta_usage=tuple(float(x) for x in steps.max(axis=1) / settings.eta),
     )
 
 

@@ -36,6 +36,10 @@ class PathChecks:
     worst_position_waypoint: int
     worst_axis_waypoint: int
     worst_step_pair: tuple[int, int]
+    residuals: tuple[float, ...] = ()
+    axis_errors: tuple[float, ...] = ()
+    margins: tuple[float, ...] = ()
+    eta_usage: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -104,4 +108,8 @@ class PathResult:
             "max_step_rad": c.max_step,
             "seed_method": self.seed_method,
             "messages": list(self.messages),
+            "per_waypoint": {
+                "residual_mm": list(c.residuals), "axis_error_rad": list(c.axis_errors),
+                "limit_margin_rad": list(c.margins), "eta_usage": list(c.eta_usage),
+            },
         }

@@ -174,6 +174,7 @@ def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing
                 for mv in fixture.moves if mv.learning is not None]
     nlp = path.summary()
     nlp["history"] = {k: _rl(v) for k, v in path.history.items()}
+    nlp["per_waypoint"] = {k: _rl(v) for k, v in nlp["per_waypoint"].items()}
     return {
         "format": "coordplan-plan",
         "format_version": 1,
@@ -191,6 +192,8 @@ def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing
                     "drill_depth_mm": _r(proc.drill_depth), "dwell_s": _r(proc.dwell),
                     "position_tolerance_mm": _r(proc.position_tolerance),
                     "axis_tolerance_rad": _r(proc.axis_tolerance), "feed_tolerance": _r(settings.timing.feed_tolerance)},
+        "sheet": {"outline": _rl(problem.sheet.outline), "height_mm": _r(problem.sheet.height),
+                  "thickness_mm": _r(problem.sheet.thickness)},
         "bench": {"pitch_mm": _r(wc.bench.pitch), "rows": wc.bench.rows, "cols": wc.bench.cols, "pins": _pins(problem)},
         "fixture": {"agents": fx.agents, "head_side_mm": _r(fx.head_side), "reach_mm": [_r(fx.reach_min), _r(fx.reach_max)],
                     "sad_fixed_s": _r(fx.timing.sad_fixed), "sad_per_60deg_s": _r(fx.timing.sad_per_60deg),

@@ -18,11 +18,12 @@ from coordplan.errors import PlanFileError
 
 SCHEMA_PATH = Path(__file__).with_name("plan.schema.json")
 #: Keys holding wall-clock measurements: kept out of plan.json (they differ run to run).
-TIMING_KEYS = ("_time_s", "time_s", "timings_s", "stage_times_s", "learning_time_s")
+TIMING_KEYS = frozenset({"build_time_s", "seed_time_s", "solve_time_s", "learning_time_s", "timings_s",
+                         "stage_times_s", "toppra_time_s", "ruckig_time_s", "feed_check_time_s"})
 
 
 def _is_timing(key: str) -> bool:
-    return any(key.endswith(k) for k in TIMING_KEYS)
+    return key in TIMING_KEYS
 
 
 def split_timings(obj: Any, path: str = "") -> tuple[Any, dict[str, Any]]:
@@ -54,9 +55,20 @@ def _atomic_write(path: Path, text: str) -> Path:
     return tmp
 
 
+def finite_or_null(obj: Any) -> Any:
+    """The same structure with every NaN or infinite float replaced by None (JSON has no NaN)."""
+    if isinstance(obj, float):
+        return obj if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_or_null(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_or_null(v) for v in obj]
+    return obj
+
+
 def dumps(obj: Any) -> str:
-    """Canonical JSON (sorted keys, fixed separators) for byte-identical files."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
+    """Canonical JSON (sorted keys, fixed separators, NaN as null) for byte-identical files."""
+    return json.dumps(finite_or_null(obj), sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
 
 
 def trajectory_csv(plan: dict[str, Any]) -> str:

@@ -1,0 +1,95 @@
+"""Solver diagnostics reports: figures, an animation and one self-contained HTML page per plan.
+
+The only package that imports matplotlib. ``write_report(DIR/plan.json)`` writes DIR/report.html,
+DIR/report.md and every figure as a PNG; given a failed run's diagnostics.json it writes the page
+that explains the refusal.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from coordplan.errors import PlanFileError
+
+FIGURES = (
+    ("fig_bench.png", "the bench from above: holes in drilling order, TCP path, heads and the bases holding them"),
+    ("fig_joints.png", "joint angles (limits dotted) and TCP x, y, z against time"),
+    ("fig_coordination.png", "TCP and engaged heads against time, drilling shaded"),
+    ("fig_gantt.png", "Gantt chart of the time plan: robot segments and waits, agents' actions and supports"),
+    ("fig_solvers.png", "solver evidence: IPOPT convergence, per-waypoint residuals, margins and eta usage, "
+                        "SARSA learning, robot waits"),
+)
+
+
+def _atomic(path: Path, data: bytes | str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    if isinstance(data, str):
+        tmp.write_text(data)
+    else:
+        tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path:
+    """Write the report for a plan.json (or a failed run's diagnostics.json); returns report.html.
+
+    Raises:
+        PlanFileError: the file is missing, truncated or not a plan or diagnostics file.
+    """
+    from coordplan.report import html as H
+
+    path = Path(path)
+    out = path.parent
+    if path.name == "diagnostics.json" or (path.suffix == ".json" and _is_diagnostics(path)):
+        try:
+            diag = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise PlanFileError(f"{path}: cannot be read as diagnostics: {exc}") from None
+        report = out / "report.html"
+        _atomic(report, H.failure_page(diag))
+        _atomic(out / "report.md", f"# coordplan: refused\n\n{diag.get('error', '')}\n")
+        return report
+    from coordplan.plan import load_plan, validate_plan
+    from coordplan.report import figures as F
+
+    plan = load_plan(path)
+    violations = [str(v) for v in validate_plan(plan)]
+    timings = {}
+    tpath = out / "timings.json"
+    if tpath.exists():
+        try:
+            timings = json.loads(tpath.read_text())
+        except json.JSONDecodeError:
+            timings = {}
+    makers = (F.bench_view, F.joints_and_tcp, F.coordination, F.gantt, F.solver_evidence)
+    figs = []
+    for (name, alt), make in zip(FIGURES, makers):
+        tmp = out / f".{name}.tmp.png"
+        make(plan, tmp)
+        os.replace(tmp, out / name)
+        figs.append((out / name, alt))
+    anim = None
+    if animation:
+        from coordplan.report.animation import animate
+
+        tmp = out / ".animation.tmp.gif"
+        animate(plan, tmp)
+        os.replace(tmp, out / "animation.gif")
+        anim = out / "animation.gif"
+    report = out / "report.html"
+    _atomic(report, H.page(plan, figs, anim, violations, timings))
+    _atomic(out / "report.md", H.markdown(plan, violations, [n for n, _ in FIGURES] + (["animation.gif"] if anim else [])))
+    if not quiet:
+        print(f"wrote     {report} ({len(figs)} figures{', animation' if anim else ''})")
+    return report
+
+
+def _is_diagnostics(path: Path) -> bool:
+    try:
+        with path.open() as f:
+            head = f.read(2000)
+    except OSError:
+        return False
+    return '"error"' in head and '"format"' not in head[:200] and "coordplan-plan" not in head
