@@ -41,7 +41,9 @@ def _load(args: argparse.Namespace):  # noqa: ANN202 - returns a Problem
             workcell = holes.parent / DEFAULT_WORKCELL_NAME
             if not workcell.exists():
                 raise ProblemError("--workcell", None, f"a hole CSV needs a workcell (no {workcell})", str(holes))
-    return load_problem(problem, workcell=workcell, holes_csv=holes)
+    loaded = load_problem(problem, workcell=workcell, holes_csv=holes)
+    args.source = loaded.source
+    return loaded
 
 
 def _is_workcell_file(path: Path | None) -> bool:
@@ -64,7 +66,12 @@ def cmd_check(args: argparse.Namespace) -> int:
     if args.holes is None and _is_workcell_file(args.problem):
         print(workcell_summary(load_workcell(args.problem)))
     else:
-        print(summary(_load(args)))
+        problem = _load(args)
+        if not args.no_screen:
+            from coordplan.plan.screen import screen
+
+            screen(problem)
+        print(summary(problem))
     print("check     ok")
     return EXIT_OK
 
@@ -216,9 +223,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = ap.add_subparsers(dest="command", required=True)
     p = sub.add_parser("check", help="load and validate a problem, print its summary",
-                       description="Load and validate a problem and print its summary. Exit 0 when "
-                       "valid, 2 with a one-line reason when not.")
+                       description="Load and validate a problem, screen every hole (reachable with the drill "
+                       "normal to the sheet, supportable by a head) and print its summary. Exit 0 when valid, 2 "
+                       "with a one-line reason when not.")
     _add_problem_args(p)
+    p.add_argument("--no-screen", action="store_true",
+                   help="only load and validate the files; skip the per-hole reach and support screening")
     p.set_defaults(func=cmd_check)
     p = sub.add_parser("plan", help="plan a problem: writes DIR/plan.json and DIR/trajectory.csv",
                        description="Plan both robots and their time plan; the plan is validated before it is "
@@ -285,7 +295,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return func(args)
     except CoordplanError as exc:
-        print(f"coordplan {args.command}: error: {exc.one_line()}", file=sys.stderr)
+        msg = exc.one_line()
+        source = getattr(args, "source", "")
+        if source and not msg.startswith(source):
+            msg = f"{source}: {msg}"  # name the file for refusals found while planning
+        print(f"coordplan {args.command}: error: {msg}", file=sys.stderr)
         return EXIT_INVALID
     except KeyboardInterrupt:
         print(f"coordplan {args.command}: interrupted", file=sys.stderr)

@@ -38,10 +38,12 @@ def _check_plan(pr: Problem, plan) -> None:
         r = float(np.linalg.norm(lat.centre(s.base) - s.head[:2]))
         assert fx.reach_min - tol.FIXTURE_MM <= r <= fx.reach_max + tol.FIXTURE_MM
         assert fx.head_z_min <= s.head[2] <= fx.head_z_max
-    # Agents alternate; supports held together (consecutive, different agents) share no pin.
+    # Agents take turns (another agent only when the turn's cannot reach); consecutive supports of
+    # different agents are held together, so their bases share no pin.
     for a, b in zip(plan.supports, plan.supports[1:]):
-        assert a.agent != b.agent
-        assert not set(a.base) & set(b.base)
+        if a.agent != b.agent:
+            assert not set(a.base) & set(b.base)
+    assert [s.agent for s in plan.supports[: wc.fixture.agents]] == list(range(min(wc.fixture.agents, len(plan.supports))))
     for mv in plan.moves:
         names = [a.name for a in mv.actions]
         if mv.from_support is None:

@@ -15,7 +15,7 @@ from conftest import JOBS, PROBLEMS
 from coordplan.errors import PlanFileError
 from coordplan.kinematics import tool_pose
 from coordplan.plan import PlanSettings, load_plan, make_plan, validate_plan, write_plan
-from coordplan.plan.io import SCHEMA_PATH, check_schema, split_timings
+from coordplan.plan.io import SCHEMA_PATH, TIMING_KEYS, check_schema, split_timings
 from coordplan.problem import load_problem
 from coordplan.schedule import paper_engagement_times
 from coordplan.timing import Mode, TimingSettings
@@ -184,7 +184,9 @@ def test_written_plan_round_trips(tmp_path: Path, bundles) -> None:
     files = write_plan(tmp_path, b.plan)
     plan = load_plan(files[0])
     assert validate_plan(plan) == []
-    assert "time_s" not in json.dumps(plan)  # wall-clock figures live in timings.json
+    text = json.dumps(plan)
+    assert not any(f'"{k}"' in text for k in TIMING_KEYS)  # wall-clock figures live in timings.json
+    assert (tmp_path / "timings.json").exists()
 
 
 def test_full_schema_on_a_small_plan(bundles) -> None:

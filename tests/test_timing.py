@@ -44,8 +44,9 @@ def test_both_modes_time_every_problem(path: Path, mode: Mode, paths) -> None:
     for sg in strokes:
         assert sg.method == "constant feed"
         assert sg.duration == pytest.approx(proc.time_per_hole, rel=1e-9)
-    # The samples are at the controller period (plus each segment's exact ends).
-    assert np.diff(traj.t).max() <= s.period + 1e-9
+    # The samples are at the controller period plus each segment's exact ends (a grid sample
+    # within 1 % of a period of an end is dropped, so a gap may reach 1.01 periods).
+    assert np.diff(traj.t).max() <= 1.01 * s.period + 1e-9
     assert traj.t[-1] == pytest.approx(timing.duration)
     np.testing.assert_allclose(traj.q[0], pr.workcell.robot.home, atol=1e-12)
     np.testing.assert_allclose(traj.q[-1], pr.workcell.robot.home, atol=1e-9)

@@ -134,7 +134,7 @@ def summarise(rows: list[dict[str, Any]], machine: dict[str, Any], plot: Path | 
             sp = _med(pp, "drilling_span_s") if pp else math.nan
             sf = _med(pf, "drilling_span_s") if pf else math.nan
             out.append(f"| {c} | {REAL_PLANNER_SPAN_S[c]} | {sp:.3f} | {sf:.3f} | {sf / REAL_PLANNER_SPAN_S[c]:.2f} |")
-    scal = [c for c in cases if c.startswith("scale_") and "[" not in c]
+    scal = sorted((c for c in cases if c.startswith("scale_") and "[" not in c), key=lambda c: holes[c])
     if len(scal) >= 2:
         out += ["", "## Scaling", "", "| stage | " + " | ".join(f"{holes[c]} holes" for c in scal) + " | exponent |",
                 "|---|" + "---|" * (len(scal) + 1)]

@@ -146,14 +146,17 @@ class WaypointIK:
             q[k] = best
         return q
 
-    def multistart(self, target: IKTarget, starts: int, seed: int) -> list[IKResult]:
-        """Converged solutions from ``starts`` seeded random starts within the joint limits."""
+    def multistart(self, target: IKTarget, starts: int, seed: int, stop_after: int | None = None) -> list[IKResult]:
+        """Converged solutions from ``starts`` seeded random starts within the joint limits
+        (stopping once ``stop_after`` have converged)."""
         rng = np.random.default_rng(seed)
         out: list[IKResult] = []
         for _ in range(starts):
             res = self.solve(target, rng.uniform(self.lower, self.upper), iterations=100)
             if res.converged:
                 out.append(res)
+                if stop_after is not None and len(out) >= stop_after:
+                    break
         return out
 
 

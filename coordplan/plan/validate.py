@@ -19,6 +19,9 @@ TIME_SLACK_S = 1e-6
 ANGLE_SLACK_RAD = 1e-7
 #: Slack for distances [mm].
 LENGTH_SLACK_MM = 1e-6
+#: Shortest sample interval used for chord speeds [s]: joints are written to 1e-9 rad, so over
+#: shorter intervals the chord speed is round-off (1e-9 rad x 1 m / 1e-6 s = 1 mm/s).
+MIN_CHORD_DT_S = 1e-3
 
 
 @dataclass(frozen=True)
@@ -170,7 +173,7 @@ def _check_strokes(plan: dict[str, Any], t: np.ndarray, Q: np.ndarray, model: pi
         spd = np.linalg.norm(np.diff(P, axis=0), axis=1) / np.maximum(dts, 1e-12)
         moving = np.abs(dz) > 1e-9
         same_dir = np.r_[True, np.sign(dz[1:]) == np.sign(dz[:-1])] & np.r_[np.sign(dz[:-1]) == np.sign(dz[1:]), True]
-        use = moving & same_dir & (dts > 1e-9)
+        use = moving & same_dir & (dts >= MIN_CHORD_DT_S)
         if use.any():
             err = np.abs(spd[use] - v) / v
             if err.max() > ftol:

@@ -369,7 +369,10 @@ def load_problem(
         assert holes_csv is not None
         if workcell is None:
             raise ProblemError("workcell", MISSING, "--holes needs --workcell")
-        job = Job(name=Path(holes_csv).stem, holes=load_holes_csv(holes_csv))
+        try:
+            job = Job(name=Path(holes_csv).stem, holes=load_holes_csv(holes_csv))
+        except ProblemError as exc:
+            raise (exc if exc.source else exc.with_source(str(holes_csv))) from None
         wc_path = Path(workcell)
         source = str(holes_csv)
     wc = load_workcell(wc_path)

@@ -184,6 +184,13 @@ class Bench:
         """All pins as (row, col), row-major."""
         return [(r, c) for r in range(1, self.rows + 1) for c in range(1, self.cols + 1)]
 
+    def disjoint_bases(self) -> int:
+        """How many bases (triangles of mutually adjacent pins) fit on the bench without sharing a
+        pin: rows pair up; in a pair of rows the triangles alternate up and down, so every three
+        pins of the pair hold one base."""
+        pairs = self.rows // 2
+        return pairs * ((2 * self.cols - 1) // 3)
+
     @property
     def extent(self) -> tuple[float, float, float, float]:
         """Bounding box of the pins (xmin, ymin, xmax, ymax) [mm]."""
@@ -443,8 +450,9 @@ class Workcell:
                 f"must be >= head inradius + hole radius ({self.fixture.head_inradius + self.process.hole_diameter / 2:.1f} mm)"
                 " or the head sits under the drill",
             )
-        # Every agent needs a base triangle of its own: 3 pins each, pin-disjoint.
-        triangles = 2 * (self.bench.rows - 1) * (self.bench.cols - 1)
-        if 3 * self.fixture.agents > self.bench.rows * self.bench.cols or self.fixture.agents > triangles // 2 + 1:
+        # Every agent needs a base of its own: pin-disjoint triangles of adjacent pins.
+        fit = self.bench.disjoint_bases()
+        if self.fixture.agents > fit:
             raise ProblemError("fixture.agents", self.fixture.agents,
-                               f"cannot fit on a {self.bench.rows}x{self.bench.cols} bench")
+                               f"cannot fit on the {self.bench.rows}x{self.bench.cols} bench: at most {fit} "
+                               "pin-disjoint bases")

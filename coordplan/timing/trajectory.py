@@ -53,6 +53,11 @@ def sample_trajectory(timing: RobotTiming, period: float, starts: list[float] | 
     ends = [st + s.duration for st, s in zip(starts, segs)]
     T = ends[-1]
     grid = np.arange(0.0, T, period)
+    # Grid samples within 1 % of a period of a segment boundary add nothing but round-off.
+    bounds = np.unique(np.concatenate([np.array(starts), np.array(ends)]))
+    j = np.clip(np.searchsorted(bounds, grid), 1, len(bounds) - 1)
+    gap = np.minimum(np.abs(grid - bounds[j - 1]), np.abs(bounds[j] - grid))
+    grid = grid[gap >= 0.01 * period]
     # Rounded to 1e-9 s (the plan file's resolution) so no two samples share a written time.
     times = np.unique(np.round(np.concatenate([grid, np.array(starts), np.array(ends), [T]]), 9))
     q = np.zeros((len(times), 6))
