@@ -16,6 +16,36 @@ EXIT_INVALID = 2
 EXIT_VIOLATIONS = 1
 
 
+class _Status:
+    """Live status on the terminal: one line, rewritten per stage, shown once a run passes a
+    second; silent when standard error is not a terminal or with --quiet (the library itself
+    prints nothing)."""
+
+    AFTER_S = 1.0
+
+    def __init__(self, enabled: bool) -> None:
+        import time as _time
+
+        self.enabled = enabled and sys.stderr.isatty()
+        self.t0 = _time.perf_counter()
+        self.shown = False
+
+    def __call__(self, stage: str) -> None:
+        import time as _time
+
+        dt = _time.perf_counter() - self.t0
+        if self.enabled and dt >= self.AFTER_S:
+            sys.stderr.write(f"\r\033[K  {dt:6.1f} s  {stage} ...")
+            sys.stderr.flush()
+            self.shown = True
+
+    def done(self) -> None:
+        if self.shown:
+            sys.stderr.write("\r\033[K")
+            sys.stderr.flush()
+            self.shown = False
+
+
 def _add_problem_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("problem", nargs="?", type=Path, help="job TOML file (names its workcell)")
     p.add_argument("--workcell", type=Path, help="workcell TOML (with --holes, or to override the job's)")
@@ -128,17 +158,19 @@ def cmd_plan(args: argparse.Namespace) -> int:
         fixture=FixtureSettings(placement=args.placement, goal_rule=args.goal_rule, seed=args.seed),
     )
     out: Path = args.out
-    say = (lambda m: None) if args.quiet else (lambda m: print(f"  ... {m}", file=sys.stderr, flush=True))
+    status = _Status(enabled=not args.quiet)
     t0 = _time.perf_counter()
     try:
-        bundle = make_plan(problem, settings, progress=say)
+        bundle = make_plan(problem, settings, progress=status)
     except _CE as exc:
+        status.done()
         details = {"error": exc.one_line(), "kind": type(exc).__name__, "problem": problem.source,
                    "culprits": getattr(exc, "culprits", []), "constraint": getattr(exc, "constraint", ""),
                    "details": getattr(exc, "details", {}),
                    "violations": [str(v) for v in getattr(exc, "violations", [])]}
         write_diagnostics(out, details)
         raise
+    status.done()
     _, timings = split_timings(bundle.plan)
     write_plan(out, bundle.plan, {"total_s": _time.perf_counter() - t0})
     if not args.quiet:

@@ -14,7 +14,18 @@ SMALL_JOBS = [p for p in JOBS if not p.name.startswith("scale_")]
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
-    parser.addoption("--slow", action="store_true", default=False, help="also run tests marked slow")
+    parser.addoption("--slow", action="store_true", default=False,
+                     help="also run tests marked slow, and the property tests' slow profile")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    from hypothesis import HealthCheck, settings
+
+    common = {"deadline": None, "derandomize": True, "suppress_health_check": [HealthCheck.too_slow]}
+    #: CI: a handful of random jobs; --slow: thousands (recorded in docs/reliability.md).
+    settings.register_profile("ci", max_examples=8, **common)
+    settings.register_profile("slow", max_examples=2000, **common)
+    settings.load_profile("slow" if config.getoption("--slow") else "ci")
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
