@@ -86,6 +86,20 @@ def summarise(rows: list[dict[str, Any]], machine: dict[str, Any], plot: Path | 
             f"{_med(nl, 'joint_travel_rad'):.2f} | {_med(nl, 'max_step_rad'):.3f} | {bl[0]['figures']['status']} | "
             f"{_med(bl):.3f} | {1e3 * _med(bl) / w:.2f} | {_med(bl, 'joint_travel_rad'):.2f} | "
             f"{_med(bl, 'max_step_rad'):.3f} | {math.degrees(_med(bl, 'max_axis_error_rad')):.1f} |")
+    out += ["", "## Robot timing (TOPP-RA, Ruckig) against the NLP", "",
+            "| case | mode | robot motion alone s | timing s | TOPP-RA s | Ruckig s | feed checks s | ms per segment by method | NLP s |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for c in cases:
+        for m in modes:
+            tm = g.get((c, m, "timing"))
+            nl = g.get((c, m, "nlp"))
+            if not tm or not nl:
+                continue
+            per = tm[0]["figures"].get("per_segment_ms", {})
+            cnt = tm[0]["figures"].get("methods", {})
+            per_s = "; ".join(f"{k} {v:.2f} (x{cnt.get(k, 0)})" for k, v in sorted(per.items()))
+            out.append(f"| {c} | {m} | {_med(tm, 'robot_motion_s'):.2f} | {_med(tm):.3f} | {_med(tm, 'toppra_s'):.3f} | "
+                       f"{_med(tm, 'ruckig_s'):.3f} | {_med(tm, 'feed_check_s'):.3f} | {per_s} | {_med(nl):.3f} |")
     out += ["", "## SARSA against the exact shortest path", "",
             "| case | moves with base steps | nonzero gaps | largest gap s | SARSA ms/move (median) | SARSA s per problem | paper's learning time s |",
             "|---|---|---|---|---|---|---|"]
