@@ -63,6 +63,9 @@ def _chain(ik: WaypointIK, wps: Waypoints, settings: PathSettings, q_first: np.n
     for w in range(1, wps.count):
         q_prev = Q[wps.prev[w]]
         res = ik.solve(target_for(wps, w, settings, seeding=True), q_prev)
+        if not res.converged and wps.kinds[w] == Kind.TRANSFER:
+            # Exact axis out of reach here (e.g. Eq. 3's 0 <= q1 bound): use the transfer cone.
+            res = ik.solve(target_for(wps, w, settings), res.q)
         Q[w] = ik.unwrap_near(res.q, q_prev)
         if not res.converged:
             failed.append(w)

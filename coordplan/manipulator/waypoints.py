@@ -120,7 +120,7 @@ class Waypoints:
         if h >= 0:
             rel = "after hole" if k == Kind.TRANSFER else "of hole"
             return f"waypoint {w} ({what} {rel} {self.hole_ids[h]})"
-        return f"waypoint {w} ({what})"
+        return f"waypoint {w} (lift point above hole {self.hole_ids[0]})"
 
 
 def _line(a: np.ndarray, b: np.ndarray, spacing: float) -> np.ndarray:
