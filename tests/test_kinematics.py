@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pinocchio as pin
-import pytest
 
 import tolerances as tol
 from coordplan.kinematics import fk_function, fk_jacobian_function, fk_numpy

@@ -12,7 +12,7 @@ import tolerances as tol
 from conftest import JOBS
 from coordplan.errors import InfeasibleError
 from coordplan.kinematics.pinocchio_model import tool_pose
-from coordplan.manipulator import Kind, PathSettings, build_waypoints, solve_path, solve_per_waypoint
+from coordplan.manipulator import Kind, PathSettings, solve_path, solve_per_waypoint
 from coordplan.problem import Hole, Job, Problem, Sheet, load_problem
 
 FAST_JOBS = [p for p in JOBS if p.stem != "scale_1000"]

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from conftest import PROBLEMS, WORKCELL
 from coordplan.cli import main
 from coordplan.errors import CoordplanError, InfeasibleError, SolverError
-from coordplan.plan import PlanSettings, load_plan, make_plan, validate_plan, write_plan
+from coordplan.plan import PlanSettings, make_plan, validate_plan, write_plan
 from coordplan.plan.io import split_timings
 from coordplan.problem import Hole, Job, Problem, load_workcell
 from coordplan.timing import Mode, TimingSettings

@@ -82,7 +82,6 @@ def validate_plan(plan: dict[str, Any]) -> list[Violation]:
     """Every violation found in ``plan`` (empty when valid)."""
     out: list[Violation] = []
     robot = plan["robot"]
-    proc = plan["process"]
     tr = robot["trajectory"]
     t = np.asarray(tr["t"], dtype=float)
     Q = np.asarray(tr["q"], dtype=float)

@@ -53,7 +53,7 @@ def page(plan: dict[str, Any], figures: list[tuple[Path, str]], animation: Path 
     d = plan["diagnostics"]
     nlp, tp, fx, tim = d["nlp"], d["time_plan"], d["fixture"], d["timing"]
     valid = not violations
-    status = (f'<p class="ok">Validation: passed (coordplan validate found no violation).</p>' if valid else
+    status = ('<p class="ok">Validation: passed (coordplan validate found no violation).</p>' if valid else
               '<p class="bad">Validation: ' + str(len(violations)) + ' violation(s)</p><ul>'
               + "".join(f"<li>{html.escape(v)}</li>" for v in violations) + "</ul>")
     proc = plan["process"]

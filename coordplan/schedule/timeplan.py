@@ -148,13 +148,11 @@ def plan_time(problem: Problem, robot: list[RobotSeg], fixture: FixturePlan,
     for mi, mv in enumerate(moves):
         idx = [j for j, a in enumerate(mv.actions) if a.name == "sad-step"]
         if idx:
-            dur = sum(mv.actions[j].duration for j in idx)
             phases.append((mv.to_support, a_var[mi][idx[0]], a_var[mi][idx[-1]], mv.actions[idx[-1]].duration, mv.agent))
     phases.sort()
-    for (m1, s1, e1, d1, ag1), (m2, s2, e2, d2, ag2) in zip(phases, phases[1:]):
+    for (m1, _s1, e1, d1, ag1), (m2, s2, _e2, _d2, ag2) in zip(phases, phases[1:]):
         if ag1 != ag2:
             b.after(s2, e1, d1, f"base steps to support {m2 + 1} after the base steps to support {m1 + 1}")
-        _ = (e2, d2)
     # Head separation and never under a hole being drilled.
     sup = fixture.supports
     n_ag = fx.agents
@@ -194,8 +192,6 @@ def plan_time(problem: Problem, robot: list[RobotSeg], fixture: FixturePlan,
                 rel = release_start(s.index)
                 b.after(r_var[k], rel, fx.timing.release + fx.timing.to_park,
                         f"head of support {s.index + 1} leaves from under hole {hid} before it is drilled")
-    for m, v in final.items():
-        _ = m
     # Solve: min makespan; then hold it and minimise holding time, then robot start times.
     n = b.n
     rows = b.rows

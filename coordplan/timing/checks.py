@@ -15,6 +15,8 @@ from coordplan.timing.trajectory import Trajectory
 
 #: Slack on limits for floating-point round-off (relative).
 LIMIT_SLACK = 1e-6
+#: Slack on joint position limits [rad] (IPOPT meets bounds to its constraint tolerance).
+POSITION_SLACK_RAD = 1e-8
 
 
 @dataclass
@@ -46,8 +48,7 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
     res = TrajectoryChecks()
     lo, hi = np.array(robot.lower_effective), np.array(robot.upper)
     vmax, amax, jmax = np.array(robot.velocity), np.array(robot.acceleration), np.array(robot.jerk)
-    tol_q = 1e-8
-    bad = np.where((traj.q < lo - tol_q) | (traj.q > hi + tol_q))
+    bad = np.where((traj.q < lo - POSITION_SLACK_RAD) | (traj.q > hi + POSITION_SLACK_RAD))
     if len(bad[0]):
         i, j = bad[0][0], bad[1][0]
         res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} at {traj.q[i, j]:.4f} rad outside its limits")

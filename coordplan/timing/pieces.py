@@ -11,7 +11,6 @@ from typing import Protocol
 
 import numpy as np
 import ruckig
-import toppra as ta
 import toppra.algorithm as talgo
 import toppra.constraint as tcon
 
@@ -62,7 +61,7 @@ class Hold:
 
 
 @dataclass
-class Sequence_:
+class Chain:
     """Pieces one after the other (a stroke: down, dwell, up)."""
 
     parts: list
@@ -180,5 +179,5 @@ def ruckig_move(robot: Robot, q0: np.ndarray, q1: np.ndarray, minimum_duration: 
     return RuckigMove(traj, float(traj.duration))
 
 
-__all__ = ["ConstantFeed", "Hold", "RuckigMove", "Sampler", "Sequence_", "ToppraPath", "ruckig_move",
-           "toppra_instance", "toppra_move", "ta"]
+__all__ = ["Chain", "ConstantFeed", "Hold", "RuckigMove", "Sampler", "ToppraPath", "ruckig_move",
+           "toppra_instance", "toppra_move"]

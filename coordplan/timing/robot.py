@@ -13,7 +13,7 @@ from coordplan.manipulator.result import PathResult
 from coordplan.manipulator.waypoints import segment_waypoints
 from coordplan.problem.job import Problem
 from coordplan.timing.paths import joint_path
-from coordplan.timing.pieces import ConstantFeed, Hold, RuckigMove, Sequence_, ruckig_move, toppra_move
+from coordplan.timing.pieces import ConstantFeed, Hold, RuckigMove, Chain, ruckig_move, toppra_move
 from coordplan.timing.settings import Mode, TimingSettings
 from coordplan.timing.stroke import FeedLimit, check_feed
 
@@ -94,7 +94,7 @@ TUBE_SAMPLES = 24
 
 
 def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = TimingSettings(),
-               transfer_cone: float = math.radians(20.0)) -> RobotTiming:
+               transfer_cone: float | None = None) -> RobotTiming:
     """Time every robot segment of ``path`` (see the module docs and ``docs/timing.md``).
 
     Raises:
@@ -103,6 +103,10 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
     """
     robot = problem.workcell.robot
     proc = problem.workcell.process
+    if transfer_cone is None:  # the NLP's own cone (PathSettings' default)
+        from coordplan.manipulator.settings import PathSettings
+
+        transfer_cone = PathSettings().transfer_cone
     wps, Q = path.waypoints, path.q
     v = proc.tool_feed
     timing = RobotTiming(settings.mode, [])
@@ -143,7 +147,7 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
             if proc.dwell > 0:
                 parts.append(Hold(down.q[-1], proc.dwell))
             parts.append(ConstantFeed(up, v))
-            piece = Sequence_(parts)
+            piece = Chain(parts)
             timing.segments.append(RobotSegment("stroke", seg.hole, ids[seg.hole], "constant feed",
                                                 piece.duration, piece, down.q[0], up.q[-1], 0.0, lim,
                                                 down.waypoints))
