@@ -21,10 +21,11 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 def pytest_configure(config: pytest.Config) -> None:
     from hypothesis import HealthCheck, settings
 
-    common = {"deadline": None, "derandomize": True, "suppress_health_check": [HealthCheck.too_slow]}
-    #: CI: a handful of random jobs; --slow: thousands (recorded in docs/reliability.md).
-    settings.register_profile("ci", max_examples=8, **common)
-    settings.register_profile("slow", max_examples=2000, **common)
+    common = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow]}
+    #: CI: a handful of random jobs, the same every run; --slow: a thousand per run, drawn from
+    #: --hypothesis-seed (docs/reliability.md records the runs and their seeds).
+    settings.register_profile("ci", max_examples=8, derandomize=True, **common)
+    settings.register_profile("slow", max_examples=1000, **common)
     settings.load_profile("slow" if config.getoption("--slow") else "ci")
 
 

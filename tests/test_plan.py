@@ -26,8 +26,9 @@ EQ12_TOL_S = 1e-6
 
 
 def _settings(mode: Mode, problem_name: str) -> PlanSettings:
-    # The 100-hole paper-mode plan lasts ~30 min: sample it at 20 ms to keep the test light.
-    period = 0.02 if problem_name.startswith("scale_") else 0.004
+    # The 100-hole paper-mode plan lasts ~30 min: sample it at 8 ms (the longest period that keeps
+    # every joint within eta between samples is 9 ms) to keep the test light.
+    period = 0.008 if problem_name.startswith("scale_") else 0.004
     return PlanSettings(timing=TimingSettings(mode=mode, period=period))
 
 

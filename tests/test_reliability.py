@@ -177,7 +177,7 @@ def test_random_jobs_plan_validly_or_refuse_cleanly(holes) -> None:
     wc = load_workcell(WORKCELL)
     try:
         problem = Problem(wc, Job("random", holes))
-        bundle = make_plan(problem, PlanSettings(timing=TimingSettings(mode=Mode.FAST, period=0.02)))
+        bundle = make_plan(problem, PlanSettings(timing=TimingSettings(mode=Mode.FAST, period=0.008)))
     except CoordplanError as exc:
         msg = exc.one_line()
         assert "\n" not in msg
@@ -254,3 +254,10 @@ def test_timing_and_time_plan_failures_are_clean_refusals(tmp_path: Path, capsys
     assert expected in err
     assert (out / "diagnostics.json").exists() and not (out / "plan.json").exists()
     _ = InfeasibleError
+
+
+def test_too_long_sampling_period_refused(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    msg = _refused(_cli("plan", str(PROBLEMS / "paper_sparse.toml"), "--out", str(out), "--period", "0.02"), "plan")
+    assert msg == (f"{PROBLEMS / 'paper_sparse.toml'}: --period = 0.02: must be <= 0.0091 s: at the fastest joint's "
+                   "9.60 rad/s a longer period moves it more than eta between samples")

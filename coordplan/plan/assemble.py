@@ -15,7 +15,7 @@ from typing import Any, Callable
 import numpy as np
 
 from coordplan import __version__
-from coordplan.errors import ValidationError
+from coordplan.errors import ProblemError, ValidationError
 from coordplan.fixture import FixturePlan, plan_fixture
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.manipulator import PathResult, solve_path
@@ -90,6 +90,12 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
         ValidationError: the assembled plan failed the independent checks (a planner bug).
     """
     say = progress or (lambda _m: None)
+    # The plan's samples are its finest waypoints: no joint may move more than eta between two.
+    v_max = max(problem.workcell.robot.velocity)
+    if settings.timing.period * v_max > settings.path.eta:
+        raise ProblemError("--period", settings.timing.period,
+                           f"must be <= {settings.path.eta / v_max:.4f} s: at the fastest joint's "
+                           f"{v_max:.2f} rad/s a longer period moves it more than eta between samples")
     times: dict[str, float] = {}
     t0 = time.perf_counter()
     say("whole-path NLP")
