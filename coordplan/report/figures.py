@@ -11,7 +11,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import Polygon  # noqa: E402
+from matplotlib.patches import Patch, Polygon  # noqa: E402
 
 from coordplan.plan.validate import _tcp, model_from_plan  # noqa: E402
 
@@ -146,13 +146,14 @@ def gantt(plan: dict[str, Any], out: Path) -> Path:
         col = AGENT_COLOURS[s["agent"] % len(AGENT_COLOURS)]
         ax.barh(y + 0.3, s["released_s"] - s["engaged_s"], left=s["engaged_s"], color=col, height=0.2, alpha=0.8)
     ax.set_yticks(range(n_ag + 1), ["robot"] + [f"agent {a + 1}" for a in range(n_ag)])
-    for name, col in [("stroke", colours["stroke"]), ("transfer", colours["transfer"]), ("home move", colours["home-move"]),
-                      ("base step", act_col["sad-step"]), ("PKM rotation", act_col["pkm-rotation"]),
-                      ("release / engage", act_col["release"]), ("park / approach", act_col["park"])]:
-        ax.barh([], [], color=col, label=name)
-    ax.barh([], [], color="white", ec="k", hatch="///", label="robot waits")
-    ax.barh([], [], color=AGENT_COLOURS[0], alpha=0.8, label="head engaged")
-    ax.legend(fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.1))
+    handles = [Patch(color=col, label=name) for name, col in [
+        ("stroke", colours["stroke"]), ("transfer", colours["transfer"]), ("home move", colours["home-move"]),
+        ("base step", act_col["sad-step"]), ("PKM rotation", act_col["pkm-rotation"]),
+        ("release / engage", act_col["release"]), ("park / approach", act_col["park"])]]
+    handles.append(Patch(fc="white", ec="k", hatch="///", label="robot waits"))
+    handles += [Patch(color=AGENT_COLOURS[a % len(AGENT_COLOURS)], alpha=0.8, label=f"head of agent {a + 1} engaged")
+                for a in range(n_ag)]
+    ax.legend(handles=handles, fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.1))
     ax.invert_yaxis()
     ax.set_xlabel("t [s]")
     ax.set_title(f"time plan: makespan {plan['makespan_s']:.2f} s, robot idle {plan['robot_idle_s']:.2f} s")
@@ -199,6 +200,9 @@ def solver_evidence(plan: dict[str, Any], out: Path) -> Path:
     gaps = [m["gap_s"] for m in d.get("sarsa", [])]
     if gaps:
         ax.bar(range(1, len(gaps) + 1), gaps)
+        if not any(abs(g) > 1e-9 for g in gaps):
+            ax.text(0.5, 0.5, f"all {len(gaps)} moves at the exact optimum", transform=ax.transAxes,
+                    ha="center", va="center")
     ax.set_title(f"SARSA gap to the optimum per move ({sum(1 for g in gaps if abs(g) > 1e-9)} nonzero)", fontsize=9)
     ax.set_xlabel("move")
     ax.set_ylabel("gap [s]")
@@ -207,7 +211,8 @@ def solver_evidence(plan: dict[str, Any], out: Path) -> Path:
     segs = plan["segments"]
     if waits:
         ts = [segs[w["before_segment"]]["start_s"] for w in waits]
-        ax.bar(ts, [w["wait_s"] for w in waits], width=max(1.0, plan["makespan_s"] / 200))
+        ax.bar(ts, [w["wait_s"] for w in waits], width=max(1.0, plan["makespan_s"] / 100), align="edge")
+    ax.set_xlim(0.0, plan["makespan_s"])
     ax.set_title(f"robot waits for the fixture: {plan['robot_idle_s']:.1f} s in all", fontsize=9)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("wait [s]")
