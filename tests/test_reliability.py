@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from hypothesis import given
+from hypothesis import event, given
 from hypothesis import strategies as st
 
 from conftest import PROBLEMS, WORKCELL
@@ -184,9 +184,11 @@ def test_random_jobs_plan_validly_or_refuse_cleanly(holes) -> None:
         ids = {h.id for h in holes}
         named = set(getattr(exc, "culprits", [])) | {i for i in ids if f"holes[{i}]" in msg or f"hole {i}" in msg}
         assert named & ids, msg  # the refusal names a hole of the job
+        event(f"refused: {getattr(exc, 'constraint', '') or type(exc).__name__}")
         return
     plan, _ = split_timings(bundle.plan)
     assert validate_plan(plan) == []
+    event("planned")
 
 
 # -- determinism -----------------------------------------------------------------------------
