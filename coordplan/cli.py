@@ -156,6 +156,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     settings = PlanSettings(
         timing=TimingSettings(mode=Mode(args.mode), period=args.period),
         fixture=FixtureSettings(placement=args.placement, goal_rule=args.goal_rule, seed=args.seed),
+        assignment=args.assignment,
     )
     out: Path = args.out
     status = _Status(enabled=not args.quiet)
@@ -274,6 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="support placement: the constrained program (default) or the paper's Eq. 5 rule")
     p.add_argument("--goal-rule", choices=["lookahead", "nearest-head", "stay"], default="lookahead",
                    help="which qualifying base pose (Eq. 6-8) an agent takes")
+    p.add_argument("--assignment", choices=["round-robin", "milp"], default="round-robin",
+                   help="agents take supports in turn (time plan: LP), or a MILP chooses (kept when shorter)")
     p.add_argument("--period", type=float, default=0.004, help="controller sampling period of the trajectory [s]")
     p.add_argument("--seed", type=int, default=0, help="seed of SARSA's exploration")
     p.add_argument("--report", action="store_true", help="also write the report (report.html, figures)")

@@ -195,3 +195,24 @@ def test_full_schema_on_a_small_plan(bundles) -> None:
 
     plan, _ = split_timings(bundles[("paper_close_uneven", Mode.FAST)][1].plan)
     jsonschema.validate(plan, json.loads(SCHEMA_PATH.read_text()))
+
+
+@pytest.mark.parametrize("name", ["paper_sparse", "mrroc_m3"])
+def test_assignment_milp(name: str, bundles) -> None:
+    from coordplan.schedule.assignment import choose_assignment
+
+    pr, rr = bundles[(name, Mode.FAST)]
+    b = make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST), assignment="milp"))
+    plan, _ = split_timings(b.plan)
+    assert validate_plan(plan) == []
+    assert plan["diagnostics"]["time_plan"]["solved"].startswith("MILP (optimal")
+    assert plan["makespan_s"] <= rr.plan["makespan_s"] + 1e-6  # never worse than turn by turn
+    # The MILP itself: one agent per support, the first n supports on agents 0..n-1, and its
+    # (optimistic, pin-free) makespan no longer than the exact turn-by-turn plan's.
+    from coordplan.schedule import RobotSeg
+
+    segs = [RobotSeg(s.kind, s.hole, s.duration) for s in rr.timing.segments]
+    choice = choose_assignment(pr, segs, rr.fixture)
+    n = pr.workcell.fixture.agents
+    assert choice.assignment[:n] == list(range(n))
+    assert choice.milp_makespan <= rr.plan["makespan_s"] + 1e-6

@@ -106,14 +106,22 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     timing = time_robot(problem, path, settings.timing, settings.path.transfer_cone)
     times["timing_s"] = time.perf_counter() - t1
     t2 = time.perf_counter()
-    say("fixture (placement, base goals, SARSA)")
-    fixture = plan_fixture(problem, settings.fixture)
-    times["fixture_s"] = time.perf_counter() - t2
-    t3 = time.perf_counter()
-    say("time plan")
     segs = [RobotSeg(s.kind, s.hole, s.duration) for s in timing.segments]
-    sched = plan_time(problem, segs, fixture, settings.fixture.head_separation)
-    times["time_plan_s"] = time.perf_counter() - t3
+    if settings.assignment == "milp":
+        from coordplan.schedule.assignment import plan_with_assignment
+
+        say("fixture and time plan (assignment MILP)")
+        fixture, sched, _choice = plan_with_assignment(problem, segs, settings.fixture, settings.fixture.head_separation)
+        times["fixture_s"] = time.perf_counter() - t2
+        times["time_plan_s"] = 0.0
+    else:
+        say("fixture (placement, base goals, SARSA)")
+        fixture = plan_fixture(problem, settings.fixture)
+        times["fixture_s"] = time.perf_counter() - t2
+        t3 = time.perf_counter()
+        say("time plan")
+        sched = plan_time(problem, segs, fixture, settings.fixture.head_separation)
+        times["time_plan_s"] = time.perf_counter() - t3
     t4 = time.perf_counter()
     traj = sample_trajectory(timing, settings.timing.period, sched.robot_starts)
     tchecks = check_trajectory(problem, path, timing, traj, settings.timing)

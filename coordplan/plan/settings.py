@@ -11,11 +11,24 @@ from coordplan.timing.settings import Mode, TimingSettings
 
 @dataclass(frozen=True)
 class PlanSettings:
-    """Settings of ``coordplan plan``: the stages' own settings and the trajectory's sampling."""
+    """Settings of ``coordplan plan``: the stages' own settings and the trajectory's sampling.
+
+    Attributes:
+        assignment: ``round-robin`` (agents take supports in turn; the time plan is an LP) or
+            ``milp`` (a MILP chooses which agent takes which support; the choice is re-planned
+            exactly and kept only when its exact makespan is shorter).
+    """
 
     path: PathSettings = field(default_factory=PathSettings)
     timing: TimingSettings = field(default_factory=TimingSettings)
     fixture: FixtureSettings = field(default_factory=FixtureSettings)
+    assignment: str = "round-robin"
+
+    def __post_init__(self) -> None:
+        if self.assignment not in ("round-robin", "milp"):
+            from coordplan.errors import ProblemError
+
+            raise ProblemError("--assignment", self.assignment, "must be 'round-robin' or 'milp'")
 
     @property
     def mode(self) -> Mode:
