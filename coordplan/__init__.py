@@ -13,7 +13,23 @@ __version__ = "0.1.0"
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
+#: The one-call API (coordplan/api.py), loaded on first use so that ``import coordplan`` stays light.
+_API = {"Plan", "load_plan", "validate"}
+
+
+def __getattr__(name: str):  # noqa: ANN202 - module attribute
+    if name in _API:
+        from coordplan import api
+
+        return getattr(api, name)
+    if name == "plan":  # the subpackage, callable: coordplan.plan(job, mode=..., order=...)
+        import importlib
+
+        return importlib.import_module("coordplan.plan")
+    raise AttributeError(f"module 'coordplan' has no attribute {name!r}")
+
+
 __all__ = [
-    "CoordplanError", "Hole", "InfeasibleError", "Job", "Problem", "ProblemError", "SolverError",
-    "Status", "Workcell", "load_problem", "load_workcell", "__version__",
+    "CoordplanError", "Hole", "InfeasibleError", "Job", "Plan", "Problem", "ProblemError", "SolverError",
+    "Status", "Workcell", "load_plan", "load_problem", "load_workcell", "plan", "validate", "__version__",
 ]

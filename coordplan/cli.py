@@ -17,9 +17,9 @@ EXIT_VIOLATIONS = 1
 
 
 class _Status:
-    """Live status on the terminal: one line, rewritten per stage, shown once a run passes a
-    second; silent when standard error is not a terminal or with --quiet (the library itself
-    prints nothing)."""
+    """Live progress on the terminal (rich): a spinner with the stage and the elapsed time, shown
+    once a run passes a second; nothing when standard error is not a terminal (a pipe, a log, CI)
+    or with --quiet. The library itself prints nothing: make_plan only calls ``progress(stage)``."""
 
     AFTER_S = 1.0
 
@@ -28,22 +28,27 @@ class _Status:
 
         self.enabled = enabled and sys.stderr.isatty()
         self.t0 = _time.perf_counter()
-        self.shown = False
+        self.live = None
 
     def __call__(self, stage: str) -> None:
         import time as _time
 
         dt = _time.perf_counter() - self.t0
-        if self.enabled and dt >= self.AFTER_S:
-            sys.stderr.write(f"\r\033[K  {dt:6.1f} s  {stage} ...")
-            sys.stderr.flush()
-            self.shown = True
+        if not self.enabled or dt < self.AFTER_S:
+            return
+        text = f"{dt:6.1f} s  {stage} ..."
+        if self.live is None:
+            from rich.console import Console
+
+            self.live = Console(stderr=True).status(text)
+            self.live.start()
+        else:
+            self.live.update(text)
 
     def done(self) -> None:
-        if self.shown:
-            sys.stderr.write("\r\033[K")
-            sys.stderr.flush()
-            self.shown = False
+        if self.live is not None:
+            self.live.stop()
+            self.live = None
 
 
 def _add_problem_args(p: argparse.ArgumentParser) -> None:
@@ -116,9 +121,9 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
     if args.out is None:
         sys.stdout.write(text)
     else:
-        tmp = args.out.with_name(args.out.name + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(args.out)
+        from coordplan.atomic import write_atomic
+
+        write_atomic(args.out, text)
         print(f"wrote {args.out}")
     return EXIT_OK
 
@@ -145,7 +150,7 @@ def _summary_lines(plan: dict, timings: dict[str, float]) -> list[str]:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    """Plan a problem and write plan.json, trajectory.csv (and the report with --report)."""
+    """Plan a problem and write plan.json, trajectory.npz (trajectory.csv with --csv, the report with --report)."""
     import time as _time
 
     from coordplan.errors import CoordplanError as _CE
@@ -177,11 +182,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise
     status.done()
     _, timings = split_timings(bundle.plan)
-    write_plan(out, bundle.plan, {"total_s": _time.perf_counter() - t0})
+    written = write_plan(out, bundle.plan, {"total_s": _time.perf_counter() - t0}, csv=args.csv)
     if not args.quiet:
         for line in _summary_lines(bundle.plan, bundle.stage_times):
             print(line)
-        print(f"wrote     {out / 'plan.json'}, {out / 'trajectory.csv'}")
+        print(f"wrote     {', '.join(str(p) for p in written if p.name != 'timings.json')}")
     if args.report:
         from coordplan.report import write_report
 
@@ -201,6 +206,29 @@ def cmd_validate(args: argparse.Namespace) -> int:
         print(f"{args.plan}: {len(violations)} violation(s)", file=sys.stderr)
         return EXIT_VIOLATIONS
     print(f"{args.plan}: valid ({len(plan['holes'])} holes, makespan {plan['makespan_s']:.2f} s)")
+    return EXIT_OK
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Write a plan's robot motion for a controller: ROS 2 JointTrajectory YAML, COMAU PDL2 or CSV."""
+    from coordplan.atomic import write_atomic
+    from coordplan.export import ExportError, resample_trajectory, to_csv, to_pdl2, to_ros2_yaml
+    from coordplan.export.from_plan import check_against_limits, trajectory_from_plan
+    from coordplan.plan import load_plan
+
+    plan = load_plan(args.plan)
+    traj = trajectory_from_plan(plan)
+    if args.rate_hz is not None:
+        traj = resample_trajectory(traj, args.rate_hz)
+        over = check_against_limits(traj, plan)
+        if over:
+            more = f" (and {len(over) - 1} more)" if len(over) > 1 else ""
+            raise ExportError("--rate-hz", args.rate_hz, f"the resampled motion breaks a limit: {over[0]}{more}",
+                              source=str(args.plan))
+    writers = {"ros2": to_ros2_yaml, "pdl2": to_pdl2, "csv": to_csv}
+    write_atomic(args.out, writers[args.format](traj))
+    if not args.quiet:
+        print(f"wrote     {args.out} ({args.format}, {len(traj.t)} samples, {traj.duration_s:.2f} s)")
     return EXIT_OK
 
 
@@ -277,7 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-screen", action="store_true",
                    help="only load and validate the files; skip the per-hole reach and support screening")
     p.set_defaults(func=cmd_check)
-    p = sub.add_parser("plan", help="plan a problem: writes DIR/plan.json and DIR/trajectory.csv",
+    p = sub.add_parser("plan", help="plan a problem: writes DIR/plan.json and DIR/trajectory.npz",
                        description="Plan both robots and their time plan; the plan is validated before it is "
                        "written. Exit 0 only for a valid plan; otherwise exit 2 with a one-line reason and "
                        "DIR/diagnostics.json.")
@@ -297,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--period", type=float, default=0.004, help="controller sampling period of the trajectory [s]")
     p.add_argument("--seed", type=int, default=0, help="seed of SARSA's exploration")
     p.add_argument("--report", action="store_true", help="also write the report (report.html, figures)")
+    p.add_argument("--csv", action="store_true", help="also write DIR/trajectory.csv (t, q1..q6 per sample)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=cmd_plan)
     p = sub.add_parser("validate", help="re-check a plan file independently",
@@ -312,6 +341,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-animation", action="store_true", help="skip the animated GIF")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_report)
+    p = sub.add_parser("export", help="write a plan's motion for a controller: ROS 2 YAML, COMAU PDL2 or CSV",
+                       description="Write the robot's motion of a plan file as a ROS 2 trajectory_msgs/JointTrajectory "
+                       "(YAML), a COMAU PDL2 program (C5G) or CSV (t, q, qd, qdd). With --rate-hz the samples are "
+                       "resampled (quintic Hermite through the plan's positions, velocities and accelerations) and "
+                       "checked against the joint limits first. docs/export.md describes the formats.")
+    p.add_argument("plan", type=Path, help="DIR/plan.json")
+    p.add_argument("--format", choices=["ros2", "pdl2", "csv"], required=True)
+    p.add_argument("--rate-hz", type=float, default=None,
+                   help="resample at this rate [Hz] (default: the plan's own samples)")
+    p.add_argument("--out", type=Path, required=True, help="output file")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_export)
     p = sub.add_parser("bench", help="benchmark every problem and baseline; results CSV and Markdown summary",
                        description="Time every stage on every problem (default: all of problems/) in both modes, "
                        "with repeats, next to the baselines; resumable (rows already in the CSV are skipped "

@@ -15,7 +15,7 @@ from conftest import JOBS, PROBLEMS
 from coordplan.errors import PlanFileError
 from coordplan.kinematics import tool_pose
 from coordplan.plan import PlanSettings, load_plan, make_plan, validate_plan, write_plan
-from coordplan.plan.io import SCHEMA_PATH, TIMING_KEYS, check_schema, split_timings
+from coordplan.plan.io import SCHEMA_PATH, TIMING_KEYS, _split_trajectory, check_schema, dumps, split_timings
 from coordplan.problem import load_problem
 from coordplan.schedule import paper_engagement_times
 from coordplan.timing import Mode, TimingSettings
@@ -57,7 +57,7 @@ def test_every_problem_plans_and_validates(path: Path, mode: Mode, bundles) -> N
     pr, b = bundles[(path.stem, mode)]
     plan, _ = split_timings(b.plan)
     assert validate_plan(plan) == []
-    check_schema(plan)  # jsonschema on all but the trajectory's rows, which it shape-checks
+    check_schema(plan)  # the typed model (coordplan/plan/model.py) on the whole plan, samples included
     assert plan["mode"] == mode.value
     assert len(plan["holes"]) == len(pr.job.holes)
     assert plan["makespan_s"] == pytest.approx(plan["robot"]["trajectory"]["t"][-1])
@@ -143,9 +143,10 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 def test_cli_plan_validate_and_refusals(tmp_path: Path, m3_fast_plan) -> None:
     out = tmp_path / "out"
-    r = _cli("plan", str(PROBLEMS / "paper_close_uneven.toml"), "--out", str(out), "--mode", "fast", "--quiet")
+    r = _cli("plan", str(PROBLEMS / "paper_close_uneven.toml"), "--out", str(out), "--mode", "fast", "--quiet",
+             "--csv")
     assert r.returncode == 0, r.stderr
-    assert (out / "plan.json").exists() and (out / "trajectory.csv").exists()
+    assert all((out / f).exists() for f in ("plan.json", "trajectory.npz", "trajectory.csv", "timings.json"))
     r = _cli("validate", str(out / "plan.json"))
     assert r.returncode == 0 and "valid" in r.stdout
     header = (out / "trajectory.csv").read_text().splitlines()[0]
@@ -153,7 +154,7 @@ def test_cli_plan_validate_and_refusals(tmp_path: Path, m3_fast_plan) -> None:
     # A hand-edited plan: violations printed, exit 1.
     bad = copy.deepcopy(m3_fast_plan)
     bad["base_moves"][0]["steps"][0]["angle_deg"] = 70
-    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    (tmp_path / "bad.json").write_text(dumps(bad))  # samples inline
     r = _cli("validate", str(tmp_path / "bad.json"))
     assert r.returncode == 1 and "rotates 70 deg" in r.stdout
     # A truncated plan: exit 2, one line.
@@ -184,8 +185,8 @@ def test_infeasible_problem_gives_one_line_and_diagnostics(tmp_path: Path) -> No
 def test_load_plan_refuses_a_schema_break(tmp_path: Path, m3_fast_plan) -> None:
     bad = copy.deepcopy(m3_fast_plan)
     del bad["supports"][0]["engaged_s"]
-    (tmp_path / "p.json").write_text(json.dumps(bad))
-    with pytest.raises(PlanFileError, match=r"supports\.0: 'engaged_s' is a required property"):
+    (tmp_path / "p.json").write_text(dumps(bad))
+    with pytest.raises(PlanFileError, match=r"supports\.0\.engaged_s: Field required"):
         load_plan(tmp_path / "p.json")
 
 
@@ -194,7 +195,7 @@ def test_written_plan_round_trips(tmp_path: Path, bundles) -> None:
     files = write_plan(tmp_path, b.plan)
     plan = load_plan(files[0])
     assert validate_plan(plan) == []
-    text = json.dumps(plan)
+    text = (tmp_path / "plan.json").read_text()
     assert not any(f'"{k}"' in text for k in TIMING_KEYS)  # wall-clock figures live in timings.json
     assert (tmp_path / "timings.json").exists()
 
@@ -203,7 +204,11 @@ def test_full_schema_on_a_small_plan(bundles) -> None:
     import jsonschema
 
     plan, _ = split_timings(bundles[("paper_close_uneven", Mode.FAST)][1].plan)
-    jsonschema.validate(plan, json.loads(SCHEMA_PATH.read_text()))
+    schema = json.loads(SCHEMA_PATH.read_text())
+    jsonschema.validate(json.loads(dumps(plan)), schema)  # samples inline
+    stripped, data = _split_trajectory(plan)
+    jsonschema.validate(json.loads(dumps(stripped)), schema)  # as written: a reference to trajectory.npz
+    assert data is not None and stripped["robot"]["trajectory"]["file"] == "trajectory.npz"
 
 
 @pytest.mark.parametrize("name", ["paper_sparse", "mrroc_m3"])
@@ -225,3 +230,30 @@ def test_assignment_milp(name: str, bundles) -> None:
     n = pr.workcell.fixture.agents
     assert choice.assignment[:n] == list(range(n))
     assert choice.milp_makespan <= rr.plan["makespan_s"] + 1e-6
+
+
+def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, bundles) -> None:
+    """plan.json names trajectory.npz; reading it back gives every sample exactly as planned (the
+    plan's 1e-9 resolution), and an edited, swapped or missing file is refused by name."""
+    from coordplan.plan.trajectory_file import QUANTUM, decode_column, encode_column
+
+    _, b = bundles[("paper_close_even", Mode.FAST)]
+    write_plan(tmp_path, b.plan)
+    ref = json.loads((tmp_path / "plan.json").read_text())["robot"]["trajectory"]
+    assert ref["file"] == "trajectory.npz" and ref["samples"] == len(b.trajectory.t)
+    plan = load_plan(tmp_path / "plan.json")
+    tr = plan["robot"]["trajectory"]
+    for k in ("t", "q", "qd", "qdd"):
+        want = np.round(getattr(b.trajectory, k), 9)
+        assert np.abs(tr[k] - want).max() <= QUANTUM * 1e-3, k  # integers in 1e-9 units: exact
+    x = np.random.default_rng(7).normal(scale=3.0, size=(250_001, 6)).round(9)  # 3 encoding chunks
+    assert np.abs(decode_column(encode_column(x)) - x).max() < 1e-12
+    npz = tmp_path / "trajectory.npz"
+    data = bytearray(npz.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    npz.write_bytes(bytes(data))
+    with pytest.raises(PlanFileError, match=r"robot\.trajectory\.file: trajectory\.npz does not match robot\.trajectory\.sha256"):
+        load_plan(tmp_path / "plan.json")
+    npz.unlink()
+    with pytest.raises(PlanFileError, match=r"robot\.trajectory\.file: cannot read"):
+        load_plan(tmp_path / "plan.json")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -142,8 +143,10 @@ def test_hand_edited_plan_refused(tmp_path: Path, good_plan: Path) -> None:
     plan = json.loads(good_plan.read_text())
     plan["holes"][0]["position"] = [1.0, 2.0]
     bad = tmp_path / "plan.json"
+    shutil.copy(good_plan.with_name("trajectory.npz"), tmp_path / "trajectory.npz")
     bad.write_text(json.dumps(plan))
-    assert _refused(_cli("validate", str(bad)), "validate") == f"{bad}: holes.0.position: [1.0, 2.0] is too short"
+    assert _refused(_cli("validate", str(bad)), "validate") == (f"{bad}: holes.0.position: List should have at least 3 items "
+                                                             "after validation, not 2 (got [1.0, 2.0])")
     plan = json.loads(good_plan.read_text())
     plan["supports"][0]["released_s"] = plan["supports"][0]["engaged_s"] - 1.0
     bad.write_text(json.dumps(plan))
@@ -202,7 +205,7 @@ def test_same_input_same_bytes(tmp_path: Path) -> None:
         d = tmp_path / f"o{k}"
         r = _cli("plan", str(PROBLEMS / "mrroc_m3.toml"), "--out", str(d), "--mode", "fast", "--seed", "3", "--quiet")
         assert r.returncode == 0, r.stderr
-        outs.append((d / "plan.json").read_bytes())
+        outs.append((d / "plan.json").read_bytes() + (d / "trajectory.npz").read_bytes())
     assert outs[0] == outs[1]
     # and in-process, against the subprocess
     from coordplan.fixture import FixtureSettings
@@ -211,7 +214,7 @@ def test_same_input_same_bytes(tmp_path: Path) -> None:
     b = make_plan(load_problem(PROBLEMS / "mrroc_m3.toml"),
                   PlanSettings(timing=TimingSettings(mode=Mode.FAST), fixture=FixtureSettings(seed=3)))
     write_plan(tmp_path / "o2", b.plan)
-    assert (tmp_path / "o2" / "plan.json").read_bytes() == outs[0]
+    assert (tmp_path / "o2" / "plan.json").read_bytes() + (tmp_path / "o2" / "trajectory.npz").read_bytes() == outs[0]
 
 
 # -- solver failures become clean refusals ---------------------------------------------------
@@ -266,3 +269,28 @@ def test_too_long_sampling_period_refused(tmp_path: Path) -> None:
     msg = _refused(_cli("plan", str(PROBLEMS / "paper_sparse.toml"), "--out", str(out), "--period", "0.02"), "plan")
     assert msg == (f"{PROBLEMS / 'paper_sparse.toml'}: --period = 0.02: must be <= 0.0091 s: at the fastest joint's "
                    "9.60 rad/s a longer period moves it more than eta between samples")
+
+
+def test_progress_only_on_a_terminal(tmp_path: Path) -> None:
+    """`coordplan plan` shows live progress on a terminal, and prints nothing to a pipe's stderr."""
+    import os
+    import pty
+
+    args = [sys.executable, "-m", "coordplan", "plan", str(PROBLEMS / "paper_sparse.toml"), "--mode", "fast"]
+    r = subprocess.run([*args, "--out", str(tmp_path / "a")], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stderr == ""
+    master, slave = pty.openpty()
+    p = subprocess.Popen([*args, "--out", str(tmp_path / "b")], stdout=subprocess.DEVNULL, stderr=slave)
+    os.close(slave)
+    seen = b""
+    while True:
+        try:
+            chunk = os.read(master, 65536)
+        except OSError:  # the child closed the terminal
+            break
+        if not chunk:
+            break
+        seen += chunk
+    assert p.wait() == 0
+    os.close(master)
+    assert b"whole-path NLP" in seen or b"fixture" in seen or b"validation" in seen, seen[-500:]

@@ -133,10 +133,10 @@ RAY_SEEDS = 300
 
 
 def _m3(reports) -> tuple[Path, dict]:
-    import json
+    from coordplan.plan import load_plan
 
     d = reports["mrroc_m3"]
-    return d, json.loads((d / "plan.json").read_text())
+    return d, load_plan(d / "plan.json")
 
 
 @pytest.fixture(scope="module")

@@ -114,7 +114,9 @@ def _robot_block(problem: Problem, traj: Trajectory, eta: float) -> dict[str, An
         "jerk_limits": _rl(r.jerk),
         "home": _rl(r.home),
         "eta": _r(eta),
-        "trajectory": {"t": _rl(traj.t), "q": _rl(traj.q)},
+        # The sampled arrays themselves (rounded to 1e-9 and read-only, timing/trajectory.py);
+        # write_plan stores them in trajectory.npz beside plan.json.
+        "trajectory": {"t": traj.t, "q": traj.q, "qd": traj.qd, "qdd": traj.qdd},
     }
 
 
@@ -271,7 +273,10 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     plan["diagnostics"]["lower_bound_gap"] = _r((plan["makespan_s"] - lb) / plan["makespan_s"])
     t5 = time.perf_counter()
     say("validation")
+    from coordplan.plan.io import check_schema
     from coordplan.plan.validate import validate_plan_report
+
+    check_schema(plan, "the planned plan")  # the typed model (a misfit is a planner bug, named by field)
 
     violations, report = validate_plan_report(plan)
     times["validation_s"] = time.perf_counter() - t5
@@ -347,7 +352,7 @@ def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing
     nlp["per_waypoint"] = {k: _rl(v) for k, v in nlp["per_waypoint"].items()}
     return {
         "format": "coordplan-plan",
-        "format_version": 1,
+        "format_version": 2,
         "coordplan_version": __version__,
         "units": {"length": "mm", "time": "s", "angle": "rad", "frame": "world: origin at the bench's front-right corner, z up"},
         "mode": settings.mode.value,

@@ -1,12 +1,18 @@
-"""Writing and reading plan files: plan.json, trajectory.csv, timings.json, diagnostics.json.
+"""Writing and reading plan files: plan.json, trajectory.npz, timings.json (trajectory.csv on
+request), diagnostics.json.
 
 Everything is written to a temporary name in the output folder and renamed at the end, so a
 failed run never leaves a half-written file. plan.json holds no wall-clock times (they go to
-timings.json), so the same problem, mode and seed give a byte-identical plan.json.
+timings.json), so the same problem, mode and seed give a byte-identical plan.json and
+trajectory.npz. In memory (and after ``load_plan``) ``plan["robot"]["trajectory"]`` holds the
+samples as numpy arrays ``t``, ``q``, ``qd``, ``qdd``; on disk plan.json names the file that
+holds them (plan/trajectory_file.py). A plan.json with the samples inline (lists ``t``, ``q``)
+is read as well (hand-made or hand-edited plans).
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from pathlib import Path
@@ -14,7 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from coordplan.atomic import temporary_beside
 from coordplan.errors import PlanFileError
+from coordplan.plan.trajectory_file import COLUMNS, TRAJECTORY_FILE, pack_trajectory, read_trajectory
 
 SCHEMA_PATH = Path(__file__).with_name("plan.schema.json")
 #: Keys holding wall-clock measurements: kept out of plan.json (they differ run to run).
@@ -50,16 +58,15 @@ def split_timings(obj: Any, path: str = "") -> tuple[Any, dict[str, Any]]:
     return obj, timings
 
 
-def _atomic_write(path: Path, text: str) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    return tmp
+_atomic_write = temporary_beside  # the caller renames every file into place at the end
 
 
 def finite_or_null(obj: Any) -> Any:
     """The same structure with every NaN or infinite float replaced by None (JSON has no NaN)."""
     if isinstance(obj, float):
         return obj if np.isfinite(obj) else None
+    if isinstance(obj, np.ndarray):
+        return finite_or_null(obj.tolist())
     if isinstance(obj, dict):
         return {k: finite_or_null(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
@@ -73,22 +80,41 @@ def dumps(obj: Any) -> str:
 
 
 def trajectory_csv(plan: dict[str, Any]) -> str:
-    """t, q1..q6 [s, rad], one row per sample."""
+    """t, q1..q6 [s, rad], one row per sample (qd, qdd too with ``coordplan export --format csv``)."""
     tr = plan["robot"]["trajectory"]
-    lines = ["t_s,q1_rad,q2_rad,q3_rad,q4_rad,q5_rad,q6_rad"]
-    for t, q in zip(tr["t"], tr["q"]):
-        lines.append(",".join([f"{t:.9f}"] + [f"{v:.9f}" for v in q]))
-    return "\n".join(lines) + "\n"
+    t = np.asarray(tr["t"], dtype=float)
+    q = np.asarray(tr["q"], dtype=float).reshape(len(t), 6)
+    buf = io.StringIO()
+    buf.write("t_s,q1_rad,q2_rad,q3_rad,q4_rad,q5_rad,q6_rad\n")
+    np.savetxt(buf, np.column_stack([t, q]), fmt="%.9f", delimiter=",")
+    return buf.getvalue()
 
 
-def write_plan(out_dir: Path, plan: dict[str, Any], extra_timings: dict[str, Any] | None = None) -> list[Path]:
-    """Write plan.json, trajectory.csv and timings.json into ``out_dir`` (atomically)."""
+def _split_trajectory(plan: dict[str, Any]) -> tuple[dict[str, Any], bytes | None]:
+    """(the plan with its trajectory replaced by a reference to the file, the file's bytes); a plan
+    without samples in memory (already a reference) is returned as it is."""
+    tr = plan.get("robot", {}).get("trajectory")
+    if not isinstance(tr, dict) or "t" not in tr:
+        return plan, None
+    packed = pack_trajectory({k: v for k, v in tr.items() if k in COLUMNS})
+    return {**plan, "robot": {**plan["robot"], "trajectory": packed.reference}}, packed.data
+
+
+def write_plan(out_dir: Path, plan: dict[str, Any], extra_timings: dict[str, Any] | None = None,
+               csv: bool = False) -> list[Path]:
+    """Write plan.json, trajectory.npz and timings.json (and trajectory.csv with ``csv``) into
+    ``out_dir``, atomically: all files appear together or none does."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    clean, timings = split_timings(plan)
+    stripped, data = _split_trajectory(plan)
+    clean, timings = split_timings(stripped)
     timings.update(extra_timings or {})
-    files = {"plan.json": dumps(clean), "trajectory.csv": trajectory_csv(clean),
-             "timings.json": json.dumps(timings, indent=1, sort_keys=True) + "\n"}
-    tmps = [(_atomic_write(out_dir / name, text), out_dir / name) for name, text in files.items()]
+    files: dict[str, str | bytes] = {"plan.json": dumps(clean),
+                                     "timings.json": json.dumps(timings, indent=1, sort_keys=True) + "\n"}
+    if data is not None:
+        files[TRAJECTORY_FILE] = data
+    if csv:
+        files["trajectory.csv"] = trajectory_csv(plan)
+    tmps = [(_atomic_write(out_dir / name, content), out_dir / name) for name, content in files.items()]
     for tmp, final in tmps:
         os.replace(tmp, final)
     return [final for _, final in tmps]
@@ -129,27 +155,40 @@ def load_plan(path: Path) -> dict[str, Any]:
         raise PlanFileError(f"{path}: not valid JSON (truncated or edited?): {exc.msg} at line {exc.lineno}, "
                             f"column {exc.colno}") from None
     check_schema(plan, str(path))
+    tr = plan["robot"]["trajectory"]
+    if "file" in tr:
+        plan["robot"]["trajectory"] = read_trajectory(Path(path), tr)
+        _check_samples(plan["robot"]["trajectory"], str(path))
+    else:
+        plan["robot"]["trajectory"] = {k: np.asarray(v, dtype=float) for k, v in tr.items() if k in COLUMNS}
     return plan
 
 
-#: Trajectory rows checked by jsonschema; the rest are checked for shape with numpy (fast).
+def _check_samples(tr: dict[str, np.ndarray], source: str) -> None:
+    if not all(np.all(np.isfinite(a)) for a in tr.values()):
+        raise PlanFileError(f"{source}: robot.trajectory: not finite")
+
+
+#: Trajectory rows the model checks as numbers (the rest are shape-checked with numpy: fast).
 SCHEMA_SAMPLE_ROWS = 3
 
 
 def check_schema(plan: Any, source: str = "plan") -> None:
-    """Raise PlanFileError naming the first field that breaks the JSON Schema.
+    """Raise PlanFileError naming the first field that does not fit the typed model (PlanFile,
+    coordplan/plan/model.py, from which plan.schema.json is generated).
 
-    The (long) trajectory arrays are schema-checked on their first rows and shape-checked whole.
+    Inline trajectory arrays (hand-made plans, or a plan in memory) are model-checked on their first
+    rows and shape-checked whole.
     """
-    import jsonschema
+    from pydantic import ValidationError
 
-    schema = json.loads(SCHEMA_PATH.read_text())
-    validator = jsonschema.Draft202012Validator(schema)
+    from coordplan.plan.model import PlanFile, first_error
+
     probe = plan
     try:
         tr = plan["robot"]["trajectory"]
-        t, q = tr["t"], tr["q"]
-        if isinstance(t, list) and isinstance(q, list):
+        if "file" not in tr:
+            t, q = tr["t"], tr["q"]
             try:
                 tq = np.asarray(t, dtype=float)
                 qq = np.asarray(q, dtype=float)
@@ -158,14 +197,23 @@ def check_schema(plan: Any, source: str = "plan") -> None:
             if tq.ndim != 1 or qq.ndim != 2 or qq.shape[1:] != (6,) or len(tq) != len(qq):
                 raise PlanFileError(f"{source}: robot.trajectory: t must be a list of numbers and q one row of 6 "
                                     f"angles per sample (got {len(t)} times and {len(q)} rows)")
+            for k in ("qd", "qdd"):
+                if k in tr:
+                    try:
+                        a = np.asarray(tr[k], dtype=float)
+                    except (TypeError, ValueError):
+                        raise PlanFileError(f"{source}: robot.trajectory.{k}: must be rows of 6 numbers") from None
+                    if a.shape != qq.shape:
+                        raise PlanFileError(f"{source}: robot.trajectory.{k}: one row of 6 per sample expected "
+                                            f"(got shape {a.shape} for {len(tq)} samples)")
             if not (np.all(np.isfinite(tq)) and np.all(np.isfinite(qq))):
                 raise PlanFileError(f"{source}: robot.trajectory: not finite")
             n = SCHEMA_SAMPLE_ROWS
-            probe = {**plan, "robot": {**plan["robot"], "trajectory": {**tr, "t": t[:n], "q": q[:n]}}}
-    except (KeyError, TypeError):
+            head = {k: np.asarray(v, dtype=float)[:n].tolist() for k, v in tr.items() if k in COLUMNS}
+            probe = {**plan, "robot": {**plan["robot"], "trajectory": {**tr, **head}}}
+    except (KeyError, TypeError, AttributeError):
         pass
-    errors = sorted(validator.iter_errors(probe), key=lambda e: list(e.absolute_path))
-    if errors:
-        e = errors[0]
-        where = ".".join(str(p) for p in e.absolute_path) or "<root>"
-        raise PlanFileError(f"{source}: {where}: {e.message}")
+    try:
+        PlanFile.model_validate(probe)
+    except ValidationError as exc:
+        raise PlanFileError(f"{source}: {first_error(exc)}") from None

@@ -12,6 +12,7 @@ import os
 from functools import partial
 from pathlib import Path
 
+from coordplan.atomic import write_atomic
 from coordplan.errors import PlanFileError
 
 FIGURES = (
@@ -32,12 +33,7 @@ FIGURES = (
 
 
 def _atomic(path: Path, data: bytes | str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    if isinstance(data, str):
-        tmp.write_text(data)
-    else:
-        tmp.write_bytes(data)
-    os.replace(tmp, path)
+    write_atomic(path, data)
 
 
 def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path:

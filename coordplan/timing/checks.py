@@ -10,7 +10,7 @@ from coordplan.kinematics.casadi_fk import fk_function, tcp_velocity_function
 from coordplan.manipulator.result import PathResult
 from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.problem.job import Problem
-from coordplan.timing.clearance import ClearanceCheck
+from coordplan.timing.clearance import CHUNK_SAMPLES, ClearanceCheck
 from coordplan.timing.robot import RobotTiming
 from coordplan.timing.settings import Mode, TimingSettings
 from coordplan.timing.trajectory import Trajectory
@@ -63,23 +63,38 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
     if len(bad[0]):
         i, j = bad[0][0], bad[1][0]
         res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} at {traj.q[i, j]:.4f} rad outside its limits")
-    vr = np.abs(traj.qd) / vmax
-    ar = np.abs(traj.qdd) / amax
-    res.max_velocity_ratio = float(vr.max())
-    res.max_acceleration_ratio = float(ar.max())
-    for ratio, what in ((vr, "velocity"), (ar, "acceleration")):
-        if ratio.max() > 1.0 + LIMIT_SLACK:
-            i, j = np.unravel_index(np.argmax(ratio), ratio.shape)
-            res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} {what} at {ratio[i, j]:.3f} x its limit")
-    # Velocity steps between samples (the paper's instant start at constant feed) must be
-    # reachable within velocity_step_periods controller periods at the acceleration limit.
-    dqd = np.abs(np.diff(traj.qd, axis=0))
+    # In chunks of samples: a 1000-hole paper plan has 1.9 million (temporaries stay ~100 MB).
     allowed = amax * settings.period * settings.velocity_step_periods
-    dt = np.diff(traj.t)[:, None]
-    step = np.where(dqd > amax * dt * (1 + LIMIT_SLACK) + 1e-12, dqd / allowed, 0.0)
-    if step.max() > 1.0 + LIMIT_SLACK:
-        i, j = np.unravel_index(np.argmax(step), step.shape)
-        res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} velocity jumps by {dqd[i, j]:.4f} rad/s")
+    worst = {"velocity": (0.0, 0, 0), "acceleration": (0.0, 0, 0), "step": (0.0, 0, 0)}
+    n = len(traj.t)
+    for lo_i in range(0, n, CHUNK_SAMPLES):
+        hi_i = min(n, lo_i + CHUNK_SAMPLES)
+        for what, x, lim in (("velocity", traj.qd, vmax), ("acceleration", traj.qdd, amax)):
+            r = np.abs(x[lo_i:hi_i]) / lim
+            i, j = np.unravel_index(np.argmax(r), r.shape)
+            if r[i, j] > worst[what][0]:
+                worst[what] = (float(r[i, j]), lo_i + int(i), int(j))
+        # Velocity steps between samples (the paper's instant start at constant feed) must be
+        # reachable within velocity_step_periods controller periods at the acceleration limit.
+        top = min(n, hi_i + 1)
+        if top - lo_i >= 2:
+            dqd = np.abs(np.diff(traj.qd[lo_i:top], axis=0))
+            dt = np.diff(traj.t[lo_i:top])[:, None]
+            step = np.where(dqd > amax * dt * (1 + LIMIT_SLACK) + 1e-12, dqd / allowed, 0.0)
+            if step.size:
+                i, j = np.unravel_index(np.argmax(step), step.shape)
+                if step[i, j] > worst["step"][0]:
+                    worst["step"] = (float(step[i, j]), lo_i + int(i), int(j))
+    res.max_velocity_ratio = worst["velocity"][0]
+    res.max_acceleration_ratio = worst["acceleration"][0]
+    for what in ("velocity", "acceleration"):
+        r, i, j = worst[what]
+        if r > 1.0 + LIMIT_SLACK:
+            res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} {what} at {r:.3f} x its limit")
+    r, i, j = worst["step"]
+    if r > 1.0 + LIMIT_SLACK:
+        jump = abs(traj.qd[i + 1, j] - traj.qd[i, j])
+        res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} velocity jumps by {jump:.4f} rad/s")
     bounds = np.append(np.searchsorted(traj.t, [r.start for r in traj.segments], side="left"), len(traj.t))
     if settings.mode == Mode.FAST:
         for k, seg in enumerate(timing.segments):
@@ -106,7 +121,9 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
             cruise[sel] = timing.segments[k].piece.cruising(traj.t[sel] - traj.segments[k].start)  # type: ignore[attr-defined]
     m = np.where(cruise & (np.abs(traj.qd).max(axis=1) > 0))[0]
     if len(m):
-        vel = np.asarray(tcp_velocity_function(robot.chain).map(len(m))(traj.q[m].T, traj.qd[m].T))
+        f = tcp_velocity_function(robot.chain)
+        vel = np.concatenate([np.asarray(f.map(len(c))(traj.q[c].T, traj.qd[c].T))
+                              for c in np.array_split(m, -(-len(m) // CHUNK_SAMPLES))], axis=1)
         spd = np.linalg.norm(vel, axis=0)
         err = np.abs(spd - v) / v
         res.max_feed_error = float(err.max())

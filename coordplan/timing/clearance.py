@@ -16,6 +16,10 @@ import numpy as np
 from coordplan.kinematics.clearance import lowest_points
 from coordplan.problem.job import Problem
 
+#: Samples checked at once (assumption: bounds the temporaries to ~100 MB; a 1000-hole paper plan
+#: has 1.9 million samples, which at once took 5 GB).
+CHUNK_SAMPLES = 50_000
+
 
 @dataclass(frozen=True)
 class ClearanceCheck:
@@ -31,6 +35,9 @@ class ClearanceCheck:
         """Per sample: the smallest height of a body's lowest point above the sheet minus the
         clearance [mm], and the index of that body's check disc."""
         Q = np.atleast_2d(Q)
+        if len(Q) > CHUNK_SAMPLES:
+            parts = [self.margins(Q[k:k + CHUNK_SAMPLES]) for k in range(0, len(Q), CHUNK_SAMPLES)]
+            return np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
         chain = self.problem.workcell.robot.chain
         surf = self.problem.sheet.surface
         low, _ = lowest_points(chain, Q)  # K x 3 x P
@@ -44,6 +51,8 @@ class ClearanceCheck:
         from coordplan.kinematics.casadi_fk import map_fk
 
         Q = np.atleast_2d(Q)
+        if len(Q) > CHUNK_SAMPLES:
+            return np.concatenate([self.bit_margins(Q[k:k + CHUNK_SAMPLES]) for k in range(0, len(Q), CHUNK_SAMPLES)])
         robot = self.problem.workcell.robot
         p, axis = map_fk(robot.chain, Q)
         rim = robot.tool.bit_radius * np.sqrt(np.maximum(0.0, 1.0 - axis[:, 2] ** 2))

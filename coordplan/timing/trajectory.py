@@ -39,6 +39,8 @@ class Trajectory:
         return float(self.t[-1])
 
 
+#: Decimal places of every sample (the plan file's resolution, 1e-9 s, rad, rad/s, rad/s^2).
+SAMPLE_DIGITS = 9
 def sample_trajectory(timing: RobotTiming, period: float, starts: list[float] | None = None) -> Trajectory:
     """Sample ``timing`` at ``period``; ``starts`` are the segments' start times (default: back to back).
 
@@ -78,4 +80,9 @@ def sample_trajectory(timing: RobotTiming, period: float, starts: list[float] | 
         q[moving_hi:hi] = s.q_end
     rows = tuple(SegmentRow(s.kind, s.hole_id, float(st), float(en), s.method)
                  for s, st, en in zip(segs, starts, ends))
+    for a in (q, qd, qdd):  # the plan file's resolution, in place (the plan shares these arrays)
+        np.round(a, SAMPLE_DIGITS, out=a)
+        a += 0.0  # -0.0 as 0.0
+    for a in (times, q, qd, qdd, owner):
+        a.flags.writeable = False
     return Trajectory(times, q, qd, qdd, owner, rows)

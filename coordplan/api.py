@@ -1,0 +1,187 @@
+"""The one-call Python API: ``coordplan.plan``, ``coordplan.validate``, ``coordplan.load_plan``.
+
+    import coordplan
+
+    p = coordplan.plan("problems/paper_close_uneven.toml", mode="fast")
+    print(p.makespan_s, p.holes[:3])
+    p.write("out/")                     # plan.json, trajectory.npz, timings.json
+    assert coordplan.validate("out/plan.json") == []
+    yaml_text = p.export("ros2", rate_hz=125.0)
+
+Everything here is a thin layer over the stages (coordplan.plan.make_plan, write_plan,
+load_plan, validate_plan, coordplan.export); the command line does the same.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from coordplan.plan.assemble import PlanBundle
+    from coordplan.plan.model import PlanFile
+    from coordplan.plan.validate import Violation
+    from coordplan.problem import Problem
+
+#: Export formats of ``Plan.export`` (as ``coordplan export --format``).
+EXPORT_FORMATS = ("ros2", "pdl2", "csv")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A validated plan: the plan file's content, and the stage results when planned in this process.
+
+    Attributes:
+        data: The plan as plan.json holds it (docs/plan_format.md), the samples as numpy arrays
+            under ``data["robot"]["trajectory"]`` (t, q, qd, qdd).
+        bundle: Every stage's result (path, timing, fixture, schedule) when planned here; None
+            for a plan read from a file.
+        source: The plan file it was read from, if any.
+        wall_time_s: Planning wall time [s] (0 for a plan read from a file).
+    """
+
+    data: dict[str, Any]
+    bundle: PlanBundle | None = field(default=None, repr=False, compare=False)
+    source: Path | None = None
+    wall_time_s: float = 0.0
+
+    @property
+    def makespan_s(self) -> float:
+        """End of the robot's last motion home [s]."""
+        return float(self.data["makespan_s"])
+
+    @property
+    def robot_idle_s(self) -> float:
+        """Total time the robot waits for the fixture [s]."""
+        return float(self.data["robot_idle_s"])
+
+    @property
+    def mode(self) -> str:
+        """``paper`` or ``fast``."""
+        return str(self.data["mode"])
+
+    @property
+    def holes(self) -> tuple[str, ...]:
+        """Hole ids in drilling order."""
+        return tuple(h["id"] for h in sorted(self.data["holes"], key=lambda h: h["drill_start_s"]))
+
+    @property
+    def lower_bound_s(self) -> float:
+        """A valid lower bound on the makespan [s] (diagnostics.lower_bound_s)."""
+        return float(self.data["diagnostics"]["lower_bound_s"])
+
+    @property
+    def model(self) -> PlanFile:
+        """The plan as the typed model (coordplan.plan.model.PlanFile); its
+        ``robot.trajectory`` holds the samples as numpy arrays (t, q, qd, qdd)."""
+        from coordplan.plan.model import PlanFile
+
+        return PlanFile.model_validate(self.data)
+
+    def write(self, out_dir: str | Path, csv: bool = False) -> list[Path]:
+        """Write plan.json, trajectory.npz, timings.json (and trajectory.csv with ``csv``) into ``out_dir``."""
+        from coordplan.plan.io import write_plan
+
+        return write_plan(Path(out_dir), self.data, {"total_s": self.wall_time_s} if self.wall_time_s else None,
+                          csv=csv)
+
+    def validate(self) -> list[Violation]:
+        """Re-check the plan independently (the validator of ``coordplan validate``)."""
+        from coordplan.plan.validate import validate_plan
+
+        return validate_plan(self.data)
+
+    def export(self, format: str, path: str | Path | None = None, rate_hz: float | None = None) -> str:
+        """The robot's motion for a controller: ``ros2`` (JointTrajectory YAML), ``pdl2`` (COMAU C5G
+        program) or ``csv``; resampled at ``rate_hz`` [Hz] and checked against the limits when given.
+
+        Returns:
+            The text (also written atomically to ``path`` when given).
+
+        Raises:
+            ExportError: unknown format, or the resampled motion breaks a joint limit (named).
+        """
+        from coordplan.atomic import write_atomic
+        from coordplan.export import ExportError, resample_trajectory, to_csv, to_pdl2, to_ros2_yaml
+        from coordplan.export.from_plan import check_against_limits, trajectory_from_plan
+
+        writers: dict[str, Callable[..., str]] = {"ros2": to_ros2_yaml, "pdl2": to_pdl2, "csv": to_csv}
+        if format not in writers:
+            raise ExportError("format", format, f"must be one of {', '.join(EXPORT_FORMATS)}")
+        traj = trajectory_from_plan(self.data)
+        if rate_hz is not None:
+            traj = resample_trajectory(traj, rate_hz)
+            over = check_against_limits(traj, self.data)
+            if over:
+                more = f" (and {len(over) - 1} more)" if len(over) > 1 else ""
+                raise ExportError("rate_hz", rate_hz, f"the resampled motion breaks a limit: {over[0]}{more}",
+                                  source=str(self.source) if self.source else None)
+        text = writers[format](traj)
+        if path is not None:
+            write_atomic(Path(path), text)
+        return text
+
+
+def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = None, *,
+         workcell: str | Path | None = None, seed: int = 0, period_s: float | None = None,
+         progress: Callable[[str], None] | None = None) -> Plan:
+    """Plan both robots for a job and return the validated plan.
+
+    Args:
+        problem: A Problem, or the path of a job TOML (or of a hole CSV, with ``workcell``).
+        mode: ``fast`` (Ruckig/TOPP-RA transfers) or ``paper`` (constant tool feed throughout, Eq. 12).
+        order: ``keep`` the hole table's order or ``optimize`` it; None: the job's own ``order``.
+        workcell: Workcell TOML for a hole CSV (or to override the job's).
+        seed: Seed of SARSA's exploration (same inputs and seed: the same plan, byte for byte).
+        period_s: Controller sampling period of the trajectory [s]; None: the default (4 ms).
+        progress: Called with each stage's name as it starts.
+
+    Raises:
+        ProblemError: a bad input, naming the file and field.
+        InfeasibleError, SolverError: the job cannot be planned (naming the hole or constraint).
+    """
+    from coordplan.plan import PlanSettings, make_plan
+    from coordplan.problem import Order, load_problem
+    from coordplan.timing.settings import Mode, TimingSettings
+
+    if isinstance(problem, (str, Path)):
+        p = Path(problem)
+        if p.suffix.lower() == ".csv":
+            problem = load_problem(None, workcell=workcell, holes_csv=p)
+        else:
+            problem = load_problem(p, workcell=workcell)
+    timing = TimingSettings(mode=Mode(mode)) if period_s is None else TimingSettings(mode=Mode(mode), period=period_s)
+    from coordplan.fixture.settings import FixtureSettings
+
+    settings = PlanSettings(timing=timing, fixture=FixtureSettings(seed=seed),
+                            order=None if order is None else Order(order))
+    t0 = time.perf_counter()
+    bundle = make_plan(problem, settings, progress=progress)
+    return Plan(bundle.plan, bundle, None, time.perf_counter() - t0)
+
+
+def load_plan(path: str | Path) -> Plan:
+    """Read a plan file (plan.json and the trajectory.npz it names), schema-checked.
+
+    Raises:
+        PlanFileError: missing, truncated, edited or not a plan file (naming the field).
+    """
+    from coordplan.plan.io import load_plan as _load
+
+    return Plan(_load(Path(path)), None, Path(path))
+
+
+def validate(plan: Plan | dict[str, Any] | str | Path) -> list[Violation]:
+    """Every violation of a plan (a Plan, a plan dict, or a plan.json path); empty when valid."""
+    from coordplan.plan.validate import validate_plan
+
+    if isinstance(plan, (str, Path)):
+        plan = load_plan(plan)
+    data = plan.data if isinstance(plan, Plan) else plan
+    return validate_plan(data)
+
+
+__all__ = ["EXPORT_FORMATS", "Plan", "load_plan", "plan", "validate"]

@@ -1,0 +1,27 @@
+"""One way to write a file so that it is never seen half-written."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def temporary_beside(path: Path, data: bytes | str) -> Path:
+    """Write ``data`` to a hidden temporary beside ``path`` and return it (rename it into place)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    if isinstance(data, str):
+        tmp.write_text(data)
+    else:
+        tmp.write_bytes(data)
+    return tmp
+
+
+def write_atomic(path: Path, data: bytes | str) -> Path:
+    """Write ``data`` to ``path`` through a temporary beside it and a rename."""
+    path = Path(path)
+    os.replace(temporary_beside(path, data), path)
+    return path
+
+
+__all__ = ["temporary_beside", "write_atomic"]

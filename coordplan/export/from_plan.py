@@ -1,0 +1,102 @@
+"""From a plan (as ``load_plan`` returns it, or a PlanBundle's dict) to the exports' input, and the
+check of a resampled trajectory against the plan's joint limits.
+
+``coordplan export`` runs: load_plan -> ``trajectory_from_plan`` -> (``resample_trajectory`` at
+``--rate-hz``, then ``check_against_limits``) -> to_ros2_yaml / to_pdl2 / to_csv.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from coordplan.export.model import URDF_JOINT_NAMES, ExportError, ExportSegment, ExportTrajectory
+
+#: Slack on the joint limits for a resampled trajectory [fraction of the limit] (assumption: the
+#: same 1e-3 the validator allows on joint speeds, plan/validate.py).
+LIMIT_SLACK = 1e-3
+#: Samples and segment boundaries this close are one instant [s] (plan.json rounds times to 1e-9 s
+#: each on its own, so one instant can be written as two times 1e-9 s apart).
+SNAP_S = 2e-9
+#: Slack on the joint position limits [rad] (assumption: the validator's ANGLE_SLACK_RAD order).
+ANGLE_SLACK_RAD = 1e-6
+
+
+def trajectory_from_plan(plan: dict[str, Any]) -> ExportTrajectory:
+    """The plan's samples and segment table as an ExportTrajectory.
+
+    Raises:
+        ExportError: the plan has no velocities and accelerations (a plan file of format 1, or a
+            hand-made one with t and q only), or its segments do not fit its samples.
+    """
+    tr = plan["robot"]["trajectory"]
+    missing = [k for k in ("qd", "qdd") if k not in tr]
+    if missing:
+        raise ExportError(f"robot.trajectory.{missing[0]}", None,
+                          "the plan has no joint velocities/accelerations (plan it again with this coordplan)")
+    t = np.asarray(tr["t"], dtype=float)
+    q, qd, qdd = (np.asarray(tr[k], dtype=float) for k in ("q", "qd", "qdd"))
+    # A segment's end and the next one's start can be two samples 1e-9 s apart (each rounded to
+    # the file's 1e-9 s on its own); a controller needs them as one: keep the later (its state is
+    # the next segment's, as at every shared instant).
+    keep = np.append(np.diff(t) > SNAP_S, True)
+    t, q, qd, qdd = t[keep], q[keep], qd[keep], qdd[keep]
+    holes = {h["id"]: h for h in plan.get("holes", [])}
+    dwell = float(plan.get("process", {}).get("dwell_s", 0.0))
+    def snap(x: float) -> float:
+        # Boundaries are rounded to 1e-9 s on their own in plan.json; put each on its sample.
+        i = int(np.clip(np.searchsorted(t, x), 1, len(t) - 1))
+        j = i - 1 if abs(t[i - 1] - x) <= abs(t[i] - x) else i
+        return float(t[j]) if abs(t[j] - x) <= SNAP_S else x
+
+    segs = []
+    for s in plan["segments"]:
+        kind = s["kind"]
+        hole = s.get("hole") or ""
+        tcp = holes.get(hole, {}).get("position") if kind == "stroke" else None
+        segs.append(ExportSegment(kind, hole, snap(float(s["start_s"])), snap(float(s["end_s"])), s.get("method", ""),
+                                  dwell_s=dwell if kind == "stroke" else 0.0,
+                                  tcp_bottom_mm=tuple(tcp) if tcp is not None else None))
+    name = str(plan.get("problem", {}).get("name", "coordplan"))
+    return ExportTrajectory(URDF_JOINT_NAMES, t - t[0], q, qd, qdd,
+                            tuple(_shift(s, float(t[0])) for s in segs),
+                            float(plan["process"]["tool_v_mm_s"]), program_name=name,
+                            source_problem=str(plan.get("problem", {}).get("path", "")),
+                            coordplan_version=str(plan.get("coordplan_version", "")))
+
+
+def _shift(s: ExportSegment, t0: float) -> ExportSegment:
+    if t0 == 0.0:
+        return s
+    from dataclasses import replace
+
+    return replace(s, start_s=s.start_s - t0, end_s=s.end_s - t0)
+
+
+def check_against_limits(traj: ExportTrajectory, plan: dict[str, Any]) -> list[str]:
+    """Joint positions, speeds and accelerations of ``traj`` against the plan's limits.
+
+    Returns:
+        One line per joint and quantity over its limit (time, value, limit); empty when within.
+    """
+    robot = plan["robot"]
+    out = []
+    lim = np.asarray(robot["joint_limits"], dtype=float)
+    checks = [("position", traj.q, None), ("speed", traj.qd, np.asarray(robot["velocity_limits"], dtype=float)),
+              ("acceleration", traj.qdd, np.asarray(robot["acceleration_limits"], dtype=float))]
+    for what, x, bound in checks:
+        for j in range(x.shape[1]):
+            if bound is None:
+                over = np.maximum(lim[j, 0] - x[:, j], x[:, j] - lim[j, 1]) - ANGLE_SLACK_RAD
+                unit, shown = "rad", f"[{lim[j, 0]:.6f}, {lim[j, 1]:.6f}]"
+            else:
+                over = np.abs(x[:, j]) - bound[j] * (1.0 + LIMIT_SLACK)
+                unit, shown = ("rad/s" if what == "speed" else "rad/s^2"), f"{bound[j]:.4f}"
+            if np.any(over > 0):
+                i = int(np.argmax(over))
+                out.append(f"joint{j + 1} {what} {x[i, j]:.6f} {unit} at t = {traj.t[i]:.4f} s, limit {shown} {unit}")
+    return out
+
+
+__all__ = ["LIMIT_SLACK", "check_against_limits", "trajectory_from_plan"]

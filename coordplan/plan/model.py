@@ -1,0 +1,352 @@
+"""The plan file's typed model (pydantic v2): what plan.json holds, field by field.
+
+``PlanFile`` is the format: ``load_plan`` checks every plan file with it (one line naming the
+field when it does not fit), ``make_plan`` checks every plan it builds with it before writing,
+``coordplan.Plan.model`` gives typed access (``plan.model.robot.joint_limits``), and
+``plan.schema.json`` is generated from it (``python -m coordplan.plan.model > plan.schema.json``;
+a test keeps the file in step). Units in the field names (mm, s, rad), as in the file.
+
+Blocks accept keys the model does not list (``extra="allow"``): diagnostics grow with the solvers,
+and a reader of an older or newer minor variant should not fail on them; everything the
+validator relies on is typed and required here.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from annotated_types import Len
+from pydantic import BaseModel, ConfigDict, Field, InstanceOf, ValidationError
+from pydantic.json_schema import SkipJsonSchema
+
+#: plan.json's format_version written and read by this coordplan.
+FORMAT_VERSION = 2
+
+Vec3 = Annotated[list[float], Len(3, 3)]
+Vec2 = Annotated[list[float], Len(2, 2)]
+Range = Annotated[list[float], Len(2, 2)]
+Row4 = Annotated[list[float], Len(4, 4)]
+Mat4 = Annotated[list[Row4], Len(4, 4)]
+Joint6 = Annotated[list[float], Len(6, 6)]
+Pin = Annotated[list[int], Len(2, 2)]
+Pins3 = Annotated[list[Pin], Len(3, 3)]
+NonNeg = Annotated[float, Field(ge=0)]
+Pos = Annotated[float, Field(gt=0)]
+
+
+class _Block(BaseModel):
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+
+class Mode(str, enum.Enum):
+    """How the robot travels between holes (coordplan.timing.settings.Mode)."""
+
+    PAPER = "paper"
+    FAST = "fast"
+
+
+class SegmentKind(str, enum.Enum):
+    """Kinds of robot segments."""
+
+    HOME_MOVE = "home-move"
+    TRANSFER = "transfer"
+    STROKE = "stroke"
+
+
+class Units(_Block):
+    length: Literal["mm"]
+    time: Literal["s"]
+    angle: Literal["rad"]
+
+
+class HoleRow(_Block):
+    """A hole as the user's table gave it (the validator checks the drilling against these)."""
+
+    id: str
+    x_mm: float
+    y_mm: float
+    z_mm: float | None = None
+    normal: Vec3 | None = None
+
+
+class ProblemInfo(_Block):
+    name: str
+    path: str
+    holes: int | None = None
+    hole_table: list[HoleRow] | None = None
+
+
+class Surface(_Block):
+    kind: str
+    degree: int
+    coefficients_mm: list[float]
+
+
+class Mesh(_Block):
+    vertices_mm: list[Vec3]
+    faces: list[Annotated[list[int], Len(3, 3)]]
+    source: str | None = None
+    fit_max_residual_mm: float | None = None
+
+
+class SheetInfo(_Block):
+    outline: list[Vec2]
+    height_mm: float
+    thickness_mm: float
+    surface: Surface
+    mesh: Mesh | None = None
+
+
+class DHRow(_Block):
+    theta_offset_rad: float
+    d_mm: float
+    a_mm: float
+    alpha_rad: float
+
+
+class Body(_Block):
+    """A collision body: a capsule or cylinder along a_mm -> b_mm in DH frame ``frame``."""
+
+    name: str
+    frame: int
+    shape: Literal["capsule", "cylinder"]
+    a_mm: Vec3
+    b_mm: Vec3
+    radius_mm: NonNeg
+    cutting: bool = False
+
+
+class TrajectoryRef(_Block):
+    """plan.json's pointer to the samples (trajectory.npz, docs/plan_format.md)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    file: Annotated[str, Field(min_length=1)]
+    samples: Annotated[int, Field(ge=2)]
+    sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
+    encoding: str
+    columns: dict[str, str]
+    start_s: float | None = None
+    end_s: float | None = None
+
+
+class InlineTrajectory(_Block):
+    """Samples inline (hand-made or hand-edited plans): t [s], q [rad] (qd, qdd optional)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    t: Annotated[list[float], Len(2)]
+    q: Annotated[list[Joint6], Len(2)]
+    qd: list[Joint6] | None = None
+    qdd: list[Joint6] | None = None
+
+
+class SampledTrajectory(BaseModel):
+    """The samples in memory (a plan from make_plan or load_plan): numpy arrays t (N,) [s], q, qd,
+    qdd (N, 6) [rad, rad/s, rad/s^2]. Not part of the file format (left out of the schema)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, arbitrary_types_allowed=True)
+    t: InstanceOf[np.ndarray]
+    q: InstanceOf[np.ndarray]
+    qd: InstanceOf[np.ndarray] | None = None
+    qdd: InstanceOf[np.ndarray] | None = None
+
+
+class RobotInfo(_Block):
+    dh: Annotated[list[DHRow], Len(6, 6)]
+    tool: Mat4
+    base_in_world: Mat4
+    joint_limits: Annotated[list[Range], Len(6, 6)]
+    velocity_limits: Annotated[list[Pos], Len(6, 6)]
+    acceleration_limits: Annotated[list[Pos], Len(6, 6)] | None = None
+    jerk_limits: Annotated[list[Pos], Len(6, 6)] | None = None
+    eta: Pos
+    home: Joint6
+    trajectory: Annotated[SkipJsonSchema[SampledTrajectory] | TrajectoryRef | InlineTrajectory,
+                          Field(union_mode="left_to_right")]
+    name: str | None = None
+    bodies: list[Body] | None = None
+
+
+class Ramps(_Block):
+    start: NonNeg
+    bottom: NonNeg
+    end: NonNeg
+
+
+class HoleResult(_Block):
+    id: str
+    position: Vec3
+    normal: Vec3
+    drill_start_s: float
+    drill_end_s: float
+    ramps_s: Ramps | None = None
+
+
+class ProcessInfo(_Block):
+    tool_v_mm_s: Pos
+    safe_d_mm: Pos
+    max_support_d_mm: Pos
+    clearance_mm: float
+    drill_depth_mm: float
+    position_tolerance_mm: Pos
+    axis_tolerance_rad: Pos
+    edge_margin_mm: Annotated[float, Field(ge=0, description="smallest distance of a head centre from the sheet edge")]
+    hole_diameter_mm: Pos
+    dwell_s: NonNeg = 0.0
+    feed_tolerance: NonNeg | None = None
+
+
+class BenchPin(_Block):
+    row: int
+    col: int
+    xy: Vec2
+
+
+class BenchInfo(_Block):
+    pitch_mm: Pos
+    pins: list[BenchPin]
+
+
+class FixtureInfo(_Block):
+    agents: Annotated[int, Field(ge=1)]
+    head_side_mm: Pos
+    reach_mm: Range
+    head_z_mm: Range
+    pkm_range_rad: Range
+    head_separation_mm: Annotated[float, Field(ge=0, description="smallest distance of two engaged heads' centres")]
+    sad_fixed_s: float
+    sad_per_60deg_s: float
+    max_steps: int
+    pkm_rotation_fixed_s: NonNeg
+    pkm_rotation_per_rad_s: NonNeg
+    release_s: NonNeg
+    to_park_s: NonNeg
+    to_approach_s: NonNeg
+    engage_s: NonNeg
+    base_height_mm: NonNeg
+    pkm_radius_mm: NonNeg
+    head_height_mm: NonNeg
+
+
+class Segment(_Block):
+    kind: SegmentKind
+    hole: str
+    start_s: float
+    end_s: float
+    method: str
+
+
+class Support(_Block):
+    index: Annotated[int, Field(ge=0)]
+    agent: Annotated[int, Field(ge=0)]
+    head_position: Vec3
+    base_pins: Pins3
+    pkm_theta_rad: Annotated[float, Field(description="world direction of the head from the base's centre")]
+    pkm_rotation_rad: Annotated[float, Field(description="the PKM's rotation on its base, from the base's heading")]
+    head_yaw_rad: Annotated[float, Field(description="direction of the cup's first corner from its centre")]
+    engaged_s: float
+    released_s: float
+    holes: list[str]
+
+
+class BaseStep(_Block):
+    pivot: Pin
+    k: int
+    start_s: float
+    end_s: float
+    from_pins: Pins3
+    to_pins: Pins3
+    angle_deg: float | None = None
+
+
+class BaseMove(_Block):
+    agent: int
+    start_s: float
+    end_s: float
+    from_pins: Pins3
+    to_pins: Pins3
+    steps: Annotated[list[BaseStep], Len(1)]
+    to_support: Annotated[int, Field(ge=0)] | None = None
+    planned_by: Annotated[str | None, Field(description="sarsa, or dijkstra when SARSA's path was not used")] = None
+
+
+class Diagnostics(_Block):
+    nlp: dict[str, Any]
+    timing: dict[str, Any]
+    fixture: dict[str, Any]
+    sarsa: list[Any]
+    time_plan: dict[str, Any]
+    lower_bound_s: float | None = None
+    lower_bound_method: str | None = None
+    lower_bound_gap: float | None = None
+
+
+class PlanFile(_Block):
+    """plan.json, format version 2 (docs/plan_format.md)."""
+
+    format: Literal["coordplan-plan"]
+    format_version: Literal[2]
+    coordplan_version: str | None = None
+    units: Units
+    mode: Mode
+    makespan_s: NonNeg
+    drilling_span_s: NonNeg | None = None
+    robot_idle_s: NonNeg | None = None
+    problem: ProblemInfo
+    sheet: SheetInfo | None = None
+    robot: RobotInfo
+    holes: list[HoleResult]
+    process: ProcessInfo
+    bench: BenchInfo
+    fixture: FixtureInfo
+    segments: list[Segment] | None = None
+    supports: list[Support]
+    base_moves: list[BaseMove]
+    diagnostics: Diagnostics
+
+
+def json_schema() -> dict[str, Any]:
+    """The JSON Schema of plan.json (draft 2020-12), generated from PlanFile."""
+    schema = PlanFile.model_json_schema()
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema",
+            "$id": "https://coordplan.example/plan.schema.json",
+            "title": f"coordplan plan file (format version {FORMAT_VERSION})",
+            "description": "A validated drilling plan: mm, rad and s, world frame (origin at the bench's front-right "
+                           "corner, z up). Generated from coordplan.plan.model.PlanFile; see docs/plan_format.md.",
+            **{k: v for k, v in schema.items() if k != "title" and k != "description"}}
+
+
+def schema_text() -> str:
+    """plan.schema.json's content."""
+    return json.dumps(json_schema(), indent=1, sort_keys=True) + "\n"
+
+
+def first_error(exc: ValidationError) -> str:
+    """The first error of a pydantic ValidationError on one line: ``dotted.field: message``."""
+    e = exc.errors(include_url=False)[0]
+    loc = [str(p) for p in e["loc"]]
+    # Drop the union member names pydantic adds to the path (robot.trajectory.TrajectoryRef...).
+    loc = [p for p in loc if p not in {"TrajectoryRef", "InlineTrajectory", "SampledTrajectory"}]
+    where = ".".join(loc) or "<root>"
+    got = e.get("input")
+    shown = "" if isinstance(got, dict) else f" (got {json.dumps(got)[:60]})" if _jsonable(got) else ""
+    return f"{where}: {e['msg']}{shown}"
+
+
+def _jsonable(x: Any) -> bool:
+    try:
+        json.dumps(x)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+if __name__ == "__main__":  # pragma: no cover - regenerates plan.schema.json
+    import sys
+
+    sys.stdout.write(schema_text())
+
+
+__all__ = ["FORMAT_VERSION", "PlanFile", "first_error", "json_schema", "schema_text"]

@@ -1,0 +1,140 @@
+"""``coordplan export`` on a real plan: every format read back and compared with the plan file,
+resampling checked against the plan's limits, refusals in one line (issue 17, item 3)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import PROBLEMS
+
+from coordplan.export import read_csv, read_pdl2, read_ros2_yaml
+from coordplan.export.from_plan import LIMIT_SLACK, check_against_limits, trajectory_from_plan
+from coordplan.plan import load_plan
+
+#: ROS 2 round trip [rad]: the issue's bar.
+ROS_RAD = 1e-6
+#: Times [s]: ROS 2 Duration resolves 1 ns; the plan file 1e-9 s.
+TIME_S = 2e-9
+#: PDL2 joint targets [deg]: the issue's bar.
+PDL2_DEG = 1e-3
+#: CSV [rad]: repr floats, exact.
+CSV_RAD = 1e-9
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "coordplan", *args], capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("uneven")
+    r = _cli("plan", str(PROBLEMS / "paper_close_uneven.toml"), "--out", str(out), "--mode", "fast", "--quiet")
+    assert r.returncode == 0, r.stderr
+    return out / "plan.json"
+
+
+def test_ros2_export_is_the_plan(planned: Path, tmp_path: Path) -> None:
+    out = tmp_path / "traj.yaml"
+    r = _cli("export", str(planned), "--format", "ros2", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    plan = load_plan(planned)
+    tr = plan["robot"]["trajectory"]
+    back = read_ros2_yaml(out.read_text())
+    assert back.joint_names == ("joint1", "joint2", "joint3", "joint4", "joint5", "joint6")
+    assert back.t[0] == 0.0
+    assert np.abs(back.q[0] - np.asarray(plan["robot"]["home"])).max() <= ROS_RAD  # starts at home, at rest
+    # Every plan sample is exported, but for the earlier of two written 1e-9 s apart (one instant).
+    t = tr["t"] - tr["t"][0]
+    kept = np.append(np.diff(t) > TIME_S, True)
+    assert len(back.t) == kept.sum() and (~kept).sum() <= len(plan["segments"])
+    for a, b in ((back.q, tr["q"]), (back.qd, tr["qd"]), (back.qdd, tr["qdd"])):
+        assert np.abs(a - b[kept]).max() <= ROS_RAD
+    assert np.abs(back.t - t[kept]).max() <= TIME_S
+
+
+def test_pdl2_export_has_every_hole_and_the_stroke_states(planned: Path, tmp_path: Path) -> None:
+    out = tmp_path / "prog.pdl"
+    r = _cli("export", str(planned), "--format", "pdl2", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    plan = load_plan(planned)
+    prog = read_pdl2(out.read_text())
+    assert list(prog.holes) == [h["id"] for h in plan["holes"]]
+    tr = plan["robot"]["trajectory"]
+    t = tr["t"]
+    strokes = {k: s for k, s in enumerate(plan["segments"]) if s["kind"] == "stroke"}
+    seen = 0
+    for tg in prog.targets:
+        if tg.kind != "stroke":
+            continue
+        seen += 1
+        i = int(np.argmin(np.abs(t - tg.t_s)))
+        assert abs(t[i] - tg.t_s) <= TIME_S
+        assert np.abs(tg.q_deg - np.degrees(tr["q"][i])).max() <= PDL2_DEG
+        assert tg.lin_spd_m_s == pytest.approx(plan["process"]["tool_v_mm_s"] / 1000, abs=1e-12)
+    assert seen == 2 * len(strokes)  # bottom and back up, per hole
+
+
+def test_csv_export_and_resampling_keep_the_limits(planned: Path, tmp_path: Path) -> None:
+    plan = load_plan(planned)
+    for rate in (None, 50.0, 125.0, 1000.0):
+        out = tmp_path / f"traj_{rate}.csv"
+        args = ["export", str(planned), "--format", "csv", "--out", str(out)]
+        if rate is not None:
+            args += ["--rate-hz", str(rate)]
+        r = _cli(*args)
+        assert r.returncode == 0, r.stderr
+        back = read_csv(out.read_text())
+        if rate is None:
+            tr = plan["robot"]["trajectory"]
+            kept = np.append(np.diff(tr["t"]) > TIME_S, True)  # one instant written twice: once
+            assert np.abs(back.q - tr["q"][kept]).max() <= CSV_RAD
+            continue
+        # On the new grid (plus every segment boundary), and within the plan's limits.
+        assert np.all(np.diff(back.t) <= 1.0 / rate + TIME_S)
+        vmax = np.asarray(plan["robot"]["velocity_limits"])
+        amax = np.asarray(plan["robot"]["acceleration_limits"])
+        assert (np.abs(back.qd) <= vmax * (1 + LIMIT_SLACK)).all()
+        assert (np.abs(back.qdd) <= amax * (1 + LIMIT_SLACK)).all()
+        # Every segment boundary is a sample, with the plan's state there.
+        tr = plan["robot"]["trajectory"]
+        for s in plan["segments"]:
+            i = int(np.argmin(np.abs(back.t - s["start_s"])))
+            assert abs(back.t[i] - s["start_s"]) <= TIME_S
+            j = int(np.argmin(np.abs(tr["t"] - s["start_s"])))
+            assert np.abs(back.q[i] - tr["q"][j]).max() <= CSV_RAD
+
+
+def test_a_resampling_over_the_limits_is_refused_by_name(planned: Path, tmp_path: Path) -> None:
+    """The limit check is real: with J2's acceleration limit below what the plan uses, the resampled
+    motion is refused in one line naming the joint, and no file is written."""
+    plan = json.loads(planned.read_text())
+    plan["robot"]["acceleration_limits"][1] = 0.01
+    d = tmp_path / "edited"
+    d.mkdir()
+    (d / "plan.json").write_text(json.dumps(plan))
+    (d / "trajectory.npz").write_bytes(planned.with_name("trajectory.npz").read_bytes())
+    out = tmp_path / "x.yaml"
+    r = _cli("export", str(d / "plan.json"), "--format", "ros2", "--rate-hz", "100", "--out", str(out))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    line = r.stderr.strip()
+    assert "\n" not in line and "joint2 acceleration" in line and "--rate-hz" in line
+    assert not out.exists()
+    loaded = load_plan(d / "plan.json")
+    over = check_against_limits(trajectory_from_plan(loaded), loaded)
+    assert over and over[0].startswith("joint2 acceleration")
+
+
+def test_export_refuses_a_plan_without_velocities(planned: Path, tmp_path: Path) -> None:
+    plan = load_plan(planned)
+    tr = plan["robot"]["trajectory"]
+    from coordplan.plan.io import dumps
+
+    plan["robot"]["trajectory"] = {"t": tr["t"], "q": tr["q"]}
+    (tmp_path / "plan.json").write_text(dumps(plan))
+    r = _cli("export", str(tmp_path / "plan.json"), "--format", "ros2", "--out", str(tmp_path / "x.yaml"))
+    assert r.returncode == 2 and "robot.trajectory.qd" in r.stderr and "Traceback" not in r.stderr

@@ -1,0 +1,68 @@
+"""The typed plan model (coordplan.plan.model): the schema is generated from it, every written plan
+fits it and comes back unchanged through it, and a broken field is refused by name."""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+
+import jsonschema
+import pytest
+from conftest import PROBLEMS
+
+from coordplan.errors import PlanFileError
+from coordplan.plan import load_plan
+from coordplan.plan.io import SCHEMA_PATH
+from coordplan.plan.model import PlanFile, schema_text
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory) -> Path:
+    import coordplan
+
+    out = tmp_path_factory.mktemp("even")
+    coordplan.plan(PROBLEMS / "paper_close_even.toml", mode="paper").write(out)
+    return out / "plan.json"
+
+
+def test_schema_file_is_generated_from_the_model() -> None:
+    assert SCHEMA_PATH.read_text() == schema_text(), "run: python -m coordplan.plan.model > coordplan/plan/plan.schema.json"
+
+
+def test_a_written_plan_fits_the_model_and_the_schema(written: Path) -> None:
+    raw = json.loads(written.read_text())
+    model = PlanFile.model_validate(raw)
+    assert model.robot.trajectory.file == "trajectory.npz"
+    assert len(model.holes) == len(raw["holes"]) and model.mode.value == raw["mode"]
+    # Nothing is lost or changed going through the model (extra keys are kept as they are).
+    assert model.model_dump(mode="json", exclude_unset=True) == raw
+    jsonschema.validate(raw, json.loads(SCHEMA_PATH.read_text()))
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda p: p["holes"][0].update(position=[1.0, 2.0]), r"holes\.0\.position: List should have at least 3 items"),
+    (lambda p: p["supports"][0].pop("engaged_s"), r"supports\.0\.engaged_s: Field required"),
+    (lambda p: p.update(mode="slow"), r"mode: Input should be 'paper' or 'fast'"),
+    (lambda p: p["segments"][0].update(kind="hover"), r"segments\.0\.kind: Input should be 'home-move', 'transfer' or 'stroke'"),
+    (lambda p: p["robot"]["velocity_limits"].__setitem__(2, -1.0), r"robot\.velocity_limits\.2: Input should be greater than 0"),
+    (lambda p: p.update(format_version=1), r"format_version: Input should be 2"),
+])
+def test_a_broken_field_is_refused_by_name(written: Path, tmp_path: Path, edit, message: str) -> None:
+    raw = json.loads(written.read_text())
+    bad = copy.deepcopy(raw)
+    edit(bad)
+    (tmp_path / "plan.json").write_text(json.dumps(bad))
+    (tmp_path / "trajectory.npz").write_bytes(written.with_name("trajectory.npz").read_bytes())
+    with pytest.raises(PlanFileError, match=message) as exc:
+        load_plan(tmp_path / "plan.json")
+    assert "\n" not in str(exc.value) and str(exc.value).startswith(str(tmp_path / "plan.json"))
+
+
+def test_typed_access_from_the_api(written: Path) -> None:
+    import coordplan
+
+    p = coordplan.load_plan(written)
+    m = p.model
+    assert m.makespan_s == p.makespan_s and len(m.robot.joint_limits) == 6
+    assert {s.kind.value for s in m.segments} <= {"home-move", "transfer", "stroke"}
