@@ -60,7 +60,9 @@ def write_figures(stem: str, mode: str, repeats: int) -> dict[str, float]:
         with tempfile.TemporaryDirectory() as d:
             t = time.perf_counter()
             clean, _ = split_timings(b.plan)
-            (Path(d) / "plan.json").write_text(dumps(clean))  # samples inline, as format 1 wrote them
+            tr = clean["robot"]["trajectory"]  # format 1 wrote t and q inline (no qd, qdd)
+            clean = {**clean, "robot": {**clean["robot"], "trajectory": {"t": tr["t"], "q": tr["q"]}}}
+            (Path(d) / "plan.json").write_text(dumps(clean))
             (Path(d) / "trajectory.csv").write_text(trajectory_csv(clean))
             f1.append(time.perf_counter() - t)
             s1 = _size_mb(Path(d))

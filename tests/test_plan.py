@@ -257,3 +257,19 @@ def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, bundles) -> Non
     npz.unlink()
     with pytest.raises(PlanFileError, match=r"robot\.trajectory\.file: cannot read"):
         load_plan(tmp_path / "plan.json")
+
+
+@pytest.mark.parametrize("k", [999, 1000, 1001])
+def test_validator_step_check_sees_across_its_chunks(k: int, bundles, monkeypatch) -> None:
+    """The validator checks steps and speeds in chunks of samples; a jump at a chunk's edge is caught."""
+    import coordplan.plan.validate as V
+
+    monkeypatch.setattr(V, "VALIDATE_CHUNK_SAMPLES", 1000)
+    _, b = bundles[("paper_close_even", Mode.FAST)]
+    plan, _ = split_timings(b.plan)
+    tr = plan["robot"]["trajectory"]
+    q = np.array(tr["q"])
+    q[k, 3] += 0.2  # J4 jumps by more than eta between k-1 and k
+    bad = {**plan, "robot": {**plan["robot"], "trajectory": {**tr, "q": q}}}
+    found = [str(v) for v in validate_plan(bad) if "between samples" in str(v)]
+    assert found and "joint J4" in found[0]

@@ -115,3 +115,35 @@ def test_waits_hold_still(paths) -> None:
     assert waiting.any()
     assert np.abs(traj.qd[waiting]).max() == 0.0
     assert check_trajectory(pr, r, timing, traj, s).ok
+
+
+def test_vectorised_ruckig_sampling_equals_at_time() -> None:
+    """RuckigMove samples from Ruckig's profiles in numpy; the states equal Ruckig's own at_time
+    (random moves, some starting faster than the limits so that Ruckig brakes first)."""
+    import ruckig
+
+    from coordplan.timing.pieces import ruckig_states
+
+    rng = np.random.default_rng(11)
+    braked = 0
+    for trial in range(30):
+        n = 6
+        inp = ruckig.InputParameter(n)
+        inp.current_position = rng.uniform(-2, 2, n).tolist()
+        inp.target_position = rng.uniform(-2, 2, n).tolist()
+        inp.max_velocity = rng.uniform(0.5, 2, n).tolist()
+        inp.max_acceleration = rng.uniform(1, 5, n).tolist()
+        inp.max_jerk = rng.uniform(5, 50, n).tolist()
+        if trial % 3 == 0:  # start above the velocity limit: a brake pre-trajectory
+            inp.current_velocity = (np.array(inp.max_velocity) * rng.uniform(1.1, 1.5, n)).tolist()
+        traj = ruckig.Trajectory(n)
+        assert ruckig.Ruckig(n).calculate(inp, traj) == ruckig.Result.Working
+        t = np.concatenate([np.linspace(0.0, traj.duration, 501), [traj.duration * 1.1]])
+        got = ruckig_states(traj, t)
+        assert got is not None
+        braked += any(p.brake.duration > 0 for p in traj.profiles[0])
+        ref = [traj.at_time(float(x)) for x in t]
+        for i in range(3):
+            want = np.array([r[i] for r in ref])
+            assert np.abs(got[i] - want).max() < 1e-9, (trial, i)
+    assert braked >= 5  # the brake branch was exercised

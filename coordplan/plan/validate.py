@@ -23,6 +23,8 @@ from coordplan.plan.validate_collision import CollisionReport, check_collisions,
 TIME_SLACK_S = 1e-6
 #: Slack for joint limits and eta [rad].
 ANGLE_SLACK_RAD = 1e-7
+#: Samples checked at once for steps and speeds (assumption: keeps temporaries near 20 MB).
+VALIDATE_CHUNK_SAMPLES = 200_000
 #: Slack for distances [mm].
 LENGTH_SLACK_MM = 1e-6
 #: Shortest sample interval used for chord speeds [s]: joints are written to 1e-9 rad, so over
@@ -111,18 +113,30 @@ def validate_plan_report(plan: dict[str, Any]) -> tuple[list[Violation], Collisi
             out.append(Violation(float(t[i]), f"joint J{j + 1}", f"at {Q[i, j]:.6f} rad, outside its limits "
                                  f"[{lim[j, 0]:.6f}, {lim[j, 1]:.6f}] rad"))
     eta = float(robot["eta"])
-    steps = np.abs(np.diff(Q, axis=0))
-    if steps.size and steps.max() > eta + ANGLE_SLACK_RAD:
-        i, j = np.unravel_index(np.argmax(steps), steps.shape)
-        out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"changes by {steps[i, j]:.6f} rad between samples, "
-                             f"more than eta = {eta:.6f} rad"))
     vmax = np.asarray(robot["velocity_limits"], dtype=float)
-    dt = np.diff(t)[:, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        speed = np.where(dt > 0, steps / dt, 0.0)
-    if speed.size and (speed / vmax).max() > 1.0 + 1e-3:
-        i, j = np.unravel_index(np.argmax(speed / vmax), speed.shape)
-        out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"moves at {speed[i, j]:.4f} rad/s, above its "
+    # Largest joint step and speed between samples, in chunks (a 1000-hole paper plan has 1.9
+    # million samples; whole-array temporaries took 0.5 GB).
+    step_max, step_at, ratio_max, ratio_at, speed_at = 0.0, (0, 0), 0.0, (0, 0), 0.0
+    for a in range(0, len(Q) - 1, VALIDATE_CHUNK_SAMPLES):
+        b = min(len(Q), a + VALIDATE_CHUNK_SAMPLES + 1)
+        steps = np.abs(np.diff(Q[a:b], axis=0))
+        i, j = np.unravel_index(np.argmax(steps), steps.shape)
+        if steps[i, j] > step_max:
+            step_max, step_at = float(steps[i, j]), (a + int(i), int(j))
+        dt = np.diff(t[a:b])[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            speed = np.where(dt > 0, steps / dt, 0.0)
+        r = speed / vmax
+        i, j = np.unravel_index(np.argmax(r), r.shape)
+        if r[i, j] > ratio_max:
+            ratio_max, ratio_at, speed_at = float(r[i, j]), (a + int(i), int(j)), float(speed[i, j])
+    if step_max > eta + ANGLE_SLACK_RAD:
+        i, j = step_at
+        out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"changes by {step_max:.6f} rad between samples, "
+                             f"more than eta = {eta:.6f} rad"))
+    if ratio_max > 1.0 + 1e-3:
+        i, j = ratio_at
+        out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"moves at {speed_at:.4f} rad/s, above its "
                              f"{vmax[j]:.4f} rad/s limit"))
     makespan = float(plan["makespan_s"])
     if abs(makespan - float(t[-1])) > TIME_SLACK_S:

@@ -179,9 +179,55 @@ class RuckigMove:
     duration: float
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.clip(np.atleast_1d(t), 0.0, self.duration)
+        t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
+        fast = ruckig_states(self.traj, t)
+        if fast is not None:
+            return fast
         out = [self.traj.at_time(float(ti)) for ti in t]
         return (np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out]))
+
+
+def _integrate(dt: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """State after dt at constant jerk j from (p, v, a) (Ruckig's ``integrate``)."""
+    return (p + dt * (v + dt * (a / 2 + dt * j / 6)), v + dt * (a + dt * j / 2), a + dt * j)
+
+
+def ruckig_states(traj: ruckig.Trajectory, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Positions, velocities, accelerations (len(t), dofs) of a one-section Ruckig trajectory at
+    times t, evaluated from its profiles in numpy (Ruckig's own ``at_time`` per DOF: the brake
+    pre-trajectory, the seven constant-jerk phases, then constant velocity). Equal to ``at_time``
+    to round-off (tests/test_timing.py); None when the trajectory has several sections or an
+    acceleration pre-trajectory, which the caller then samples with ``at_time``."""
+    profiles = traj.profiles
+    if len(profiles) != 1:
+        return None
+    cols = []
+    for prof in profiles[0]:
+        if prof.accel.duration > 0:
+            return None
+        td = np.array(t, dtype=float)
+        pos, vel, acc = np.empty_like(td), np.empty_like(td), np.empty_like(td)
+        done = np.zeros(len(td), dtype=bool)
+        b = prof.brake
+        if b.duration > 0:
+            inb = td < b.duration
+            second = inb & (td >= b.t[0])
+            for idx, sel in ((0, inb & ~second), (1, second)):
+                dt = td[sel] - (b.t[0] if idx else 0.0)
+                pos[sel], vel[sel], acc[sel] = _integrate(dt, b.p[idx], b.v[idx], b.a[idx], b.j[idx])
+            done |= inb
+            td = td - b.duration
+        t_sum = np.cumsum(prof.t)
+        P, V, A, J = (np.asarray(x, dtype=float) for x in (prof.p, prof.v, prof.a, prof.j))
+        after = ~done & (td >= t_sum[-1])
+        pos[after], vel[after], acc[after] = _integrate(td[after] - t_sum[-1], P[-1], V[-1], A[-1], 0.0)
+        rest = ~done & ~after
+        k = np.searchsorted(t_sum, td[rest], side="right")
+        start = np.where(k > 0, t_sum[np.maximum(k - 1, 0)], 0.0)
+        pos[rest], vel[rest], acc[rest] = _integrate(td[rest] - start, P[k], V[k], A[k], J[k])
+        cols.append((pos, vel, acc))
+    return tuple(np.stack([c[i] for c in cols], axis=1) for i in range(3))  # type: ignore[return-value]
 
 
 def _limits(robot: Robot, fraction: float) -> tuple[np.ndarray, np.ndarray]:
