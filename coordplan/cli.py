@@ -156,7 +156,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from coordplan.errors import CoordplanError as _CE
     from coordplan.fixture.settings import FixtureSettings
     from coordplan.plan import PlanSettings, make_plan, write_diagnostics, write_plan
-    from coordplan.plan.io import split_timings
     from coordplan.problem import Order
     from coordplan.timing.settings import Mode, TimingSettings
 
@@ -181,10 +180,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
         write_diagnostics(out, details)
         raise
     status.done()
-    _, timings = split_timings(bundle.plan)
-    written = write_plan(out, bundle.plan, {"total_s": _time.perf_counter() - t0}, csv=args.csv)
+    plan, stage_times = bundle.plan, bundle.stage_times
+    del bundle  # the stage results (NLP, timing pieces, fixture) are not written: free them first
+    import gc
+
+    gc.collect()
+    written = write_plan(out, plan, {"total_s": _time.perf_counter() - t0}, csv=args.csv)
     if not args.quiet:
-        for line in _summary_lines(bundle.plan, bundle.stage_times):
+        for line in _summary_lines(plan, stage_times):
             print(line)
         print(f"wrote     {', '.join(str(p) for p in written if p.name != 'timings.json')}")
     if args.report:

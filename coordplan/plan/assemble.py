@@ -250,6 +250,11 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
             # plans, the first order's refusal is the one reported.
             first = first or exc
             refused.append(f"{_order_name(candidate)}: {exc.one_line()}")
+            # Its whole-path NLP (built for that order's structure) will not be solved again: a
+            # 1000-hole NLP kept in the build cache holds ~200 MB.
+            from coordplan.manipulator.nlp import build_nlp
+
+            build_nlp.cache_clear()
             continue
         ordering = candidate
         break

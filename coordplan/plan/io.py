@@ -103,7 +103,8 @@ def _split_trajectory(plan: dict[str, Any]) -> tuple[dict[str, Any], bytes | Non
 def write_plan(out_dir: Path, plan: dict[str, Any], extra_timings: dict[str, Any] | None = None,
                csv: bool = False) -> list[Path]:
     """Write plan.json, trajectory.npz and timings.json (and trajectory.csv with ``csv``) into
-    ``out_dir``, atomically: all files appear together or none does."""
+    ``out_dir``, atomically: all files appear together or none does. Without ``csv`` an earlier
+    run's trajectory.csv there is removed (it would not match the new plan)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     stripped, data = _split_trajectory(plan)
     clean, timings = split_timings(stripped)
@@ -117,6 +118,9 @@ def write_plan(out_dir: Path, plan: dict[str, Any], extra_timings: dict[str, Any
     tmps = [(_atomic_write(out_dir / name, content), out_dir / name) for name, content in files.items()]
     for tmp, final in tmps:
         os.replace(tmp, final)
+    stale = out_dir / "trajectory.csv"
+    if not csv and stale.exists():  # an earlier run's samples would contradict this plan
+        stale.unlink()
     return [final for _, final in tmps]
 
 

@@ -72,10 +72,10 @@ def decode_column(e: np.ndarray) -> np.ndarray:
 
 def trajectory_bytes(columns: dict[str, np.ndarray]) -> bytes:
     """The npz file's bytes for ``columns`` (t, q and, when present, qd, qdd)."""
-    def npy(name: str) -> bytes:
+    def npy(name: str) -> memoryview:
         member = io.BytesIO()
         np.lib.format.write_array(member, np.ascontiguousarray(encode_column(columns[name])), allow_pickle=False)
-        return member.getvalue()
+        return member.getbuffer()  # no copy of the member's bytes
 
     names = [k for k in COLUMNS if k in columns]
     with ThreadPoolExecutor(max_workers=min(len(names), os.cpu_count() or 1)) as pool:  # numpy frees the GIL
