@@ -33,6 +33,7 @@ chromium:
 # Two workers (the machine's two cores), one test file each at a time (module fixtures are built once).
 test: $(STAMP) chromium
 	$(BIN)/ruff check coordplan tests benchmarks problems examples
+	$(BIN)/mypy
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 clean:

@@ -6,6 +6,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from coordplan.errors import CoordplanError
 
@@ -28,7 +29,7 @@ class _Status:
 
         self.enabled = enabled and sys.stderr.isatty()
         self.t0 = _time.perf_counter()
-        self.live = None
+        self.live: Any = None  # rich.status.Status once shown
 
     def __call__(self, stage: str) -> None:
         import time as _time
@@ -71,9 +72,10 @@ def _load(args: argparse.Namespace):  # noqa: ANN202 - returns a Problem
 
     problem, holes, workcell = args.problem, args.holes, args.workcell
     if problem is not None and problem.suffix.lower() == ".csv":
-        problem, holes = None, problem
+        csv_path: Path = problem
+        problem, holes = None, csv_path
         if workcell is None:
-            workcell = holes.parent / DEFAULT_WORKCELL_NAME
+            workcell = csv_path.parent / DEFAULT_WORKCELL_NAME
             if not workcell.exists():
                 raise ProblemError("--workcell", None, f"a hole CSV needs a workcell (no {workcell})", str(holes))
     loaded = load_problem(problem, workcell=workcell, holes_csv=holes)
@@ -228,7 +230,7 @@ def cmd_export(args: argparse.Namespace) -> int:
             more = f" (and {len(over) - 1} more)" if len(over) > 1 else ""
             raise ExportError("--rate-hz", args.rate_hz, f"the resampled motion breaks a limit: {over[0]}{more}",
                               source=str(args.plan))
-    writers = {"ros2": to_ros2_yaml, "pdl2": to_pdl2, "csv": to_csv}
+    writers: dict[str, Callable[..., str]] = {"ros2": to_ros2_yaml, "pdl2": to_pdl2, "csv": to_csv}
     write_atomic(args.out, writers[args.format](traj))
     if not args.quiet:
         print(f"wrote     {args.out} ({args.format}, {len(traj.t)} samples, {traj.duration_s:.2f} s)")

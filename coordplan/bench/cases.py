@@ -41,7 +41,7 @@ def scale_holes(n: int) -> list[tuple[str, float, float]]:
     ny = math.ceil(n / nx)
     cx, cy = 1217.0, 1200.0
     x0, y0 = cx - spacing * (nx - 1) / 2.0, cy - spacing * (ny - 1) / 2.0
-    pts = []
+    pts: list[tuple[float, float]] = []
     for j in range(ny):
         cols = range(nx) if j % 2 == 0 else range(nx - 1, -1, -1)
         pts.extend((x0 + i * spacing, y0 + j * spacing) for i in cols)

@@ -58,7 +58,7 @@ def machine() -> dict[str, Any]:
     try:
         import casadi
 
-        versions["ipopt"] = "bundled with casadi " + casadi.__version__
+        versions["ipopt"] = "bundled with casadi " + getattr(casadi, "__version__", "?")
     except ImportError:  # pragma: no cover
         pass
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "versions": versions}
@@ -110,7 +110,7 @@ def run_task(task: Task) -> list[dict[str, Any]]:
         ts = TimingSettings(mode=mode)
         t0 = time.perf_counter()
         timing = time_robot(pr, path, ts, path_settings.transfer_cone)
-        per = {}
+        per: dict[str, Any] = {}
         for s in timing.segments:
             per.setdefault(s.method, []).append(s.time_spent)
         row("timing", time.perf_counter() - t0, {

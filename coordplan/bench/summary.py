@@ -140,7 +140,7 @@ def summarise(rows: list[dict[str, Any]], machine: dict[str, Any], plot: Path | 
         for m in modes:
             fd, fq = g.get((c, m, "fixture:program")), g.get((c, m, "fixture:goal-paper"))
             td, tq = g.get((c, m, "time_plan:program")), g.get((c, m, "time_plan:goal-paper"))
-            if not (fd and fq):
+            if not (fd and fq and td):
                 continue
             if "refused" in fq[0]["figures"]:
                 out.append(f"| {c} | {m} | {_med(td, 'makespan_s'):.1f} / refused: {fq[0]['figures']['refused']} |||||")

@@ -269,7 +269,7 @@ def to_pdl2(
         if s.waypoints_q is not None:
             w = np.vstack([traj.q[i0], s.waypoints_q[1:-1], traj.q[i1]])
             keep = subsample(w, max_step)
-            pts = [(w[j], None) for j in keep[1:-1]]
+            pts: list[tuple[np.ndarray, float | None]] = [(w[j], None) for j in keep[1:-1]]
         else:
             keep = subsample(traj.q[i0:i1 + 1], max_step)
             pts = [(traj.q[i0 + j], float(traj.t[i0 + j])) for j in keep[1:-1]]
@@ -559,14 +559,14 @@ def read_pdl2(text: str, axis_map: AxisMap | None = None, source: str | None = N
             var = mm.group(3).lower()
             if var not in declared:
                 raise err(no, stmt, f"{var} is not declared in VAR")
-            vals = values.get(var)
-            if vals is None or any(v is None for v in vals):
+            given = values.get(var)
+            if given is None or any(v is None for v in given):
                 raise err(no, stmt, f"{var} has no value for every axis")
             fly = mm.group(1).upper() == "MOVEFLY"
             if fly != bool(mm.group(4)):
                 raise err(no, stmt, "MOVEFLY needs ADVANCE (and MOVE takes none)")
             term = (mm.group(5) or state["$TERM_TYPE"] or "FINE").upper()
-            q_deg = np.array(vals, dtype=float)
+            q_deg = np.array(given, dtype=float)
             mt = _RE_T.search(comment)
             lin = state["$LIN_SPD"]
             fd = state["$FLY_DIST"]

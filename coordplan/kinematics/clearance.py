@@ -17,6 +17,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -59,7 +60,8 @@ def check_points(bodies: tuple[Body, ...], spacing: float | None = None) -> tupl
         if b.shape == Shape.CYLINDER:
             if L == 0.0:
                 raise ValueError(f"body {b.name}: a cylinder needs an axis of nonzero length")
-            axis = tuple(float(v) for v in (e - a) / L)
+            d = (e - a) / L
+            axis = (float(d[0]), float(d[1]), float(d[2]))
         for i in range(n + 1):
             p = a + (e - a) * (i / n)
             out.append(CheckPoint(b.name, b.frame, (float(p[0]), float(p[1]), float(p[2])), axis, float(b.radius)))
@@ -75,6 +77,7 @@ def lowest_points_symbolic(chain: Chain, q: ca.SX, points: tuple[CheckPoint, ...
     for cp in points:
         T = frames[cp.frame]
         c = ca.mtimes(T, ca.SX([cp.point[0], cp.point[1], cp.point[2], 1.0]))[:3]
+        drop: Any
         if cp.axis is None:
             drop = cp.radius
         else:
@@ -278,6 +281,7 @@ def highest_points_symbolic(chain: Chain, q: ca.SX, points: tuple[CheckPoint, ..
     for cp in points:
         T = frames[cp.frame]
         c = ca.mtimes(T, ca.SX([cp.point[0], cp.point[1], cp.point[2], 1.0]))[:3]
+        rise: Any
         if cp.axis is None:
             rise = cp.radius
         else:

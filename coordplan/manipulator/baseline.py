@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import functools
 import time
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -34,7 +35,7 @@ def _point_solver(robot: Robot) -> ca.Function:
     q = ca.SX.sym("q", 6)
     t = ca.SX.sym("t", 3)
     p, _ = fk_function(robot.chain)(q)
-    opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
+    opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
             "ipopt.max_iter": 200}
     return ca.nlpsol("paper_ik", "ipopt", {"x": q, "p": t, "f": ca.sumsqr(p - t)}, opts)
 

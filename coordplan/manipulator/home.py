@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -155,8 +156,9 @@ def home_move_solver(robot: Robot, skey: SurfaceKey, eta: float, K: int = HOME_M
     rows = home_row_function(robot, skey).map(K)(X, c)  # one SX function, mapped: cheap to build
     Q = ca.horzcat(qa, X, qb)
     D = Q[:, 1:] - Q[:, :-1]
-    nlp = {"x": ca.vec(X), "p": ca.vertcat(qa, qb, c), "f": ca.sumsqr(D), "g": ca.vertcat(ca.vec(rows), ca.vec(D))}
-    opts = {"print_time": False, "expand": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": 500,
+    nlp: dict[str, Any] = {"x": ca.vec(X), "p": ca.vertcat(qa, qb, c), "f": ca.sumsqr(D),
+                           "g": ca.vertcat(ca.vec(rows), ca.vec(D))}
+    opts: dict[str, Any] = {"print_time": False, "expand": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": 500,
             "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-8, "ipopt.mu_strategy": "adaptive",
             "ipopt.bound_relax_factor": 0.0, "hess_lag": _home_hessian(robot, skey, nc, K)}
     return ca.nlpsol("ns16_home_move", "ipopt", nlp, opts)

@@ -138,14 +138,16 @@ def _hessian_function(robot: Robot, skey: SurfaceKey, W: int, ws: list[int], ps:
     # Objective: w_s * sum |q_w - q_p|^2 + w_l * sum ((q - mid)/half)^2 -> constant patterns.
     import scipy.sparse as sps
 
-    rows, cols, vals = [], [], []
+    r_idx: list[int] = []
+    c_idx: list[int] = []
+    vals: list[float] = []
     for w, pw, c in zip(ws, ps, pair_weights):
         for a, b_, v in ((w, w, 2.0 * c), (pw, pw, 2.0 * c), (w, pw, -2.0 * c), (pw, w, -2.0 * c)):
             for k in range(6):
-                rows.append(6 * a + k)
-                cols.append(6 * b_ + k)
+                r_idx.append(6 * a + k)
+                c_idx.append(6 * b_ + k)
                 vals.append(v)
-    A = sps.csc_matrix((vals, (rows, cols)), shape=(6 * W, 6 * W))
+    A = sps.csc_matrix((vals, (r_idx, c_idx)), shape=(6 * W, 6 * W))
     A.sum_duplicates()
     lo = np.array(robot.lower_effective)
     hi = np.array(robot.upper)

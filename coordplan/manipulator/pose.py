@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -71,7 +72,7 @@ def pose_solver(robot: Robot, skey: SurfaceKey) -> ca.Function:
     g = ca.vertcat(g[:POSE_ROWS], g[POSE_ROWS:rows] + s)
     f = SLACK_WEIGHT * s + ca.sumsqr(q - q_ref)
     nlp = {"x": ca.vertcat(q, s), "p": ca.vertcat(t, u, v, n, c, q_ref), "f": f, "g": g}
-    opts = {"print_time": False, "expand": True, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": 200,
+    opts: dict[str, Any] = {"print_time": False, "expand": True, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": 200,
             "ipopt.tol": 1e-9, "ipopt.constr_viol_tol": 1e-9, "ipopt.mu_strategy": "adaptive"}
     return ca.nlpsol("ns16_pose", "ipopt", nlp, opts)
 

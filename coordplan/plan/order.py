@@ -103,7 +103,7 @@ def _clusters(problem: Problem):  # noqa: ANN202 - SupportClusters
         return support_clusters(xy, p.safe_d, p.max_support_d, outline=np.asarray(problem.sheet.outline, dtype=float),
                                 edge_margin=p.edge_margin, valid=lambda pts: valid_heads(problem, lat, pts), ids=ids)
     except InfeasibleError as exc:  # say why, as the fixture planner would: edge, height range or reach
-        name = (exc.culprits or [None])[0]
+        name = exc.culprits[0] if exc.culprits else None
         if name not in ids:
             raise
         raise explain_unsupported(problem, lat, ids.index(name), FixtureSettings()) from None

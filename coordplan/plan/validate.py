@@ -120,16 +120,16 @@ def validate_plan_report(plan: dict[str, Any]) -> tuple[list[Violation], Collisi
     for a in range(0, len(Q) - 1, VALIDATE_CHUNK_SAMPLES):
         b = min(len(Q), a + VALIDATE_CHUNK_SAMPLES + 1)
         steps = np.abs(np.diff(Q[a:b], axis=0))
-        i, j = np.unravel_index(np.argmax(steps), steps.shape)
-        if steps[i, j] > step_max:
-            step_max, step_at = float(steps[i, j]), (a + int(i), int(j))
+        si, sj = (int(x) for x in np.unravel_index(np.argmax(steps), steps.shape))
+        if steps[si, sj] > step_max:
+            step_max, step_at = float(steps[si, sj]), (a + si, sj)
         dt = np.diff(t[a:b])[:, None]
         with np.errstate(divide="ignore", invalid="ignore"):
             speed = np.where(dt > 0, steps / dt, 0.0)
         r = speed / vmax
-        i, j = np.unravel_index(np.argmax(r), r.shape)
-        if r[i, j] > ratio_max:
-            ratio_max, ratio_at, speed_at = float(r[i, j]), (a + int(i), int(j)), float(speed[i, j])
+        ri, rj = (int(x) for x in np.unravel_index(np.argmax(r), r.shape))
+        if r[ri, rj] > ratio_max:
+            ratio_max, ratio_at, speed_at = float(r[ri, rj]), (a + ri, rj), float(speed[ri, rj])
     if step_max > eta + ANGLE_SLACK_RAD:
         i, j = step_at
         out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"changes by {step_max:.6f} rad between samples, "

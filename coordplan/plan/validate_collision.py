@@ -276,7 +276,7 @@ def _mesh_lookup(sheet: dict[str, Any]) -> tuple[Any, Any, Any, np.ndarray, np.n
     return hit
 
 
-def surface_height(sheet: dict[str, Any], x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def surface_height(sheet: dict[str, Any], x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
     """The sheet's top z at (x, y) [mm]: the mesh's where the file has one (NaN off it), else the
     polynomial's, else the flat height."""
     if "mesh" in sheet:
@@ -287,7 +287,7 @@ def surface_height(sheet: dict[str, Any], x: np.ndarray, y: np.ndarray) -> np.nd
     surf = sheet.get("surface")
     if surf is None:
         return np.full(np.broadcast(np.asarray(x), np.asarray(y)).shape, float(sheet["height_mm"]))
-    return _poly_height(surf, x, y)
+    return _poly_height(surf, np.asarray(x, dtype=float), np.asarray(y, dtype=float))
 
 
 def surface_normal(sheet: dict[str, Any], x: float, y: float, h: float = 1e-3) -> np.ndarray:
@@ -481,7 +481,7 @@ def agent_solids(plan: dict[str, Any], base_pins: list[list[int]], head: np.ndar
     bench = plan["bench"]
     xy = {(p["row"], p["col"]): np.asarray(p["xy"], dtype=float) for p in bench["pins"]}
     pin_z = float(bench["pin_z_mm"])
-    tri = np.array([xy[tuple(p)] for p in base_pins])
+    tri = np.array([xy[(p[0], p[1])] for p in base_pins])
     top = pin_z + float(fx["base_height_mm"])
     I = coal.Transform3s()
     c_tri = tri.mean(axis=0)
@@ -826,9 +826,9 @@ def check_collisions(plan: dict[str, Any], t: np.ndarray, Q: np.ndarray, violati
                     prev = worst_bad.get(key)
                     if prev is None or d < prev[0]:
                         worst_bad[key] = (d, float(tt[k]))
-    for (body, obs), pm in report.pairs.items():
-        if body != "bit" and obs == "sheet" and pm.distance < report.minimum:
-            report.minimum, report.time, report.body, report.obstacle = pm.distance, pm.time, body, obs
+    for (body_name, obs_name), pm in report.pairs.items():
+        if body_name != "bit" and obs_name == "sheet" and pm.distance < report.minimum:
+            report.minimum, report.time, report.body, report.obstacle = pm.distance, pm.time, body_name, obs_name
     for (name, other), (d, tm) in sorted(worst_bad.items(), key=lambda kv: kv[1][1]):
         body = next(b for b in bodies if b.name == name)
         is_self = any(b.name == other for b in bodies)

@@ -681,7 +681,7 @@ def _timeline(plan: dict[str, Any], rp: _Replay, ag: int) -> list[tuple[float, f
     xy = _pins(plan)
     fx = plan["fixture"]
     after = float(fx["release_s"]) + float(fx["to_park_s"])
-    acts = {}
+    acts: dict[Any, Any] = {}
     for fa in plan.get("fixture_actions", []):
         acts.setdefault(fa["to_support"], {}).update({"to": fa})
         if fa.get("from_support") is not None:

@@ -214,12 +214,11 @@ def _sheet(t: _Table, base_dir: Path | None = None) -> Sheet:
         outline_raw = t.raw("outline_mm")
         if not isinstance(outline_raw, list):
             raise ProblemError(t._name("outline_mm"), outline_raw, "expected a list of [x, y] points")
-        outline = tuple(
-            checks.vector(f"{t._name('outline_mm')}[{i}]", p, 2) for i, p in enumerate(outline_raw)
-        )
+        pts = [checks.vector(f"{t._name('outline_mm')}[{i}]", p, 2) for i, p in enumerate(outline_raw)]
+        outline = tuple((float(p[0]), float(p[1])) for p in pts)
     if mesh is not None:
         height = t.num("height_mm", float(np.mean(mesh.vertices[:, 2])))
-        s = Sheet(outline=outline, height=height, thickness=t.num("thickness_mm"),  # type: ignore[arg-type]
+        s = Sheet(outline=outline, height=height, thickness=t.num("thickness_mm"),
                   shape=mesh.fit.surface, shape_note=f"from the mesh {Path(mesh.source).name}: {mesh.fit.describe()}",
                   mesh=mesh)
         c = np.mean(np.asarray(outline), axis=0)
@@ -228,7 +227,7 @@ def _sheet(t: _Table, base_dir: Path | None = None) -> Sheet:
             if not math.isfinite(float(mesh.height(q[0], q[1]))):
                 raise ProblemError(t._name("outline_mm"), list(p), "lies off the mesh: the mesh must cover the outline")
     else:
-        s = Sheet(outline=outline, height=t.num("height_mm"), thickness=t.num("thickness_mm"))  # type: ignore[arg-type]
+        s = Sheet(outline=outline, height=t.num("height_mm"), thickness=t.num("thickness_mm"))
     t.finish()
     return s
 

@@ -74,7 +74,7 @@ class MeshSurface:
 
     def facet_normal(self, x: float, y: float) -> np.ndarray:
         """Upward unit normal of the facet over (x, y) [-] (NaN off the mesh)."""
-        f = int(self._tri.get_trifinder()(np.array([float(x)]), np.array([float(y)]))[0])
+        f = int(np.asarray(self._tri.get_trifinder()(np.array([float(x)]), np.array([float(y)])))[0])
         if f < 0:
             return np.full(3, np.nan)
         p, q, r = self.vertices[self.faces[f]]

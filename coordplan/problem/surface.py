@@ -60,7 +60,7 @@ class PolySurface:
     def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
         """h(x, y) [mm] (numpy, broadcasting)."""
         u, v = self._uv(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-        return sum(c * u**i * v**j for c, (i, j) in zip(self.coefficients, monomials(self.degree)))  # type: ignore[return-value]
+        return sum(c * u**i * v**j for c, (i, j) in zip(self.coefficients, monomials(self.degree)))
 
     def gradient(self, x: np.ndarray | float, y: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """(dh/dx, dh/dy) [-] (numpy, broadcasting)."""

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
+from typing import Any
 
 from coordplan.atomic import write_atomic
 from coordplan.errors import PlanFileError
@@ -71,7 +73,7 @@ def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path
 
     # The clearance curve (every sample, vectorised) is computed once for both figures and the text.
     curve = C.clearance_curve(plan) if F.has_bodies(plan) else None
-    makers = (F.bench_view, F.joints_and_tcp, F.coordination, F.gantt, F.solver_evidence,
+    makers: tuple[Callable[..., Any], ...] = (F.bench_view, F.joints_and_tcp, F.coordination, F.gantt, F.solver_evidence,
               partial(F.clearance_pose, curve=curve), partial(F.clearance_time, curve=curve))
     figs = []
     for (name, alt), make in zip(FIGURES, makers):

@@ -68,7 +68,7 @@ def bench_view(plan: dict[str, Any], out: Path) -> Path:
         ax.add_patch(Polygon(base, closed=True, fill=False, ec=col, lw=1.2, ls="--", zorder=4))
         bc = base.mean(axis=0)
         ax.plot([bc[0], c[0]], [bc[1], c[1]], c=col, lw=0.6, alpha=0.7, zorder=4)
-        ax.annotate(str(s["index"] + 1), c, fontsize=7, color=col, ha="center", va="center", zorder=5)
+        ax.annotate(str(s["index"] + 1), (float(c[0]), float(c[1])), fontsize=7, color=col, ha="center", va="center", zorder=5)
     for a in range(int(plan["fixture"]["agents"])):
         ax.plot([], [], c=AGENT_COLOURS[a % len(AGENT_COLOURS)], lw=6, alpha=0.5, label=f"agent {a + 1}: heads, bases (dashed)")
     ax.set_aspect("equal")
@@ -337,7 +337,7 @@ def clearance_pose(plan: dict[str, Any], out: Path, curve: Any = None) -> Path:
         R = side / math.sqrt(3.0)
         cup = np.array([[h[0] + R * math.cos(yaw + k * 2 * math.pi / 3), h[1] + R * math.sin(yaw + k * 2 * math.pi / 3)]
                         for k in range(3)])
-        kw = dict(closed=True, fc="none", ec=col, hatch="////", lw=1.0, zorder=2)
+        kw: dict[str, Any] = dict(closed=True, fc="none", ec=col, hatch="////", lw=1.0, zorder=2)
         a_top.add_patch(Polygon(cup, **kw))
         prism = np.vstack([np.column_stack([cup, np.full(3, h[2])]), np.column_stack([cup, np.full(3, h[2] - hh)])])
         for ax in (a_el, a_zoom):

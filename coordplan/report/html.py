@@ -127,7 +127,7 @@ def page(plan: dict[str, Any], figures: list[tuple[Path, str]], animation: Path 
         status, '<p id="img-check">images not checked</p>',
         "<h2>What was planned</h2>",
     ]
-    by_section = {"planned": [], "clearance": [], "evidence": []}
+    by_section: dict[str, list[Any]] = {"planned": [], "clearance": [], "evidence": []}
     for path, alt in figures:
         key = "clearance" if path.name in CLEARANCE_FIGURES else "evidence" if path.name in EVIDENCE_FIGURES else "planned"
         by_section[key].append((path, alt))

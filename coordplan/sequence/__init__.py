@@ -119,7 +119,7 @@ def sequence_holes(costs: CostMatrix, settings: SequenceSettings | None = None,
         if m is SequenceMethod.ORTOOLS_CLUSTERED and clusters is None:
             raise ProblemError("settings.method", m.value, "needs support clusters (pass clusters=...)")
         limit = s.solution_limit if s.solution_limit is not None else default_solution_limit(n)
-        labels = clusters.labels if m is SequenceMethod.ORTOOLS_CLUSTERED else None
+        labels = clusters.labels if m is SequenceMethod.ORTOOLS_CLUSTERED and clusters is not None else None
         tour = solve_ortools(C, solution_limit=limit, labels=labels, seed=s.seed, warm_start=s.warm_start,
                              cost_unit_s=s.cost_unit_s)
     b = held_karp_bound(C, s.bound_iterations, upper=tour.cost)
@@ -127,6 +127,6 @@ def sequence_holes(costs: CostMatrix, settings: SequenceSettings | None = None,
     status = Status.OPTIMAL if tour.cost <= b.bound * (1 + OPTIMAL_RTOL) else tour.status
     used = clusters if m is SequenceMethod.ORTOOLS_CLUSTERED else None
     contiguous = clusters_contiguous(tour.order, clusters.labels) if clusters is not None else None
-    return SequenceResult(tour.order, tour.cost, tour_cost(C, range(n)), b.bound, g, tour.method, status,
+    return SequenceResult(tour.order, tour.cost, tour_cost(C, list(range(n))), b.bound, g, tour.method, status,
                           tour.solutions, costs.kind, used, contiguous, tour.time, b.time,
                           time.perf_counter() - t0, tour, b)

@@ -65,15 +65,15 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
         res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} at {traj.q[i, j]:.4f} rad outside its limits")
     # In chunks of samples: a 1000-hole paper plan has 1.9 million (temporaries stay ~100 MB).
     allowed = amax * settings.period * settings.velocity_step_periods
-    worst = {"velocity": (0.0, 0, 0), "acceleration": (0.0, 0, 0), "step": (0.0, 0, 0)}
+    peak: dict[str, tuple[float, int, int]] = {"velocity": (0.0, 0, 0), "acceleration": (0.0, 0, 0), "step": (0.0, 0, 0)}
     n = len(traj.t)
     for lo_i in range(0, n, CHUNK_SAMPLES):
         hi_i = min(n, lo_i + CHUNK_SAMPLES)
         for what, x, lim in (("velocity", traj.qd, vmax), ("acceleration", traj.qdd, amax)):
             r = np.abs(x[lo_i:hi_i]) / lim
             i, j = np.unravel_index(np.argmax(r), r.shape)
-            if r[i, j] > worst[what][0]:
-                worst[what] = (float(r[i, j]), lo_i + int(i), int(j))
+            if r[i, j] > peak[what][0]:
+                peak[what] = (float(r[i, j]), lo_i + int(i), int(j))
         # Velocity steps between samples (the paper's instant start at constant feed) must be
         # reachable within velocity_step_periods controller periods at the acceleration limit.
         top = min(n, hi_i + 1)
@@ -83,15 +83,15 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
             step = np.where(dqd > amax * dt * (1 + LIMIT_SLACK) + 1e-12, dqd / allowed, 0.0)
             if step.size:
                 i, j = np.unravel_index(np.argmax(step), step.shape)
-                if step[i, j] > worst["step"][0]:
-                    worst["step"] = (float(step[i, j]), lo_i + int(i), int(j))
-    res.max_velocity_ratio = worst["velocity"][0]
-    res.max_acceleration_ratio = worst["acceleration"][0]
+                if step[i, j] > peak["step"][0]:
+                    peak["step"] = (float(step[i, j]), lo_i + int(i), int(j))
+    res.max_velocity_ratio = peak["velocity"][0]
+    res.max_acceleration_ratio = peak["acceleration"][0]
     for what in ("velocity", "acceleration"):
-        r, i, j = worst[what]
+        r, i, j = peak[what]
         if r > 1.0 + LIMIT_SLACK:
             res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} {what} at {r:.3f} x its limit")
-    r, i, j = worst["step"]
+    r, i, j = peak["step"]
     if r > 1.0 + LIMIT_SLACK:
         jump = abs(traj.qd[i + 1, j] - traj.qd[i, j])
         res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} velocity jumps by {jump:.4f} rad/s")

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import ruckig
@@ -187,7 +187,7 @@ class RuckigMove:
         return (np.array([o[0] for o in out]), np.array([o[1] for o in out]), np.array([o[2] for o in out]))
 
 
-def _integrate(dt: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray
+def _integrate(dt: np.ndarray, p: Any, v: Any, a: Any, j: Any
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """State after dt at constant jerk j from (p, v, a) (Ruckig's ``integrate``)."""
     return (p + dt * (v + dt * (a / 2 + dt * j / 6)), v + dt * (a + dt * j / 2), a + dt * j)
