@@ -8,7 +8,9 @@
     assert coordplan.validate("out/plan.json") == []
     yaml_text = p.export("ros2", rate_hz=125.0)
 
-Everything here is a thin layer over the stages (coordplan.plan.make_plan, write_plan,
+``coordplan.plan`` is the ``coordplan.plan`` package made callable (coordplan/plan/__init__.py);
+type checkers see a module there, so type-checked code calls ``coordplan.api.plan`` (the same
+function). Everything here is a thin layer over the stages (coordplan.plan.make_plan, write_plan,
 load_plan, validate_plan, coordplan.export); the command line does the same.
 """
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -42,7 +43,7 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 def pytest_configure(config: pytest.Config) -> None:
     from hypothesis import HealthCheck, Phase, settings
 
-    common = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow]}
+    common: dict[str, Any] = {"deadline": None, "suppress_health_check": [HealthCheck.too_slow]}
     #: CI: a handful of random jobs, the same every run; --slow: a thousand per run, drawn from
     #: --hypothesis-seed (docs/reliability.md records the runs and their seeds).
     #: No shrinking in CI: shrinking a failing job re-plans it hundreds of times (once 5 min); the

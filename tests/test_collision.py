@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+from typing import Any
 
 import casadi as ca
 import coal
@@ -220,7 +221,7 @@ def test_validator_bounds_never_exceed_coal(m3_fast) -> None:
     rng = np.random.default_rng(21)
     bodies = [b for b in vc._bodies(plan["robot"]) if b.frame >= 1]
     obstacles = vc._sheet_obstacles(plan) + vc._bench_obstacles(plan) + vc._fixture_obstacles(plan)
-    kinds = {}
+    kinds: dict[str, Any] = {}
     for ob in obstacles:
         kinds.setdefault(ob.name.split(" ")[0], ob)
     assert {"sheet", "pin", "agent-base", "agent-pkm", "agent-head"} <= set(kinds)

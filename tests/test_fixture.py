@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import random
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -183,9 +184,10 @@ def test_plan_moves_are_sarsas_own_paths() -> None:
         s, g = lat.index[mv.base_path[0]], lat.index[mv.base_path[-1]]
         table = legal_table(tr, mv.blocked)
         opt = shortest(tr, table, s, g)
+        assert opt is not None and mv.learning is not None
         again = sarsa(tr, table, s, g, opt.duration, settings, settings.seed + mv.to_support, lower_bound(lat, fx.timing, g))
         assert mv.learning.used == "sarsa"
-        assert _moves_steps(lat, tr, mv) == list(again.steps)
+        assert again.steps is not None and _moves_steps(lat, tr, mv) == list(again.steps)
         assert mv.learning.sarsa_duration == pytest.approx(sum(a.duration for a in mv.actions if a.name == "sad-step"),
                                                            abs=1e-9)
         learned += 1
@@ -200,6 +202,7 @@ def test_a_sarsa_gap_is_kept_and_reported() -> None:
     gaps = [mv for mv in plan.moves if mv.learning is not None and mv.learning.gap > 1e-9]
     assert gaps
     for mv in gaps:
+        assert mv.learning is not None
         steps = sum(a.duration for a in mv.actions if a.name == "sad-step")
         assert mv.learning.used == "sarsa"
         assert steps == pytest.approx(mv.learning.sarsa_duration, abs=1e-9)
@@ -217,6 +220,7 @@ def test_a_fallback_to_dijkstra_is_reported() -> None:
     back = [mv for mv in plan.moves if mv.learning is not None and mv.learning.used != "sarsa"]
     assert back
     for mv in back:
+        assert mv.learning is not None
         assert mv.learning.used == "dijkstra (fallback)"
         steps = sum(a.duration for a in mv.actions if a.name == "sad-step")
         assert steps == pytest.approx(mv.learning.optimum_duration, abs=1e-9)
@@ -244,6 +248,7 @@ def test_cold_sarsa_as_the_paper_ran_it(workcell) -> None:
             continue
         table = legal_table(tr, frozenset())
         opt = shortest(tr, table, s, g)
+        assert opt is not None
         if opt.duration > 35.0:  # the reference plans' longest base move is 35 s (3 steps)
             continue
         cold = sarsa_cold(tr, table, s, g, opt.duration, params, settings, seed=n)
@@ -265,10 +270,10 @@ def test_goal_rule_is_an_enum() -> None:
     from coordplan.errors import ProblemError
     from coordplan.fixture.settings import GoalRule
 
-    assert FixtureSettings(goal_rule="paper").goal_rule is GoalRule.PAPER
+    assert FixtureSettings(goal_rule="paper").goal_rule is GoalRule.PAPER  # type: ignore[arg-type]  # the CLI's string
     assert FixtureSettings().goal_rule is GoalRule.LOOKAHEAD
     with pytest.raises(ProblemError, match="must be one of 'lookahead', 'nearest-head', 'stay', 'paper'"):
-        FixtureSettings(goal_rule="closest")
+        FixtureSettings(goal_rule="closest")  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("name", ["paper_sparse", "mrroc_50x100"])
@@ -278,7 +283,9 @@ def test_paper_goal_rule_is_eq6_to_8_as_written(name: str) -> None:
     C_cd), the head in the PKM's reach; and every pose passing those tests nearer the head would
     have left the next support (the other agent's) no pose."""
     pr = load_problem(JOBS[0].parent / f"{name}.toml")
-    plan = plan_fixture(pr, FixtureSettings(goal_rule="paper"))
+    from coordplan.fixture.settings import GoalRule
+
+    plan = plan_fixture(pr, FixtureSettings(goal_rule=GoalRule.PAPER))
     _check_plan(pr, plan)
     lat = lattice_for(pr.workcell.bench)
     fx = pr.workcell.fixture
@@ -287,7 +294,7 @@ def test_paper_goal_rule_is_eq6_to_8_as_written(name: str) -> None:
         c = lat.centre(t)
         return (bool(np.all(np.abs(c - head[:2]) <= l_arm + 1e-9))
                 and all(np.linalg.norm(lat.xy[p] - lat.centre(o)) >= l_arm - 1e-9 for p in t for o in others)
-                and fx.reach_min - 1e-9 <= np.linalg.norm(c - head[:2]) <= fx.reach_max + 1e-9
+                and bool(fx.reach_min - 1e-9 <= np.linalg.norm(c - head[:2]) <= fx.reach_max + 1e-9)
                 and not {p for o in others for p in o} & set(t))
 
     standing: dict[int, tuple] = {}
@@ -317,14 +324,14 @@ def test_pkm_rotation_stays_in_its_range() -> None:
     lat = lattice_for(pr.workcell.bench)
     tim = pr.workcell.fixture.timing
     heading: dict[int, float] = {}
-    prev: dict[int, object] = {}
+    prev: dict[int, Any] = {}
     rotations = 0
     for s, mv in zip(plan.supports, plan.moves):
         assert mv.to_support == s.index
         if s.agent not in heading:
             v = lat.xy[s.base[0]] - lat.centre(s.base)
             heading[s.agent] = math.atan2(v[1], v[0])
-        heading[s.agent] += sum(math.pi / 3 * a.step.k for a in mv.actions if a.name == "sad-step")
+        heading[s.agent] += sum(math.pi / 3 * a.step.k for a in mv.actions if a.name == "sad-step" and a.step is not None)
         assert abs(s.pkm_rotation) <= math.pi
         err = (heading[s.agent] + s.pkm_rotation - s.pkm_theta + math.pi) % (2 * math.pi) - math.pi
         assert abs(err) < 1e-9

@@ -14,15 +14,15 @@ from conftest import PROBLEMS
 from coordplan.errors import PlanFileError
 from coordplan.plan import load_plan
 from coordplan.plan.io import SCHEMA_PATH
-from coordplan.plan.model import PlanFile, schema_text
+from coordplan.plan.model import PlanFile, TrajectoryRef, schema_text
 
 
 @pytest.fixture(scope="module")
 def written(tmp_path_factory) -> Path:
-    import coordplan
+    import coordplan.api
 
     out = tmp_path_factory.mktemp("even")
-    coordplan.plan(PROBLEMS / "paper_close_even.toml", mode="paper").write(out)
+    coordplan.api.plan(PROBLEMS / "paper_close_even.toml", mode="paper").write(out)  # = coordplan.plan(...)
     return out / "plan.json"
 
 
@@ -33,7 +33,7 @@ def test_schema_file_is_generated_from_the_model() -> None:
 def test_a_written_plan_fits_the_model_and_the_schema(written: Path) -> None:
     raw = json.loads(written.read_text())
     model = PlanFile.model_validate(raw)
-    assert model.robot.trajectory.file == "trajectory.npz"
+    assert isinstance(model.robot.trajectory, TrajectoryRef) and model.robot.trajectory.file == "trajectory.npz"
     assert len(model.holes) == len(raw["holes"]) and model.mode.value == raw["mode"]
     # Nothing is lost or changed going through the model (extra keys are kept as they are).
     assert model.model_dump(mode="json", exclude_unset=True) == raw

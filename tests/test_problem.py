@@ -33,7 +33,7 @@ def test_units_are_converted_to_radians(workcell) -> None:
 
 def test_dataclasses_are_frozen(workcell) -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
-        workcell.bench.pitch = 1.0  # type: ignore[misc]
+        workcell.bench.pitch = 1.0
 
 
 def test_negative_pitch_refused_with_one_line(tmp_path: Path) -> None:

@@ -58,6 +58,7 @@ def test_report_for_every_problem(path: Path, reports) -> None:
 
 
 def _chrome(*args: str) -> subprocess.CompletedProcess[str]:
+    assert CHROMIUM is not None
     return subprocess.run([CHROMIUM, *CHROME_FLAGS, *args], capture_output=True, text=True, timeout=120)
 
 

@@ -48,6 +48,7 @@ def test_both_modes_time_every_problem(path: Path, mode: Mode, paths) -> None:
     for sg in strokes:
         assert sg.method in ("constant feed", "constant feed, ramps")
         rp = sg.ramps
+        assert rp is not None
         extra = 0.0 if not rp.any else 0.5 * proc.tool_feed / rp.a * 2 * (int(rp.start) + int(rp.bottom))
         assert sg.duration == pytest.approx(proc.time_per_hole + extra, rel=1e-9)
     # The samples are at the controller period plus each segment's exact ends (a grid sample

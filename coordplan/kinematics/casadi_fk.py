@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import os
 
 import casadi as ca
 import numpy as np
@@ -20,6 +21,18 @@ def frames_symbolic(chain: Chain, q: ca.SX) -> list[ca.SX]:
         out.append(T)
     out.append(ca.mtimes(T, ca.SX(chain.tool_in_flange)))
     return out
+
+
+#: Threads a mapped numeric evaluation uses (assumption: the machine's two cores; CasADi's
+#: "thread" map evaluates the columns in parallel).
+MAP_THREADS = max(1, min(2, os.cpu_count() or 1))
+
+
+@functools.lru_cache(maxsize=64)
+def mapped(f: ca.Function, n: int) -> ca.Function:
+    """``f`` mapped over ``n`` columns for numeric evaluation (built once per function and n:
+    building a 50 000-column map costs as much as evaluating it)."""
+    return f.map(n, "thread", MAP_THREADS) if MAP_THREADS > 1 else f.map(n)
 
 
 @functools.lru_cache(maxsize=16)
@@ -76,5 +89,5 @@ def tool_pose(chain: Chain, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def map_fk(chain: Chain, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tool positions (K, 3) [mm] and drill axes (K, 3) for configurations Q (K, 6) in one call."""
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
-    p, R = fk_function(chain).map(Q.shape[0])(Q.T)
+    p, R = mapped(fk_function(chain), Q.shape[0])(Q.T)
     return np.asarray(p).T, np.asarray(R)[:, 2::3].T

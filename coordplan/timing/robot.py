@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from coordplan.kinematics.casadi_fk import fk_function
+from coordplan.kinematics.casadi_fk import fk_function, mapped
 from coordplan.manipulator.home import JointMove
 from coordplan.manipulator.result import PathResult
 from coordplan.manipulator.waypoints import SegmentKind, segment_waypoints
@@ -92,7 +92,7 @@ class RobotTiming:
 
 def _line_deviation(robot, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """Largest TCP distance from segment a-b [mm] and largest drill-axis tilt from -z [rad]."""
-    fk = fk_function(robot.chain).map(q.shape[0])
+    fk = mapped(fk_function(robot.chain), q.shape[0])
     p, R = fk(q.T)
     p = np.asarray(p).T
     z = np.asarray(R)[:, 2::3].T
