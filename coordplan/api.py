@@ -28,8 +28,6 @@ if TYPE_CHECKING:
     from coordplan.plan.validate import Violation
     from coordplan.problem import Problem
 
-#: Export formats of ``Plan.export`` (as ``coordplan export --format``).
-EXPORT_FORMATS = ("ros2", "pdl2", "csv")
 
 
 @dataclass(frozen=True)
@@ -107,21 +105,9 @@ class Plan:
             ExportError: unknown format, or the resampled motion breaks a joint limit (named).
         """
         from coordplan.atomic import write_atomic
-        from coordplan.export import ExportError, resample_trajectory, to_csv, to_pdl2, to_ros2_yaml
-        from coordplan.export.from_plan import check_against_limits, trajectory_from_plan
+        from coordplan.export.from_plan import export_plan
 
-        writers: dict[str, Callable[..., str]] = {"ros2": to_ros2_yaml, "pdl2": to_pdl2, "csv": to_csv}
-        if format not in writers:
-            raise ExportError("format", format, f"must be one of {', '.join(EXPORT_FORMATS)}")
-        traj = trajectory_from_plan(self.data)
-        if rate_hz is not None:
-            traj = resample_trajectory(traj, rate_hz)
-            over = check_against_limits(traj, self.data)
-            if over:
-                more = f" (and {len(over) - 1} more)" if len(over) > 1 else ""
-                raise ExportError("rate_hz", rate_hz, f"the resampled motion breaks a limit: {over[0]}{more}",
-                                  source=str(self.source) if self.source else None)
-        text = writers[format](traj)
+        text, _ = export_plan(self.data, format, rate_hz, "rate_hz", str(self.source) if self.source else None)
         if path is not None:
             write_atomic(Path(path), text)
         return text
@@ -145,6 +131,7 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
         ProblemError: a bad input, naming the file and field.
         InfeasibleError, SolverError: the job cannot be planned (naming the hole or constraint).
     """
+    from coordplan.fixture.settings import FixtureSettings
     from coordplan.plan import PlanSettings, make_plan
     from coordplan.problem import Order, load_problem
     from coordplan.timing.settings import Mode, TimingSettings
@@ -156,8 +143,6 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
         else:
             problem = load_problem(p, workcell=workcell)
     timing = TimingSettings(mode=Mode(mode)) if period_s is None else TimingSettings(mode=Mode(mode), period=period_s)
-    from coordplan.fixture.settings import FixtureSettings
-
     settings = PlanSettings(timing=timing, fixture=FixtureSettings(seed=seed),
                             order=None if order is None else Order(order))
     t0 = time.perf_counter()
@@ -186,4 +171,4 @@ def validate(plan: Plan | dict[str, Any] | str | Path) -> list[Violation]:
     return validate_plan(data)
 
 
-__all__ = ["EXPORT_FORMATS", "Plan", "load_plan", "plan", "validate"]
+__all__ = ["Plan", "load_plan", "plan", "validate"]

@@ -217,21 +217,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
 def cmd_export(args: argparse.Namespace) -> int:
     """Write a plan's robot motion for a controller: ROS 2 JointTrajectory YAML, COMAU PDL2 or CSV."""
     from coordplan.atomic import write_atomic
-    from coordplan.export import ExportError, resample_trajectory, to_csv, to_pdl2, to_ros2_yaml
-    from coordplan.export.from_plan import check_against_limits, trajectory_from_plan
+    from coordplan.export.from_plan import export_plan
     from coordplan.plan import load_plan
 
-    plan = load_plan(args.plan)
-    traj = trajectory_from_plan(plan)
-    if args.rate_hz is not None:
-        traj = resample_trajectory(traj, args.rate_hz)
-        over = check_against_limits(traj, plan)
-        if over:
-            more = f" (and {len(over) - 1} more)" if len(over) > 1 else ""
-            raise ExportError("--rate-hz", args.rate_hz, f"the resampled motion breaks a limit: {over[0]}{more}",
-                              source=str(args.plan))
-    writers: dict[str, Callable[..., str]] = {"ros2": to_ros2_yaml, "pdl2": to_pdl2, "csv": to_csv}
-    write_atomic(args.out, writers[args.format](traj))
+    text, traj = export_plan(load_plan(args.plan), args.format, args.rate_hz, "--rate-hz", str(args.plan))
+    write_atomic(args.out, text)
     if not args.quiet:
         print(f"wrote     {args.out} ({args.format}, {len(traj.t)} samples, {traj.duration_s:.2f} s)")
     return EXIT_OK

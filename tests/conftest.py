@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -68,3 +70,8 @@ def workcell():
     from coordplan.problem import load_workcell
 
     return load_workcell(WORKCELL)
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """``python -m coordplan ARGS`` in a fresh process, as a user runs it (text output captured)."""
+    return subprocess.run([sys.executable, "-m", "coordplan", *args], capture_output=True, text=True)

@@ -4,13 +4,11 @@ resampling checked against the plan's limits, refusals in one line (issue 17, it
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import PROBLEMS
+from conftest import PROBLEMS, run_cli
 
 from coordplan.export import read_csv, read_pdl2, read_ros2_yaml
 from coordplan.export.from_plan import LIMIT_SLACK, check_against_limits, trajectory_from_plan
@@ -26,8 +24,7 @@ PDL2_DEG = 1e-3
 CSV_RAD = 1e-9
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "coordplan", *args], capture_output=True, text=True)
+_cli = run_cli
 
 
 @pytest.fixture(scope="module")

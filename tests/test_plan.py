@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import copy
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import JOBS, PROBLEMS
+from conftest import JOBS, PROBLEMS, run_cli
 
 from coordplan.errors import PlanFileError
 from coordplan.kinematics import tool_pose
@@ -137,8 +135,7 @@ def test_shared_pins_are_caught(m3_fast_plan) -> None:
     assert any("start on shared pins" in m for m in msgs), msgs
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "coordplan", *args], capture_output=True, text=True)
+_cli = run_cli
 
 
 def test_cli_plan_validate_and_refusals(tmp_path: Path, m3_fast_plan) -> None:

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import PROBLEMS, WORKCELL
+from conftest import PROBLEMS, WORKCELL, run_cli
 from hypothesis import event, given
 from hypothesis import strategies as st
 
@@ -22,9 +22,7 @@ from coordplan.plan.io import split_timings
 from coordplan.problem import Hole, Job, Problem, load_workcell
 from coordplan.timing import Mode, TimingSettings
 
-
-def _cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "coordplan", *args], capture_output=True, text=True)
+_cli = run_cli
 
 
 def _refused(r: subprocess.CompletedProcess[str], command: str) -> str:

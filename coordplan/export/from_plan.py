@@ -7,6 +7,8 @@ check of a resampled trajectory against the plan's joint limits.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -19,8 +21,11 @@ LIMIT_SLACK = 1e-3
 #: Samples and segment boundaries this close are one instant [s] (plan.json rounds times to 1e-9 s
 #: each on its own, so one instant can be written as two times 1e-9 s apart).
 SNAP_S = 2e-9
-#: Slack on the joint position limits [rad] (assumption: the validator's ANGLE_SLACK_RAD order).
+#: Slack on the joint position limits [rad] (assumption: 10x the validator's 1e-7 rad, room for
+#: the cubic interpolation's round-off between two samples near a limit).
 ANGLE_SLACK_RAD = 1e-6
+#: Export formats (``coordplan export --format``).
+FORMATS = ("ros2", "pdl2", "csv")
 
 
 def trajectory_from_plan(plan: dict[str, Any]) -> ExportTrajectory:
@@ -67,10 +72,6 @@ def trajectory_from_plan(plan: dict[str, Any]) -> ExportTrajectory:
 
 
 def _shift(s: ExportSegment, t0: float) -> ExportSegment:
-    if t0 == 0.0:
-        return s
-    from dataclasses import replace
-
     return replace(s, start_s=s.start_s - t0, end_s=s.end_s - t0)
 
 
@@ -99,4 +100,32 @@ def check_against_limits(traj: ExportTrajectory, plan: dict[str, Any]) -> list[s
     return out
 
 
-__all__ = ["LIMIT_SLACK", "check_against_limits", "trajectory_from_plan"]
+def export_plan(plan: dict[str, Any], format: str, rate_hz: float | None = None, rate_field: str = "rate_hz",
+                source: str | None = None) -> tuple[str, ExportTrajectory]:
+    """The plan's motion as ``format`` text (and the trajectory written), resampled at ``rate_hz``
+    [Hz] and checked against the plan's limits when given.
+
+    Raises:
+        ExportError: unknown format, or the resampled motion breaks a limit (named; the field
+            given as ``rate_field``).
+    """
+    from coordplan.export.csv import to_csv
+    from coordplan.export.pdl2 import to_pdl2
+    from coordplan.export.resample import resample_trajectory
+    from coordplan.export.ros2 import to_ros2_yaml
+
+    writers: dict[str, Callable[..., str]] = {"ros2": to_ros2_yaml, "pdl2": to_pdl2, "csv": to_csv}
+    if format not in writers:
+        raise ExportError("format", format, f"must be one of {', '.join(FORMATS)}")
+    traj = trajectory_from_plan(plan)
+    if rate_hz is not None:
+        traj = resample_trajectory(traj, rate_hz)
+        over = check_against_limits(traj, plan)
+        if over:
+            more = f" (and {len(over) - 1} more)" if len(over) > 1 else ""
+            raise ExportError(rate_field, rate_hz, f"the resampled motion breaks a limit: {over[0]}{more}",
+                              source=source)
+    return writers[format](traj), traj
+
+
+__all__ = ["FORMATS", "LIMIT_SLACK", "check_against_limits", "export_plan", "trajectory_from_plan"]

@@ -239,6 +239,8 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     t_order = time.perf_counter()
     ordering = order_problem(problem, settings.mode, settings.ordering)
     times["order_s"] = time.perf_counter() - t_order
+    from coordplan.manipulator.nlp import build_nlp
+
     first: InfeasibleError | None = None
     refused: list[str] = []
     for candidate in _orderings(problem, settings, ordering):
@@ -252,8 +254,6 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
             refused.append(f"{_order_name(candidate)}: {exc.one_line()}")
             # Its whole-path NLP (built for that order's structure) will not be solved again: a
             # 1000-hole NLP kept in the build cache holds ~200 MB.
-            from coordplan.manipulator.nlp import build_nlp
-
             build_nlp.cache_clear()
             continue
         ordering = candidate

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from coordplan.atomic import temporary_beside
+from coordplan.atomic import temporary_beside, write_atomic
 from coordplan.errors import PlanFileError
 from coordplan.plan.trajectory_file import COLUMNS, TRAJECTORY_FILE, pack_trajectory, read_trajectory
 
@@ -56,9 +56,6 @@ def split_timings(obj: Any, path: str = "") -> tuple[Any, dict[str, Any]]:
             timings.update(sub)
         return out, timings
     return obj, timings
-
-
-_atomic_write = temporary_beside  # the caller renames every file into place at the end
 
 
 def finite_or_null(obj: Any) -> Any:
@@ -115,7 +112,8 @@ def write_plan(out_dir: Path, plan: dict[str, Any], extra_timings: dict[str, Any
         files[TRAJECTORY_FILE] = data
     if csv:
         files["trajectory.csv"] = trajectory_csv(plan)
-    tmps = [(_atomic_write(out_dir / name, content), out_dir / name) for name, content in files.items()]
+    # Every file to a temporary first, then all renamed: none appears before all are written.
+    tmps = [(temporary_beside(out_dir / name, content), out_dir / name) for name, content in files.items()]
     for tmp, final in tmps:
         os.replace(tmp, final)
     stale = out_dir / "trajectory.csv"
@@ -128,9 +126,7 @@ def write_diagnostics(out_dir: Path, diag: dict[str, Any]) -> Path:
     """Write diagnostics.json (a failed run's evidence) atomically."""
     out_dir.mkdir(parents=True, exist_ok=True)
     final = out_dir / "diagnostics.json"
-    tmp = _atomic_write(final, json.dumps(diag, indent=1, sort_keys=True, default=_jsonable) + "\n")
-    os.replace(tmp, final)
-    return final
+    return write_atomic(final, json.dumps(diag, indent=1, sort_keys=True, default=_jsonable) + "\n")
 
 
 def _jsonable(o: Any) -> Any:

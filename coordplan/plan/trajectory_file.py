@@ -129,7 +129,7 @@ def read_trajectory(plan_path: Path, ref: dict[str, Any]) -> dict[str, np.ndarra
                             f"(edited, truncated or from another plan?)")
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            cols = {k: decode_column(z[k]) for k in COLUMNS if f"{k}.npy" in z.files or k in z.files}
+            cols = {k: decode_column(z[k]) for k in COLUMNS if k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile, KeyError) as exc:
         raise PlanFileError(f"{plan_path}: {where}: {path.name} is not a trajectory file: {exc}") from None
     missing = [k for k in REQUIRED_COLUMNS if k not in cols]

@@ -23,6 +23,9 @@ from coordplan.plan.validate_collision import CollisionReport, check_collisions,
 TIME_SLACK_S = 1e-6
 #: Slack for joint limits and eta [rad].
 ANGLE_SLACK_RAD = 1e-7
+#: Slack on joint speeds between samples [fraction of the limit] (assumption: chord speeds of
+#: samples written to 1e-9 rad over a 4 ms period err by ~1e-6 of a rad/s limit; 1e-3 is far above).
+SPEED_SLACK = 1e-3
 #: Samples checked at once for steps and speeds (assumption: keeps temporaries near 20 MB).
 VALIDATE_CHUNK_SAMPLES = 200_000
 #: Slack for distances [mm].
@@ -134,7 +137,7 @@ def validate_plan_report(plan: dict[str, Any]) -> tuple[list[Violation], Collisi
         i, j = step_at
         out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"changes by {step_max:.6f} rad between samples, "
                              f"more than eta = {eta:.6f} rad"))
-    if ratio_max > 1.0 + 1e-3:
+    if ratio_max > 1.0 + SPEED_SLACK:
         i, j = ratio_at
         out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"moves at {speed_at:.4f} rad/s, above its "
                              f"{vmax[j]:.4f} rad/s limit"))

@@ -34,10 +34,6 @@ FIGURES = (
 )
 
 
-def _atomic(path: Path, data: bytes | str) -> None:
-    write_atomic(path, data)
-
-
 def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path:
     """Write the report for a plan.json (or a failed run's diagnostics.json); returns report.html.
 
@@ -54,8 +50,8 @@ def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path
         except (OSError, json.JSONDecodeError) as exc:
             raise PlanFileError(f"{path}: cannot be read as diagnostics: {exc}") from None
         report = out / "report.html"
-        _atomic(report, H.failure_page(diag))
-        _atomic(out / "report.md", f"# coordplan: refused\n\n{diag.get('error', '')}\n")
+        write_atomic(report, H.failure_page(diag))
+        write_atomic(out / "report.md", f"# coordplan: refused\n\n{diag.get('error', '')}\n")
         return report
     from coordplan.plan import load_plan, validate_plan
     from coordplan.report import figures as F
@@ -91,8 +87,8 @@ def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path
         anim = out / "animation.gif"
     report = out / "report.html"
     clear = C.summary(plan, curve)
-    _atomic(report, H.page(plan, figs, anim, violations, timings, clear))
-    _atomic(out / "report.md", H.markdown(plan, violations, [n for n, _ in FIGURES] + (["animation.gif"] if anim else []),
+    write_atomic(report, H.page(plan, figs, anim, violations, timings, clear))
+    write_atomic(out / "report.md", H.markdown(plan, violations, [n for n, _ in FIGURES] + (["animation.gif"] if anim else []),
                                           clear))
     if not quiet:
         print(f"wrote     {report} ({len(figs)} figures{', animation' if anim else ''})")
