@@ -115,7 +115,7 @@ class Plan:
 
 def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = None, *,
          workcell: str | Path | None = None, seed: int = 0, period_s: float | None = None,
-         progress: Callable[[str], None] | None = None) -> Plan:
+         schedule: str = "global", progress: Callable[[str], None] | None = None) -> Plan:
     """Plan both robots for a job and return the validated plan.
 
     Args:
@@ -125,6 +125,8 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
         workcell: Workcell TOML for a hole CSV (or to override the job's).
         seed: Seed of SARSA's exploration (same inputs and seed: the same plan, byte for byte).
         period_s: Controller sampling period of the trajectory [s]; None: the default (4 ms).
+        schedule: ``global`` (the joint CP-SAT model chooses the fixture's goals with the time plan,
+            kept when shorter) or ``turn`` (turn by turn only).
         progress: Called with each stage's name as it starts.
 
     Raises:
@@ -144,7 +146,7 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
             problem = load_problem(p, workcell=workcell)
     timing = TimingSettings(mode=Mode(mode)) if period_s is None else TimingSettings(mode=Mode(mode), period=period_s)
     settings = PlanSettings(timing=timing, fixture=FixtureSettings(seed=seed),
-                            order=None if order is None else Order(order))
+                            schedule=schedule, order=None if order is None else Order(order))
     t0 = time.perf_counter()
     bundle = make_plan(problem, settings, progress=progress)
     return Plan(bundle.plan, bundle, None, time.perf_counter() - t0)

@@ -130,6 +130,15 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _schedule_note(fs: dict | None) -> str:
+    if not fs:
+        return ""
+    if fs["used"] == "global":
+        return (f"; global fixture schedule {fs['global_makespan_s']:.2f} s against turn by turn "
+                f"{fs['turn_by_turn_makespan_s']:.2f} s")
+    return f"; turn by turn kept ({fs.get('why', '')})"
+
+
 def _summary_lines(plan: dict, timings: dict[str, float]) -> list[str]:
     diag = plan["diagnostics"]
     fx = diag["fixture"]
@@ -144,7 +153,7 @@ def _summary_lines(plan: dict, timings: dict[str, float]) -> list[str]:
         f"SARSA gaps {fx['sarsa_nonzero_gaps']}/{fx['sarsa_moves']} ({fx['placement']['method']})",
         f"nlp       {nlp['status']} in {nlp['iterations']} iterations, {nlp['waypoints']} waypoints, "
         f"residual {nlp['max_position_residual_mm']:.1e} mm",
-        f"time plan {tp['solved']} {tp['status']}",
+        f"time plan {tp['solved']} {tp['status']}" + _schedule_note(tp.get("fixture_schedule")),
         f"bound     makespan >= {diag['lower_bound_s']:.2f} s (gap {100 * diag['lower_bound_gap']:.1f} %; "
         f"order: {diag['order']['order']}, {diag['order']['method']})",
         f"solvers   {stage} (s)",
@@ -166,6 +175,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         timing=TimingSettings(mode=Mode(args.mode), period=args.period),
         fixture=FixtureSettings(placement=args.placement, goal_rule=args.goal_rule, seed=args.seed),
         assignment=args.assignment,
+        schedule=args.schedule,
         order=None if args.order is None else Order(args.order),
     )
     out: Path = args.out
@@ -314,6 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="which qualifying base pose an agent takes (paper: Eq. 6-8 as written, docs/fixture.md)")
     p.add_argument("--assignment", choices=["round-robin", "milp"], default="round-robin",
                    help="agents take supports in turn (time plan: LP), or a MILP chooses (kept when shorter)")
+    p.add_argument("--schedule", choices=["global", "turn"], default="global",
+                   help="fixture goals: the global CP-SAT model with the time plan, kept when shorter (default), "
+                        "or turn by turn only")
     p.add_argument("--order", choices=["keep", "optimize"], default=None,
                    help="drill in the hole table's order, or let coordplan sequence the holes (default: the "
                         "job's `order`, optimize when it gives none)")

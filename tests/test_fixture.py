@@ -352,7 +352,7 @@ def test_the_plan_file_says_when_a_move_fell_back() -> None:
     from coordplan.timing import Mode, TimingSettings
 
     pr = load_problem(JOBS[0].parent / "mrroc_50x100.toml")
-    b = make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST),
+    b = make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST), schedule="turn",
                                    fixture=FixtureSettings(episodes=1, max_episode_steps=1)))
     plan, _ = split_timings(b.plan)
     back = [mv for mv in plan["base_moves"] if mv["planned_by"] != "sarsa"]

@@ -101,14 +101,16 @@ def test_a_refused_order_falls_back_to_the_next(monkeypatch) -> None:
     real = assemble.plan_fixture
     calls: list[tuple[str, ...]] = []
 
-    def refuse_first(problem, settings):  # noqa: ANN001, ANN202
+    def refuse_first(problem, settings, **kw):  # noqa: ANN001, ANN003, ANN202
         calls.append(tuple(h.id for h in problem.job.holes))
         if len(calls) == 1:
             raise InfeasibleError(f"support for hole {problem.job.holes[0].id}: injected", culprits=["P1"])
-        return real(problem, settings)
+        return real(problem, settings, **kw)
 
     monkeypatch.setattr(assemble, "plan_fixture", refuse_first)
-    b = make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST), order=Order.OPTIMIZE))
+    # Turn by turn only: with the global schedule, a turn-by-turn refusal is planned by the joint
+    # model instead (test_joint_schedule.py).
+    b = make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST), order=Order.OPTIMIZE, schedule="turn"))
     plan, _ = split_timings(b.plan)
     assert validate_plan(plan) == []
     refused = plan["diagnostics"]["order"]["refused_orders"]
@@ -116,12 +118,12 @@ def test_a_refused_order_falls_back_to_the_next(monkeypatch) -> None:
     assert len(calls) == 2 and calls[0] != calls[1]  # the second order differs from the first
     assert [h["id"] for h in plan["holes"]] == list(calls[1])
 
-    def refuse_all(problem, settings):  # noqa: ANN001, ANN202
+    def refuse_all(problem, settings, **kw):  # noqa: ANN001, ANN003, ANN202
         calls.append(tuple(h.id for h in problem.job.holes))
         raise InfeasibleError(f"support for hole {problem.job.holes[0].id}: injected {len(calls)}")
 
     calls.clear()
     monkeypatch.setattr(assemble, "plan_fixture", refuse_all)
     with pytest.raises(InfeasibleError, match="injected 1$"):
-        make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST), order=Order.OPTIMIZE))
+        make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST), order=Order.OPTIMIZE, schedule="turn"))
     assert len(calls) >= 2  # every distinct order was tried

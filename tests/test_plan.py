@@ -217,7 +217,8 @@ def test_assignment_milp(name: str, bundles) -> None:
     plan, _ = split_timings(b.plan)
     assert validate_plan(plan) == []
     assert plan["diagnostics"]["time_plan"]["solved"].startswith("MILP (optimal")
-    assert plan["makespan_s"] <= rr.plan["makespan_s"] + 1e-6  # never worse than turn by turn
+    turn = rr.plan["diagnostics"]["time_plan"]["fixture_schedule"]["turn_by_turn_makespan_s"]
+    assert plan["makespan_s"] <= turn + 1e-6  # never worse than turn by turn
     # The MILP itself: one agent per support, the first n supports on agents 0..n-1, and its
     # (optimistic, pin-free) makespan no longer than the exact turn-by-turn plan's.
     from coordplan.schedule import RobotSeg
@@ -226,7 +227,7 @@ def test_assignment_milp(name: str, bundles) -> None:
     choice = choose_assignment(pr, segs, rr.fixture)
     n = pr.workcell.fixture.agents
     assert choice.assignment[:n] == list(range(n))
-    assert choice.milp_makespan <= rr.plan["makespan_s"] + 1e-6
+    assert choice.milp_makespan <= turn + 1e-6
 
 
 def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, bundles) -> None:

@@ -32,3 +32,6 @@ CYLINDER_RIM_MM = 0.05
 CLEARANCE_BOUND_MM = 1e-4
 #: The clearance row's gradient vs central differences (h = 1e-6 rad on ~2 m levers) [mm/rad].
 CLEARANCE_FD_MM_PER_RAD = 1e-4
+#: The global fixture model's times are whole milliseconds rounded down (schedule/joint.py), so
+#: it may lie below the LP's makespan for the same goals; it never lies above it [s].
+SCHEDULE_MODEL_S = 1e-9

@@ -20,6 +20,7 @@ from coordplan import __version__
 from coordplan.errors import InfeasibleError, ProblemError, ValidationError
 from coordplan.fixture import FixturePlan, plan_fixture
 from coordplan.fixture.pkm import PKM_RANGE_RAD
+from coordplan.fixture.planner import place_supports
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.manipulator import PathResult, solve_path
 from coordplan.plan.order import Ordering, order_problem, tour_bound
@@ -187,8 +188,9 @@ def _orderings(problem: Problem, settings: PlanSettings, ordering: Ordering):  #
 
 
 def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], None], times: dict[str, float]
-                 ) -> tuple[PathResult, RobotTiming, FixturePlan, Schedule]:
-    """The whole-path NLP, the robot's timing, the fixture and the time plan for one hole order."""
+                 ) -> tuple[PathResult, RobotTiming, FixturePlan, Schedule, dict[str, Any] | None]:
+    """The whole-path NLP, the robot's timing, the fixture and the time plan for one hole order
+    (and the global schedule's diagnostics, when it ran)."""
     t0 = time.perf_counter()
     say("whole-path NLP")
     path = solve_path(problem, settings.path)
@@ -208,13 +210,40 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
         times["time_plan_s"] = 0.0
     else:
         say("fixture (placement, base goals, SARSA)")
-        fixture = plan_fixture(problem, settings.fixture)
+        placement = place_supports(problem, settings.fixture)
+        refusal: InfeasibleError | None = None
+        fixture_tt: FixturePlan | None = None
+        sched_tt: Schedule | None = None
+        try:
+            fixture_tt = plan_fixture(problem, settings.fixture, placement=placement)
+        except InfeasibleError as exc:
+            # Turn by turn can box itself in (a support left no legal pose); the global model
+            # chooses every pose at once and may still plan this order.
+            if settings.schedule != "global":
+                raise
+            refusal = exc
         times["fixture_s"] = time.perf_counter() - t2
         t3 = time.perf_counter()
-        say("time plan")
-        sched = plan_time(problem, segs, fixture, settings.fixture.head_separation)
+        if fixture_tt is not None:
+            say("time plan")
+            sched_tt = plan_time(problem, segs, fixture_tt, settings.fixture.head_separation)
         times["time_plan_s"] = time.perf_counter() - t3
-    return path, timing, fixture, sched
+        if settings.schedule == "global":
+            from coordplan.plan.global_schedule import global_schedule
+
+            say("global fixture schedule (CP-SAT)")
+            t4 = time.perf_counter()
+            fixture_g, sched_g, info = global_schedule(problem, segs, settings.fixture, placement, fixture_tt, sched_tt)
+            times["global_schedule_s"] = time.perf_counter() - t4
+            if fixture_g is None or sched_g is None:
+                assert refusal is not None
+                raise refusal
+            if refusal is not None:
+                info["turn_by_turn_refusal"] = refusal.one_line()
+            return path, timing, fixture_g, sched_g, info
+        assert fixture_tt is not None and sched_tt is not None
+        fixture, sched = fixture_tt, sched_tt
+    return path, timing, fixture, sched, None
 
 
 def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
@@ -245,7 +274,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     refused: list[str] = []
     for candidate in _orderings(problem, settings, ordering):
         try:
-            path, timing, fixture, sched = _plan_stages(candidate.problem, settings, say, times)
+            path, timing, fixture, sched, joint_info = _plan_stages(candidate.problem, settings, say, times)
         except InfeasibleError as exc:
             # An optimised order the arm or the fixture cannot follow: the next order is tried
             # (the tour without the support clusters, then the table's own order); when none
@@ -273,8 +302,15 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     if refused:
         plan["diagnostics"]["order"]["refused_orders"] = refused
     lb = plan["diagnostics"]["order"]["robot_alone_bound_s"]
+    method = plan["diagnostics"]["order"]["bound_method"]
+    if joint_info is not None:
+        plan["diagnostics"]["time_plan"]["fixture_schedule"] = joint_info
+        fb = joint_info.get("bound_s")
+        if fb is not None and lb < fb <= plan["makespan_s"] + 1e-6:
+            lb = fb
+            method = f"the global fixture model's CP-SAT bound ({joint_info['bound_scope']}), above the {method}"
     plan["diagnostics"]["lower_bound_s"] = lb
-    plan["diagnostics"]["lower_bound_method"] = plan["diagnostics"]["order"]["bound_method"]
+    plan["diagnostics"]["lower_bound_method"] = method
     plan["diagnostics"]["lower_bound_gap"] = _r((plan["makespan_s"] - lb) / plan["makespan_s"])
     t5 = time.perf_counter()
     say("validation")

@@ -85,7 +85,8 @@ def transfer_costs(problem: Problem, mode: Mode) -> CostMatrix:
     home = tool_pose(robot.chain, np.array(robot.home))[0]
     pts = approach_points(problem)
     if mode == Mode.PAPER:
-        return distance_costs(pts, home, problem.workcell.process.tool_feed)
+        holes_xy = np.array([[h.x, h.y] for h in problem.job.holes], dtype=float).reshape(-1, 2)
+        return distance_costs(pts, home, problem.workcell.process.tool_feed, holes_xy)
     return tcp_time_costs(pts, home, FAST_TCP_SPEED_MM_S, FAST_TCP_ACCEL_MM_S2)
 
 

@@ -19,6 +19,9 @@ class PlanSettings:
         assignment: ``round-robin`` (agents take supports in turn; the time plan is an LP) or
             ``milp`` (a MILP chooses which agent takes which support; the choice is re-planned
             exactly and kept only when its exact makespan is shorter).
+        schedule: ``global`` (default: the joint model chooses every support's head and base pose
+            together with the time plan, re-planned exactly and kept when shorter than turn by
+            turn; schedule/joint.py) or ``turn`` (the fixture planner's turn-by-turn choice only).
         order: Overrides the job's ``order`` (keep the table's order, or sequence the holes);
             None: the job's own.
         ordering: How an ``optimize`` job is sequenced.
@@ -28,6 +31,7 @@ class PlanSettings:
     timing: TimingSettings = field(default_factory=TimingSettings)
     fixture: FixtureSettings = field(default_factory=FixtureSettings)
     assignment: str = "round-robin"
+    schedule: str = "global"
     order: Order | None = None
     ordering: OrderSettings = field(default_factory=OrderSettings)
 
@@ -36,6 +40,10 @@ class PlanSettings:
             from coordplan.errors import ProblemError
 
             raise ProblemError("--assignment", self.assignment, "must be 'round-robin' or 'milp'")
+        if self.schedule not in ("global", "turn"):
+            from coordplan.errors import ProblemError
+
+            raise ProblemError("--schedule", self.schedule, "must be 'global' or 'turn'")
 
     @property
     def mode(self) -> Mode:

@@ -115,6 +115,16 @@ def page(plan: dict[str, Any], figures: list[tuple[Path, str]], animation: Path 
          f"{fx['base_steps']} steps, locomotion {fx['locomotion_time_s']:.1f} s"),
         ("time plan", f"{tp['solved']} {tp['status']}: makespan {tp['makespan_s']:.3f} s, robot idle {tp['robot_idle_s']:.3f} s"),
     ]
+    fs = tp.get("fixture_schedule")
+    if fs:
+        glob = fs.get("global_makespan_s")
+        solvers.append(("global fixture schedule (CP-SAT)", f"{fs.get('method', '-')}: {fs['used']} used ({fs.get('why', '')}); "
+                        f"turn by turn {fs['turn_by_turn_makespan_s'] if fs['turn_by_turn_makespan_s'] is not None else '-'} s, "
+                        f"global {glob if glob is not None else '-'} s, model bound "
+                        f"{fs['bound_s'] if fs.get('bound_s') is not None else '-'} s"))
+    if d.get("lower_bound_s") is not None:
+        solvers.append(("lower bound", f"makespan >= {d['lower_bound_s']:.3f} s (gap {100 * d['lower_bound_gap']:.2f} %): "
+                        f"{d['lower_bound_method']}"))
     times = [(k, f"{v:.3f} s") for k, v in sorted(t_of.items()) if isinstance(v, (int, float))]
     crit = tp.get("critical", [])
     parts = [

@@ -101,7 +101,8 @@ def _vector(name: str, a: np.ndarray | list | tuple, size: int, positive: bool =
     return x
 
 
-def distance_costs(points_xyz: np.ndarray, home_xyz: np.ndarray, feed_mm_s: float) -> CostMatrix:
+def distance_costs(points_xyz: np.ndarray, home_xyz: np.ndarray, feed_mm_s: float,
+                   home_legs_xy: np.ndarray | None = None) -> CostMatrix:
     """Paper-mode transfer times: distance between approach points over the tool feed (Eq. 12).
 
     Between two holes: the 3-D straight-line distance between their approach points. Between home
@@ -112,6 +113,10 @@ def distance_costs(points_xyz: np.ndarray, home_xyz: np.ndarray, feed_mm_s: floa
         points_xyz: (n, 3) approach points of the holes in the world [mm].
         home_xyz: (3,) TCP home position in the world [mm] (only x, y are used).
         feed_mm_s: Tool feed, the paper's transfer speed [mm/s] (paper, MRROC: 5 mm/s).
+        home_legs_xy: (n, 2) the points the home legs are measured to [mm]: the holes themselves,
+            as the planner times Eq. 12 (timing/robot.py); default the approach points. (On a
+            tilted surface the two differ, and an approach-point leg can be longer than the
+            planner's, which would make the tour bound exceed the makespan.)
 
     Returns:
         The (n + 1) x (n + 1) matrix [s], node 0 = home.
@@ -128,7 +133,10 @@ def distance_costs(points_xyz: np.ndarray, home_xyz: np.ndarray, feed_mm_s: floa
     d = np.empty((n + 1, n + 1))
     diff = p[:, None, :] - p[None, :, :]
     d[1:, 1:] = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
-    home = np.hypot(p[:, 0] - h[0], p[:, 1] - h[1])
+    legs = p[:, :2] if home_legs_xy is None else _points("home_legs_xy", home_legs_xy, 2)
+    if len(legs) != n:
+        raise ProblemError("home_legs_xy", len(legs), f"must have one row per point ({n})")
+    home = np.hypot(legs[:, 0] - h[0], legs[:, 1] - h[1])
     d[0, 1:] = home
     d[1:, 0] = home
     d[0, 0] = 0.0

@@ -1,0 +1,159 @@
+"""The global fixture schedule (schedule/joint.py): a relaxation of the LP, optimal against brute
+force on a small instance, its goals planned exactly, and better than turn by turn where the
+fixture makes the robot wait."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+import tolerances as tol
+from conftest import PROBLEMS
+
+from coordplan.errors import InfeasibleError
+from coordplan.fixture import FixtureSettings, lattice_for, plan_fixture
+from coordplan.fixture.planner import place_supports
+from coordplan.problem import load_problem
+from coordplan.schedule.joint import TIME_UNIT_S, JointSettings, evaluate, joint_data, solve_joint
+from coordplan.schedule.timeplan import RobotSeg, plan_time
+from coordplan.status import Status
+
+#: Synthetic robot: every hole a transfer then a stroke, and a move home at the end [s].
+TRANSFER_S, STROKE_S, HOME_S = 2.5, 4.0, 6.0
+
+
+def _robot(problem) -> list[RobotSeg]:  # noqa: ANN001
+    segs = [RobotSeg("home-move", -1, HOME_S)]
+    for i in range(len(problem.job.holes)):
+        segs += [RobotSeg("transfer", i, TRANSFER_S), RobotSeg("stroke", i, STROKE_S)]
+    return segs + [RobotSeg("home-move", len(problem.job.holes) - 1, HOME_S)]
+
+
+@pytest.fixture(scope="module")
+def m3():
+    pr = load_problem(PROBLEMS / "mrroc_m3.toml")
+    robot = _robot(pr)
+    placement = place_supports(pr)
+    base = plan_fixture(pr, placement=placement)
+    return pr, robot, base, plan_time(pr, robot, base), placement
+
+
+def _hint(pr, base) -> list[tuple[np.ndarray, int]]:  # noqa: ANN001
+    lat = lattice_for(pr.workcell.bench)
+    return [(s.head, lat.index[s.base]) for s in base.supports]
+
+
+def _choice(data, hint) -> list[int]:  # noqa: ANN001
+    return [next(k for k, c in enumerate(data.cands[m]) if c.pose == pose and np.allclose(c.head[:2], head[:2]))
+            for m, (head, pose) in enumerate(hint)]
+
+
+@pytest.mark.parametrize("stem", ["mrroc_m3", "paper_sparse", "paper_close_uneven"])
+def test_model_never_above_the_lp_for_the_same_goals(stem: str) -> None:
+    """For the turn-by-turn plan's own goals the model's makespan is at most the LP's: every model
+    duration and constraint is a relaxation of the plan's (the bound's premise)."""
+    pr = load_problem(PROBLEMS / f"{stem}.toml")
+    robot = _robot(pr)
+    placement = place_supports(pr)
+    base = plan_fixture(pr, placement=placement)
+    assert not base.notes  # agents in turn, as the model assumes
+    lp = plan_time(pr, robot, base).makespan
+    data = joint_data(pr, robot, placement, FixtureSettings(), JointSettings(candidates=200))
+    value = evaluate(data, _choice(data, _hint(pr, base)))
+    assert value is not None
+    assert value * TIME_UNIT_S <= lp + tol.SCHEDULE_MODEL_S
+
+
+def test_cp_sat_optimum_equals_brute_force(m3) -> None:  # noqa: ANN001
+    """Five supports, five candidates each: CP-SAT's proved optimum equals the best of all 3125
+    choices scored by the independent forward pass."""
+    pr, robot, base, _, placement = m3
+    js = JointSettings(candidates=5)
+    data = joint_data(pr, robot, placement, FixtureSettings(), js)
+    values = [evaluate(data, list(c)) for c in itertools.product(*(range(len(c)) for c in data.cands))]
+    legal = [v for v in values if v is not None]
+    assert legal and len(legal) < len(values)  # some choices share pins: the rule is exercised
+    res = solve_joint(pr, robot, placement, FixtureSettings(), js=js)
+    assert res.status == Status.OPTIMAL
+    assert res.bound_s == pytest.approx(min(legal) * TIME_UNIT_S, abs=tol.SCHEDULE_MODEL_S)
+    assert res.model_makespan_s == pytest.approx(min(legal) * TIME_UNIT_S, abs=tol.SCHEDULE_MODEL_S)
+
+
+def test_global_goals_plan_exactly_and_bound_holds(m3) -> None:  # noqa: ANN001
+    """The chosen goals re-plan through the fixture planner (SARSA, pins blocked) and the LP; the
+    model's makespan and its bound lie at or below that exact makespan and below turn by turn's."""
+    pr, robot, base, sched, placement = m3
+    res = solve_joint(pr, robot, placement, FixtureSettings(), _hint(pr, base))
+    assert res.status == Status.OPTIMAL and res.bound_s is not None
+    n = pr.workcell.fixture.agents
+    alt = plan_fixture(pr, assignment=[m % n for m in range(len(res.goals))], placement=placement,
+                       goals=[(g[0], g[1]) for g in res.goals])
+    lat = lattice_for(pr.workcell.bench)
+    assert [lat.index[s.base] for s in alt.supports] == [g[1] for g in res.goals]
+    exact = plan_time(pr, robot, alt).makespan
+    assert res.bound_s <= res.model_makespan_s + tol.SCHEDULE_MODEL_S
+    assert res.model_makespan_s <= exact + tol.SCHEDULE_MODEL_S
+    assert res.bound_s <= sched.makespan + tol.SCHEDULE_MODEL_S
+    assert exact < sched.makespan  # the synthetic robot waits for the turn-by-turn fixture
+
+
+def test_rolling_horizon_gives_legal_goals(m3) -> None:  # noqa: ANN001
+    """Windows (forced on five supports) give a legal choice, no bound, and the same choice twice."""
+    pr, robot, base, _, placement = m3
+    js = JointSettings(exact_supports=2, window=3, overlap=1)
+    a = solve_joint(pr, robot, placement, FixtureSettings(), _hint(pr, base), js)
+    b = solve_joint(pr, robot, placement, FixtureSettings(), _hint(pr, base), js)
+    assert a.status == Status.FEASIBLE and a.bound_s is None and a.windows >= 2
+    assert np.isfinite(a.model_makespan_s)
+    assert [g[1] for g in a.goals] == [g[1] for g in b.goals]
+
+
+def test_a_goal_on_a_taken_pin_is_refused_by_name(m3) -> None:  # noqa: ANN001
+    """A goal sharing a pin with the other agent's base, as the bench stands then, is refused naming
+    the support's holes and the constraint."""
+    pr, _robot_segs, base, _, placement = m3
+    lat = lattice_for(pr.workcell.bench)
+    goals = _hint(pr, base)
+    taken = set(base.supports[0].base)
+    clash = next(i for i, t in enumerate(lat.triangles) if taken & set(t) and t != base.supports[0].base)
+    goals[1] = (goals[1][0], clash)
+    with pytest.raises(InfeasibleError) as err:
+        plan_fixture(pr, assignment=[m % 2 for m in range(len(goals))], placement=placement, goals=goals)
+    line = err.value.one_line()
+    assert "given base goal" in line and pr.job.holes[base.supports[1].holes[0]].id in line
+
+
+def test_global_schedule_at_least_halves_the_wait_on_m3() -> None:
+    """The real M3 job in fast mode (planned, validated): the robot's wait for the fixture at least
+    halved against turn by turn (measured 22.7 s -> 4.4 s), the makespan shorter, and the lower
+    bound below the makespan."""
+    from coordplan.api import plan
+
+    turn = plan(PROBLEMS / "mrroc_m3.toml", mode="fast", schedule="turn")
+    glob = plan(PROBLEMS / "mrroc_m3.toml", mode="fast")
+    fs = glob.data["diagnostics"]["time_plan"]["fixture_schedule"]
+    assert fs["used"] == "global"
+    assert glob.data["robot_idle_s"] <= turn.data["robot_idle_s"] / 2
+    assert glob.makespan_s < turn.makespan_s
+    assert fs["turn_by_turn_makespan_s"] == pytest.approx(turn.makespan_s, abs=1e-6)
+    assert glob.lower_bound_s <= glob.makespan_s
+    assert glob.validate() == []
+
+
+def test_a_turn_by_turn_refusal_is_planned_globally(monkeypatch) -> None:  # noqa: ANN001
+    """When turn by turn refuses the order (injected), the global schedule plans that same order
+    alone; the plan is valid and records the refusal it replaced."""
+    from coordplan.api import plan
+    from coordplan.plan import assemble
+
+    def refuse(problem, settings, **kw):  # noqa: ANN001, ANN003, ANN202
+        raise InfeasibleError(f"support for hole {problem.job.holes[0].id}: injected", culprits=["P1"])
+
+    monkeypatch.setattr(assemble, "plan_fixture", refuse)
+    p = plan(PROBLEMS / "paper_sparse.toml", mode="fast")
+    fs = p.data["diagnostics"]["time_plan"]["fixture_schedule"]
+    assert fs["used"] == "global" and "injected" in fs["turn_by_turn_refusal"]
+    assert fs["turn_by_turn_makespan_s"] is None
+    assert "refused_orders" not in p.data["diagnostics"]["order"]
+    assert p.validate() == []
