@@ -25,8 +25,8 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from coordplan.plan.assemble import PlanBundle
     from coordplan.plan.model import PlanFile
-    from coordplan.plan.validate import Violation
     from coordplan.problem import Problem
+    from coordplan.violation import Violation
 
 
 

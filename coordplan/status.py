@@ -71,3 +71,13 @@ def from_ipopt(return_status: str) -> Status:
 def from_cvxpy(status: str | None) -> Status:
     """Map a cvxpy problem status to a coordplan status."""
     return CVXPY_STATUS_MAP.get(status or "", Status.ERROR)
+
+
+def failure(status: Status, solver: str, message: str, constraint: str = "") -> Exception:
+    """The error for a solver that did not solve: InfeasibleError only when the solver proved
+    infeasibility (its evidence), SolverError for a limit, a numerical failure or anything else."""
+    from coordplan.errors import InfeasibleError, SolverError
+
+    if status == Status.INFEASIBLE:
+        return InfeasibleError(message, constraint=constraint)
+    return SolverError(solver, message, {"status": status.value})

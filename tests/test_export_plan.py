@@ -123,7 +123,7 @@ def test_a_resampling_over_the_limits_is_refused_by_name(planned: Path, tmp_path
     assert not out.exists()
     loaded = load_plan(d / "plan.json")
     over = check_against_limits(trajectory_from_plan(loaded), loaded)
-    assert over and over[0].startswith("joint2 acceleration")
+    assert over and over[0].what == "joint2 acceleration"
 
 
 def test_export_refuses_a_plan_without_velocities(planned: Path, tmp_path: Path) -> None:

@@ -96,10 +96,11 @@ def test_sad_step_lands_on_the_adjacent_triangle(workcell) -> None:
                 checked += 1
     assert checked > 100
     # k = 3 about a pivot lands on the triangle opposite, and passes two poses on the way.
-    t = lat.triangles[len(lat.triangles) // 2]
+    # (the pose nearest the bench's middle, so the half turn stays on the bench: never skipped)
+    t = lat.triangles[int(np.argmin(np.linalg.norm(lat.centres - lat.centres.mean(axis=0), axis=1)))]
     poses = lat.apply(t, Step(t[0], 3))
-    if poses is not None:
-        assert len(poses) == 3 and not set(poses[-1]) & (set(t) - {t[0]})
+    assert poses is not None
+    assert len(poses) == 3 and not set(poses[-1]) & (set(t) - {t[0]})
 
 
 def test_sarsa_reaches_the_exact_optimum_on_seeded_moves(workcell) -> None:

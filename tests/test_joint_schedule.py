@@ -14,6 +14,7 @@ from conftest import PROBLEMS
 from coordplan.errors import InfeasibleError
 from coordplan.fixture import FixtureSettings, lattice_for, plan_fixture
 from coordplan.fixture.planner import place_supports
+from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.problem import load_problem
 from coordplan.schedule.joint import TIME_UNIT_S, JointSettings, evaluate, joint_data, solve_joint
 from coordplan.schedule.timeplan import RobotSeg, plan_time
@@ -24,10 +25,10 @@ TRANSFER_S, STROKE_S, HOME_S = 2.5, 4.0, 6.0
 
 
 def _robot(problem) -> list[RobotSeg]:  # noqa: ANN001
-    segs = [RobotSeg("home-move", -1, HOME_S)]
+    segs = [RobotSeg(SegmentKind.HOME_MOVE, -1, HOME_S)]
     for i in range(len(problem.job.holes)):
-        segs += [RobotSeg("transfer", i, TRANSFER_S), RobotSeg("stroke", i, STROKE_S)]
-    return segs + [RobotSeg("home-move", len(problem.job.holes) - 1, HOME_S)]
+        segs += [RobotSeg(SegmentKind.TRANSFER, i, TRANSFER_S), RobotSeg(SegmentKind.STROKE, i, STROKE_S)]
+    return segs + [RobotSeg(SegmentKind.HOME_MOVE, len(problem.job.holes) - 1, HOME_S)]
 
 
 @pytest.fixture(scope="module")
@@ -157,3 +158,21 @@ def test_a_turn_by_turn_refusal_is_planned_globally(monkeypatch) -> None:  # noq
     assert fs["turn_by_turn_makespan_s"] is None
     assert "refused_orders" not in p.data["diagnostics"]["order"]
     assert p.validate() == []
+
+
+def test_more_agents_never_lengthen_the_global_plan() -> None:
+    """A third agent on paper_close_uneven: the global schedule also tries two agents in turn (the
+    third unused), so the plan is no longer than with two agents; both validated."""
+    import dataclasses
+
+    from coordplan.api import plan
+
+    pr = load_problem(PROBLEMS / "paper_close_uneven.toml")
+    wc = pr.workcell
+    three = dataclasses.replace(pr, workcell=dataclasses.replace(wc, fixture=dataclasses.replace(wc.fixture, agents=3)))
+    p2, p3 = plan(pr, mode="fast"), plan(three, mode="fast")
+    tried = p3.data["diagnostics"]["time_plan"]["fixture_schedule"]["tried"]
+    assert [t["agents_in_turn"] for t in tried] == [3, 2]
+    assert p3.makespan_s <= p2.makespan_s + 1e-6
+    assert p3.lower_bound_s <= p3.makespan_s
+    assert p2.validate() == [] and p3.validate() == []

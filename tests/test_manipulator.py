@@ -136,3 +136,42 @@ def test_waypoint_spacing(solved) -> None:
 def test_scale_1000_solves() -> None:
     pr = load_problem(JOBS[0].parent / "scale_1000.toml")
     _check_result(pr, solve_path(pr))
+
+
+def test_hand_built_lagrangian_hessian_matches_finite_differences() -> None:
+    """hess_lag (assembled by hand from mapped SX blocks, manipulator/nlp.py) equals central
+    differences of the Lagrangian's gradient (CasADi's AD of f + lam_g' g) along seeded random
+    directions, at a seeded random point with random multipliers (a curved sheet, so the surface
+    terms count)."""
+    import casadi as ca
+
+    from coordplan.manipulator.nlp import nlp_arguments, pair_weights, path_formulation, surface_key
+    from coordplan.manipulator.waypoints import build_waypoints
+
+    pr = load_problem(PROBLEMS / "skin_cylinder.toml")
+    settings = PathSettings()
+    robot = pr.workcell.robot
+    wps = build_waypoints(pr, settings.waypoints)
+    W = min(wps.count, 12)  # the first holes' waypoints are enough: the blocks repeat
+    prev = tuple(p if p < W else -1 for p in wps.prev[:W])
+    surface = pr.sheet.surface
+    form = path_formulation(robot, surface_key(surface), W, prev, pair_weights(wps, settings)[:sum(p >= 0 for p in prev)])
+    rng = np.random.default_rng(7)
+    lo, hi = np.array(robot.lower_effective), np.array(robot.upper)
+    x = rng.uniform(lo, hi, (W, 6)).ravel()
+    p = nlp_arguments(robot, wps, settings, np.zeros((wps.count, 6)), surface, 0.0)["p"]
+    p = np.concatenate([p[: 12 * W], p[12 * wps.count:]])  # the first W waypoints' parameters, weights, surface
+    ng = form.nlp["g"].numel()
+    lam_f, lam_g = 0.7, rng.normal(size=ng)
+    X, Pm = form.nlp["x"], form.nlp["p"]
+    Lf = ca.MX.sym("lf")
+    Lg = ca.MX.sym("lg", ng)
+    grad = ca.Function("grad", [X, Pm, Lf, Lg], [ca.gradient(Lf * form.nlp["f"] + ca.dot(Lg, form.nlp["g"]), X)])
+    triu = np.asarray(ca.densify(form.hess_lag(x, p, lam_f, lam_g)))
+    H = triu + triu.T - np.diag(np.diag(triu))
+    h = tol.FD_STEP_RAD
+    for _ in range(5):
+        d = rng.normal(size=x.size)
+        d /= np.linalg.norm(d)
+        fd = (np.asarray(grad(x + h * d, p, lam_f, lam_g)) - np.asarray(grad(x - h * d, p, lam_f, lam_g))).ravel() / (2 * h)
+        assert np.max(np.abs(H @ d - fd)) <= tol.HESSIAN_FD * max(1.0, np.max(np.abs(fd)))

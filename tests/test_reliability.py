@@ -238,7 +238,7 @@ def test_ipopt_iteration_limit_is_a_clean_refusal(tmp_path: Path, capsys, monkey
     assert (out / "diagnostics.json").exists() and not (out / "plan.json").exists()
 
 
-@pytest.mark.parametrize("where", ["toppra", "ruckig", "time plan"])
+@pytest.mark.parametrize("where", ["toppra", "ruckig", "time plan", "time plan limit"])
 def test_timing_and_time_plan_failures_are_clean_refusals(tmp_path: Path, capsys, monkeypatch, where: str) -> None:
     import coordplan.schedule.timeplan as tp
     import coordplan.timing.robot as rb
@@ -252,11 +252,15 @@ def test_timing_and_time_plan_failures_are_clean_refusals(tmp_path: Path, capsys
     elif where == "ruckig":
         monkeypatch.setattr(rb, "ruckig_move", fail)
     else:
-        monkeypatch.setattr(tp, "from_cvxpy", lambda _s: Status.INFEASIBLE)
+        # The solver's own status is replaced: the refusal names the status it was given (evidence
+        # of infeasibility: InfeasibleError; a limit: SolverError, naming HiGHS).
+        st = Status.INFEASIBLE if where == "time plan" else Status.TIME_LIMIT
+        monkeypatch.setattr(tp, "from_cvxpy", lambda _s: st)
     code, err, out = _plan_in_process(tmp_path, capsys)
     assert code == 2 and "\n" not in err and "Traceback" not in err
     expected = {"toppra": "TOPP-RA: injected failure", "ruckig": "Ruckig: injected failure",
-                "time plan": "time plan: the LP is optimal"}[where]
+                "time plan": "time plan: the LP is infeasible (cvxpy: optimal)",
+                "time plan limit": "HiGHS: time plan: the LP is time_limit (cvxpy: optimal)"}[where]
     assert expected in err
     assert (out / "diagnostics.json").exists() and not (out / "plan.json").exists()
     _ = InfeasibleError

@@ -100,7 +100,7 @@ def test_a_broken_trajectory_is_caught(paths) -> None:
     broken = dataclasses.replace(traj, qd=bad_qd)
     checks = check_trajectory(pr, r, timing, broken, s)
     assert not checks.ok
-    assert any("J1 velocity" in v for v in checks.violations)
+    assert any("J1: velocity" in str(v) for v in checks.violations)
 
 
 def test_waits_hold_still(paths) -> None:

@@ -35,3 +35,11 @@ CLEARANCE_FD_MM_PER_RAD = 1e-4
 #: The global fixture model's times are whole milliseconds rounded down (schedule/joint.py), so
 #: it may lie below the LP's makespan for the same goals; it never lies above it [s].
 SCHEDULE_MODEL_S = 1e-9
+#: hess_lag against central differences of the Lagrangian's gradient (h = 1e-6 rad): truncation
+#: ~ h^2 * third derivatives, round-off ~ 1e-16 * |grad| / h, relative to the largest entry [-].
+HESSIAN_FD = 1e-6
+#: The time plan's LP against a hand computation: HiGHS's feasibility tolerance (1e-7) on times of
+#: ~30 s, and the plan's rounding to 1e-9 s [s].
+SCHEDULE_LP_S = 1e-6
+#: The placement MILP's objective against brute force: HiGHS's MIP gap on an objective of ~12 [-].
+PLACEMENT_OBJECTIVE = 1e-6

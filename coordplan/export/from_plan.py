@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from coordplan.export.model import URDF_JOINT_NAMES, ExportError, ExportSegment, ExportTrajectory
+from coordplan.violation import Violation
 
 #: Slack on the joint limits for a resampled trajectory [fraction of the limit] (assumption: the
 #: same 1e-3 the validator allows on joint speeds, plan/validate.py).
@@ -75,11 +76,12 @@ def _shift(s: ExportSegment, t0: float) -> ExportSegment:
     return replace(s, start_s=s.start_s - t0, end_s=s.end_s - t0)
 
 
-def check_against_limits(traj: ExportTrajectory, plan: dict[str, Any]) -> list[str]:
+def check_against_limits(traj: ExportTrajectory, plan: dict[str, Any]) -> list[Violation]:
     """Joint positions, speeds and accelerations of ``traj`` against the plan's limits.
 
     Returns:
-        One line per joint and quantity over its limit (time, value, limit); empty when within.
+        One violation per joint and quantity over its limit (its worst time, value, limit); empty
+        when within.
     """
     robot = plan["robot"]
     out = []
@@ -96,7 +98,8 @@ def check_against_limits(traj: ExportTrajectory, plan: dict[str, Any]) -> list[s
                 unit, shown = ("rad/s" if what == "speed" else "rad/s^2"), f"{bound[j]:.4f}"
             if np.any(over > 0):
                 i = int(np.argmax(over))
-                out.append(f"joint{j + 1} {what} {x[i, j]:.6f} {unit} at t = {traj.t[i]:.4f} s, limit {shown} {unit}")
+                out.append(Violation(float(traj.t[i]), f"joint{j + 1} {what}",
+                                     f"{x[i, j]:.6f} {unit}, limit {shown} {unit}"))
     return out
 
 

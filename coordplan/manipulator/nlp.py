@@ -189,13 +189,31 @@ def _ipopt_options(settings: PathSettings) -> dict:
     }
 
 
-@functools.lru_cache(maxsize=8)
-def build_nlp(robot: Robot, skey: SurfaceKey, W: int, prev: tuple[int, ...], options_key: tuple,
-              pair_weights: tuple[float, ...] | None = None) -> BuiltNLP:
-    """Build (once per structure) the whole-path NLP solver; ``pair_weights``: the smoothness
-    weight of each (waypoint, predecessor) pair in waypoint order (default 1 each)."""
-    t0 = time.perf_counter()
-    settings = PathSettings(**dict(options_key)) if options_key else PathSettings()
+@dataclass(frozen=True)
+class PathFormulation:
+    """The whole-path NLP as a formulation, apart from any solver (as rockit and pink keep them).
+
+    Attributes:
+        nlp: CasADi's problem dict: ``x`` (the 6 W joint values, waypoint after waypoint), ``p``
+            (the waypoints' targets and frames, the weights, the surface's coefficients), ``f``,
+            ``g`` (the pose and clearance rows of every waypoint, then the joint changes of every
+            (waypoint, predecessor) pair).
+        hess_lag: The Lagrangian's Hessian (upper triangle), built by hand from mapped SX blocks
+            (tests/test_manipulator.py checks it against finite differences of the gradient).
+        W: Number of waypoints.
+        n_pairs: Number of (waypoint, predecessor) pairs.
+    """
+
+    nlp: dict
+    hess_lag: ca.Function
+    W: int
+    n_pairs: int
+
+
+def path_formulation(robot: Robot, skey: SurfaceKey, W: int, prev: tuple[int, ...],
+                     pair_weights: tuple[float, ...] | None = None) -> PathFormulation:
+    """The whole-path NLP's formulation; ``pair_weights``: the smoothness weight of each
+    (waypoint, predecessor) pair in waypoint order (default 1 each)."""
     nc = len(_surface(skey).coefficients)
     Q = ca.MX.sym("Q", 6, W)
     P = ca.MX.sym("P", PARAMS_PER_WAYPOINT, W)
@@ -215,10 +233,20 @@ def build_nlp(robot: Robot, skey: SurfaceKey, W: int, prev: tuple[int, ...], opt
     scale = ca.repmat(ca.DM(np.sqrt(np.asarray(pw, dtype=float))).T, 6, 1)
     f = weights[0] * ca.sumsqr(D * scale) + weights[1] * ca.sumsqr(Z)
     nlp = {"x": ca.vec(Q), "p": ca.vertcat(ca.vec(P), weights, C), "f": f, "g": ca.vertcat(ca.vec(G), ca.vec(D))}
+    return PathFormulation(nlp, _hessian_function(robot, skey, W, ws, ps, tuple(pw)), W, len(ws))
+
+
+@functools.lru_cache(maxsize=8)
+def build_nlp(robot: Robot, skey: SurfaceKey, W: int, prev: tuple[int, ...], options_key: tuple,
+              pair_weights: tuple[float, ...] | None = None) -> BuiltNLP:
+    """Build (once per structure) the whole-path NLP solver: IPOPT on :func:`path_formulation`."""
+    t0 = time.perf_counter()
+    settings = PathSettings(**dict(options_key)) if options_key else PathSettings()
+    form = path_formulation(robot, skey, W, prev, pair_weights)
     opts = _ipopt_options(settings)
-    opts["hess_lag"] = _hessian_function(robot, skey, W, ws, ps, tuple(pw))
-    solver = ca.nlpsol("ns16_path", "ipopt", nlp, opts)
-    return BuiltNLP(solver, W, len(ws), time.perf_counter() - t0)
+    opts["hess_lag"] = form.hess_lag
+    solver = ca.nlpsol("ns16_path", "ipopt", form.nlp, opts)
+    return BuiltNLP(solver, W, form.n_pairs, time.perf_counter() - t0)
 
 
 def _tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -202,7 +202,7 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
     t2 = time.perf_counter()
     segs = [RobotSeg(s.kind, s.hole, s.duration) for s in timing.segments]
     if settings.assignment == "milp":
-        from coordplan.schedule.assignment import plan_with_assignment
+        from coordplan.plan.global_schedule import plan_with_assignment
 
         say("fixture and time plan (assignment MILP)")
         fixture, sched, _choice = plan_with_assignment(problem, segs, settings.fixture, settings.fixture.head_separation)

@@ -11,13 +11,13 @@ valid when there is none.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
 from coordplan.plan.validate_collision import CollisionReport, check_collisions, surface_height, surface_normal
+from coordplan.violation import Violation
 
 #: Slack for times compared across the file (they are written to 1e-9 s) [s].
 TIME_SLACK_S = 1e-6
@@ -33,21 +33,6 @@ LENGTH_SLACK_MM = 1e-6
 #: Shortest sample interval used for chord speeds [s]: joints are written to 1e-9 rad, so over
 #: shorter intervals the chord speed is round-off (1e-9 rad x 1 m / 1e-6 s = 1 mm/s).
 MIN_CHORD_DT_S = 1e-3
-
-
-@dataclass(frozen=True)
-class Violation:
-    """One thing wrong with a plan: when [s] (None: not tied to a time), what it concerns, why, and
-    (fixture rules) the name of the rule it breaks, printed last as ``[rule: NAME]``."""
-
-    time: float | None
-    what: str
-    reason: str
-    rule: str = ""
-
-    def __str__(self) -> str:
-        at = f"t = {self.time:.3f} s: " if self.time is not None else ""
-        return f"{at}{self.what}: {self.reason}" + (f" [rule: {self.rule}]" if self.rule else "")
 
 
 def _rz(t: float) -> np.ndarray:
@@ -79,7 +64,8 @@ def model_from_plan(robot: dict[str, Any]) -> tuple[pin.Model, int]:
     return model, fid
 
 
-def _tcp(model: pin.Model, fid: int, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def tool_positions(model: pin.Model, fid: int, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tool positions (N, 3) [mm] and drill axes (N, 3) of the plan's model at joint rows Q (N, 6) (Pinocchio)."""
     data = model.createData()
     P = np.zeros((len(Q), 3))
     Z = np.zeros((len(Q), 3))
@@ -181,7 +167,7 @@ def _check_strokes(plan: dict[str, Any], t: np.ndarray, Q: np.ndarray, model: pi
         if len(m) < 3:
             out.append(Violation(t0, f"hole {hid}", "no trajectory samples during its stroke"))
             continue
-        P, Z = _tcp(model, fid, Q[m])
+        P, Z = tool_positions(model, fid, Q[m])
         pos = np.asarray(h["position"], dtype=float)
         # The hole and its normal from the problem (the hole table as given, else the sheet's own
         # surface in the file), never the planner's copy in holes[].

@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Patch, Polygon  # noqa: E402
 
-from coordplan.plan.validate import _tcp, model_from_plan  # noqa: E402
+from coordplan.plan.validate import model_from_plan, tool_positions  # noqa: E402
 
 #: Figure size [in] and resolution [dpi] of every PNG: 1200 x 720 pixels.
 FIG_SIZE_IN = (10.0, 6.0)
@@ -30,7 +30,7 @@ def tcp_path(plan: dict[str, Any], max_samples: int = TCP_SAMPLES) -> tuple[np.n
     step = max(1, len(t) // max_samples)
     idx = np.r_[np.arange(0, len(t), step), len(t) - 1]
     model, fid = model_from_plan(plan["robot"])
-    P, _ = _tcp(model, fid, Q[idx])
+    P, _ = tool_positions(model, fid, Q[idx])
     return t[idx], P
 
 

@@ -12,8 +12,9 @@ segments in order. Objective: the makespan.
 
 The MILP ignores the other agents' pins (pin conflicts depend on the times it chooses), so its
 assignment is then planned exactly: the fixture planner re-plans the moves for that assignment and
-the LP (``plan_time``) times them with every constraint. :func:`plan_with_assignment` keeps the
-better of that plan and the turn-by-turn one.
+the LP (``plan_time``) times them with every constraint;
+:func:`coordplan.plan.global_schedule.plan_with_assignment` keeps the better of that plan and the
+turn-by-turn one (orchestration lives in ``plan/``).
 """
 
 from __future__ import annotations
@@ -25,20 +26,20 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
-from coordplan.errors import CoordplanError
-from coordplan.fixture import FixturePlan, FixtureSettings, lattice_for, plan_fixture
+from coordplan.fixture import FixturePlan, lattice_for
 from coordplan.fixture.goals import qualifying
 from coordplan.fixture.moves import legal_table, shortest, transitions
 from coordplan.highs import quiet_highs
+from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.problem.job import Problem
-from coordplan.schedule.timeplan import RobotSeg, Schedule, plan_time
+from coordplan.schedule.timeplan import RobotSeg
 from coordplan.status import from_cvxpy
 
 #: HiGHS time limit of the assignment MILP [s].
 MILP_TIME_LIMIT_S = 30.0
 
 
-@dataclass
+@dataclass(frozen=True)
 class AssignmentResult:
     """What the MILP chose and how the exact re-plan compared."""
 
@@ -112,7 +113,7 @@ def choose_assignment(problem: Problem, robot: list[RobotSeg], fixture: FixtureP
     tim = problem.workcell.fixture.timing
     for m in range(n):
         cons.append(E[m] >= tim.to_approach + tim.engage)
-    stroke_of = {s.hole: k for k, s in enumerate(robot) if s.kind == "stroke"}
+    stroke_of = {s.hole: k for k, s in enumerate(robot) if s.kind == SegmentKind.STROKE}
     for s in sups:
         cons.append(R[s.index] >= E[s.index])
         for h in s.holes:
@@ -130,29 +131,3 @@ def choose_assignment(problem: Problem, robot: list[RobotSeg], fixture: FixtureP
         return AssignmentResult([s.agent for s in sups], str(prob.status), math.nan, dt, "round-robin")
     assign = [int(np.argmax(x.value[m])) for m in range(M)]
     return AssignmentResult(assign, str(prob.status), float(T.value), dt, "milp")
-
-
-def plan_with_assignment(problem: Problem, robot: list[RobotSeg], settings: FixtureSettings,
-                         head_separation: float | None = None) -> tuple[FixturePlan, Schedule, AssignmentResult]:
-    """Turn-by-turn plan and LP, the MILP's assignment re-planned exactly; the shorter one wins."""
-    base = plan_fixture(problem, settings)
-    base_sched = plan_time(problem, robot, base, head_separation)
-    choice = choose_assignment(problem, robot, base)
-    if choice.used != "milp" or choice.assignment == [s.agent for s in base.supports]:
-        choice.used = "round-robin"
-        base_sched.problem_kind = f"MILP ({choice.milp_status}; same assignment) + LP"
-        return base, base_sched, choice
-    try:
-        alt = plan_fixture(problem, settings, assignment=choice.assignment,
-                           placement=getattr(base, "placement_result", None))
-        alt_sched = plan_time(problem, robot, alt, head_separation)
-    except CoordplanError:
-        choice.used = "round-robin"
-        base_sched.problem_kind = f"MILP ({choice.milp_status}; its assignment could not be planned) + LP"
-        return base, base_sched, choice
-    if alt_sched.makespan < base_sched.makespan - 1e-6:
-        alt_sched.problem_kind = f"MILP ({choice.milp_status}) + LP"
-        return alt, alt_sched, choice
-    choice.used = "round-robin"
-    base_sched.problem_kind = f"MILP ({choice.milp_status}; not shorter when planned exactly) + LP"
-    return base, base_sched, choice

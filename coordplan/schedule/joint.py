@@ -53,6 +53,7 @@ from coordplan.fixture.goals import qualifying
 from coordplan.fixture.lattice import Lattice, lattice_for
 from coordplan.fixture.moves import Transitions, transitions
 from coordplan.fixture.settings import FixtureSettings
+from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.problem.job import Problem
 from coordplan.schedule.timeplan import RobotSeg
 from coordplan.status import Status
@@ -75,7 +76,8 @@ class JointSettings:
         deterministic_time: CP-SAT's deterministic time limit of the one model [CP-SAT's
             deterministic seconds] (assumption: measured about 0.4 wall s each on this machine;
             paper_sparse's 8 supports need ~6 to prove optimality).
-        window_deterministic_time: The same, per window [deterministic s].
+        window_deterministic_time: The same, per window [deterministic s] (measured on
+            scale_1000's 13 windows: 2 gives 3381.7 s, 5 gives 3275.5 s in 33 s of CP-SAT).
         seed: CP-SAT's random seed.
         presolve: CP-SAT's presolve (measured: off, a 12-support window of scale_100 solves to
             optimality in 0.6 s; on, its presolve alone spends 2 deterministic seconds on the
@@ -87,7 +89,7 @@ class JointSettings:
     window: int = 12
     overlap: int = 4
     deterministic_time: float = 30.0
-    window_deterministic_time: float = 2.0
+    window_deterministic_time: float = 5.0
     seed: int = 0
     presolve: bool = False
 
@@ -183,8 +185,9 @@ def _pose_distances(tr: Transitions, n_poses: int) -> np.ndarray:
 
 
 def joint_data(problem: Problem, robot: list[RobotSeg], placement, settings: FixtureSettings,  # noqa: ANN001
-               js: JointSettings = JointSettings()) -> JointData:
-    """The model's data for ``placement``'s supports and the robot's segments."""
+               js: JointSettings = JointSettings(), agents: int | None = None) -> JointData:
+    """The model's data for ``placement``'s supports and the robot's segments; ``agents``: how
+    many agents take the supports in turn (default all of the fixture's; the others stay unused)."""
     wc = problem.workcell
     fx, tim = wc.fixture, wc.fixture.timing
     lat: Lattice = lattice_for(wc.bench)
@@ -194,7 +197,7 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement, settings: Fix
     hole_xy = np.array([[h.x, h.y] for h in holes])
     cup_need = wc.process.hole_diameter / 2.0 + wc.collision.bit_clearance
     sups = placement.supports
-    n = fx.agents
+    n = fx.agents if agents is None else agents
     cands: list[list[Candidate]] = []
     for spec in sups:
         cs: list[Candidate] = []
@@ -210,7 +213,7 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement, settings: Fix
         cands.append(cs[:js.candidates])
     # The robot: strokes in order; support m's strokes are consecutive.
     starts = np.concatenate([[0.0], np.cumsum([s.duration for s in robot])])
-    stroke_k = {s.hole: k for k, s in enumerate(robot) if s.kind == "stroke"}
+    stroke_k = {s.hole: k for k, s in enumerate(robot) if s.kind == SegmentKind.STROKE}
     strokes: list[list[tuple[int, int]]] = []
     where: dict[int, tuple[int, int]] = {}  # hole -> (support, stroke)
     prev_end = 0.0
@@ -502,16 +505,17 @@ def _solve(md, js: JointSettings, limit: float):  # noqa: ANN001, ANN202
 
 def solve_joint(problem: Problem, robot: list[RobotSeg], placement, settings: FixtureSettings,  # noqa: ANN001
                 hint: list[tuple[np.ndarray, int]] | None = None,
-                js: JointSettings = JointSettings()) -> JointResult:
+                js: JointSettings = JointSettings(), agents: int | None = None) -> JointResult:
     """Choose every support's head and base pose together with the time plan (module docstring).
 
     ``hint``: the turn-by-turn plan's (head, pose) per support, CP-SAT's first solution when it is
-    among the candidates.
+    among the candidates (and its agents took the supports in turn); ``agents``: how many agents
+    take the supports in turn (default all).
     """
     from ortools.sat.python import cp_model
 
     t0 = time.perf_counter()
-    data = joint_data(problem, robot, placement, settings, js)
+    data = joint_data(problem, robot, placement, settings, js, agents)
     M = len(data.cands)
     build = time.perf_counter() - t0
     counts = [len(c) for c in data.cands]
@@ -564,7 +568,7 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement, settings: Fi
         while lo < M:
             hi = min(M, lo + js.window)
             md, P, T, loco = _build(data, lo, hi, choice[:lo], choice)
-            md.minimize(T * (len(loco) + 1) * 10 + sum(loco) if loco else T)
+            md.minimize(T)  # the window's end (measured on scale_1000: a locomotion term cost 3 % makespan in the limit)
             solver, st = _solve(md, js, js.window_deterministic_time)
             windows += 1
             if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):

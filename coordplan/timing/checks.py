@@ -14,6 +14,7 @@ from coordplan.timing.clearance import CHUNK_SAMPLES, ClearanceCheck
 from coordplan.timing.robot import RobotTiming
 from coordplan.timing.settings import Mode, TimingSettings
 from coordplan.timing.trajectory import Trajectory
+from coordplan.violation import Violation
 
 #: Slack on limits for floating-point round-off (relative).
 LIMIT_SLACK = 1e-6
@@ -28,7 +29,7 @@ CLEARANCE_SLACK_MM = 1e-6
 class TrajectoryChecks:
     """What the checks found: ``violations`` is empty for a valid trajectory."""
 
-    violations: list[str] = field(default_factory=list)
+    violations: list[Violation] = field(default_factory=list)
     max_velocity_ratio: float = 0.0
     max_acceleration_ratio: float = 0.0
     max_jerk_ratio: float = 0.0
@@ -62,7 +63,7 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
     bad = np.where((traj.q < lo - POSITION_SLACK_RAD) | (traj.q > hi + POSITION_SLACK_RAD))
     if len(bad[0]):
         i, j = bad[0][0], bad[1][0]
-        res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} at {traj.q[i, j]:.4f} rad outside its limits")
+        res.violations.append(Violation(float(traj.t[i]), f"J{j + 1}", f"at {traj.q[i, j]:.4f} rad outside its limits"))
     # In chunks of samples: a 1000-hole paper plan has 1.9 million (temporaries stay ~100 MB).
     allowed = amax * settings.period * settings.velocity_step_periods
     peak: dict[str, tuple[float, int, int]] = {"velocity": (0.0, 0, 0), "acceleration": (0.0, 0, 0), "step": (0.0, 0, 0)}
@@ -90,11 +91,11 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
     for what in ("velocity", "acceleration"):
         r, i, j = peak[what]
         if r > 1.0 + LIMIT_SLACK:
-            res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} {what} at {r:.3f} x its limit")
+            res.violations.append(Violation(float(traj.t[i]), f"J{j + 1}", f"{what} at {r:.3f} x its limit"))
     r, i, j = peak["step"]
     if r > 1.0 + LIMIT_SLACK:
         jump = abs(traj.qd[i + 1, j] - traj.qd[i, j])
-        res.violations.append(f"t = {traj.t[i]:.3f} s: J{j + 1} velocity jumps by {jump:.4f} rad/s")
+        res.violations.append(Violation(float(traj.t[i]), f"J{j + 1}", f"velocity jumps by {jump:.4f} rad/s"))
     bounds = np.append(np.searchsorted(traj.t, [r.start for r in traj.segments], side="left"), len(traj.t))
     if settings.mode == Mode.FAST:
         for k, seg in enumerate(timing.segments):
@@ -110,7 +111,7 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
             r = float((jerk / jmax).max())
             res.max_jerk_ratio = max(res.max_jerk_ratio, r)
             if r > 1.0 + 1e-3:
-                res.violations.append(f"segment {k} ({seg.kind}): jerk at {r:.3f} x its limit")
+                res.violations.append(Violation(None, f"segment {k} ({seg.kind})", f"jerk at {r:.3f} x its limit"))
     # Stroke feed: TCP speed |Jp(q) qd| at every sample of every stroke (dwell samples excluded).
     v = problem.workcell.process.tool_feed
     stroke_idx = [k for k, s in enumerate(timing.segments) if s.kind == "stroke"]
@@ -129,9 +130,9 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
         res.max_feed_error = float(err.max())
         if res.max_feed_error > settings.feed_tolerance:
             i = m[int(np.argmax(err))]
-            res.violations.append(f"stroke of hole {timing.segments[traj.segment_of[i]].hole_id}: TCP speed "
-                                  f"{spd[int(np.argmax(err))]:.3f} mm/s at t = {traj.t[i]:.3f} s, off tool_v by "
-                                  f"{100 * res.max_feed_error:.2f} %")
+            res.violations.append(Violation(float(traj.t[i]), f"stroke of hole {timing.segments[traj.segment_of[i]].hole_id}",
+                                            f"TCP speed {spd[int(np.argmax(err))]:.3f} mm/s, off the tool feed by "
+                                            f"{100 * res.max_feed_error:.2f} %"))
     # Clearance: every sample's bodies above the sheet by the clearance; the bit outside strokes.
     cc = ClearanceCheck(problem)
     margin, disc = cc.margins(traj.q)
@@ -140,9 +141,9 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
     res.min_clearance_time = float(traj.t[i])
     res.min_clearance_body = cc.body_name(int(disc[i]))
     if margin[i] < -CLEARANCE_SLACK_MM:
-        res.violations.append(f"t = {traj.t[i]:.3f} s: the {res.min_clearance_body.replace('_', ' ')} is "
-                              f"{res.min_clearance:.2f} mm from the sheet, closer than the "
-                              f"{problem.workcell.collision.clearance:g} mm clearance")
+        res.violations.append(Violation(float(traj.t[i]), f"the {res.min_clearance_body.replace('_', ' ')}",
+                                        f"{res.min_clearance:.2f} mm from the sheet, closer than the "
+                                        f"{problem.workcell.collision.clearance:g} mm clearance"))
     outside = ~np.isin(traj.segment_of, stroke_idx)
     if outside.any():
         need = problem.workcell.collision.bit_clearance
@@ -150,8 +151,9 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
         j = int(np.argmin(above))
         res.min_bit_height = float(above[j])
         if above[j] < need - CLEARANCE_SLACK_MM:
-            res.violations.append(f"t = {traj.t[np.where(outside)[0][j]]:.3f} s: the drill bit is {above[j]:.2f} mm "
-                                  f"above the sheet outside a stroke, less than its {need:g} mm clearance")
+            res.violations.append(Violation(float(traj.t[np.where(outside)[0][j]]), "the drill bit",
+                                            f"{above[j]:.2f} mm above the sheet outside a stroke, less than its "
+                                            f"{need:g} mm clearance"))
     # Waypoints: path-following segments pass through their NLP waypoints' configurations.
     wps = path.waypoints
     worst = 0.0
@@ -166,5 +168,5 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
         worst = max(worst, float(np.linalg.norm(p - wps.positions[list(spline.waypoints)], axis=1).max()))
     res.max_waypoint_error = worst
     if worst > problem.workcell.process.position_tolerance:
-        res.violations.append(f"TCP misses an NLP waypoint by {worst:.3g} mm")
+        res.violations.append(Violation(None, "the TCP", f"misses an NLP waypoint by {worst:.3g} mm"))
     return res
