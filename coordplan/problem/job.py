@@ -138,18 +138,22 @@ class Problem:
                     raise ProblemError(f"holes[{h.id}].normal", list(h.normal),
                                        f"is {math.degrees(ang):.2f} deg from the sheet surface's normal there "
                                        f"(process.normal_agreement_deg = {math.degrees(p.normal_agreement):g})")
-        # Two holes closer than min_hole_spacing cannot be told apart by the drill.
-        pts = sorted((h.x, h.y, h.id) for h in self.job.holes)
-        for i in range(len(pts)):
-            j = i + 1
-            while j < len(pts) and pts[j][0] - pts[i][0] < p.min_hole_spacing:
-                if math.hypot(pts[j][0] - pts[i][0], pts[j][1] - pts[i][1]) < p.min_hole_spacing:
-                    raise ProblemError(
-                        f"holes[{pts[j][2]}]", (pts[j][0], pts[j][1]),
-                        f"is {math.hypot(pts[j][0] - pts[i][0], pts[j][1] - pts[i][1]):.2f} mm from hole "
-                        f"{pts[i][2]}, closer than process.min_hole_spacing_mm ({p.min_hole_spacing:g})",
-                    )
-                j += 1
+        # Two holes closer than min_hole_spacing cannot be told apart by the drill (scipy's k-d
+        # tree finds the pairs; the first in the table's order is named: the later hole, from the
+        # earlier one).
+        from scipy.spatial import cKDTree
+
+        holes = self.job.holes
+        xy = np.array([[h.x, h.y] for h in holes], dtype=float).reshape(-1, 2)
+        close = [(j, i) for i, j in cKDTree(xy).query_pairs(p.min_hole_spacing, output_type="ndarray").tolist()
+                 if math.hypot(*(xy[j] - xy[i])) < p.min_hole_spacing]
+        if close:
+            j, i = min(close)
+            raise ProblemError(
+                f"holes[{holes[j].id}]", (holes[j].x, holes[j].y),
+                f"is {math.hypot(*(xy[j] - xy[i])):.2f} mm from hole {holes[i].id}, closer than "
+                f"process.min_hole_spacing_mm ({p.min_hole_spacing:g})",
+            )
 
     @property
     def sheet(self) -> Sheet:
