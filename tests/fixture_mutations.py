@@ -503,7 +503,7 @@ def move_delayed_onto_shared_pins(plan: Plan) -> Iterator[Mutation]:
                     a["end_s"] += dt
             yield Mutation("shared pins", "move_delayed_onto_shared_pins", p, f"agent {x['agent'] + 1} still on "
                            f"{sorted(left)} at {c:.3f} s when agent {y['agent'] + 1} steps onto "
-                           f"{hit[0]['to_pins']}", frozenset({"agent bodies"}))
+                           f"{hit[0]['to_pins']}", frozenset({"agent bodies", "one base moving"}))
             return
 
 
@@ -517,7 +517,7 @@ def move_starts_while_engaged(plan: Plan) -> Iterator[Mutation]:
         m = next(x for x in p["base_moves"] if x["to_support"] == mv["to_support"])
         m["start_s"] = prev[-1]["released_s"] - 1.0
         yield Mutation("base still while engaged", "move_starts_while_engaged", p, f"move of agent {mv['agent'] + 1} "
-                       f"starts at {m['start_s']:.3f} s, released at {prev[-1]['released_s']:.3f} s", frozenset())
+                       f"starts at {m['start_s']:.3f} s, released at {prev[-1]['released_s']:.3f} s", frozenset({"locomotion"}))  # its span no longer its steps'
         return
 
 
@@ -689,6 +689,36 @@ def engaged_s_mismatch(plan: Plan) -> Iterator[Mutation]:
 
 
 #: Every generator, by the rule it breaks.
+
+def agent_past_count(plan: Plan) -> Iterator[Mutation]:
+    """The second agent relabelled past fixture.agents everywhere it appears."""
+    p = clone(plan)
+    n = int(p["fixture"]["agents"])
+    if not any(s["agent"] == 1 for s in p["supports"]):
+        return
+    for key in ("supports", "base_moves", "fixture_actions"):
+        for r in p[key]:
+            if r["agent"] == 1:
+                r["agent"] = n + 3
+    yield Mutation("agent count", "agent_past_count", p, f"agent {n + 4} on a fixture of {n}", frozenset())
+
+
+def two_bases_stepping(plan: Plan) -> Iterator[Mutation]:
+    """One agent's base step written to start halfway through the other agent's step before it
+    (only the step's times: its action keeps the planned times)."""
+    p = clone(plan)
+    steps = sorted(((st, mv) for mv in p["base_moves"] for st in mv["steps"]), key=lambda x: x[0]["start_s"])
+    pair = next(((x, y) for x, y in zip(steps, steps[1:]) if x[1]["agent"] != y[1]["agent"]), None)
+    if pair is None:
+        return
+    (sa, _ma), (sb, mb) = pair
+    dur = sb["end_s"] - sb["start_s"]
+    sb["start_s"] = (sa["start_s"] + sa["end_s"]) / 2
+    sb["end_s"] = sb["start_s"] + dur
+    yield Mutation("one base moving", "two_bases_stepping", p,
+                   f"steps {sa['start_s']:.3f}-{sa['end_s']:.3f} s and {sb['start_s']:.3f}-{sb['end_s']:.3f} s overlap",
+                   frozenset({"locomotion", "base still while engaged", "agent bodies", "shared pins", "swing-and-dock step"}))
+
 GENERATORS: list[Callable[[Plan], Iterator[Mutation]]] = [
     head_out_of_reach, reach_narrowed, base_moved_far, head_into_sheet, head_through_sheet, head_metre_below,
     head_range_narrowed, outline_trimmed, head_off_sheet, pkm_wound_past_range, pkm_theta_far_out,
@@ -696,4 +726,5 @@ GENERATORS: list[Callable[[Plan], Iterator[Mutation]]] = [
     step_70_degrees, step_too_short, pivot_not_docked, bases_on_shared_pins, move_delayed_onto_shared_pins,
     move_starts_while_engaged, steps_during_hold, cup_over_own_hole, cup_over_other_hole, bodies_meet,
     hole_dropped, released_early, head_under_drill, engage_too_short, park_before_release, engaged_s_mismatch,
+    agent_past_count, two_bases_stepping,
 ]

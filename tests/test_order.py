@@ -127,3 +127,17 @@ def test_a_refused_order_falls_back_to_the_next(monkeypatch) -> None:
     with pytest.raises(InfeasibleError, match="injected 1$"):
         make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST), order=Order.OPTIMIZE, schedule="turn"))
     assert len(calls) >= 2  # every distinct order was tried
+
+
+def test_optimize_is_never_worse_than_the_table_order() -> None:
+    """paper_sparse, where the fixture sets the cycle: the sequenced tour plans 58.1 s and the table's
+    order 51.5 s. An ``optimize`` plan compares both and keeps the shorter, saying so."""
+    from coordplan.api import plan
+
+    opt = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="optimize")
+    keep = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="keep")
+    o = opt.data["diagnostics"]["order"]
+    assert opt.makespan_s <= keep.makespan_s + 1e-6
+    assert o["order"] == "optimize" and len(o["compared"]) == 2
+    assert min(c["makespan_s"] for c in o["compared"]) == pytest.approx(opt.makespan_s, abs=1e-9)
+    assert opt.validate() == []

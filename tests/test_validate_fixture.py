@@ -22,8 +22,13 @@ from coordplan.plan.validate_fixture import RULES, check_fixture
 #: two bases on shared pins overlap (agent bodies); a head closer than safe_d to a hole being drilled
 #: stands within 130 mm of the head supporting that hole, so the two PKMs (80 mm capsules ending
 #: 140 mm under the heads) meet, and the heads are closer than the head separation.
+#: A move delayed onto the other's pins also steps while the other's base steps; a base move
+#: shifted to start while its head is engaged no longer spans its own steps (locomotion); a step
+#: moved into another agent's step no longer matches its move's actions or follows the step before.
 COUPLED = {
-    "shared pins": {"agent bodies"},
+    "shared pins": {"agent bodies", "one base moving"},
+    "base still while engaged": {"locomotion"},
+    "one base moving": {"locomotion", "swing-and-dock step", "base still while engaged", "agent bodies", "shared pins"},
     "head under the drill": {"agent bodies", "head separation", "vacuum cup over hole"},
 }
 #: Rules whose break also brings the drill bit onto a head, which the collision pass (the robot's
@@ -48,6 +53,8 @@ CASES = [
     ("stroke support", fm.hole_dropped, [("paper_sparse", "fast")]),
     ("head under the drill", fm.head_under_drill, [("paper_close_even", "fast")]),
     ("locomotion", fm.engage_too_short, [("paper_sparse", "fast")]),
+    ("agent count", fm.agent_past_count, [("paper_sparse", "fast")]),
+    ("one base moving", fm.two_bases_stepping, [("paper_sparse", "fast"), ("mrroc_50x100", "fast")]),
 ]
 
 

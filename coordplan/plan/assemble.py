@@ -122,7 +122,7 @@ def _robot_block(problem: Problem, traj: Trajectory, eta: float) -> dict[str, An
 
 
 def _order_block(ordering: Ordering, timing: RobotTiming, path: PathResult, settings: PlanSettings,
-                 robot) -> dict[str, Any]:  # noqa: ANN001 - Robot
+                 robot, asked: Order = Order.KEEP) -> dict[str, Any]:  # noqa: ANN001 - Robot
     """The order's evidence and a lower bound on the makespan: the robot alone, every stroke plus a
     bound on any order's transfers. Paper mode: the 1-tree bound on the exact transfer times
     (distance over the feed). Fast mode: the 1-tree bound on the per-joint time-optimal moves
@@ -148,8 +148,9 @@ def _order_block(ordering: Ordering, timing: RobotTiming, path: PathResult, sett
         how = ("the 1-tree bound of per-joint time-optimal moves between the plan's approach configurations and "
                "home (speed and acceleration limits)")
     block: dict[str, Any] = {
-        "order": "keep" if res is None else "optimize",
-        "method": "the hole table's order" if res is None else res.method,
+        "order": "keep" if res is None and asked != Order.OPTIMIZE else "optimize",
+        "method": ("the hole table's order" + (" (planned shorter than the sequenced tour)" if asked == Order.OPTIMIZE
+                                               else "")) if res is None else res.method,
         "cost_kind": ordering.costs.kind, "costs": ordering.costs.description,
         "tour_s": _r(cost), "file_order_tour_s": _r(ordering.file_cost), "transfer_bound_s": _r(bound),
         "sequencer_bound_s": _r(res.bound) if res is not None else None,
@@ -290,6 +291,26 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     else:
         assert first is not None
         raise first
+    compared: list[dict[str, Any]] = []
+    asked = problem.job.order
+    n_holes = len(problem.job.holes)
+    if (problem.job.order == Order.OPTIMIZE and ordering.result is not None
+            and n_holes <= settings.ordering.compare_table_order_holes):
+        # "optimize" is never worse than the table's own order: plan that too, keep the shorter.
+        keep = order_problem(dataclasses.replace(problem, job=dataclasses.replace(problem.job, order=Order.KEEP)),
+                             settings.mode, settings.ordering)
+        if keep.order != ordering.order:
+            say("the table's order, for comparison")
+            compared.append({"order": _order_name(ordering), "makespan_s": _r(sched.makespan)})
+            try:
+                k_path, k_timing, k_fixture, k_sched, k_info = _plan_stages(keep.problem, settings, say, {})
+            except InfeasibleError as exc:
+                compared.append({"order": _order_name(keep), "refused": exc.one_line()})
+            else:
+                compared.append({"order": _order_name(keep), "makespan_s": _r(k_sched.makespan)})
+                if k_sched.makespan < sched.makespan - 1e-6:
+                    ordering = keep
+                    path, timing, fixture, sched, joint_info = k_path, k_timing, k_fixture, k_sched, k_info
     problem = ordering.problem
     t4 = time.perf_counter()
     traj = sample_trajectory(timing, settings.timing.period, sched.robot_starts)
@@ -298,9 +319,11 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
         raise ValidationError(tchecks.violations)
     times["trajectory_s"] = time.perf_counter() - t4
     plan = _assemble(problem, settings, path, timing, fixture, sched, traj, tchecks, times)
-    plan["diagnostics"]["order"] = _order_block(ordering, timing, path, settings, problem.workcell.robot)
+    plan["diagnostics"]["order"] = _order_block(ordering, timing, path, settings, problem.workcell.robot, asked)
     if refused:
         plan["diagnostics"]["order"]["refused_orders"] = refused
+    if compared:
+        plan["diagnostics"]["order"]["compared"] = compared
     lb = plan["diagnostics"]["order"]["robot_alone_bound_s"]
     method = plan["diagnostics"]["order"]["bound_method"]
     if joint_info is not None:

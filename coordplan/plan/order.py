@@ -46,10 +46,16 @@ class OrderSettings:
     Attributes:
         sequence: The sequencer's own settings (method, solution limit, seed).
         clusters: Keep the holes one support can serve together (the clustered tour) [-].
+        compare_table_order_holes: Up to this many holes, an ``optimize`` job is also planned in
+            the hole table's order, and the shorter plan is kept: the sequencer minimises the
+            robot's own tour, and where the fixture sets the cycle the table's order can be
+            shorter (measured: paper_sparse 51.5 s in its table's order, 58.1 s in the tour).
+            Costs one more plan [-] (assumption: 200 keeps it to small and medium jobs).
     """
 
     sequence: SequenceSettings = dataclasses.field(default_factory=SequenceSettings)
     clusters: bool = True
+    compare_table_order_holes: int = 200
 
 
 @dataclass(frozen=True)

@@ -77,6 +77,36 @@ def tool_positions(model: pin.Model, fid: int, Q: np.ndarray) -> tuple[np.ndarra
     return P, Z
 
 
+def _check_segments(plan: dict[str, Any], makespan: float) -> list[Violation]:
+    """The segment table: in order from t = 0 to the makespan (waits allowed between segments, never
+    overlaps), and each stroke segment at its hole's drill times."""
+    out: list[Violation] = []
+    segs = plan.get("segments", [])
+    if not segs:
+        return out
+    prev = 0.0
+    for k, sg in enumerate(segs):
+        a, b = float(sg["start_s"]), float(sg["end_s"])
+        if a < prev - TIME_SLACK_S or b < a - TIME_SLACK_S:
+            out.append(Violation(a, f"segments[{k}] ({sg['kind']})", f"runs {a:.6f}-{b:.6f} s, overlapping the one "
+                                 f"before (ends {prev:.6f} s) or backwards"))
+        prev = max(prev, b)
+    if abs(prev - makespan) > TIME_SLACK_S:
+        out.append(Violation(prev, "segments", f"end at {prev:.6f} s, not at the makespan {makespan:.6f} s"))
+    drill = {h["id"]: (float(h["drill_start_s"]), float(h["drill_end_s"])) for h in plan["holes"]
+             if "drill_start_s" in h and "drill_end_s" in h}
+    strokes = [sg for sg in segs if sg["kind"] == "stroke"]
+    for sg in strokes:
+        d = drill.get(sg["hole"])
+        if d is None or abs(d[0] - float(sg["start_s"])) > TIME_SLACK_S or abs(d[1] - float(sg["end_s"])) > TIME_SLACK_S:
+            out.append(Violation(float(sg["start_s"]), f"stroke segment of hole {sg['hole']}",
+                                 f"runs {float(sg['start_s']):.6f}-{float(sg['end_s']):.6f} s, not at the hole's drill "
+                                 f"times {d}"))
+    if len(strokes) != len(drill):
+        out.append(Violation(None, "segments", f"{len(strokes)} stroke segments for {len(drill)} holes"))
+    return out
+
+
 def validate_plan(plan: dict[str, Any]) -> list[Violation]:
     """Every violation found in ``plan`` (empty when valid)."""
     return validate_plan_report(plan)[0]
@@ -130,6 +160,11 @@ def validate_plan_report(plan: dict[str, Any]) -> tuple[list[Violation], Collisi
     makespan = float(plan["makespan_s"])
     if abs(makespan - float(t[-1])) > TIME_SLACK_S:
         out.append(Violation(makespan, "makespan_s", f"differs from the trajectory's end {t[-1]:.6f} s"))
+    out.extend(_check_segments(plan, makespan))
+    lb = plan.get("diagnostics", {}).get("lower_bound_s")
+    if lb is not None and float(lb) > makespan + TIME_SLACK_S:
+        out.append(Violation(None, "diagnostics.lower_bound_s", f"{float(lb):.6f} s is above the makespan "
+                             f"{makespan:.6f} s: not a lower bound"))
     model, fid = model_from_plan(robot)
     home = np.asarray(robot["home"], dtype=float)
     for end, name in ((Q[0], "start"), (Q[-1], "end")):

@@ -57,7 +57,11 @@ RULES: dict[str, str] = {
                       "stroke",
     "head under the drill": "no engaged head lies closer than safe_d to a hole being drilled",
     "locomotion": "each move is release, park, base steps or a PKM rotation, approach, engage, in order, each "
-                  "lasting its time, with the supports' engaged_s and released_s at its engage and release",
+                  "lasting its time, with the supports' engaged_s and released_s at its engage and release; an "
+                  "agent leaves only the support it holds (its previous one), and every support but its last is "
+                  "left by a release; a base move spans its steps",
+    "agent count": "every support and move belongs to an agent 1..fixture.agents",
+    "one base moving": "base steps of two agents never overlap in time",
 }
 
 #: Angle between two sampled poses of a swinging base [deg].
@@ -103,6 +107,7 @@ def check_fixture(plan: dict[str, Any]) -> list[Violation]:
     out += problems
     out += _check_pkm(plan, replay)
     out += _check_locomotion(plan)
+    out += _check_agents(plan)
     out += _check_bodies(plan, replay)
     return out
 
@@ -632,6 +637,65 @@ def _check_locomotion(plan: dict[str, Any]) -> list[Violation]:
         if seen.get(idx, 0) != 1:
             out.append(_v(float(s["engaged_s"]), f"support {idx + 1}", rule,
                           f"{seen.get(idx, 0)} moves bring agent {s['agent'] + 1}'s head to it, not one"))
+    # An agent leaves the support it holds: its previous one, in support order; each of its
+    # supports but the last is left by exactly one move.
+    by_agent: dict[int, list[int]] = {}
+    for idx in sorted(sups):
+        by_agent.setdefault(sups[idx]["agent"], []).append(idx)
+    left: dict[int, int] = {}
+    for fa in plan.get("fixture_actions", []):
+        to, frm, ag = fa["to_support"], fa.get("from_support"), fa["agent"]
+        mine = by_agent.get(ag, [])
+        if to not in mine:
+            continue
+        pos = mine.index(to)
+        want = mine[pos - 1] if pos > 0 else None
+        if frm != want:
+            out.append(_v(float(fa["actions"][0]["start_s"]) if fa["actions"] else None,
+                          f"agent {ag + 1}'s move to support {to + 1}", rule,
+                          f"leaves support {frm + 1 if isinstance(frm, int) else frm}, but the agent holds support "
+                          f"{want + 1 if want is not None else 'none'} then (its previous one)"))
+        if frm is not None:
+            left[frm] = left.get(frm, 0) + 1
+    for ag, mine in by_agent.items():
+        for idx in mine[:-1]:
+            if left.get(idx, 0) != 1:
+                out.append(_v(float(sups[idx]["released_s"]), f"support {idx + 1}", rule,
+                              f"agent {ag + 1} moves on to support {mine[mine.index(idx) + 1] + 1} but {left.get(idx, 0)} "
+                              "releases of this support are recorded, not one"))
+    for mv in plan["base_moves"]:
+        if not mv["steps"]:
+            continue
+        a, b = float(mv["steps"][0]["start_s"]), float(mv["steps"][-1]["end_s"])
+        if abs(float(mv["start_s"]) - a) > TIME_SLACK_S or abs(float(mv["end_s"]) - b) > TIME_SLACK_S:
+            out.append(_v(float(mv["start_s"]), f"agent {mv['agent'] + 1}'s base move", rule,
+                          f"spans {float(mv['start_s']):.3f}-{float(mv['end_s']):.3f} s, its steps "
+                          f"{a:.3f}-{b:.3f} s"))
+    return out
+
+
+def _check_agents(plan: dict[str, Any]) -> list[Violation]:
+    """Agent indices within fixture.agents; two agents' base steps never at the same time."""
+    out = []
+    n = int(plan["fixture"]["agents"])
+    for s in plan["supports"]:
+        if not 0 <= int(s["agent"]) < n:
+            out.append(_v(float(s["engaged_s"]), f"support {s['index'] + 1}", "agent count",
+                          f"held by agent {int(s['agent']) + 1}, but the fixture has {n}"))
+    for key in ("fixture_actions", "base_moves"):
+        for mv in plan.get(key, []):
+            if not 0 <= int(mv["agent"]) < n:
+                out.append(_v(None, f"{key} of agent {int(mv['agent']) + 1}", "agent count",
+                              f"the fixture has {n} agents"))
+    steps = sorted((float(st["start_s"]), float(st["end_s"]), int(mv["agent"]))
+                   for mv in plan["base_moves"] for st in mv["steps"])
+    for i, (a0, a1, ag) in enumerate(steps):
+        for b0, b1, bg in steps[i + 1:]:
+            if b0 >= a1 - TIME_SLACK_S:
+                break
+            if bg != ag:
+                out.append(_v(b0, f"agents {ag + 1} and {bg + 1}", "one base moving",
+                              f"step at {a0:.3f}-{a1:.3f} s and step at {b0:.3f}-{b1:.3f} s overlap"))
     return out
 
 

@@ -1,0 +1,88 @@
+"""Rules the independent review found unchecked (an agent leaving a support it does not hold, agent
+indices past fixture.agents, two bases stepping at once, a base move's span off its steps, the
+segment table, a lower bound above the makespan): each hand edit of a real plan is refused by name."""
+
+from __future__ import annotations
+
+import fixture_mutations as fm
+
+from coordplan.plan.validate import validate_plan
+from coordplan.plan.validate_fixture import check_fixture
+
+
+def _plan() -> dict:
+    return fm.base_plan("paper_sparse", "fast")
+
+
+def _rules(plan: dict) -> set[str]:
+    return {v.rule for v in check_fixture(plan)}
+
+
+def _act(fa: dict, name: str) -> dict:
+    return next(a for a in fa["actions"] if a["name"] == name)
+
+
+def test_the_base_plan_is_clean() -> None:
+    assert check_fixture(_plan()) == []
+
+
+def test_leaving_a_support_the_agent_does_not_hold() -> None:
+    """An agent's move to its third support claims to leave its first (release and park there):
+    its head would be engaged at two supports at once."""
+    p = _plan()
+    ag = next(a for a in {s["agent"] for s in p["supports"]}
+              if sum(s["agent"] == a for s in p["supports"]) >= 3)
+    mine = sorted(s["index"] for s in p["supports"] if s["agent"] == ag)
+    fa = fm.actions_to(p, mine[2])
+    first = next(s for s in p["supports"] if s["index"] == mine[0])
+    fa["from_support"] = mine[0]
+    rel, park = _act(fa, "release"), _act(fa, "park")
+    rel["start_s"], rel["end_s"] = first["released_s"], first["released_s"] + p["fixture"]["release_s"]
+    park["start_s"], park["end_s"] = rel["end_s"], rel["end_s"] + p["fixture"]["to_park_s"]
+    msgs = [str(v) for v in check_fixture(p) if v.rule == "locomotion"]
+    assert any("its previous one" in m for m in msgs), msgs
+    assert any("releases of this support are recorded, not one" in m for m in msgs), msgs
+
+
+def test_agent_past_the_fixture_count() -> None:
+    """Agent 2 relabelled agent 6 everywhere (the fixture has two)."""
+    p = _plan()
+    n = int(p["fixture"]["agents"])
+    for key in ("supports", "base_moves", "fixture_actions"):
+        for r in p[key]:
+            if r["agent"] == 1:
+                r["agent"] = n + 3
+    assert "agent count" in _rules(p)
+
+
+def test_two_bases_stepping_at_once() -> None:
+    """One agent's first base step written to start during the other agent's step."""
+    p = _plan()
+    steps = sorted(((st, mv) for mv in p["base_moves"] for st in mv["steps"]), key=lambda x: x[0]["start_s"])
+    a, b = next((x, y) for x, y in zip(steps, steps[1:]) if x[1]["agent"] != y[1]["agent"])
+    dur = b[0]["end_s"] - b[0]["start_s"]
+    b[0]["start_s"] = (a[0]["start_s"] + a[0]["end_s"]) / 2
+    b[0]["end_s"] = b[0]["start_s"] + dur
+    assert "one base moving" in _rules(p)
+
+
+def test_base_move_span_off_its_steps() -> None:
+    p = _plan()
+    mv = p["base_moves"][0]
+    mv["start_s"] -= 3.0
+    mv["end_s"] -= 3.0
+    msgs = [str(v) for v in check_fixture(p) if v.rule == "locomotion"]
+    assert any("its steps" in m for m in msgs), msgs
+
+
+def test_segment_table_and_bound_are_checked() -> None:
+    """A stroke segment off its hole's drill times, the table running past the makespan, and a lower
+    bound above the makespan: each named."""
+    p = _plan()
+    stroke = next(s for s in p["segments"] if s["kind"] == "stroke")
+    stroke["start_s"] -= 0.5
+    p["segments"][-1]["end_s"] += 5.0
+    p["diagnostics"]["lower_bound_s"] = p["makespan_s"] + 1.0
+    what = [v.what for v in validate_plan(p)]
+    assert f"stroke segment of hole {stroke['hole']}" in what
+    assert "segments" in what and "diagnostics.lower_bound_s" in what
