@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 import pytest
 import tolerances as tol
-from conftest import JOBS
+from conftest import JOBS, PROBLEMS
 
 from coordplan.errors import InfeasibleError
 from coordplan.fixture import FixtureSettings, Step, lattice_for, plan_fixture
@@ -363,3 +363,21 @@ def test_the_plan_file_says_when_a_move_fell_back() -> None:
     assert sum(1 for m in diag["sarsa"] if m["used"] == "dijkstra (fallback)") == len(back)
     assert any("fell back to Dijkstra's optimum" in n for n in diag["fixture"]["notes"])
     assert validate_plan(plan) == []
+
+
+def test_placement_only_keeps_heads_whose_cup_clears_their_holes() -> None:
+    """A 60-hole grid (the benchmark's generator): the program once chose five 4-hole blocks whose
+    every head's cup covers one of their own holes (no plan). Now every support's kept heads can turn
+    their cup clear of the holes they support, by the planner's own rule (fixture/cup.py)."""
+    from coordplan.bench.cases import Case, build_problem
+    from coordplan.fixture.cup import cup_yaw
+    from coordplan.fixture.planner import place_supports
+
+    pr, _ = build_problem(Case("scale_60", None, 60), PROBLEMS)
+    H = np.array([[h.x, h.y] for h in pr.job.holes])
+    need = pr.workcell.process.hole_diameter / 2.0 + pr.workcell.collision.bit_clearance
+    pl = place_supports(pr)
+    assert any(len(s.holes) >= 4 for s in pl.supports)  # blocks of four are still chosen where a cup clears them
+    for s in pl.supports:
+        for head in (s.head, *s.alternatives):
+            assert cup_yaw(np.asarray(head[:2]), pr.workcell.fixture.head_side, H[list(s.holes)], H, need) is not None
