@@ -75,3 +75,11 @@ def workcell():
 def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
     """``python -m coordplan ARGS`` in a fresh process, as a user runs it (text output captured)."""
     return subprocess.run([sys.executable, "-m", "coordplan", *args], capture_output=True, text=True)
+
+
+def cli_plan(out: Path, stem: str, *args: str) -> Path:
+    """``coordplan plan problems/STEM.toml --out OUT --mode fast --quiet ARGS`` in a fresh process;
+    the written plan.json (the run must succeed)."""
+    r = run_cli("plan", str(PROBLEMS / f"{stem}.toml"), "--out", str(out), "--mode", "fast", "--quiet", *args)
+    assert r.returncode == 0, r.stderr
+    return out / "plan.json"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import PROBLEMS, run_cli
+from conftest import cli_plan, run_cli
 
 from coordplan.export import read_csv, read_pdl2, read_ros2_yaml
 from coordplan.export.from_plan import LIMIT_SLACK, check_against_limits, trajectory_from_plan
@@ -29,10 +29,7 @@ _cli = run_cli
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("uneven")
-    r = _cli("plan", str(PROBLEMS / "paper_close_uneven.toml"), "--out", str(out), "--mode", "fast", "--quiet")
-    assert r.returncode == 0, r.stderr
-    return out / "plan.json"
+    return cli_plan(tmp_path_factory.mktemp("uneven"), "paper_close_uneven")
 
 
 def test_ros2_export_is_the_plan(planned: Path, tmp_path: Path) -> None:

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import PROBLEMS, WORKCELL, run_cli
+from conftest import PROBLEMS, WORKCELL, cli_plan, run_cli
 from hypothesis import event, given
 from hypothesis import strategies as st
 
@@ -121,10 +121,7 @@ def test_unplannable_hole_refused_by_check_and_plan(tmp_path: Path, name, outlin
 
 @pytest.fixture(scope="module")
 def good_plan(tmp_path_factory) -> Path:
-    d = tmp_path_factory.mktemp("good")
-    r = _cli("plan", str(PROBLEMS / "paper_close_even.toml"), "--out", str(d), "--mode", "fast", "--quiet")
-    assert r.returncode == 0, r.stderr
-    return d / "plan.json"
+    return cli_plan(tmp_path_factory.mktemp("good"), "paper_close_even")
 
 
 def test_truncated_plan_refused_by_validate_and_report(tmp_path: Path, good_plan: Path) -> None:

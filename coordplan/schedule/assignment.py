@@ -29,6 +29,7 @@ import numpy as np
 from coordplan.fixture import FixturePlan, lattice_for
 from coordplan.fixture.goals import qualifying
 from coordplan.fixture.moves import legal_table, shortest, transitions
+from coordplan.fixture.pkm import turn_between
 from coordplan.highs import quiet_highs
 from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.problem.job import Problem
@@ -69,9 +70,7 @@ def relocation_times(problem: Problem, fixture: FixturePlan) -> np.ndarray:
         for m in range(i + 1, M):
             common = set(poses[i]) & set(poses[m])
             if common:
-                d = abs(math.atan2(*(sups[m].head[1::-1] - lat.centres[next(iter(common))][::-1]))
-                        - math.atan2(*(sups[i].head[1::-1] - lat.centres[next(iter(common))][::-1])))
-                d = min(d, 2 * math.pi - d)
+                d = turn_between(lat, lat.triangles[next(iter(common))], sups[i].head, sups[m].head)
                 D[i, m] = fixed + tim.pkm_rotation(d)
             elif poses[i] and poses[m]:
                 opt = shortest(tr, table, poses[i][0], poses[m][0])

@@ -44,14 +44,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from coordplan.fixture.bodies import Pose, hold_pose, meets
 from coordplan.fixture.cup import corners, cup_yaw, distance_to_triangle
 from coordplan.fixture.goals import qualifying
 from coordplan.fixture.lattice import Lattice, lattice_for
-from coordplan.fixture.moves import Transitions, transitions
+from coordplan.fixture.moves import Transitions, legal_table, step_graph, transitions
+from coordplan.fixture.pkm import turn_between
 from coordplan.fixture.settings import FixtureSettings
 from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.problem.job import Problem
@@ -96,10 +96,9 @@ class JointSettings:
 
 @dataclass(frozen=True)
 class Candidate:
-    """One way to hold a support: head position [mm] (the alternative's rank), base pose index, cup yaw [rad]."""
+    """One way to hold a support: head position [mm], base pose index, cup yaw [rad]."""
 
     head: np.ndarray
-    rank: int
     pose: int
     yaw: float
 
@@ -148,7 +147,7 @@ class JointResult:
     Attributes:
         status: OPTIMAL (the one model proved optimal), FEASIBLE (a solution; windows or limit),
             INFEASIBLE (no candidate choice keeps the pins apart), or ERROR.
-        goals: Per support: (head position [mm], base pose index), or empty.
+        goals: Per support: (head position [mm], base pose index, cup yaw [rad]), or empty.
         model_makespan_s: The model's makespan [s] (a relaxation of the LP's for these goals).
         bound_s: A valid lower bound (one model only), else None [s].
         method: How it was solved (for the plan's diagnostics).
@@ -171,16 +170,9 @@ def _floor(x: float) -> int:
     return int(math.floor(x / TIME_UNIT_S + 1e-9))
 
 
-def _pose_distances(tr: Transitions, n_poses: int) -> np.ndarray:
+def _pose_distances(tr: Transitions) -> np.ndarray:
     """All-pairs shortest base-step time between poses on an empty bench [s] (inf: unreachable)."""
-    best: dict[tuple[int, int], float] = {}
-    for s, row in enumerate(tr.next_state):
-        for a, nx in enumerate(row):
-            if nx >= 0 and nx != s:
-                d = tr.duration[a]
-                if d < best.get((s, nx), math.inf):
-                    best[(s, nx)] = d
-    G = csr_matrix((list(best.values()), ([k[0] for k in best], [k[1] for k in best])), shape=(n_poses, n_poses))
+    G, _ = step_graph(tr, legal_table(tr, frozenset()))
     return np.asarray(dijkstra(G), dtype=float)
 
 
@@ -192,7 +184,7 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement, settings: Fix
     fx, tim = wc.fixture, wc.fixture.timing
     lat: Lattice = lattice_for(wc.bench)
     tr = transitions(lat, fx.max_steps, tim)
-    dist = _pose_distances(tr, len(lat.triangles))
+    dist = _pose_distances(tr)
     holes = problem.job.holes
     hole_xy = np.array([[h.x, h.y] for h in holes])
     cup_need = wc.process.hole_diameter / 2.0 + wc.collision.bit_clearance
@@ -201,7 +193,7 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement, settings: Fix
     cands: list[list[Candidate]] = []
     for spec in sups:
         cs: list[Candidate] = []
-        for rank, head in enumerate((spec.head, *spec.alternatives)):
+        for head in (spec.head, *spec.alternatives):
             if len(cs) >= js.candidates:
                 break
             h = np.asarray(head, dtype=float)
@@ -209,7 +201,7 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement, settings: Fix
             if cup is None:
                 continue
             for q in qualifying(lat, fx, h[:2], [], settings.base_clearance):
-                cs.append(Candidate(h, rank, q, cup[0]))
+                cs.append(Candidate(h, q, cup[0]))
         cands.append(cs[:js.candidates])
     # The robot: strokes in order; support m's strokes are consecutive.
     starts = np.concatenate([[0.0], np.cumsum([s.duration for s in robot])])
@@ -236,9 +228,7 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement, settings: Fix
         for i, ca in enumerate(a):
             for j, cb in enumerate(b):
                 if ca.pose == cb.pose:
-                    c = lat.centres[ca.pose]
-                    d = abs(math.atan2(cb.head[1] - c[1], cb.head[0] - c[0]) - math.atan2(ca.head[1] - c[1], ca.head[0] - c[0]))
-                    d = min(d, 2 * math.pi - d)
+                    d = turn_between(lat, lat.triangles[ca.pose], ca.head, cb.head)
                     M[i, j] = _floor(fixed + (tim.pkm_rotation(d) if d > 1e-9 else 0.0))
                 else:
                     dd = dist[ca.pose, cb.pose]
@@ -385,6 +375,9 @@ def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int]
     horizon = pre.robot_end + sum(lead + dur for row in data.strokes[lo:hi] for lead, dur in row) + data.tail
     horizon += sum(int(data.move[m].max()) if m in data.move else 0 for m in range(lo, hi))
     horizon += (hi - lo) * 2 * (rp + ae) + data.first + pre.chain + 1
+    # Every time's upper bound. Too small would cut feasible schedules (and make the bound wrong),
+    # so twice the sum of every wait a support can add: loose bounds cost CP-SAT little.
+    horizon *= 2
     P: dict[int, Any] = {m: prefix[m] for m in range(lo)}
     R: dict[int, Any] = {m: pre.R[m] for m in range(lo)}
     for m in range(lo, hi):
