@@ -69,7 +69,7 @@ def test_pdl2_export_has_every_hole_and_the_stroke_states(planned: Path, tmp_pat
         i = int(np.argmin(np.abs(t - tg.t_s)))
         assert abs(t[i] - tg.t_s) <= TIME_S
         assert np.abs(tg.q_deg - np.degrees(tr["q"][i])).max() <= PDL2_DEG
-        assert tg.lin_spd_m_s == pytest.approx(plan["process"]["tool_v_mm_s"] / 1000, abs=1e-12)
+        assert tg.lin_spd_m_s == pytest.approx(plan["process"]["tool_feed_mm_s"] / 1000, abs=1e-12)
     assert seen == 2 * len(strokes)  # bottom and back up, per hole
 
 

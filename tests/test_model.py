@@ -46,7 +46,7 @@ def test_a_written_plan_fits_the_model_and_the_schema(written: Path) -> None:
     (lambda p: p.update(mode="slow"), r"mode: Input should be 'paper' or 'fast'"),
     (lambda p: p["segments"][0].update(kind="hover"), r"segments\.0\.kind: Input should be 'home-move', 'transfer' or 'stroke'"),
     (lambda p: p["robot"]["velocity_limits"].__setitem__(2, -1.0), r"robot\.velocity_limits\.2: Input should be greater than 0"),
-    (lambda p: p.update(format_version=1), r"format_version: Input should be 2"),
+    (lambda p: p.update(format_version=1), r"format_version: Input should be 3"),
 ])
 def test_a_broken_field_is_refused_by_name(written: Path, tmp_path: Path, edit, message: str) -> None:
     raw = json.loads(written.read_text())
@@ -66,3 +66,26 @@ def test_typed_access_from_the_api(written: Path) -> None:
     m = p.model
     assert m.makespan_s == p.makespan_s and len(m.robot.joint_limits) == 6
     assert {s.kind.value for s in m.segments} <= {"home-move", "transfer", "stroke"}
+
+
+def test_a_format_2_file_is_read_as_format_3(written: Path, tmp_path: Path) -> None:
+    # Format 3 renamed process.tool_v_mm_s to tool_feed_mm_s; a format-2 file still loads and validates.
+    import shutil
+
+    from coordplan.plan import validate_plan
+
+    raw = json.loads(written.read_text())
+    feed = raw["process"]["tool_feed_mm_s"]
+    old = copy.deepcopy(raw)
+    old["format_version"] = 2
+    old["process"]["tool_v_mm_s"] = old["process"].pop("tool_feed_mm_s")
+    shutil.copy(written.parent / "trajectory.npz", tmp_path / "trajectory.npz")
+    (tmp_path / "plan.json").write_text(json.dumps(old))
+    plan = load_plan(tmp_path / "plan.json")
+    assert plan["format_version"] == 3 and plan["process"]["tool_feed_mm_s"] == feed
+    assert "tool_v_mm_s" not in plan["process"]
+    assert validate_plan(plan) == []
+    old["format_version"] = 1
+    (tmp_path / "plan.json").write_text(json.dumps(old))
+    with pytest.raises(PlanFileError, match=r"format_version: Input should be 3"):
+        load_plan(tmp_path / "plan.json")

@@ -39,7 +39,7 @@ def test_both_modes_time_every_problem(path: Path, mode: Mode, paths) -> None:
     assert checks.max_velocity_ratio <= 1.0 + 1e-6
     assert checks.max_acceleration_ratio <= 1.0 + 1e-6
     assert checks.max_feed_error < FEED_TOL
-    # Every hole has exactly one stroke, timed at constant feed, 2 x stroke length / tool_v long;
+    # Every hole has exactly one stroke, timed at constant feed, 2 x stroke length / tool_feed long;
     # where the joints cannot take the instant start or reversal, the feed ramps there, and the
     # stroke is longer by half a ramp per ramp.
     strokes = [sg for sg in timing.segments if sg.kind == "stroke"]

@@ -67,7 +67,7 @@ def trajectory_from_plan(plan: dict[str, Any]) -> ExportTrajectory:
     name = str(plan.get("problem", {}).get("name", "coordplan"))
     return ExportTrajectory(URDF_JOINT_NAMES, t - t[0], q, qd, qdd,
                             tuple(_shift(s, float(t[0])) for s in segs),
-                            float(plan["process"]["tool_v_mm_s"]), program_name=name,
+                            float(plan["process"]["tool_feed_mm_s"]), program_name=name,
                             source_problem=str(plan.get("problem", {}).get("path", "")),
                             coordplan_version=str(plan.get("coordplan_version", "")))
 

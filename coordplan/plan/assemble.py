@@ -23,6 +23,7 @@ from coordplan.fixture.pkm import PKM_RANGE_RAD
 from coordplan.fixture.planner import place_supports
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.manipulator import PathResult, solve_path
+from coordplan.plan.model import FORMAT_VERSION
 from coordplan.plan.order import Ordering, order_problem, tour_bound
 from coordplan.plan.settings import PlanSettings
 from coordplan.problem.job import Order, Problem
@@ -416,7 +417,7 @@ def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing
     nlp["per_waypoint"] = {k: _rl(v) for k, v in nlp["per_waypoint"].items()}
     return {
         "format": "coordplan-plan",
-        "format_version": 2,
+        "format_version": FORMAT_VERSION,
         "coordplan_version": __version__,
         "units": {"length": "mm", "time": "s", "angle": "rad", "frame": "world: origin at the bench's front-right corner, z up"},
         "mode": settings.mode.value,
@@ -427,7 +428,7 @@ def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing
                     "hole_table": _hole_table(problem)},
         "robot": _robot_block(problem, traj, settings.path.eta),
         "holes": holes,
-        "process": {"tool_v_mm_s": _r(proc.tool_feed), "safe_d_mm": _r(proc.safe_d),
+        "process": {"tool_feed_mm_s": _r(proc.tool_feed), "safe_d_mm": _r(proc.safe_d),
                     "max_support_d_mm": _r(proc.max_support_d), "clearance_mm": _r(proc.clearance),
                     "drill_depth_mm": _r(proc.drill_depth), "dwell_s": _r(proc.dwell),
                     "position_tolerance_mm": _r(proc.position_tolerance),

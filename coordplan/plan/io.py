@@ -154,6 +154,7 @@ def load_plan(path: Path) -> dict[str, Any]:
     except json.JSONDecodeError as exc:
         raise PlanFileError(f"{path}: not valid JSON (truncated or edited?): {exc.msg} at line {exc.lineno}, "
                             f"column {exc.colno}") from None
+    plan = upgrade(plan)
     check_schema(plan, str(path))
     tr = plan["robot"]["trajectory"]
     if "file" in tr:
@@ -161,6 +162,30 @@ def load_plan(path: Path) -> dict[str, Any]:
         _check_samples(plan["robot"]["trajectory"], str(path))
     else:
         plan["robot"]["trajectory"] = {k: np.asarray(v, dtype=float) for k, v in tr.items() if k in COLUMNS}
+    return plan
+
+
+#: Keys renamed between plan format versions: {old version: [(block, old key, new key)]}.
+RENAMED_KEYS: dict[int, list[tuple[str, str, str]]] = {
+    2: [("process", "tool_v_mm_s", "tool_feed_mm_s")],  # format 3: one name for the tool feed (issue 18)
+}
+
+
+def upgrade(plan: Any) -> Any:
+    """A plan file of an older format version read as the current one (keys renamed, nothing else).
+
+    Format 2 differs from 3 only in the name of the tool feed (``process.tool_v_mm_s``); anything
+    that is not such a file is returned unchanged for the schema check to name.
+    """
+    from coordplan.plan.model import FORMAT_VERSION
+
+    if not isinstance(plan, dict) or plan.get("format_version") not in RENAMED_KEYS:
+        return plan
+    for block, old, new in RENAMED_KEYS[plan["format_version"]]:
+        b = plan.get(block)
+        if isinstance(b, dict) and old in b and new not in b:
+            b[new] = b.pop(old)
+    plan["format_version"] = FORMAT_VERSION
     return plan
 
 

@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, InstanceOf, ValidationError
 from pydantic.json_schema import SkipJsonSchema
 
 #: plan.json's format_version written and read by this coordplan.
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 
 Vec3 = Annotated[list[float], Len(3, 3)]
 Vec2 = Annotated[list[float], Len(2, 2)]
@@ -185,7 +185,7 @@ class HoleResult(_Block):
 
 
 class ProcessInfo(_Block):
-    tool_v_mm_s: Pos
+    tool_feed_mm_s: Pos
     safe_d_mm: Pos
     max_support_d_mm: Pos
     clearance_mm: float
@@ -284,10 +284,10 @@ class Diagnostics(_Block):
 
 
 class PlanFile(_Block):
-    """plan.json, format version 2 (docs/plan_format.md)."""
+    """plan.json, format version 3 (docs/plan_format.md)."""
 
     format: Literal["coordplan-plan"]
-    format_version: Literal[2]
+    format_version: Literal[3]
     coordplan_version: str | None = None
     units: Units
     mode: Mode

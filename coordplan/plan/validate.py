@@ -184,7 +184,7 @@ def _check_strokes(plan: dict[str, Any], t: np.ndarray, Q: np.ndarray, model: pi
     proc = plan["process"]
     tol_p = float(proc["position_tolerance_mm"])
     tol_a = float(proc["axis_tolerance_rad"])
-    v = float(proc["tool_v_mm_s"])
+    v = float(proc["tool_feed_mm_s"])
     ftol = float(proc.get("feed_tolerance", 0.01))
     depth, clearance = float(proc["drill_depth_mm"]), float(proc["clearance_mm"])
     prev_end = -math.inf
@@ -265,12 +265,12 @@ def _check_strokes(plan: dict[str, Any], t: np.ndarray, Q: np.ndarray, model: pi
         if fast.any():
             i = int(np.where(fast)[0][0])
             out.append(Violation(float(t[m[i]]), f"hole {hid}", f"TCP speed {spd[i]:.3f} mm/s during the stroke, faster "
-                                 f"than tool_v {v:g} mm/s by more than {100 * ftol:g} %"))
+                                 f"than the tool feed {v:g} mm/s by more than {100 * ftol:g} %"))
         use = moving & same_dir & (dts >= MIN_CHORD_DT_S) & ~in_ramp
         if use.any():
             err = np.abs(spd[use] - v) / v
             if err.max() > ftol:
                 i = int(np.where(use)[0][int(np.argmax(err))])
                 out.append(Violation(float(t[m[i]]), f"hole {hid}", f"TCP speed {spd[i]:.3f} mm/s during the stroke, "
-                                     f"off tool_v {v:g} mm/s by more than {100 * ftol:g} %"))
+                                     f"off the tool feed {v:g} mm/s by more than {100 * ftol:g} %"))
     return out

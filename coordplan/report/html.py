@@ -90,7 +90,7 @@ def page(plan: dict[str, Any], figures: list[tuple[Path, str]], animation: Path 
     proc = plan["process"]
     params = [("problem", plan["problem"]["name"]), ("problem file", plan["problem"]["path"]),
               ("holes", len(plan["holes"])), ("mode", plan["mode"]),
-              ("tool feed [mm/s]", proc["tool_v_mm_s"]), ("safe_d [mm]", proc["safe_d_mm"]),
+              ("tool feed [mm/s]", proc["tool_feed_mm_s"]), ("safe_d [mm]", proc["safe_d_mm"]),
               ("max support distance [mm]", proc["max_support_d_mm"]), ("clearance [mm]", proc["clearance_mm"]),
               ("drill depth [mm]", proc["drill_depth_mm"]), ("eta [deg]", math.degrees(plan["robot"]["eta"])),
               ("agents", plan["fixture"]["agents"]), ("bench pitch [mm]", plan["bench"]["pitch_mm"]),

@@ -353,9 +353,9 @@ def paper_engagement_times(problem: Problem, home_xy: tuple[float, float],
                            supports: list[tuple[int, ...]]) -> list[float]:
     """The paper's Eq. 12-13 time plan, computed by hand for the given supports.
 
-    The TCP moves at tool_v and each hole takes ``time_per_hole``; support m engages when the TCP
+    The TCP moves at tool_feed and each hole takes ``time_per_hole``; support m engages when the TCP
     reaches its first hole and releases when its last hole is drilled:
-    ``eng_m = rel_(m-1) + d(drill_m, prev) / tool_v`` with prev = the TCP home (in x, y) for the
+    ``eng_m = rel_(m-1) + d(drill_m, prev) / tool_feed`` with prev = the TCP home (in x, y) for the
     first support and the last hole of support m-1 otherwise, rel_(-1) = 0, and
     ``rel_m = eng_m + D_m``, D_m the support's drilling time (its strokes and the transfers between
     them). With one hole per support, D_m is the paper's constant support duration. Transfers are

@@ -169,8 +169,8 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
     home_p = np.asarray(fk_function(robot.chain)(home)[0]).ravel()
     d_first = math.hypot(first.x - home_p[0], first.y - home_p[1])
     d_last = math.hypot(last.x - home_p[0], last.y - home_p[1])
-    # Paper Eq. 12 for the first hole: the TCP reaches it d_xy(home, hole)/tool_v after the start;
-    # the descent from the lift point takes lift/tool_v of that.
+    # Paper Eq. 12 for the first hole: the TCP reaches it d_xy(home, hole)/tool_feed after the start;
+    # the descent from the lift point takes lift/tool_feed of that.
     for mv_in in path.home_in:
         timing.segments.append(home_move(mv_in, -1, d_first / v - lift / v, ids[0]))
     for seg in wps.segments:
