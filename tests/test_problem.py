@@ -127,3 +127,64 @@ def test_bench_lattice_geometry() -> None:
 def test_check_help() -> None:
     r = run_cli("check", "--help")
     assert r.returncode == 0 and "--workcell" in r.stdout
+
+
+_WC_EDITS = [
+    (lambda d: d["robot"].update(base_position_mm=[1, 2]), "robot.base_position_mm = [1, 2]: expected a list of 3 numbers"),
+    (lambda d: d["robot"]["dh"][2].update(d_mm=True), "robot.dh[2].d_mm = True: expected a number"),
+    (lambda d: d["robot"]["bodies"][0].update(shape="sphere"),
+     "robot.bodies[0].shape = 'sphere': must be 'capsule' or 'cylinder'"),
+    (lambda d: d["fixture"].update(agents=2.0), "fixture.agents = 2.0: expected an integer"),
+    (lambda d: d["fixture"].setdefault("timing", {}).update(engage_s="x"), "fixture.timing.engage_s = 'x': expected a number"),
+    (lambda d: d["sheet"].pop("height_mm"), "sheet.height_mm: missing required field"),
+    (lambda d: d.update(robot=3), "robot = 3: expected a table"),
+]
+
+
+@pytest.mark.parametrize("edit, message", _WC_EDITS)
+def test_the_workcell_file_model_names_the_field(edit, message: str) -> None:
+    # The TOML is read through its typed model (coordplan.problem.files): one line naming the
+    # nested field by its path, the value and why.
+    import copy
+    import tomllib
+
+    from coordplan.problem.loading import workcell_from_dict
+
+    data = tomllib.loads((PROBLEMS / "workcell_default.toml").read_text())
+    broken = copy.deepcopy(data)
+    edit(broken)
+    with pytest.raises(ProblemError) as e:
+        workcell_from_dict(broken, PROBLEMS)
+    assert e.value.one_line() == message
+
+
+def test_a_hole_error_names_the_hole_by_id() -> None:
+    import tomllib
+
+    from coordplan.problem.loading import job_from_dict
+
+    data = tomllib.loads((PROBLEMS / "paper_close_even.toml").read_text())
+    hid = data["holes"][1]["id"]
+    data["holes"][1]["x_mm"] = float("nan")
+    with pytest.raises(ProblemError, match=rf"^holes\[{hid}\]\.x_mm = nan: must be finite"):
+        job_from_dict(data, PROBLEMS)
+
+
+def test_file_defaults_are_the_workcell_defaults() -> None:
+    # A workcell without [process], [collision] or [fixture.timing] gets exactly the dataclasses'
+    # defaults (the file model takes its defaults from them).
+    import tomllib
+
+    from coordplan.problem.files import job_schema
+    from coordplan.problem.loading import workcell_from_dict
+    from coordplan.problem.workcell import Collision, LocomotionTiming, Process
+
+    data = tomllib.loads((PROBLEMS / "workcell_default.toml").read_text())
+    for key in ("process", "collision"):
+        data.pop(key, None)
+    data["fixture"].pop("timing", None)
+    wc = workcell_from_dict(data, PROBLEMS)
+    assert wc.process == Process() and wc.collision == Collision() and wc.fixture.timing == LocomotionTiming()
+    schema = job_schema()
+    assert "tool_feed_mm_s" in schema["workcell"]["$defs"]["ProcessT"]["properties"]
+    assert schema["job"]["properties"]["order"]["enum"] == ["keep", "optimize"]

@@ -1,7 +1,9 @@
 """Load workcells and jobs from TOML, and hole tables from CSV, with one-line errors.
 
-Files for people carry degrees (keys end in ``_deg``); everything is converted to rad here.
-Every error names the file, the field, the value and the allowed range.
+The TOML files are read through their typed model (coordplan.problem.files, pydantic), then built
+into the workcell and job dataclasses, whose checks hold the ranges. Files for people carry
+degrees (keys end in ``_deg``); everything is converted to rad here. Every error names the file,
+the field, the value and the allowed range.
 """
 
 from __future__ import annotations
@@ -11,13 +13,26 @@ import dataclasses
 import math
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
+from pydantic import BaseModel
+from pydantic import ValidationError as PydanticValidationError
 
 from coordplan.errors import MISSING, ProblemError
 from coordplan.kinematics.chain import Body, Shape
 from coordplan.problem import checks
+from coordplan.problem.files import (
+    BenchT,
+    CollisionT,
+    FixtureT,
+    JobFile,
+    ProcessT,
+    RobotT,
+    SheetT,
+    WorkcellFile,
+    problem_error,
+)
 from coordplan.problem.job import Hole, Job, Order, Problem
 from coordplan.problem.mesh import load_mesh
 from coordplan.problem.surface import fit_surface
@@ -37,77 +52,7 @@ from coordplan.problem.workcell import (
 #: The tool keys of the old reading (a DH row: the tip in the flange plane), refused by name.
 OLD_TOOL_KEYS = ("theta_deg", "d_mm", "a_mm", "alpha_deg")
 
-
-class _Table:
-    """A TOML table being read: tracks which keys were used so unknown keys are refused."""
-
-    def __init__(self, data: Any, path: str) -> None:
-        if not isinstance(data, dict):
-            raise ProblemError(path or "<root>", data, "expected a table")
-        self.data = data
-        self.path = path
-        self.used: set[str] = set()
-
-    def _name(self, key: str) -> str:
-        return f"{self.path}.{key}" if self.path else key
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def raw(self, key: str, default: Any = MISSING) -> Any:
-        self.used.add(key)
-        if key not in self.data:
-            if default is MISSING:
-                raise ProblemError(self._name(key), MISSING, "missing required field")
-            return default
-        return self.data[key]
-
-    def num(self, key: str, default: Any = MISSING) -> float:
-        return checks.finite(self._name(key), self.raw(key, default))
-
-    def deg(self, key: str, default: Any = MISSING) -> float:
-        return math.radians(self.num(key, default))
-
-    def integer(self, key: str, default: Any = MISSING) -> int:
-        v = self.raw(key, default)
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ProblemError(self._name(key), v, "expected an integer")
-        return v
-
-    def boolean(self, key: str, default: Any = MISSING) -> bool:
-        v = self.raw(key, default)
-        if not isinstance(v, bool):
-            raise ProblemError(self._name(key), v, "expected true or false")
-        return v
-
-    def string(self, key: str, default: Any = MISSING) -> str:
-        v = self.raw(key, default)
-        if not isinstance(v, str):
-            raise ProblemError(self._name(key), v, "expected a string")
-        return v
-
-    def vec(self, key: str, n: int, default: Any = MISSING) -> tuple[float, ...]:
-        return checks.vector(self._name(key), self.raw(key, default), n)
-
-    def vec_deg(self, key: str, n: int) -> tuple[float, ...]:
-        return tuple(math.radians(v) for v in self.vec(key, n))
-
-    def table(self, key: str, required: bool = True) -> _Table | None:
-        if key not in self.data and not required:
-            self.used.add(key)
-            return None
-        return _Table(self.raw(key), self._name(key))
-
-    def tables(self, key: str) -> list[_Table]:
-        v = self.raw(key)
-        if not isinstance(v, list):
-            raise ProblemError(self._name(key), v, "expected an array of tables")
-        return [_Table(item, f"{self._name(key)}[{i}]") for i, item in enumerate(v)]
-
-    def finish(self) -> None:
-        for key in self.data:
-            if key not in self.used:
-                raise ProblemError(self._name(key), self.data[key], "unknown field")
+_File = TypeVar("_File", bound=BaseModel)
 
 
 def _read_toml(path: Path) -> dict[str, Any]:
@@ -122,196 +67,123 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ProblemError("file", str(path), f"cannot be read: {exc.strerror}", str(path)) from None
 
 
-def _dh_row(t: _Table, theta_key: str) -> DHRow:
-    row = DHRow(theta_offset=t.deg(theta_key), d=t.num("d_mm"), a=t.num("a_mm"), alpha=t.deg("alpha_deg"))
-    t.finish()
-    return row
+def _validated(model: type[_File], data: Any) -> _File:
+    """``data`` read as the file model, or the first error as a one-line ProblemError."""
+    if not isinstance(data, dict):
+        raise ProblemError("<root>", data, "expected a table")
+    try:
+        return model.model_validate(data)
+    except PydanticValidationError as exc:
+        raise problem_error(exc, data) from None
 
 
-def _tool(t: _Table) -> Tool:
-    old = [k for k in OLD_TOOL_KEYS if t.has(k)]
+def _refuse_old_tool(data: dict[str, Any]) -> None:
+    robot = data.get("robot")
+    tool = robot.get("tool") if isinstance(robot, dict) else None
+    old = [k for k in OLD_TOOL_KEYS if isinstance(tool, dict) and k in tool]
     if old:
-        raise ProblemError(t._name(old[0]), t.data[old[0]],
+        raise ProblemError(f"robot.tool.{old[0]}", tool[old[0]],  # type: ignore[index]
                            "the tool is no longer a DH row (that reading put the drill tip in the flange plane): "
                            "give the flange-to-TCP pose as xyz_mm and rpy_deg, and its spindle and bit sizes "
                            "(docs/conventions.md)")
-    tool = Tool(
-        xyz=t.vec("xyz_mm", 3),  # type: ignore[arg-type]
-        rpy=t.vec_deg("rpy_deg", 3),  # type: ignore[arg-type]
-        spindle_radius=t.num("spindle_radius_mm"),
-        spindle_length=t.num("spindle_length_mm"),
-        bit_radius=t.num("bit_radius_mm"),
-        bit_stickout=t.num("bit_stickout_mm"),
+
+
+def _rad(values: list[float]) -> tuple[float, ...]:
+    return tuple(math.radians(v) for v in values)
+
+
+def _robot(r: RobotT) -> Robot:
+    t = r.tool
+    tool = Tool(xyz=tuple(t.xyz_mm), rpy=_rad(t.rpy_deg),  # type: ignore[arg-type]
+                spindle_radius=t.spindle_radius_mm, spindle_length=t.spindle_length_mm,
+                bit_radius=t.bit_radius_mm, bit_stickout=t.bit_stickout_mm)
+    return Robot(
+        name=r.name,
+        dh=tuple(DHRow(theta_offset=math.radians(d.theta_offset_deg), d=d.d_mm, a=d.a_mm, alpha=math.radians(d.alpha_deg))
+                 for d in r.dh),
+        tool=tool,
+        bodies=tuple(Body(name=b.name, frame=b.frame, shape=Shape(b.shape), a=tuple(b.a_mm), b=tuple(b.b_mm),  # type: ignore[arg-type]
+                          radius=b.radius_mm) for b in r.bodies),
+        base_position=tuple(r.base_position_mm),  # type: ignore[arg-type]
+        base_rpy=_rad(r.base_rpy_deg),  # type: ignore[arg-type]
+        lower=_rad(r.lower_limits_deg),
+        upper=_rad(r.upper_limits_deg),
+        velocity=_rad(r.velocity_limits_deg_s),
+        acceleration=_rad(r.acceleration_limits_deg_s2),
+        jerk=_rad(r.jerk_limits_deg_s3),
+        home=_rad(r.home_deg),
+        q1_nonnegative=r.q1_nonnegative,
     )
-    t.finish()
-    return tool
 
 
-def _body(t: _Table) -> Body:
-    shape = t.string("shape", "capsule")
-    if shape not in [s.value for s in Shape]:
-        raise ProblemError(t._name("shape"), shape, "must be 'capsule' or 'cylinder'")
-    frame = t.integer("frame")
-    body = Body(name=t.string("name"), frame=frame, shape=Shape(shape),
-                a=t.vec("a_mm", 3), b=t.vec("b_mm", 3), radius=t.num("radius_mm"))  # type: ignore[arg-type]
-    t.finish()
-    return body
+def _bench(b: BenchT) -> Bench:
+    return Bench(pitch=b.pitch_mm, rows=b.rows, cols=b.cols, origin=tuple(b.origin_mm),  # type: ignore[arg-type]
+                 pin_z=b.pin_z_mm, plate_margin=b.plate_margin_mm, plate_thickness=b.plate_thickness_mm,
+                 pin_radius=b.pin_radius_mm, pin_height=b.pin_height_mm)
 
 
-def _robot(t: _Table) -> Robot:
-    dh_tables = t.tables("dh")
-    dh = tuple(_dh_row(r, "theta_offset_deg") for r in dh_tables)
-    tool_t = t.table("tool")
-    assert tool_t is not None
-    bodies = tuple(_body(b) for b in t.tables("bodies"))
-    robot = Robot(
-        name=t.string("name", "robot"),
-        dh=dh,
-        tool=_tool(tool_t),
-        bodies=bodies,
-        base_position=t.vec("base_position_mm", 3),  # type: ignore[arg-type]
-        base_rpy=t.vec_deg("base_rpy_deg", 3),  # type: ignore[arg-type]
-        lower=t.vec_deg("lower_limits_deg", 6),
-        upper=t.vec_deg("upper_limits_deg", 6),
-        velocity=t.vec_deg("velocity_limits_deg_s", 6),
-        acceleration=t.vec_deg("acceleration_limits_deg_s2", 6),
-        jerk=t.vec_deg("jerk_limits_deg_s3", 6),
-        home=t.vec_deg("home_deg", 6),
-        q1_nonnegative=t.boolean("q1_nonnegative", True),
-    )
-    t.finish()
-    return robot
-
-
-def _bench(t: _Table) -> Bench:
-    b = Bench(
-        pitch=t.num("pitch_mm"),
-        rows=t.integer("rows"),
-        cols=t.integer("cols"),
-        origin=t.vec("origin_mm", 2, [0.0, 0.0]),  # type: ignore[arg-type]
-        pin_z=t.num("pin_z_mm", 0.0),
-        plate_margin=t.num("plate_margin_mm", Bench.plate_margin),
-        plate_thickness=t.num("plate_thickness_mm", Bench.plate_thickness),
-        pin_radius=t.num("pin_radius_mm", Bench.pin_radius),
-        pin_height=t.num("pin_height_mm", Bench.pin_height),
-    )
-    t.finish()
-    return b
-
-
-def _sheet(t: _Table, base_dir: Path | None = None) -> Sheet:
+def _sheet(t: SheetT, where: str, base_dir: Path | None = None) -> Sheet:
     """``[sheet]``: a flat sheet (outline, height, thickness), or a mesh file of its top surface
     (``mesh``, relative to the file; outline and height then optional: the mesh's boundary and
     mean height)."""
-    mesh = None
-    if t.has("mesh"):
-        name = t.string("mesh")
-        mesh = load_mesh((base_dir or Path(".")) / name)
-    if mesh is not None and not t.has("outline_mm"):
+    mesh = load_mesh((base_dir or Path(".")) / t.mesh) if t.mesh is not None else None
+    if t.outline_mm is not None:
+        outline = tuple((float(p[0]), float(p[1])) for p in t.outline_mm)
+    elif mesh is not None:
         outline = mesh.outline()
-        t.used.add("outline_mm")
     else:
-        outline_raw = t.raw("outline_mm")
-        if not isinstance(outline_raw, list):
-            raise ProblemError(t._name("outline_mm"), outline_raw, "expected a list of [x, y] points")
-        pts = [checks.vector(f"{t._name('outline_mm')}[{i}]", p, 2) for i, p in enumerate(outline_raw)]
-        outline = tuple((float(p[0]), float(p[1])) for p in pts)
-    if mesh is not None:
-        height = t.num("height_mm", float(np.mean(mesh.vertices[:, 2])))
-        s = Sheet(outline=outline, height=height, thickness=t.num("thickness_mm"),
-                  shape=mesh.fit.surface, shape_note=f"from the mesh {Path(mesh.source).name}: {mesh.fit.describe()}",
-                  mesh=mesh)
-        c = np.mean(np.asarray(outline), axis=0)
-        for p in outline:  # each corner, a micrometre towards the middle, lies over the mesh
-            q = np.asarray(p) + (c - np.asarray(p)) * 1e-3 / max(float(np.linalg.norm(c - np.asarray(p))), 1e-9)
-            if not math.isfinite(float(mesh.height(q[0], q[1]))):
-                raise ProblemError(t._name("outline_mm"), list(p), "lies off the mesh: the mesh must cover the outline")
-    else:
-        s = Sheet(outline=outline, height=t.num("height_mm"), thickness=t.num("thickness_mm"))
-    t.finish()
-    return s
+        raise ProblemError(f"{where}.outline_mm", MISSING, "missing required field")
+    if mesh is None:
+        if t.height_mm is None:
+            raise ProblemError(f"{where}.height_mm", MISSING, "missing required field")
+        return Sheet(outline=outline, height=t.height_mm, thickness=t.thickness_mm)
+    height = t.height_mm if t.height_mm is not None else float(np.mean(mesh.vertices[:, 2]))
+    c = np.mean(np.asarray(outline), axis=0)
+    for p in outline:  # each corner, a micrometre towards the middle, lies over the mesh
+        q = np.asarray(p) + (c - np.asarray(p)) * 1e-3 / max(float(np.linalg.norm(c - np.asarray(p))), 1e-9)
+        if not math.isfinite(float(mesh.height(q[0], q[1]))):
+            raise ProblemError(f"{where}.outline_mm", list(p), "lies off the mesh: the mesh must cover the outline")
+    return Sheet(outline=outline, height=height, thickness=t.thickness_mm, shape=mesh.fit.surface,
+                 shape_note=f"from the mesh {Path(mesh.source).name}: {mesh.fit.describe()}", mesh=mesh)
 
 
-def _fixture(t: _Table) -> Fixture:
-    tt = t.table("timing", required=False)
-    timing = LocomotionTiming()
-    if tt is not None:
-        d = LocomotionTiming()
-        timing = LocomotionTiming(
-            sad_fixed=tt.num("sad_fixed_s", d.sad_fixed),
-            sad_per_60deg=tt.num("sad_per_60deg_s", d.sad_per_60deg),
-            pkm_rotation_fixed=tt.num("pkm_rotation_fixed_s", d.pkm_rotation_fixed),
-            pkm_rotation_per_rad=tt.num("pkm_rotation_per_rad_s", d.pkm_rotation_per_rad),
-            release=tt.num("release_s", d.release),
-            to_park=tt.num("to_park_s", d.to_park),
-            to_approach=tt.num("to_approach_s", d.to_approach),
-            engage=tt.num("engage_s", d.engage),
-        )
-        tt.finish()
-    f = Fixture(
-        agents=t.integer("agents"),
-        base_side=t.num("base_side_mm"),
-        reach_min=t.num("reach_min_mm"),
-        reach_max=t.num("reach_max_mm"),
-        head_z_min=t.num("head_z_min_mm"),
-        head_z_max=t.num("head_z_max_mm"),
-        head_side=t.num("head_side_mm", 100.0),
-        max_steps=t.integer("max_steps", 5),
-        timing=timing,
-        base_height=t.num("base_height_mm", Fixture.base_height),
-        pkm_radius=t.num("pkm_radius_mm", Fixture.pkm_radius),
-        head_height=t.num("head_height_mm", Fixture.head_height),
-    )
-    t.finish()
-    return f
+def _fixture(f: FixtureT) -> Fixture:
+    tt = f.timing
+    timing = LocomotionTiming(
+        sad_fixed=tt.sad_fixed_s, sad_per_60deg=tt.sad_per_60deg_s, pkm_rotation_fixed=tt.pkm_rotation_fixed_s,
+        pkm_rotation_per_rad=tt.pkm_rotation_per_rad_s, release=tt.release_s, to_park=tt.to_park_s,
+        to_approach=tt.to_approach_s, engage=tt.engage_s)
+    return Fixture(agents=f.agents, base_side=f.base_side_mm, reach_min=f.reach_min_mm, reach_max=f.reach_max_mm,
+                   head_z_min=f.head_z_min_mm, head_z_max=f.head_z_max_mm, head_side=f.head_side_mm,
+                   max_steps=f.max_steps, timing=timing, base_height=f.base_height_mm, pkm_radius=f.pkm_radius_mm,
+                   head_height=f.head_height_mm)
 
 
-def _process(t: _Table) -> Process:
-    d = Process()
-    p = Process(
-        tool_feed=t.num("tool_feed_mm_s", d.tool_feed),
-        clearance=t.num("clearance_mm", d.clearance),
-        drill_depth=t.num("drill_depth_mm", d.drill_depth),
-        dwell=t.num("dwell_s", d.dwell),
-        safe_d=t.num("safe_d_mm", d.safe_d),
-        max_support_d=t.num("max_support_d_mm", d.max_support_d),
-        edge_margin=t.num("edge_margin_mm", d.edge_margin),
-        hole_diameter=t.num("hole_diameter_mm", d.hole_diameter),
-        min_hole_spacing=t.num("min_hole_spacing_mm", d.min_hole_spacing),
-        position_tolerance=t.num("position_tolerance_mm", d.position_tolerance),
-        axis_tolerance=t.deg("axis_tolerance_deg", math.degrees(d.axis_tolerance)),
-        normal_agreement=t.deg("normal_agreement_deg", math.degrees(d.normal_agreement)),
-    )
-    t.finish()
-    return p
+def _process(p: ProcessT) -> Process:
+    return Process(
+        tool_feed=p.tool_feed_mm_s, clearance=p.clearance_mm, drill_depth=p.drill_depth_mm, dwell=p.dwell_s,
+        safe_d=p.safe_d_mm, max_support_d=p.max_support_d_mm, edge_margin=p.edge_margin_mm,
+        hole_diameter=p.hole_diameter_mm, min_hole_spacing=p.min_hole_spacing_mm,
+        position_tolerance=p.position_tolerance_mm, axis_tolerance=math.radians(p.axis_tolerance_deg),
+        normal_agreement=math.radians(p.normal_agreement_deg))
 
 
-def _collision(t: _Table) -> Collision:
-    d = Collision()
-    c = Collision(clearance=t.num("clearance_mm", d.clearance), bit_clearance=t.num("bit_clearance_mm", d.bit_clearance),
-                  self_clearance=t.num("self_clearance_mm", d.self_clearance))
-    t.finish()
-    return c
+def _collision(c: CollisionT) -> Collision:
+    return Collision(clearance=c.clearance_mm, bit_clearance=c.bit_clearance_mm, self_clearance=c.self_clearance_mm)
 
 
 def workcell_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Workcell:
     """Build a Workcell from a parsed TOML document (errors carry no file name); files it names
-    (a sheet mesh) are relative to ``base_dir``."""
-    root = _Table(data, "")
-    robot_t, bench_t, sheet_t, fixture_t = (root.table(k) for k in ("robot", "bench", "sheet", "fixture"))
-    process_t = root.table("process", required=False)
-    collision_t = root.table("collision", required=False)
-    wc = Workcell(
-        name=root.string("name", "workcell"),
-        robot=_robot(robot_t),  # type: ignore[arg-type]
-        bench=_bench(bench_t),  # type: ignore[arg-type]
-        sheet=_sheet(sheet_t, base_dir),  # type: ignore[arg-type]
-        fixture=_fixture(fixture_t),  # type: ignore[arg-type]
-        process=_process(process_t) if process_t is not None else Process(),
-        collision=_collision(collision_t) if collision_t is not None else Collision(),
-    )
-    root.finish()
-    return wc
+    (a sheet mesh) are relative to ``base_dir``.
+
+    Raises:
+        ProblemError: the first field that does not fit ``WorkcellFile`` or the workcell's checks.
+    """
+    if isinstance(data, dict):
+        _refuse_old_tool(data)
+    w = _validated(WorkcellFile, data)
+    return Workcell(name=w.name, robot=_robot(w.robot), bench=_bench(w.bench), sheet=_sheet(w.sheet, "sheet", base_dir),
+                    fixture=_fixture(w.fixture), process=_process(w.process), collision=_collision(w.collision))
 
 
 def load_workcell(path: str | Path) -> Workcell:
@@ -325,26 +197,6 @@ def load_workcell(path: str | Path) -> Workcell:
         return workcell_from_dict(_read_toml(path), path.parent)
     except ProblemError as exc:
         raise exc.with_source(str(path)) from None
-
-
-def _hole_from_table(t: _Table, index: int) -> Hole:
-    hid = t.raw("id", MISSING)
-    if isinstance(hid, int) and not isinstance(hid, bool):
-        hid = str(hid)
-    if not isinstance(hid, str):
-        raise ProblemError(f"holes[{index}].id", hid, "expected a string")
-    t.path = f"holes[{hid}]"
-    h = Hole(
-        id=hid,
-        x=t.num("x_mm"),
-        y=t.num("y_mm"),
-        z=t.num("z_mm") if t.has("z_mm") else None,
-        diameter=t.num("diameter_mm") if t.has("diameter_mm") else None,
-        normal=t.vec("normal", 3) if t.has("normal") else None,  # type: ignore[arg-type]
-    )
-    t.used.update({"z_mm", "diameter_mm", "normal"})
-    t.finish()
-    return h
 
 
 def _parse_float(text: str, field: str) -> float:
@@ -415,25 +267,20 @@ def load_holes_csv(path: str | Path) -> tuple[Hole, ...]:
 
 
 def job_from_dict(data: dict[str, Any], base_dir: Path) -> tuple[Job, Path | None]:
-    """Build a Job from a parsed job TOML; returns it with the workcell path it names."""
-    root = _Table(data, "")
-    name = root.string("name")
-    description = root.string("description", "")
-    wc_name = root.string("workcell", "")
-    sheet_t = root.table("sheet", required=False)
-    sheet = _sheet(sheet_t, base_dir) if sheet_t is not None else None
-    holes: list[Hole] = []
-    if root.has("holes"):
-        holes.extend(_hole_from_table(t, i) for i, t in enumerate(root.tables("holes")))
-    csv_name = root.string("holes_csv", "")
-    if csv_name:
-        holes.extend(load_holes_csv(base_dir / csv_name))
-    order = root.string("order", Order.OPTIMIZE.value)
-    if order not in [o.value for o in Order]:
-        raise ProblemError("order", order, "must be 'keep' or 'optimize'")
-    root.finish()
-    job = Job(name=name, holes=tuple(holes), sheet=sheet, description=description, order=Order(order))
-    return job, (base_dir / wc_name) if wc_name else None
+    """Build a Job from a parsed job TOML; returns it with the workcell path it names.
+
+    Raises:
+        ProblemError: the first field that does not fit ``JobFile`` or the hole checks.
+    """
+    j = _validated(JobFile, data)
+    sheet = _sheet(j.sheet, "sheet", base_dir) if j.sheet is not None else None
+    holes = [Hole(id=str(h.id), x=h.x_mm, y=h.y_mm, z=h.z_mm, diameter=h.diameter_mm,
+                  normal=tuple(h.normal) if h.normal is not None else None)  # type: ignore[arg-type]
+             for h in j.holes]
+    if j.holes_csv:
+        holes.extend(load_holes_csv(base_dir / j.holes_csv))
+    job = Job(name=j.name, holes=tuple(holes), sheet=sheet, description=j.description, order=Order(j.order))
+    return job, (base_dir / j.workcell) if j.workcell else None
 
 
 def load_problem(
