@@ -24,6 +24,7 @@ sys.path.insert(0, str(ROOT))
 from coordplan.errors import CoordplanError  # noqa: E402
 from coordplan.plan import PlanSettings, make_plan  # noqa: E402
 from coordplan.problem import load_problem  # noqa: E402
+from coordplan.report.tables import markdown_table  # noqa: E402
 from coordplan.timing import Mode, TimingSettings  # noqa: E402
 
 PROBLEMS = ROOT / "problems"
@@ -74,46 +75,47 @@ def main() -> None:
              "the joint model's CP-SAT bound, when that applies; see docs/fixture.md), `gap` its distance "
              "to the makespan.", ""]
     for mode in ("fast", "paper"):
-        lines += [f"## {mode} mode, 2 agents", "",
-                  "| job | turn: makespan s | turn: robot idle s | global: makespan s | global: robot idle s | "
-                  "idle ratio | used | bound s | gap % | supports | base steps | schedule s |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [f"## {mode} mode, 2 agents", ""]
+        rows: list[list] = []
         for j in jobs:
             t, g = run(j, mode, "turn"), run(j, mode, "global")
             if "error" in t or "error" in g:
-                lines.append(f"| {j} | {t.get('error', '')} | | {g.get('error', '')} | | | | | | | | |")
+                rows.append([j, t.get("error", ""), "", g.get("error", "")])
                 continue
             ratio = g["idle"] / t["idle"] if t["idle"] > 1e-9 else float("nan")
-            lines.append(f"| {j} | {_f(t['makespan'])} | {_f(t['idle'])} | {_f(g['makespan'])} | {_f(g['idle'])} | "
-                         f"{_f(ratio)} | {g['used']} | {_f(g['lb'])} | {_f(100 * g['gap'], 1)} | {g['supports']} | "
-                         f"{g['steps']} | {_f(g['schedule_s'])} |")
+            rows.append([j, _f(t["makespan"]), _f(t["idle"]), _f(g["makespan"]), _f(g["idle"]), _f(ratio), g["used"],
+                         _f(g["lb"]), _f(100 * g["gap"], 1), g["supports"], g["steps"], _f(g["schedule_s"])])
             print(mode, j, t["makespan"], g["makespan"], flush=True)
+        lines += markdown_table(["job", "turn: makespan s", "turn: robot idle s", "global: makespan s",
+                                 "global: robot idle s", "idle ratio", "used", "bound s", "gap %", "supports",
+                                 "base steps", "schedule s"], rows)
         lines.append("")
     agents = [int(x) for x in a.agents.split(",") if x]
-    lines += ["## Agents (fast mode)", "",
-              "| job | agents | turn: makespan s | turn: robot idle s | global: makespan s | global: robot idle s | "
-              "bound s |", "|---|---|---|---|---|---|---|"]
+    lines += ["## Agents (fast mode)", ""]
+    rows = []
     for j in jobs:
         for n in agents:
             t, g = run(j, "fast", "turn", n), run(j, "fast", "global", n)
             if "error" in t or "error" in g:
-                lines.append(f"| {j} | {n} | {t.get('error', '')} | | {g.get('error', '')} | | |")
+                rows.append([j, n, t.get("error", ""), "", g.get("error", "")])
                 continue
-            lines.append(f"| {j} | {n} | {_f(t['makespan'])} | {_f(t['idle'])} | {_f(g['makespan'])} | "
-                         f"{_f(g['idle'])} | {_f(g['lb'])} |")
+            rows.append([j, n, _f(t["makespan"]), _f(t["idle"]), _f(g["makespan"]), _f(g["idle"]), _f(g["lb"])])
             print("agents", j, n, flush=True)
+    lines += markdown_table(["job", "agents", "turn: makespan s", "turn: robot idle s", "global: makespan s",
+                             "global: robot idle s", "bound s"], rows)
     lines.append("")
     if a.big:
-        lines += [f"## {a.big} (fast mode)", "",
-                  "| schedule | makespan s | robot idle s | bound s | gap % | schedule s | plan wall s | method |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += [f"## {a.big} (fast mode)", ""]
+        rows = []
         for sch in ("turn", "global"):
             r = run(a.big, "fast", sch)
             if "error" in r:
-                lines.append(f"| {sch} | {r['error']} | | | | | | |")
+                rows.append([sch, r["error"]])
                 continue
-            lines.append(f"| {sch} | {_f(r['makespan'])} | {_f(r['idle'])} | {_f(r['lb'])} | {_f(100 * r['gap'], 1)} | "
-                         f"{_f(r['schedule_s'])} | {_f(r['wall'], 1)} | {r['method']} |")
+            rows.append([sch, _f(r["makespan"]), _f(r["idle"]), _f(r["lb"]), _f(100 * r["gap"], 1), _f(r["schedule_s"]),
+                         _f(r["wall"], 1), r["method"]])
+        lines += markdown_table(["schedule", "makespan s", "robot idle s", "bound s", "gap %", "schedule s",
+                                 "plan wall s", "method"], rows)
         lines.append("")
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text("\n".join(lines))

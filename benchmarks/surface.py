@@ -27,6 +27,7 @@ from coordplan.manipulator import solve_path  # noqa: E402
 from coordplan.plan import PlanSettings, make_plan  # noqa: E402
 from coordplan.plan.order import order_problem  # noqa: E402
 from coordplan.problem import Hole, Job, Problem, load_problem  # noqa: E402
+from coordplan.report.tables import markdown_table  # noqa: E402
 from coordplan.timing import Mode, TimingSettings  # noqa: E402
 
 CASES = ("skin_cylinder", "skin_double", "mrroc_m3")
@@ -77,8 +78,7 @@ def main() -> None:
         w = csv.DictWriter(f, fieldnames=FIELDS)
         w.writeheader()
         w.writerows(rows)
-    lines = ["| case | holes | surface | NLP s (median) | NLP iterations | plan s (median) | validation s | "
-             "min clearance mm | curved / flat (plan) |", "|---|---|---|---|---|---|---|---|---|"]
+    table: list[list] = []
     for case in a.cases.split(","):
         med = {}
         for surface in ("curved", "flat"):
@@ -88,8 +88,10 @@ def main() -> None:
         for surface in ("curved", "flat"):
             m = med[surface]
             ratio = f"{med['curved']['plan_s'] / med['flat']['plan_s']:.2f}" if surface == "curved" else ""
-            lines.append(f"| {case} | {rs[0]['holes']} | {surface} | {m['nlp_s']:.2f} | {m['nlp_iterations']:.0f} | "
-                         f"{m['plan_s']:.2f} | {m['validation_s']:.2f} | {m['min_clearance_mm']:.2f} | {ratio} |")
+            table.append([case, rs[0]["holes"], surface, f"{m['nlp_s']:.2f}", f"{m['nlp_iterations']:.0f}",
+                          f"{m['plan_s']:.2f}", f"{m['validation_s']:.2f}", f"{m['min_clearance_mm']:.2f}", ratio])
+    lines = markdown_table(["case", "holes", "surface", "NLP s (median)", "NLP iterations", "plan s (median)",
+                            "validation s", "min clearance mm", "curved / flat (plan)"], table)
     (a.out.parent / "surface.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

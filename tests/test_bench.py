@@ -27,7 +27,9 @@ def test_tiny_benchmark_runs_and_resumes(tmp_path: Path) -> None:
     assert {"nlp", "baseline", "timing", "fixture:program", "fixture:eq5", "time_plan:program", "plan"} <= stages
     summary = (out / "summary.md").read_text()
     assert "## Whole-path NLP against the paper's per-waypoint IK" in summary
-    assert "| paper_close_uneven | 16 | fast |" in summary
+    cells = [[c.strip() for c in line.strip("|").split("|")] for line in summary.splitlines() if line.startswith("|")]
+    row = next(c for c in cells if c[:3] == ["paper_close_uneven", "16", "fast"])
+    assert float(row[3]) > 0  # the makespan, a number in the Markdown table
     # Resume: nothing new to measure.
     r = _bench(prob, "--modes", "fast", "--repeats", "1", "--out", str(out), "--problems-dir", str(PROBLEMS))
     assert "0 tasks to run" in r.stderr
@@ -62,3 +64,16 @@ def test_dask_batch_equals_in_process(tmp_path: Path) -> None:
 def test_fit_exponent() -> None:
     assert fit_exponent([10, 100, 1000], [1.0, 10.0, 100.0]) == pytest.approx(1.0)
     assert fit_exponent([10, 100], [1.0, 100.0]) == pytest.approx(2.0)
+
+
+def test_markdown_table_cells_read_back() -> None:
+    from coordplan.report.tables import markdown_table
+
+    lines = markdown_table(["case", "makespan s", "gap %"], [["a|b", "1.50", "0.1"], ["refused: the NLP"]])
+    assert len(lines) == 4 and set(lines[1]) <= set("|:-")
+    import re
+
+    cells = [[c.strip() for c in re.split(r"(?<!\\)\|", line.strip("|"))] for line in lines]
+    assert cells[0] == ["case", "makespan s", "gap %"]
+    assert cells[2] == [r"a\|b", "1.50", "0.1"]  # a pipe inside a cell is escaped
+    assert cells[3] == ["refused: the NLP", "", ""]  # a short row is padded

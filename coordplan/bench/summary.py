@@ -12,6 +12,7 @@ import numpy as np
 
 from coordplan.bench.cases import PAPER_SARSA_S, REAL_PLANNER_SPAN_S
 from coordplan.bench.runner import median
+from coordplan.report.tables import markdown_table
 
 
 def _group(rows: list[dict[str, Any]]) -> dict[tuple[str, str, str], list[dict[str, Any]]]:
@@ -53,27 +54,26 @@ def summarise(rows: list[dict[str, Any]], machine: dict[str, Any], plot: Path | 
         "",
         "## Per problem and mode",
         "",
-        "| case | holes | mode | makespan s | drilling span s | robot idle s | supports | base steps | NLP s | timing s | fixture s | time plan s | plan s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    table: list[list[Any]] = []
     for c in cases:
         for m in modes:
             p = g.get((c, m, "plan"))
             if not p:
                 e = g.get((c, m, "error"))
                 if e:
-                    out.append(f"| {c} | {holes[c]} | {m} | refused: {e[0]['figures']['error']} |||||||||")
+                    table.append([c, holes[c], m, f"refused: {e[0]['figures']['error']}"])
                 continue
-            out.append(
-                f"| {c} | {holes[c]} | {m} | {_med(p, 'makespan_s'):.2f} | {_med(p, 'drilling_span_s'):.2f} | "
-                f"{_med(p, 'robot_idle_s'):.2f} | {_med(p, 'supports'):.0f} | {_med(p, 'base_steps'):.0f} | "
-                f"{_med(g[(c, m, 'nlp')]):.3f} | {_med(g[(c, m, 'timing')]):.3f} | "
-                f"{_med(g[(c, m, 'fixture:program')]):.3f} | {_med(g[(c, m, 'time_plan:program')]):.3f} | {_med(p):.3f} |")
+            table.append([c, holes[c], m, f"{_med(p, 'makespan_s'):.2f}", f"{_med(p, 'drilling_span_s'):.2f}",
+                         f"{_med(p, 'robot_idle_s'):.2f}", f"{_med(p, 'supports'):.0f}", f"{_med(p, 'base_steps'):.0f}",
+                         f"{_med(g[(c, m, 'nlp')]):.3f}", f"{_med(g[(c, m, 'timing')]):.3f}",
+                         f"{_med(g[(c, m, 'fixture:program')]):.3f}", f"{_med(g[(c, m, 'time_plan:program')]):.3f}",
+                         f"{_med(p):.3f}"])
+    out += markdown_table(["case", "holes", "mode", "makespan s", "drilling span s", "robot idle s", "supports",
+                           "base steps", "NLP s", "timing s", "fixture s", "time plan s", "plan s"], table)
     m0 = modes[0] if modes else "paper"
-    out += ["", "## Whole-path NLP against the paper's per-waypoint IK", "",
-            "| case | waypoints | NLP status | NLP s | NLP ms/waypoint | NLP joint travel rad | NLP max step rad | "
-            "baseline status | baseline s | baseline ms/waypoint | baseline joint travel rad | baseline max step rad | baseline axis error deg |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    out += ["", "## Whole-path NLP against the paper's per-waypoint IK", ""]
+    table = []
     for c in cases:
         mb = next((m for m in modes if (c, m, "baseline") in g), m0)
         nl = g.get((c, mb, "nlp"))
@@ -81,14 +81,15 @@ def summarise(rows: list[dict[str, Any]], machine: dict[str, Any], plot: Path | 
         if not nl or not bl:
             continue
         w = nl[0]["figures"]["waypoints"]
-        out.append(
-            f"| {c} | {w} | {nl[0]['figures']['status']} | {_med(nl):.3f} | {1e3 * _med(nl) / w:.2f} | "
-            f"{_med(nl, 'joint_travel_rad'):.2f} | {_med(nl, 'max_step_rad'):.3f} | {bl[0]['figures']['status']} | "
-            f"{_med(bl):.3f} | {1e3 * _med(bl) / w:.2f} | {_med(bl, 'joint_travel_rad'):.2f} | "
-            f"{_med(bl, 'max_step_rad'):.3f} | {math.degrees(_med(bl, 'max_axis_error_rad')):.1f} |")
-    out += ["", "## Robot timing (TOPP-RA, Ruckig) against the NLP", "",
-            "| case | mode | robot motion alone s | timing s | TOPP-RA s | Ruckig s | feed checks s | ms per segment by method | NLP s |",
-            "|---|---|---|---|---|---|---|---|---|"]
+        table.append([c, w, nl[0]["figures"]["status"], f"{_med(nl):.3f}", f"{1e3 * _med(nl) / w:.2f}",
+                     f"{_med(nl, 'joint_travel_rad'):.2f}", f"{_med(nl, 'max_step_rad'):.3f}", bl[0]["figures"]["status"],
+                     f"{_med(bl):.3f}", f"{1e3 * _med(bl) / w:.2f}", f"{_med(bl, 'joint_travel_rad'):.2f}",
+                     f"{_med(bl, 'max_step_rad'):.3f}", f"{math.degrees(_med(bl, 'max_axis_error_rad')):.1f}"])
+    out += markdown_table(["case", "waypoints", "NLP status", "NLP s", "NLP ms/waypoint", "NLP joint travel rad",
+                           "NLP max step rad", "baseline status", "baseline s", "baseline ms/waypoint",
+                           "baseline joint travel rad", "baseline max step rad", "baseline axis error deg"], table)
+    out += ["", "## Robot timing (TOPP-RA, Ruckig) against the NLP", ""]
+    table = []
     for c in cases:
         for m in modes:
             tm = g.get((c, m, "timing"))
@@ -98,18 +99,16 @@ def summarise(rows: list[dict[str, Any]], machine: dict[str, Any], plot: Path | 
             per = tm[0]["figures"].get("per_segment_ms", {})
             cnt = tm[0]["figures"].get("methods", {})
             per_s = "; ".join(f"{k} {v:.2f} (x{cnt.get(k, 0)})" for k, v in sorted(per.items()))
-            out.append(f"| {c} | {m} | {_med(tm, 'robot_motion_s'):.2f} | {_med(tm):.3f} | {_med(tm, 'toppra_s'):.3f} | "
-                       f"{_med(tm, 'ruckig_s'):.3f} | {_med(tm, 'feed_check_s'):.3f} | {per_s} | {_med(nl):.3f} |")
+            table.append([c, m, f"{_med(tm, 'robot_motion_s'):.2f}", f"{_med(tm):.3f}", f"{_med(tm, 'toppra_s'):.3f}",
+                         f"{_med(tm, 'ruckig_s'):.3f}", f"{_med(tm, 'feed_check_s'):.3f}", per_s, f"{_med(nl):.3f}"])
+    out += markdown_table(["case", "mode", "robot motion alone s", "timing s", "TOPP-RA s", "Ruckig s", "feed checks s",
+                           "ms per segment by method", "NLP s"], table)
     out += ["", "## SARSA against the exact shortest path", "",
             "The plan's base moves are SARSA's own paths (warm start: Q = minus an admissible lower bound, "
             "epsilon 0); Dijkstra referees. Cold: every move learned again as the paper ran it (Q = 0, "
             "epsilon-greedy; alpha, gamma, epsilon in the cold row's figures), stopped when the greedy path "
-            "has stayed the same for 100 episodes.", "",
-            "| case | moves with base steps | warm: nonzero gaps | warm: largest gap s | warm: episodes per move "
-            "(median) | warm: ms/move (median) | warm: fallbacks | cold: episodes per move (median; settled "
-            "after) | cold: s per move (median) | cold: s per problem | cold: nonzero gaps | cold: largest gap s "
-            "| cold: unsettled | paper's learning time s |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "has stayed the same for 100 episodes.", ""]
+    table = []
     for c in cases:
         f = g.get((c, m0, "fixture:program"))
         if not f or "sarsa_moves" not in f[0]["figures"]:
@@ -121,21 +120,25 @@ def summarise(rows: list[dict[str, Any]], machine: dict[str, Any], plot: Path | 
         if cold:
             cf = cold[0]["figures"]
             cper = [x for r in cold for x in r["figures"]["per_move_s"]]
-            cold_cells = (f"{median([float(e) for e in cf['episodes']]):.0f}; "
-                          f"{median([float(e) for e in cf['settled_after']]):.0f} | {median(cper):.3f} | "
-                          f"{_med(cold):.3f} | {cf['nonzero_gaps']} | {cf['max_gap_s']:.3f} | {cf['unsettled']}")
+            cold_cells = [f"{median([float(e) for e in cf['episodes']]):.0f}; "
+                          f"{median([float(e) for e in cf['settled_after']]):.0f}", f"{median(cper):.3f}",
+                          f"{_med(cold):.3f}", cf["nonzero_gaps"], f"{cf['max_gap_s']:.3f}", cf["unsettled"]]
         else:
-            cold_cells = "- | - | - | - | - | -"
-        out.append(f"| {c} | {f[0]['figures']['sarsa_moves']} | {f[0]['figures']['sarsa_nonzero_gaps']} | "
-                   f"{f[0]['figures']['sarsa_max_gap_s']:.3f} | {median([float(e) for e in eps]):.0f} | "
-                   f"{median(per):.2f} | {f[0]['figures'].get('sarsa_fallbacks', 0)} | {cold_cells} | "
-                   f"{paper if paper else '-'} |")
+            cold_cells = ["-"] * 6
+        table.append([c, f[0]["figures"]["sarsa_moves"], f[0]["figures"]["sarsa_nonzero_gaps"],
+                     f"{f[0]['figures']['sarsa_max_gap_s']:.3f}", f"{median([float(e) for e in eps]):.0f}",
+                     f"{median(per):.2f}", f[0]["figures"].get("sarsa_fallbacks", 0), *cold_cells,
+                     paper if paper else "-"])
+    out += markdown_table(["case", "moves with base steps", "warm: nonzero gaps", "warm: largest gap s",
+                           "warm: episodes per move (median)", "warm: ms/move (median)", "warm: fallbacks",
+                           "cold: episodes per move (median; settled after)", "cold: s per move (median)",
+                           "cold: s per problem", "cold: nonzero gaps", "cold: largest gap s", "cold: unsettled",
+                           "paper's learning time s"], table)
     out += ["", "## Base goals: the paper's Eq. 6-8 as written against the default rule", "",
             "Both on the program's supports; `goal-paper`: the square's area test on the base's position, "
             "Eq. 8's corner distances to C_cd (the other agents' base centres), nearest the head "
-            "(docs/fixture.md).", "",
-            "| case | mode | makespan s (default / paper) | robot idle s | locomotion s | moves with base steps | "
-            "base steps |", "|---|---|---|---|---|---|---|"]
+            "(docs/fixture.md).", ""]
+    table = []
     for c in cases:
         for m in modes:
             fd, fq = g.get((c, m, "fixture:program")), g.get((c, m, "fixture:goal-paper"))
@@ -143,62 +146,68 @@ def summarise(rows: list[dict[str, Any]], machine: dict[str, Any], plot: Path | 
             if not (fd and fq and td):
                 continue
             if "refused" in fq[0]["figures"]:
-                out.append(f"| {c} | {m} | {_med(td, 'makespan_s'):.1f} / refused: {fq[0]['figures']['refused']} |||||")
+                table.append([c, m, f"{_med(td, 'makespan_s'):.1f} / refused: {fq[0]['figures']['refused']}"])
                 continue
             if not (td and tq):
                 continue
-            out.append(f"| {c} | {m} | {_med(td, 'makespan_s'):.1f} / {_med(tq, 'makespan_s'):.1f} | "
-                       f"{_med(td, 'robot_idle_s'):.1f} / {_med(tq, 'robot_idle_s'):.1f} | "
-                       f"{_med(fd, 'locomotion_s'):.1f} / {_med(fq, 'locomotion_s'):.1f} | "
-                       f"{_med(fd, 'base_moves'):.0f} / {_med(fq, 'base_moves'):.0f} | "
-                       f"{_med(fd, 'base_steps'):.0f} / {_med(fq, 'base_steps'):.0f} |")
-    out += ["", "## The Eq. 5 support rule against the constrained program", "",
-            "| case | mode | supports (program / Eq. 5) | locomotion s | robot waiting s | makespan s | placement s (program) |",
-            "|---|---|---|---|---|---|---|"]
+            table.append([c, m, f"{_med(td, 'makespan_s'):.1f} / {_med(tq, 'makespan_s'):.1f}",
+                         f"{_med(td, 'robot_idle_s'):.1f} / {_med(tq, 'robot_idle_s'):.1f}",
+                         f"{_med(fd, 'locomotion_s'):.1f} / {_med(fq, 'locomotion_s'):.1f}",
+                         f"{_med(fd, 'base_moves'):.0f} / {_med(fq, 'base_moves'):.0f}",
+                         f"{_med(fd, 'base_steps'):.0f} / {_med(fq, 'base_steps'):.0f}"])
+    out += markdown_table(["case", "mode", "makespan s (default / paper)", "robot idle s", "locomotion s",
+                           "moves with base steps", "base steps"], table)
+    out += ["", "## The Eq. 5 support rule against the constrained program", ""]
+    table = []
     for c in cases:
         for m in modes:
             fp, fe = g.get((c, m, "fixture:program")), g.get((c, m, "fixture:eq5"))
             tp, te = g.get((c, m, "time_plan:program")), g.get((c, m, "time_plan:eq5"))
             if not (fp and fe and tp and te):
                 continue
-            out.append(f"| {c} | {m} | {_med(fp, 'supports'):.0f} / {_med(fe, 'supports'):.0f} | "
-                       f"{_med(fp, 'locomotion_s'):.1f} / {_med(fe, 'locomotion_s'):.1f} | "
-                       f"{_med(tp, 'robot_idle_s'):.1f} / {_med(te, 'robot_idle_s'):.1f} | "
-                       f"{_med(tp, 'makespan_s'):.1f} / {_med(te, 'makespan_s'):.1f} | {_med(fp, 'placement_s'):.3f} |")
+            table.append([c, m, f"{_med(fp, 'supports'):.0f} / {_med(fe, 'supports'):.0f}",
+                         f"{_med(fp, 'locomotion_s'):.1f} / {_med(fe, 'locomotion_s'):.1f}",
+                         f"{_med(tp, 'robot_idle_s'):.1f} / {_med(te, 'robot_idle_s'):.1f}",
+                         f"{_med(tp, 'makespan_s'):.1f} / {_med(te, 'makespan_s'):.1f}", f"{_med(fp, 'placement_s'):.3f}"])
+    out += markdown_table(["case", "mode", "supports (program / Eq. 5)", "locomotion s", "robot waiting s",
+                           "makespan s", "placement s (program)"], table)
     if "paper" in modes and "fast" in modes:
-        out += ["", "## Paper mode against fast mode", "",
-                "| case | makespan s (paper / fast) | drilling span s | robot idle s | robot motion alone s |",
-                "|---|---|---|---|---|"]
+        out += ["", "## Paper mode against fast mode", ""]
+        table = []
         for c in cases:
             pp, pf = g.get((c, "paper", "plan")), g.get((c, "fast", "plan"))
             tp, tf = g.get((c, "paper", "timing")), g.get((c, "fast", "timing"))
             if not (pp and pf and tp and tf):
                 continue
-            out.append(f"| {c} | {_med(pp, 'makespan_s'):.1f} / {_med(pf, 'makespan_s'):.1f} | "
-                       f"{_med(pp, 'drilling_span_s'):.1f} / {_med(pf, 'drilling_span_s'):.1f} | "
-                       f"{_med(pp, 'robot_idle_s'):.1f} / {_med(pf, 'robot_idle_s'):.1f} | "
-                       f"{_med(tp, 'robot_motion_s'):.1f} / {_med(tf, 'robot_motion_s'):.1f} |")
+            table.append([c, f"{_med(pp, 'makespan_s'):.1f} / {_med(pf, 'makespan_s'):.1f}",
+                         f"{_med(pp, 'drilling_span_s'):.1f} / {_med(pf, 'drilling_span_s'):.1f}",
+                         f"{_med(pp, 'robot_idle_s'):.1f} / {_med(pf, 'robot_idle_s'):.1f}",
+                         f"{_med(tp, 'robot_motion_s'):.1f} / {_med(tf, 'robot_motion_s'):.1f}"])
+        out += markdown_table(["case", "makespan s (paper / fast)", "drilling span s", "robot idle s",
+                               "robot motion alone s"], table)
     real = [c for c in cases if c in REAL_PLANNER_SPAN_S]
     if real:
-        out += ["", "## The real SwarmItFIX jobs against the real planner", "",
-                "| case | real planner span s (first and last holes unsupported) | coordplan paper mode span s | coordplan fast mode span s | fast / real |",
-                "|---|---|---|---|---|"]
+        out += ["", "## The real SwarmItFIX jobs against the real planner", ""]
+        table = []
         for c in real:
             pp, pf = g.get((c, "paper", "plan")), g.get((c, "fast", "plan"))
             sp = _med(pp, "drilling_span_s") if pp else math.nan
             sf = _med(pf, "drilling_span_s") if pf else math.nan
-            out.append(f"| {c} | {REAL_PLANNER_SPAN_S[c]} | {sp:.3f} | {sf:.3f} | {sf / REAL_PLANNER_SPAN_S[c]:.2f} |")
+            table.append([c, REAL_PLANNER_SPAN_S[c], f"{sp:.3f}", f"{sf:.3f}", f"{sf / REAL_PLANNER_SPAN_S[c]:.2f}"])
+        out += markdown_table(["case", "real planner span s (first and last holes unsupported)",
+                               "coordplan paper mode span s", "coordplan fast mode span s", "fast / real"], table)
     scal = sorted((c for c in cases if c.startswith("scale_") and "[" not in c), key=lambda c: holes[c])
     if len(scal) >= 2:
-        out += ["", "## Scaling", "", "| stage | " + " | ".join(f"{holes[c]} holes" for c in scal) + " | exponent |",
-                "|---|" + "---|" * (len(scal) + 1)]
+        out += ["", "## Scaling", ""]
+        table = []
         curves = {}
         for stage, label in (("nlp", "NLP (build + seed + solve)"), ("timing", "timing"),
                              ("fixture:program", "fixture"), ("time_plan:program", "time plan"), ("plan", "whole plan")):
             ts = [_med(g.get((c, m0, stage), [])) for c in scal]
             ns = [holes[c] for c in scal]
             curves[label] = (ns, ts)
-            out.append(f"| {label} | " + " | ".join(f"{t:.3f}" for t in ts) + f" | {fit_exponent(ns, ts):.2f} |")
+            table.append([label, *(f"{t:.3f}" for t in ts), f"{fit_exponent(ns, ts):.2f}"])
+        out += markdown_table(["stage", *(f"{holes[c]} holes" for c in scal), "exponent"], table)
         if plot is not None:
             _plot(curves, plot)
             out += ["", f"![scaling]({plot.name})"]

@@ -1,22 +1,33 @@
-"""The report page: one self-contained HTML file (images embedded), plus a short Markdown summary."""
+"""The report page: one self-contained HTML file (images embedded), plus a short Markdown summary.
+
+The pages are jinja2 templates (coordplan/report/templates); this module gathers what they show.
+"""
 
 from __future__ import annotations
 
 import base64
-import html
+import functools
 import math
 from pathlib import Path
 from typing import Any
 
-
-def _img(path: Path, alt: str, mime: str = "image/png") -> str:
-    data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return f'<figure><img src="data:{mime};base64,{data}" alt="{html.escape(alt)}"><figcaption>{html.escape(alt)}</figcaption></figure>'
+import jinja2
+from markupsafe import Markup
 
 
-def _table(rows: list[tuple[str, Any]], head: tuple[str, str] = ("parameter", "value")) -> str:
-    body = "".join(f"<tr><td>{html.escape(str(k))}</td><td>{html.escape(_fmt(v))}</td></tr>" for k, v in rows)
-    return f"<table><thead><tr><th>{head[0]}</th><th>{head[1]}</th></tr></thead><tbody>{body}</tbody></table>"
+@functools.cache
+def _env() -> jinja2.Environment:
+    """The templates (coordplan/report/templates): HTML escaped automatically, Markdown as text."""
+    env = jinja2.Environment(loader=jinja2.PackageLoader("coordplan.report", "templates"),
+                             autoescape=jinja2.select_autoescape(["html.j2"]), undefined=jinja2.StrictUndefined,
+                             keep_trailing_newline=True)
+    env.filters["fmt"] = _fmt
+    return env
+
+
+def _figure(path: Path, alt: str, mime: str = "image/png") -> dict[str, str]:
+    """An image embedded in the page (base64)."""
+    return {"data": base64.b64encode(path.read_bytes()).decode("ascii"), "alt": alt, "mime": mime}
 
 
 def _fmt(v: Any) -> str:
@@ -83,10 +94,6 @@ def page(plan: dict[str, Any], figures: list[tuple[Path, str]], animation: Path 
     """The HTML page of a valid (or invalid) plan."""
     d = plan["diagnostics"]
     nlp, tp, fx, tim = d["nlp"], d["time_plan"], d["fixture"], d["timing"]
-    valid = not violations
-    status = ('<p class="ok">Validation: passed (coordplan validate found no violation).</p>' if valid else
-              '<p class="bad">Validation: ' + str(len(violations)) + ' violation(s)</p><ul>'
-              + "".join(f"<li>{html.escape(v)}</li>" for v in violations) + "</ul>")
     proc = plan["process"]
     params = [("problem", plan["problem"]["name"]), ("problem file", plan["problem"]["path"]),
               ("holes", len(plan["holes"])), ("mode", plan["mode"]),
@@ -126,42 +133,20 @@ def page(plan: dict[str, Any], figures: list[tuple[Path, str]], animation: Path 
         solvers.append(("lower bound", f"makespan >= {d['lower_bound_s']:.3f} s (gap {100 * d['lower_bound_gap']:.2f} %): "
                         f"{d['lower_bound_method']}"))
     times = [(k, f"{v:.3f} s") for k, v in sorted(t_of.items()) if isinstance(v, (int, float))]
-    crit = tp.get("critical", [])
-    parts = [
-        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
-        f"<title>coordplan report: {html.escape(plan['problem']['name'])}</title><style>{STYLE}</style></head><body>",
-        f"<h1>coordplan report: {html.escape(plan['problem']['name'])} ({plan['mode']} mode)</h1>",
-        f"<p>Makespan <b>{plan['makespan_s']:.2f} s</b>; drilling span {plan['drilling_span_s']:.2f} s; robot idle "
-        f"{plan['robot_idle_s']:.2f} s; {len(plan['holes'])} holes, {len(plan['supports'])} supports, "
-        f"{fx['base_steps']} base steps. Units: mm, s; angles in degrees on this page.</p>",
-        status, '<p id="img-check">images not checked</p>',
-        "<h2>What was planned</h2>",
-    ]
-    by_section: dict[str, list[Any]] = {"planned": [], "clearance": [], "evidence": []}
+    by_section: dict[str, list[dict[str, str]]] = {"planned": [], "clearance": [], "evidence": []}
     for path, alt in figures:
         key = "clearance" if path.name in CLEARANCE_FIGURES else "evidence" if path.name in EVIDENCE_FIGURES else "planned"
-        by_section[key].append((path, alt))
-    for path, alt in by_section["planned"]:
-        parts.append(_img(path, alt))
-    if animation is not None:
-        parts.append("<h2>Animation</h2>" + _img(animation, "the plan from above: TCP, engaged heads, bases", "image/gif"))
-    if by_section["clearance"] or clearance:
-        parts.append("<h2>Clearance</h2>")
-        cls = ' class="bad"'
-        parts.append("<ul>" + "".join(f"<li{cls if bad else ''}>{html.escape(x)}</li>"
-                                      for x, bad in clearance_lines(clearance)) + "</ul>")
-        for path, alt in by_section["clearance"]:
-            parts.append(_img(path, alt))
-    parts += ["<h2>Why: solver evidence</h2>"]
-    for path, alt in by_section["evidence"]:
-        parts.append(_img(path, alt))
-    parts += ["<h2>Solvers</h2>", _table(solvers, ("solver", "status")),
-              "<h2>Stage times</h2>", _table(times, ("stage", "wall clock")),
-              "<h2>What made the robot wait (binding constraints of the time plan)</h2>",
-              "<ul>" + "".join(f"<li>{html.escape(c)}</li>" for c in crit[:30]) + "</ul>" if crit else "<p>None: the fixture never delayed the robot.</p>",
-              "<h2>Problem and workcell</h2>", _table(params),
-              IMG_CHECK_JS, "</body></html>"]
-    return "\n".join(parts)
+        by_section[key].append(_figure(path, alt))
+    return _env().get_template("report.html.j2").render(
+        style=STYLE, img_check_js=Markup(IMG_CHECK_JS), name=plan["problem"]["name"],
+        mode=plan["mode"], makespan_s=plan["makespan_s"], drilling_span_s=plan["drilling_span_s"],
+        robot_idle_s=plan["robot_idle_s"], n_holes=len(plan["holes"]), n_supports=len(plan["supports"]),
+        base_steps=fx["base_steps"], violations=violations, planned=by_section["planned"],
+        animation=_figure(animation, "the plan from above: TCP, engaged heads, bases", "image/gif") if animation else None,
+        clearance_figures=by_section["clearance"],
+        clearance_lines=clearance_lines(clearance) if (by_section["clearance"] or clearance) else [],
+        evidence=by_section["evidence"], solvers=solvers, times=times, critical=tp.get("critical", [])[:30],
+        params=params)
 
 
 def failure_page(diag: dict[str, Any]) -> str:
@@ -170,31 +155,22 @@ def failure_page(diag: dict[str, Any]) -> str:
             ("culprits (holes, waypoints)", ", ".join(map(str, diag.get("culprits", []))) or "-"),
             ("constraint", diag.get("constraint", "") or "-")]
     details = diag.get("details", {})
-    extra = ""
+    waypoints = []
     if isinstance(details, dict) and details.get("waypoints"):
-        extra = _table([(w.get("label", w.get("waypoint")), w.get("reason")) for w in details["waypoints"]],
-                       ("waypoint", "reason"))
-    viol = diag.get("violations", [])
-    return "\n".join([
-        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>coordplan report: refused</title>",
-        f"<style>{STYLE}</style></head><body><h1>coordplan: the problem could not be planned</h1>",
-        f'<p class="bad">{html.escape(diag.get("error", ""))}</p>', '<p id="img-check">images not checked</p>',
-        "<h2>What made it infeasible</h2>", _table(rows, ("item", "value")), extra,
-        ("<h2>Violations</h2><ul>" + "".join(f"<li>{html.escape(v)}</li>" for v in viol) + "</ul>") if viol else "",
-        IMG_CHECK_JS, "</body></html>"])
+        waypoints = [(w.get("label", w.get("waypoint")), w.get("reason")) for w in details["waypoints"]]
+    return _env().get_template("failure.html.j2").render(
+        style=STYLE, img_check_js=Markup(IMG_CHECK_JS), error=diag.get("error", ""), rows=rows,
+        waypoints=waypoints, violations=diag.get("violations", []))
 
 
 def markdown(plan: dict[str, Any], violations: list[str], figure_names: list[str],
              clearance: dict[str, Any] | None = None) -> str:
     """A short Markdown summary."""
     d = plan["diagnostics"]
-    lines = [f"# coordplan report: {plan['problem']['name']} ({plan['mode']} mode)", "",
-             f"- makespan {plan['makespan_s']:.2f} s, drilling span {plan['drilling_span_s']:.2f} s, robot idle {plan['robot_idle_s']:.2f} s",
-             f"- {len(plan['holes'])} holes, {len(plan['supports'])} supports, {d['fixture']['base_steps']} base steps",
-             f"- NLP {d['nlp']['status']} in {d['nlp']['iterations']} iterations; time plan {d['time_plan']['solved']} {d['time_plan']['status']}",
-             f"- SARSA: {d['fixture']['sarsa_nonzero_gaps']} nonzero gaps in {d['fixture']['sarsa_moves']} moves",
-             f"- validation: {'passed' if not violations else f'{len(violations)} violations'}"]
-    cl = [("**warning:** " if bad else "") + x for x, bad in clearance_lines(clearance)]
-    lines += [f"- Clearance: {cl[0]}"] + [f"  - {x}" for x in cl[1:]] + [""]
-    lines += [f"![{n}]({n})" for n in figure_names]
-    return "\n".join(lines) + "\n"
+    return _env().get_template("report.md.j2").render(
+        name=plan["problem"]["name"], mode=plan["mode"], makespan_s=plan["makespan_s"],
+        drilling_span_s=plan["drilling_span_s"], robot_idle_s=plan["robot_idle_s"], n_holes=len(plan["holes"]),
+        n_supports=len(plan["supports"]), base_steps=d["fixture"]["base_steps"], nlp_status=d["nlp"]["status"],
+        nlp_iterations=d["nlp"]["iterations"], tp_solved=d["time_plan"]["solved"], tp_status=d["time_plan"]["status"],
+        sarsa_nonzero_gaps=d["fixture"]["sarsa_nonzero_gaps"], sarsa_moves=d["fixture"]["sarsa_moves"],
+        violations=violations, clearance_lines=clearance_lines(clearance), figure_names=figure_names)
