@@ -188,3 +188,30 @@ def test_file_defaults_are_the_workcell_defaults() -> None:
     schema = job_schema()
     assert "tool_feed_mm_s" in schema["workcell"]["$defs"]["ProcessT"]["properties"]
     assert schema["job"]["properties"]["order"]["enum"] == ["keep", "optimize"]
+
+
+def test_planner_outline_geometry_agrees_with_the_validators_own() -> None:
+    # The planner's outline checks (shapely) against the validator's hand-written crossing number
+    # and edge distance (which share no code with it), on a non-convex outline, seeded points.
+    import numpy as np
+
+    from coordplan.plan.validate_fixture import _edge_distance, _point_in_polygon
+    from coordplan.problem.outline import inside_with_margin
+    from coordplan.problem.workcell import Sheet
+
+    outline = ((0.0, 0.0), (1000.0, 0.0), (1000.0, 600.0), (500.0, 250.0), (0.0, 600.0))  # a notch from above
+    sheet = Sheet(outline=outline, height=900.0, thickness=2.0)
+    rng = np.random.default_rng(7)
+    pts = rng.uniform([-100.0, -100.0], [1100.0, 700.0], size=(400, 2))
+    poly = np.asarray(outline)
+    ref_in = np.array([_point_in_polygon(poly, x, y) for x, y in pts])
+    ref_d = np.array([_edge_distance(poly, x, y) for x, y in pts])
+    assert ref_in.any() and not ref_in.all()
+    for margin in (0.0, 60.0):
+        got = inside_with_margin(poly, pts, margin)
+        assert np.array_equal(got, ref_in & (ref_d >= margin))
+    assert np.allclose([sheet.edge_distance(x, y) for x, y in pts], ref_d, atol=1e-9)
+    assert [sheet.contains(x, y) for x, y in pts] == list(ref_in)
+    assert sheet.signed_area == pytest.approx(1000.0 * 600.0 - 0.5 * 1000.0 * 350.0)
+    with pytest.raises(ProblemError, match=r"sheet.outline_mm = '...': not a simple polygon: Self-intersection"):
+        Sheet(outline=((0.0, 0.0), (1000.0, 600.0), (1000.0, 0.0), (0.0, 300.0)), height=900.0, thickness=2.0)

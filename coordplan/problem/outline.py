@@ -1,8 +1,9 @@
-"""Points against the sheet's outline: inside it, and how far from its edge."""
+"""Points against the sheet's outline: inside it, and how far from its edge (shapely)."""
 
 from __future__ import annotations
 
 import numpy as np
+import shapely
 
 
 def inside_with_margin(outline: np.ndarray, pts: np.ndarray, margin: float) -> np.ndarray:
@@ -16,22 +17,11 @@ def inside_with_margin(outline: np.ndarray, pts: np.ndarray, margin: float) -> n
     Returns:
         (k,) bool mask.
     """
-    poly = np.asarray(outline, dtype=float)
-    x, y = pts[:, 0], pts[:, 1]
-    inside = np.zeros(len(pts), dtype=bool)
-    dist = np.full(len(pts), np.inf)
-    m = len(poly)
-    for i in range(m):
-        (x1, y1), (x2, y2) = poly[i], poly[(i + 1) % m]
-        crosses = (y1 > y) != (y2 > y)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xc = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
-        inside ^= crosses & (xc > x)
-        dx, dy = x2 - x1, y2 - y1
-        L2 = dx * dx + dy * dy
-        t = np.clip(((x - x1) * dx + (y - y1) * dy) / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(pts))
-        dist = np.minimum(dist, np.hypot(x - (x1 + t * dx), y - (y1 + t * dy)))
-    return inside & (dist >= margin)
+    poly = shapely.Polygon(np.asarray(outline, dtype=float))
+    pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+    inside = shapely.contains_xy(poly, pts[:, 0], pts[:, 1])
+    dist = shapely.distance(poly.exterior, shapely.points(pts))
+    return np.asarray(inside & (dist >= margin), dtype=bool)
 
 
 __all__ = ["inside_with_margin"]

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import shapely
 
 from coordplan.errors import ProblemError
 from coordplan.kinematics.chain import TOOL_FRAME_INDEX, Body, Chain, DHRow, Shape, pose_matrix, rpy_matrix
@@ -313,17 +314,21 @@ class Sheet:
             checks.vector(f"sheet.outline_mm[{i}]", p, 2)
         if abs(self.signed_area) < 1e-6:
             raise ProblemError("sheet.outline_mm", "...", "polygon has zero area")
+        if not self.polygon.is_valid:
+            raise ProblemError("sheet.outline_mm", "...", f"not a simple polygon: {shapely.is_valid_reason(self.polygon)}")
         checks.finite("sheet.height_mm", self.height)
         checks.positive("sheet.thickness_mm", self.thickness)
 
     @property
     def signed_area(self) -> float:
         """Shoelace area [mm^2]; positive when counter-clockwise."""
-        pts = self.outline
-        return 0.5 * sum(
-            pts[i][0] * pts[(i + 1) % len(pts)][1] - pts[(i + 1) % len(pts)][0] * pts[i][1]
-            for i in range(len(pts))
-        )
+        area = float(self.polygon.area)
+        return area if self.polygon.exterior.is_ccw else -area
+
+    @functools.cached_property
+    def polygon(self) -> shapely.Polygon:
+        """The outline as a shapely polygon (containment and edge distances) [mm]."""
+        return shapely.Polygon(self.outline)
 
     @property
     def surface(self) -> PolySurface:
@@ -344,32 +349,12 @@ class Sheet:
         return float(self.surface.height(x, y))
 
     def contains(self, x: float, y: float) -> bool:
-        """True when (x, y) lies inside the outline (ray casting)."""
-        inside = False
-        pts = self.outline
-        n = len(pts)
-        for i in range(n):
-            x1, y1 = pts[i]
-            x2, y2 = pts[(i + 1) % n]
-            if (y1 > y) != (y2 > y):
-                xc = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
-                if xc > x:
-                    inside = not inside
-        return inside
+        """True when (x, y) lies strictly inside the outline."""
+        return bool(shapely.contains_xy(self.polygon, x, y))
 
     def edge_distance(self, x: float, y: float) -> float:
         """Distance from (x, y) to the nearest outline edge [mm]."""
-        best = math.inf
-        pts = self.outline
-        n = len(pts)
-        for i in range(n):
-            ax, ay = pts[i]
-            bx, by = pts[(i + 1) % n]
-            dx, dy = bx - ax, by - ay
-            L2 = dx * dx + dy * dy
-            t = 0.0 if L2 == 0 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / L2))
-            best = min(best, math.hypot(x - (ax + t * dx), y - (ay + t * dy)))
-        return best
+        return float(shapely.distance(self.polygon.exterior, shapely.Point(x, y)))
 
     def inset_distance(self, x: float, y: float) -> float:
         """Signed distance to the outline: positive inside, negative outside [mm]."""

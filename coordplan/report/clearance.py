@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import shapely
 
 #: Samples per chunk of the vectorised kinematics (memory: 8 frames x 16 doubles a sample) [-].
 CHUNK = 50_000
@@ -163,16 +164,9 @@ def max_slope_rad(sheet: dict[str, Any], n: int = 41) -> float:
 
 
 def inside(outline: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """True where (x, y) lies inside the polygon ``outline`` (crossing number; any shape)."""
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    res = np.zeros(np.broadcast(x, y).shape, dtype=bool)
-    for i in range(len(outline)):
-        (x1, y1), (x2, y2) = outline[i], outline[(i + 1) % len(outline)]
-        crosses = (y1 > y) != (y2 > y)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xc = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
-        res ^= crosses & (xc > x)
-    return res
+    """True where (x, y) lies inside the polygon ``outline`` (shapely; any simple shape)."""
+    x, y = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    return np.asarray(shapely.contains_xy(shapely.Polygon(np.asarray(outline, dtype=float)), x, y), dtype=bool)
 
 
 # --- gaps ---------------------------------------------------------------------------------------
