@@ -109,3 +109,57 @@ def test_three_hole_placement_against_brute_force() -> None:
     assert res.objective == pytest.approx(best[0], abs=tol.PLACEMENT_OBJECTIVE)
     assert [s.holes for s in res.supports] == best[1]
     assert len(best[1]) < 3  # one head supports more than one hole: the MILP has a choice to make
+
+
+def _chain_makespan(robot: list[RobotSeg], fx, assign: list[int], D: np.ndarray, first_engage: float) -> float:
+    """The assignment MILP's makespan for a fixed assignment, by its longest path: each agent takes
+    its supports in index order; a support engages after its agent's previous support is released
+    and the relocation D; a stroke starts after the robot's previous segment and its support's
+    engage; a support is released when its last stroke ends."""
+    sup_of = {h: s.index for s in fx.supports for h in s.holes}
+    prev: dict[int, int] = {}
+    last: dict[int, int] = {}
+    for s in fx.supports:
+        if assign[s.index] in last:
+            prev[s.index] = last[assign[s.index]]
+        last[assign[s.index]] = s.index
+    engaged: dict[int, float] = {}
+    released: dict[int, float] = {}
+    t = 0.0
+    for seg in robot:
+        if seg.kind == SegmentKind.STROKE:
+            m = sup_of[seg.hole]
+            if m not in engaged:
+                engaged[m] = first_engage if m not in prev else released[prev[m]] + D[prev[m], m]
+            t = max(t, engaged[m])
+            released[m] = t + seg.duration
+        t += seg.duration
+    return t
+
+
+def test_assignment_milp_against_brute_force() -> None:
+    """Five supports, two agents (the first two supports fixed to agents 0 and 1): the MILP's
+    makespan equals the best of the 2^3 assignments of the other three, each timed by its longest
+    path, and the assignment it returns has that makespan."""
+    from coordplan.schedule.assignment import choose_assignment, relocation_times
+
+    pr = _problem([("A", 800.0, 1000.0), ("B", 1050.0, 1000.0), ("C", 1300.0, 1000.0), ("D", 1550.0, 1000.0),
+                   ("E", 1750.0, 1000.0)], agents=2)
+    fx = plan_fixture(pr)
+    M, n = len(fx.supports), pr.workcell.fixture.agents
+    assert M == 5
+    robot = _robot(len(pr.job.holes))
+    D = relocation_times(pr, fx)
+    tim = pr.workcell.fixture.timing
+    first = tim.to_approach + tim.engage
+    best = np.inf
+    for rest in itertools.product(range(n), repeat=M - n):
+        assign = [*range(n), *rest]
+        best = min(best, _chain_makespan(robot, fx, assign, D, first))
+    assert np.isfinite(best)
+    res = choose_assignment(pr, robot, fx)
+    assert res.used == "milp"
+    assert res.milp_makespan == pytest.approx(best, rel=tol.ASSIGNMENT_MILP_REL)
+    assert _chain_makespan(robot, fx, res.assignment, D, first) == pytest.approx(best, rel=tol.ASSIGNMENT_MILP_REL)
+    # Not trivial: taking the supports in turn is worse than the best assignment.
+    assert _chain_makespan(robot, fx, [m % n for m in range(M)], D, first) > best + 1.0

@@ -43,3 +43,5 @@ HESSIAN_FD = 1e-6
 SCHEDULE_LP_S = 1e-6
 #: The placement MILP's objective against brute force: HiGHS's MIP gap on an objective of ~12 [-].
 PLACEMENT_OBJECTIVE = 1e-6
+#: The assignment MILP's makespan against brute force [-, relative]: HiGHS's default MIP gap (1e-4).
+ASSIGNMENT_MILP_REL = 1e-4
