@@ -4,6 +4,7 @@ Units everywhere in the code: mm, s, rad. World frame: origin at the bench's fro
 """
 
 import logging
+from typing import Any
 
 from coordplan.errors import CoordplanError, InfeasibleError, ProblemError, SolverError
 from coordplan.problem import Hole, Job, Problem, Workcell, load_problem, load_workcell
@@ -17,7 +18,7 @@ logging.getLogger(__name__).addHandler(logging.NullHandler())
 _API = {"Plan", "load_plan", "validate"}
 
 
-def __getattr__(name: str):  # noqa: ANN202 - module attribute
+def __getattr__(name: str) -> Any:  # module attribute
     if name in _API:
         from coordplan import api
 

@@ -6,9 +6,12 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from coordplan.errors import CoordplanError
+
+if TYPE_CHECKING:
+    from coordplan.problem.job import Problem
 
 EXIT_OK = 0
 #: A bad input (file, field, value) or a problem that cannot be planned.
@@ -61,7 +64,7 @@ def _add_problem_args(p: argparse.ArgumentParser) -> None:
 DEFAULT_WORKCELL_NAME = "workcell_default.toml"
 
 
-def _load(args: argparse.Namespace):  # noqa: ANN202 - returns a Problem
+def _load(args: argparse.Namespace) -> Problem:
     """The problem named by the arguments: a job TOML, or a workcell with a hole CSV.
 
     A CSV given as the positional argument goes with ``--workcell``, or else with the
@@ -130,7 +133,7 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _schedule_note(fs: dict | None) -> str:
+def _schedule_note(fs: dict[str, Any] | None) -> str:
     if not fs:
         return ""
     if fs["used"] == "global":
@@ -139,7 +142,7 @@ def _schedule_note(fs: dict | None) -> str:
     return f"; turn by turn kept ({fs.get('why', '')})"
 
 
-def _summary_lines(plan: dict, timings: dict[str, float]) -> list[str]:
+def _summary_lines(plan: dict[str, Any], timings: dict[str, float]) -> list[str]:
     diag = plan["diagnostics"]
     fx = diag["fixture"]
     nlp = diag["nlp"]

@@ -95,10 +95,10 @@ def test_a_refused_order_falls_back_to_the_next(monkeypatch) -> None:
     without clusters, then the table's order, and records why each earlier order was refused; when
     none plans, the first order's refusal is the one raised."""
     from coordplan.errors import InfeasibleError
+    from coordplan.fixture import plan_fixture as real
     from coordplan.plan import assemble, validate_plan
 
     pr = load_problem(PROBLEMS / "paper_sparse.toml")
-    real = assemble.plan_fixture
     calls: list[tuple[str, ...]] = []
 
     def refuse_first(problem, settings, **kw):  # noqa: ANN001, ANN003, ANN202

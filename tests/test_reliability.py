@@ -225,8 +225,8 @@ def test_ipopt_iteration_limit_is_a_clean_refusal(tmp_path: Path, capsys, monkey
     import dataclasses
 
     import coordplan.plan.assemble as asm
+    from coordplan.manipulator import solve_path as real
 
-    real = asm.solve_path
     monkeypatch.setattr(asm, "solve_path", lambda pr, s: real(pr, dataclasses.replace(s, max_iter=1)))
     code, err, out = _plan_in_process(tmp_path, capsys)
     assert code == 2

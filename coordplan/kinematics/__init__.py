@@ -4,6 +4,8 @@ Importing this package is light (numpy only); CasADi and Pinocchio load with the
 them (``casadi_fk``, ``clearance``, ``pinocchio_model``, ``urdf``).
 """
 
+from typing import Any
+
 from coordplan.kinematics.chain import Body, Chain, DHRow, Shape, pose_matrix, rpy_matrix
 from coordplan.kinematics.dh import dh_matrix, fk_numpy
 
@@ -15,7 +17,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):  # noqa: ANN202 - module-level lazy attribute
+def __getattr__(name: str) -> Any:  # module-level lazy attribute
     if name in _LAZY:
         import importlib
 

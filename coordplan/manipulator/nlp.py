@@ -28,6 +28,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -38,6 +39,9 @@ from coordplan.manipulator.settings import PathSettings
 from coordplan.manipulator.waypoints import DRILL_KINDS, Waypoints
 from coordplan.problem.surface import PolySurface
 from coordplan.problem.workcell import Robot
+
+if TYPE_CHECKING:
+    from coordplan.kinematics.clearance import CheckPoint
 
 #: Rows of the TCP and drill-axis part of the per-waypoint constraint.
 POSE_ROWS = 6
@@ -84,7 +88,7 @@ def waypoint_constraint(robot: Robot, skey: SurfaceKey) -> ca.Function:
     return ca.Function("wp_con", [q, t, u, v, n, c], [g])
 
 
-def clearance_points(robot: Robot):  # noqa: ANN201 - tuple of CheckPoint
+def clearance_points(robot: Robot) -> tuple[CheckPoint, ...]:
     """The check discs the NLP keeps above the sheet (both ends of every body but the bit)."""
     from coordplan.kinematics.clearance import lowest_points_function
 
@@ -171,7 +175,7 @@ class BuiltNLP:
     build_time: float
 
 
-def _ipopt_options(settings: PathSettings) -> dict:
+def _ipopt_options(settings: PathSettings) -> dict[str, Any]:
     return {
         "print_time": False,
         "expand": False,
@@ -204,7 +208,7 @@ class PathFormulation:
         n_pairs: Number of (waypoint, predecessor) pairs.
     """
 
-    nlp: dict
+    nlp: dict[str, Any]
     hess_lag: ca.Function
     W: int
     n_pairs: int
@@ -237,7 +241,7 @@ def path_formulation(robot: Robot, skey: SurfaceKey, W: int, prev: tuple[int, ..
 
 
 @functools.lru_cache(maxsize=8)
-def build_nlp(robot: Robot, skey: SurfaceKey, W: int, prev: tuple[int, ...], options_key: tuple,
+def build_nlp(robot: Robot, skey: SurfaceKey, W: int, prev: tuple[int, ...], options_key: tuple[Any, ...],
               pair_weights: tuple[float, ...] | None = None) -> BuiltNLP:
     """Build (once per structure) the whole-path NLP solver: IPOPT on :func:`path_formulation`."""
     t0 = time.perf_counter()
@@ -257,7 +261,7 @@ def _tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def nlp_arguments(robot: Robot, wps: Waypoints, settings: PathSettings, q0: np.ndarray, surface: PolySurface,
-                  offset: float, wrist_bend: float = math.inf) -> dict:
+                  offset: float, wrist_bend: float = math.inf) -> dict[str, Any]:
     """Parameters, bounds and start of one solve; ``offset``: the clearance rows' lower bound [mm];
     ``wrist_bend``: the largest |J5| [rad] (``Floor.wrist_bend``)."""
     W = wps.count
@@ -297,7 +301,7 @@ def nlp_arguments(robot: Robot, wps: Waypoints, settings: PathSettings, q0: np.n
     }
 
 
-def options_key(settings: PathSettings) -> tuple:
+def options_key(settings: PathSettings) -> tuple[Any, ...]:
     """The settings that change the built solver (IPOPT options), as a hashable key."""
     return tuple(sorted({
         "max_iter": settings.max_iter, "max_wall_time": settings.max_wall_time, "tol": settings.tol,

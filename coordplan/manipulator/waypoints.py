@@ -18,11 +18,15 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from coordplan.errors import ProblemError
 from coordplan.problem.job import Problem
+
+if TYPE_CHECKING:
+    from coordplan.problem.surface import PolySurface
 
 
 class Kind(enum.IntEnum):
@@ -140,7 +144,7 @@ def _line(a: np.ndarray, b: np.ndarray, spacing: float) -> np.ndarray:
     return np.array([a + (b - a) * (i / n) for i in range(1, n)]).reshape(-1, 3)
 
 
-def _over_surface(points: np.ndarray, a: np.ndarray, b: np.ndarray, surface) -> np.ndarray:  # noqa: ANN001
+def _over_surface(points: np.ndarray, a: np.ndarray, b: np.ndarray, surface: PolySurface) -> np.ndarray:
     """Transfer points a-b kept as high above a curved surface as their ends: each point's height
     above the surface is interpolated between the ends' (never below the straight line; a flat
     sheet: the straight line itself). Over a crowned skin the chord between two approach points

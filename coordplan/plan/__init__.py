@@ -7,17 +7,19 @@ the submodules stay where they are.
 
 import sys
 import types
+from typing import Any
 
 from coordplan.plan.assemble import PlanBundle, make_plan
 from coordplan.plan.io import load_plan, write_diagnostics, write_plan
 from coordplan.plan.settings import PlanSettings
-from coordplan.plan.validate import Violation, validate_plan
+from coordplan.plan.validate import validate_plan
+from coordplan.violation import Violation
 
 
 class _CallablePlanModule(types.ModuleType):
     """``coordplan.plan(...)``: the one-call API (coordplan.api.plan); its docstring says how."""
 
-    def __call__(self, *args, **kwargs):  # noqa: ANN002, ANN003, ANN204 - forwards to coordplan.api.plan
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:  # forwards to coordplan.api.plan
         from coordplan.api import plan
 
         return plan(*args, **kwargs)

@@ -10,9 +10,9 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,6 +30,10 @@ from coordplan.problem.job import Order, Problem
 from coordplan.schedule import RobotSeg, Schedule, plan_time
 from coordplan.timing import RobotTiming, Trajectory, check_trajectory, sample_trajectory, time_robot
 
+if TYPE_CHECKING:
+    from coordplan.problem.workcell import Robot
+    from coordplan.timing.checks import TrajectoryChecks
+
 log = logging.getLogger(__name__)
 
 #: Decimal places kept in the plan file: 1e-9 s, mm, rad (well inside every tolerance).
@@ -43,7 +47,7 @@ def _r(x: float) -> float:
     return 0.0 if v == 0.0 else v
 
 
-def _rl(a) -> list:  # noqa: ANN001
+def _rl(a: Any) -> list[Any]:
     """Nested list of floats rounded to DIGITS places (-0.0 written as 0.0)."""
     arr = np.round(np.asarray(a, dtype=float), DIGITS) + 0.0
     return arr.tolist()
@@ -123,7 +127,7 @@ def _robot_block(problem: Problem, traj: Trajectory, eta: float) -> dict[str, An
 
 
 def _order_block(ordering: Ordering, timing: RobotTiming, path: PathResult, settings: PlanSettings,
-                 robot, asked: Order = Order.KEEP) -> dict[str, Any]:  # noqa: ANN001 - Robot
+                 robot: Robot, asked: Order = Order.KEEP) -> dict[str, Any]:
     """The order's evidence and a lower bound on the makespan: the robot alone, every stroke plus a
     bound on any order's transfers. Paper mode: the 1-tree bound on the exact transfer times
     (distance over the feed). Fast mode: the 1-tree bound on the per-joint time-optimal moves
@@ -171,7 +175,7 @@ def _order_name(ordering: Ordering) -> str:
     return "the hole table's order" if ordering.result is None else ordering.result.method
 
 
-def _orderings(problem: Problem, settings: PlanSettings, ordering: Ordering):  # noqa: ANN202 - Iterator[Ordering]
+def _orderings(problem: Problem, settings: PlanSettings, ordering: Ordering) -> Iterator[Ordering]:
     """The order to plan in, then (for an ``optimize`` job) the fall-backs, each computed only when
     the one before is refused: the tour without support clusters, the hole table's order."""
     yield ordering
@@ -360,7 +364,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
 
 
 def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing: RobotTiming,
-              fixture: FixturePlan, sched: Schedule, traj: Trajectory, tchecks, times: dict[str, float]
+              fixture: FixturePlan, sched: Schedule, traj: Trajectory, tchecks: TrajectoryChecks, times: dict[str, float]
               ) -> dict[str, Any]:
     wc = problem.workcell
     proc, fx = wc.process, wc.fixture

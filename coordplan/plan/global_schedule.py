@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from coordplan.errors import CoordplanError
 from coordplan.fixture import FixturePlan, FixtureSettings, lattice_for, plan_fixture
@@ -17,6 +17,9 @@ from coordplan.schedule.assignment import AssignmentResult, choose_assignment
 from coordplan.schedule.joint import JointSettings, solve_joint
 from coordplan.schedule.timeplan import RobotSeg, Schedule, plan_time
 
+if TYPE_CHECKING:
+    from coordplan.fixture.placement import PlacementResult
+
 #: The global plan replaces the turn-by-turn one only when shorter by more than this [s].
 MIN_GAIN_S = 1e-6
 
@@ -25,7 +28,7 @@ def _r(x: float | None) -> float | None:
     return None if x is None or not math.isfinite(x) else round(float(x), 9)
 
 
-def global_schedule(problem: Problem, robot: list[RobotSeg], settings: FixtureSettings, placement,  # noqa: ANN001
+def global_schedule(problem: Problem, robot: list[RobotSeg], settings: FixtureSettings, placement: PlacementResult,
                     base: FixturePlan | None, base_sched: Schedule | None, js: JointSettings = JointSettings()
                     ) -> tuple[FixturePlan | None, Schedule | None, dict[str, Any]]:
     """``placement``'s supports scheduled by the joint model; the shorter of that plan and the

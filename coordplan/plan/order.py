@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -31,6 +32,9 @@ from coordplan.sequence import (
 )
 from coordplan.sequence.costs import tcp_time_costs
 from coordplan.timing.settings import Mode
+
+if TYPE_CHECKING:
+    from coordplan.sequence.clusters import SupportClusters
 
 #: Fast-mode transfer model: TCP speed and acceleration of a rest-to-rest move [mm/s, mm/s^2]
 #: (assumption: least-squares fit to the planner's own fast transfers on the reference jobs,
@@ -96,7 +100,7 @@ def transfer_costs(problem: Problem, mode: Mode) -> CostMatrix:
     return tcp_time_costs(pts, home, FAST_TCP_SPEED_MM_S, FAST_TCP_ACCEL_MM_S2)
 
 
-def _clusters(problem: Problem):  # noqa: ANN202 - SupportClusters
+def _clusters(problem: Problem) -> SupportClusters:
     from coordplan.fixture.lattice import lattice_for
     from coordplan.fixture.placement import explain_unsupported, valid_heads
     from coordplan.fixture.settings import FixtureSettings

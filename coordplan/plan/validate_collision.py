@@ -540,7 +540,7 @@ def _fixture_obstacles(plan: dict[str, Any]) -> list[_Obstacle]:
     the park), and the base of every pose an agent's moves pass through (at all times: a base is
     low under the sheet, so a superset costs nothing)."""
     out: list[_Obstacle] = []
-    seen: set[tuple] = set()
+    seen: set[tuple[Any, ...]] = set()
     windows = _support_windows(plan)
     for s in plan["supports"]:
         solids = agent_solids(plan, s["base_pins"], np.asarray(s["head_position"], dtype=float),

@@ -29,8 +29,9 @@ from typing import Any
 import coal
 import numpy as np
 
-from coordplan.plan.validate import ANGLE_SLACK_RAD, LENGTH_SLACK_MM, TIME_SLACK_S, Violation
+from coordplan.plan.validate import ANGLE_SLACK_RAD, LENGTH_SLACK_MM, TIME_SLACK_S
 from coordplan.plan.validate_collision import cup_corners, surface_height
+from coordplan.violation import Violation
 
 #: The rules, by the name every message starts with, and what each checks.
 RULES: dict[str, str] = {
@@ -412,7 +413,7 @@ def _check_pins(plan: dict[str, Any]) -> list[Violation]:
     """No pin under two bases at once: replay every agent's base poses over time."""
     out = []
     agents = int(plan["fixture"]["agents"])
-    first: dict[int, list] = {}
+    first: dict[int, list[Any]] = {}
     for s in sorted(plan["supports"], key=lambda s: s["index"]):
         first.setdefault(s["agent"], [tuple(p) for p in s["base_pins"]])
     events = []  # (time, order, agent, pins after)
@@ -444,7 +445,7 @@ class _Replay:
         self.supports: dict[int, list[dict[str, Any]]] = {}
         self.heading: dict[int, float] = {}  # support index -> base heading [rad]
         self.moves_to: dict[int, list[dict[str, Any]]] = {}  # support index -> base moves that bring it
-        self.start_pins: dict[int, tuple] = {}
+        self.start_pins: dict[int, tuple[Any, ...]] = {}
 
 
 def _replay(plan: dict[str, Any]) -> tuple[_Replay, list[Violation]]:

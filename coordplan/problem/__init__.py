@@ -1,10 +1,10 @@
 """Problem definition: the workcell and the job, as frozen, validated dataclasses."""
 
+from coordplan.kinematics.chain import DHRow
 from coordplan.problem.job import Hole, Job, Order, Problem
 from coordplan.problem.loading import load_holes_csv, load_problem, load_workcell
 from coordplan.problem.workcell import (
     Bench,
-    DHRow,
     Fixture,
     LocomotionTiming,
     Process,

@@ -20,7 +20,7 @@ from pydantic import BaseModel
 from pydantic import ValidationError as PydanticValidationError
 
 from coordplan.errors import MISSING, ProblemError
-from coordplan.kinematics.chain import Body, Shape
+from coordplan.kinematics.chain import Body, DHRow, Shape
 from coordplan.problem import checks
 from coordplan.problem.files import (
     BenchT,
@@ -39,7 +39,6 @@ from coordplan.problem.surface import fit_surface
 from coordplan.problem.workcell import (
     Bench,
     Collision,
-    DHRow,
     Fixture,
     LocomotionTiming,
     Process,

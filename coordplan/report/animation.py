@@ -63,7 +63,7 @@ def animate(plan: dict[str, Any], out: Path) -> Path:
     for p in heads + bases:
         ax.add_patch(p)
 
-    def frame(i: int):  # noqa: ANN202
+    def frame(i: int) -> list[Any]:  # the artists drawn
         t = T * i / (FRAMES - 1)
         k = int(np.searchsorted(tt, t, side="right")) - 1
         k = max(0, min(k, len(tt) - 1))

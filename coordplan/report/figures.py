@@ -34,7 +34,7 @@ def tcp_path(plan: dict[str, Any], max_samples: int = TCP_SAMPLES) -> tuple[np.n
     return t[idx], P
 
 
-def _save(fig, path: Path) -> Path:  # noqa: ANN001
+def _save(fig: Any, path: Path) -> Path:  # a matplotlib Figure
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
     plt.close(fig)

@@ -41,7 +41,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
@@ -57,6 +57,9 @@ from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.problem.job import Problem
 from coordplan.schedule.timeplan import RobotSeg
 from coordplan.status import Status
+
+if TYPE_CHECKING:
+    from coordplan.fixture.placement import PlacementResult
 
 #: The model's time unit [s] (durations are rounded down to it, so the model stays a relaxation).
 TIME_UNIT_S = 1e-3
@@ -176,7 +179,7 @@ def _pose_distances(tr: Transitions) -> np.ndarray:
     return np.asarray(dijkstra(G), dtype=float)
 
 
-def joint_data(problem: Problem, robot: list[RobotSeg], placement, settings: FixtureSettings,  # noqa: ANN001
+def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResult, settings: FixtureSettings,
                js: JointSettings = JointSettings(), agents: int | None = None) -> JointData:
     """The model's data for ``placement``'s supports and the robot's segments; ``agents``: how
     many agents take the supports in turn (default all of the fixture's; the others stay unused)."""
@@ -211,11 +214,11 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement, settings: Fix
     prev_end = 0.0
     for m, spec in enumerate(sups):
         row = []
-        for i, h in enumerate(spec.holes):
-            k = stroke_k[h]
+        for i, hole in enumerate(spec.holes):
+            k = stroke_k[hole]
             row.append((_floor(starts[k] - prev_end), _floor(robot[k].duration)))
             prev_end = float(starts[k + 1])
-            where[h] = (m, i)
+            where[hole] = (m, i)
         strokes.append(row)
     tail = _floor(starts[-1] - prev_end)
     fixed = tim.release + tim.to_park + tim.to_approach + tim.engage
@@ -363,7 +366,7 @@ def evaluate(data: JointData, choice: list[int]) -> int | None:
 
 
 def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int] | None,
-           objective_bound: int | None = None):  # noqa: ANN202 - (model, P vars, T, locomotion)
+           objective_bound: int | None = None) -> tuple[Any, list[Any], Any, Any]:  # (model, P vars, T, locomotion)
     """The CP-SAT model over supports [lo, hi); the supports before ``lo`` take ``prefix``'s
     candidates and enter as constants (their earliest times, :func:`_forward`)."""
     from ortools.sat.python import cp_model
@@ -389,7 +392,7 @@ def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int]
     def end(w: tuple[int, int]) -> Any:
         return pre.end[w] if w[0] < lo else S[w[0]][w[1]] + data.strokes[w[0]][w[1]][1]
 
-    def table(vars_: list, tuples: list[tuple[int, ...]]) -> None:
+    def table(vars_: list[Any], tuples: list[tuple[int, ...]]) -> None:
         """Allowed tuples over ``vars_``, constants (prefix candidates) filtered out."""
         keep = [i for i, v in enumerate(vars_) if not isinstance(v, int)]
         rows = sorted({tuple(t[i] for i in keep) for t in tuples
@@ -484,7 +487,7 @@ def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int]
     return md, [P[m] for m in range(lo, hi)], T, loco
 
 
-def _solve(md, js: JointSettings, limit: float):  # noqa: ANN001, ANN202
+def _solve(md: Any, js: JointSettings, limit: float) -> tuple[Any, Any]:  # (CpSolver, its status)
     from ortools.sat.python import cp_model
 
     solver = cp_model.CpSolver()
@@ -496,7 +499,7 @@ def _solve(md, js: JointSettings, limit: float):  # noqa: ANN001, ANN202
     return solver, status
 
 
-def solve_joint(problem: Problem, robot: list[RobotSeg], placement, settings: FixtureSettings,  # noqa: ANN001
+def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementResult, settings: FixtureSettings,
                 hint: list[tuple[np.ndarray, int]] | None = None,
                 js: JointSettings = JointSettings(), agents: int | None = None) -> JointResult:
     """Choose every support's head and base pose together with the time plan (module docstring).

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -83,7 +84,7 @@ def tour_cost(times: np.ndarray, order: tuple[int, ...] | list[int] | np.ndarray
     return float(times[nodes[:-1], nodes[1:]].sum())
 
 
-def _points(name: str, a: np.ndarray | list, cols: int) -> np.ndarray:
+def _points(name: str, a: np.ndarray | list[Any], cols: int) -> np.ndarray:
     x = np.asarray(a, dtype=float)
     if x.ndim != 2 or x.shape[1] != cols or x.shape[0] < 1:
         raise ProblemError(name, getattr(x, "shape", None), f"must be an (n, {cols}) array with n >= 1")
@@ -92,7 +93,7 @@ def _points(name: str, a: np.ndarray | list, cols: int) -> np.ndarray:
     return x
 
 
-def _vector(name: str, a: np.ndarray | list | tuple, size: int, positive: bool = False) -> np.ndarray:
+def _vector(name: str, a: np.ndarray | list[float] | tuple[float, ...], size: int, positive: bool = False) -> np.ndarray:
     x = np.asarray(a, dtype=float).reshape(-1)
     if x.shape != (size,) or not np.all(np.isfinite(x)):
         raise ProblemError(name, a, f"must be {size} finite numbers")

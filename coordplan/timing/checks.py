@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,9 @@ from coordplan.timing.robot import RobotTiming
 from coordplan.timing.settings import Mode, TimingSettings
 from coordplan.timing.trajectory import Trajectory
 from coordplan.violation import Violation
+
+if TYPE_CHECKING:
+    from coordplan.problem.workcell import Robot
 
 #: Slack on limits for floating-point round-off (relative).
 LIMIT_SLACK = 1e-6
@@ -45,7 +49,7 @@ class TrajectoryChecks:
         return not self.violations
 
 
-def tcp_positions(robot, q: np.ndarray) -> np.ndarray:
+def tcp_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
     """TCP positions (N, 3) [mm] for joint rows q (N, 6)."""
     return np.asarray(mapped(fk_function(robot.chain), q.shape[0])(q.T)[0]).T
 

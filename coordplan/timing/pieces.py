@@ -6,6 +6,7 @@ A piece knows its duration and samples q, qd, qdd at local times in [0, duration
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -126,13 +127,13 @@ class Hold:
 class Chain:
     """Pieces one after the other (a stroke: down, dwell, up)."""
 
-    parts: list
+    parts: list[Any]
 
     @property
     def duration(self) -> float:
         return float(sum(p.duration for p in self.parts))
 
-    def _split(self, t: np.ndarray):  # noqa: ANN202 - yields (part, mask, local times)
+    def _split(self, t: np.ndarray) -> Iterator[tuple[Any, np.ndarray, np.ndarray]]:  # (part, mask, local times)
         start = 0.0
         for i, p in enumerate(self.parts):
             end = start + p.duration

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,6 +28,9 @@ from coordplan.timing.pieces import (
 )
 from coordplan.timing.settings import Mode, TimingSettings
 from coordplan.timing.stroke import FeedLimit, StrokeRamps, check_feed, stroke_ramps
+
+if TYPE_CHECKING:
+    from coordplan.problem.workcell import Robot
 
 
 @dataclass
@@ -80,7 +83,7 @@ class RobotTiming:
         """Robot motion alone, no waits [s]."""
         return float(sum(s.duration for s in self.segments))
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         """JSON-ready summary."""
         methods: dict[str, int] = {}
         for s in self.segments:
@@ -90,7 +93,7 @@ class RobotTiming:
                 "feed_check_time_s": self.feed_time, "notes": list(self.notes)}
 
 
-def _line_deviation(robot, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+def _line_deviation(robot: Robot, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """Largest TCP distance from segment a-b [mm] and largest drill-axis tilt from -z [rad]."""
     fk = mapped(fk_function(robot.chain), q.shape[0])
     p, R = fk(q.T)
