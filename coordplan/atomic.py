@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 
@@ -24,4 +26,21 @@ def write_atomic(path: Path, data: bytes | str) -> Path:
     return path
 
 
-__all__ = ["temporary_beside", "write_atomic"]
+@contextlib.contextmanager
+def writing(path: Path) -> Iterator[Path]:
+    """A hidden temporary beside ``path`` for a writer that takes a file name (matplotlib, a GIF
+    encoder), renamed into place when the block ends without an error (removed when it raises).
+
+    The temporary keeps ``path``'s suffix, so writers that choose the format by it still do.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    try:
+        yield tmp
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    os.replace(tmp, path)
+
+
+__all__ = ["temporary_beside", "write_atomic", "writing"]

@@ -8,13 +8,12 @@ that explains the refusal.
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 from typing import Any
 
-from coordplan.atomic import write_atomic
+from coordplan.atomic import write_atomic, writing
 from coordplan.errors import PlanFileError
 
 FIGURES = (
@@ -73,17 +72,15 @@ def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path
               partial(F.clearance_pose, curve=curve), partial(F.clearance_time, curve=curve))
     figs = []
     for (name, alt), make in zip(FIGURES, makers):
-        tmp = out / f".{name}.tmp.png"
-        make(plan, tmp)
-        os.replace(tmp, out / name)
+        with writing(out / name) as tmp:
+            make(plan, tmp)
         figs.append((out / name, alt))
     anim = None
     if animation:
         from coordplan.report.animation import animate
 
-        tmp = out / ".animation.tmp.gif"
-        animate(plan, tmp)
-        os.replace(tmp, out / "animation.gif")
+        with writing(out / "animation.gif") as tmp:
+            animate(plan, tmp)
         anim = out / "animation.gif"
     report = out / "report.html"
     clear = C.summary(plan, curve)
