@@ -176,3 +176,24 @@ def test_more_agents_never_lengthen_the_global_plan() -> None:
     assert p3.makespan_s <= p2.makespan_s + 1e-6
     assert p3.lower_bound_s <= p3.makespan_s
     assert p2.validate() == [] and p3.validate() == []
+
+
+def test_no_global_schedule_when_the_robot_never_waits() -> None:
+    # Turn by turn with no robot wait: the makespan is the robot's own motion, so the joint model
+    # is not solved; that makespan is the bound for this order and path.
+    from coordplan.plan.global_schedule import global_schedule
+
+    pr = load_problem(PROBLEMS / "paper_close_even.toml")
+    robot = [RobotSeg(SegmentKind.HOME_MOVE, -1, HOME_S)]
+    for i in range(len(pr.job.holes)):  # slow travel (paper mode): the fixture always keeps up
+        robot += [RobotSeg(SegmentKind.TRANSFER, i, 60.0), RobotSeg(SegmentKind.STROKE, i, STROKE_S)]
+    robot.append(RobotSeg(SegmentKind.HOME_MOVE, len(pr.job.holes) - 1, HOME_S))
+    placement = place_supports(pr)
+    base = plan_fixture(pr, placement=placement)
+    sched = plan_time(pr, robot, base)
+    assert sched.robot_idle == pytest.approx(0.0, abs=tol.SCHEDULE_LP_S)
+    fx, got, info = global_schedule(pr, robot, FixtureSettings(), placement, base, sched)
+    assert fx is base and got is sched and info["used"] == "turn-by-turn"
+    assert "tried" not in info and info["why"] == "turn by turn never makes the robot wait"
+    assert info["bound_s"] == pytest.approx(sched.makespan, abs=1e-9)
+    assert sched.makespan == pytest.approx(sum(s.duration for s in robot), abs=tol.SCHEDULE_LP_S)

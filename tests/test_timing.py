@@ -148,3 +148,51 @@ def test_vectorised_ruckig_sampling_equals_at_time() -> None:
             want = np.array([r[i] for r in ref])
             assert np.abs(got[i] - want).max() < 1e-9, (trial, i)
     assert braked >= 5  # the brake branch was exercised
+
+
+def test_thinned_samples_stay_within_a_step() -> None:
+    # The planner's clearance pre-checks keep samples no more than one step apart in any joint
+    # (or one original sample apart); a move already that coarse keeps every sample.
+    from coordplan.timing.clearance import thinned
+
+    rng = np.random.default_rng(3)
+    step = np.full(6, 0.008)
+    for scale, dense in ((1e-4, True), (0.02, False)):
+        Q = np.cumsum(rng.normal(0.0, scale, (5000, 6)), axis=0)
+        k = thinned(Q, step)
+        assert k[0] == 0 and k[-1] == len(Q) - 1 and np.all(np.diff(k) > 0)
+        gap = (np.abs(np.diff(Q[k], axis=0)) / step).max(axis=1)
+        one = np.diff(k) == 1
+        assert np.all(gap[~one] <= 1.0 + 1e-12)
+        assert (len(k) < len(Q) / 10) if dense else (len(k) == len(Q))
+
+
+def test_a_slow_dip_into_the_sheet_is_caught_in_paper_mode(paths) -> None:
+    # Paper mode's 5 mm/s moves are checked on thinned samples: a dip of the arm into the sheet
+    # over two seconds of a transfer is still found, at its deepest point within a step.
+    from coordplan.timing.clearance import ClearanceCheck
+
+    pr, r = paths["paper_close_uneven"]
+    s = TimingSettings(mode=Mode.PAPER)
+    timing = time_robot(pr, r, s)
+    traj = sample_trajectory(timing, s.period)
+    assert check_trajectory(pr, r, timing, traj, s).ok
+    k = next(i for i, sg in enumerate(timing.segments) if sg.kind == "transfer")
+    idx = np.flatnonzero(traj.segment_of == k)
+    mid = idx[len(idx) // 2]
+    cc = ClearanceCheck(pr)
+    low = None
+    for d2 in np.linspace(0.01, 0.5, 50):  # J2 down until some body is 10 mm into the sheet
+        q = traj.q[mid].copy()
+        q[1] -= d2
+        if cc.margins(q[None])[0][0] + pr.workcell.collision.clearance < -10.0:
+            low = q
+            break
+    assert low is not None
+    n = int(2.0 / s.period)  # two seconds down and up, smoothly
+    w = np.sin(np.linspace(0.0, np.pi, n))[:, None]
+    bad_q = traj.q.copy()
+    bad_q[mid - n // 2: mid - n // 2 + n] = (1 - w) * traj.q[mid - n // 2: mid - n // 2 + n] + w * low
+    checks = check_trajectory(pr, r, timing, dataclasses.replace(traj, q=bad_q), s)
+    assert not checks.ok
+    assert checks.min_clearance < -10.0 + 1.0  # the deepest point, found within 1 mm

@@ -319,8 +319,10 @@ def wrist_bend_limit(chain: Chain, clearance: float) -> float:
     hi = float(chain.upper[4])
     if not pairs:
         return hi
-    q = ca.SX.sym("q", 6)
-    frames = frames_symbolic(chain, q)
+    # J1..J3 fixed at 0 in the expression itself (they do not move these bodies relative to each
+    # other), and common subexpressions shared: the scan below evaluates it 140 000 times.
+    wrist = ca.SX.sym("wrist", 3)
+    frames = frames_symbolic(chain, ca.vertcat(0.0, 0.0, 0.0, wrist))
     gaps = []
     for b1, b2 in pairs:
         for s1 in enclosing_spheres(b1):
@@ -328,7 +330,7 @@ def wrist_bend_limit(chain: Chain, clearance: float) -> float:
                 c1 = ca.mtimes(frames[b1.frame], ca.SX([*s1.centre, 1.0]))[:3]
                 c2 = ca.mtimes(frames[b2.frame], ca.SX([*s2.centre, 1.0]))[:3]
                 gaps.append(ca.norm_2(c1 - c2) - s1.radius - s2.radius)
-    f = ca.Function("wrist_gaps", [q], [ca.mmin(ca.vertcat(*gaps))])
+    f = ca.Function("wrist_gaps", [wrist], [ca.mmin(ca.vertcat(*gaps))], {"cse": True})
     turn = np.linspace(-math.pi, math.pi, WRIST_SCAN_STEPS, endpoint=False)
     j4, j6 = np.meshgrid(turn, turn)
     n = j4.size
@@ -337,8 +339,8 @@ def wrist_bend_limit(chain: Chain, clearance: float) -> float:
     for j5 in np.arange(0.0, min(hi, -float(chain.lower[4])) + 1e-12, WRIST_BEND_STEP_RAD):
         ok = True
         for sign in (1.0, -1.0):
-            Q = np.zeros((6, n))
-            Q[3], Q[4], Q[5] = j4.ravel(), sign * j5, j6.ravel()
+            Q = np.zeros((3, n))
+            Q[0], Q[1], Q[2] = j4.ravel(), sign * j5, j6.ravel()
             if float(np.min(np.asarray(fm(Q)))) < clearance:
                 ok = False
         if not ok:

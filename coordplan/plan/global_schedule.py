@@ -50,6 +50,13 @@ def global_schedule(problem: Problem, robot: list[RobotSeg], settings: FixtureSe
 
     if settings.goal_rule == GoalRule.PAPER:
         return done("goal rule 'paper': Eq. 6-8 as written choose every pose")
+    if base_sched is not None and base_sched.robot_idle <= MIN_GAIN_S:
+        # The robot never waits: the makespan is its own motion in this order, which no fixture
+        # schedule can shorten; that is the bound too (paper mode's slow travel, close holes).
+        info["bound_s"] = _r(base_sched.makespan)
+        info["bound_method"] = "the robot's own motion"
+        info["bound_scope"] = "this hole order and robot path: the robot never waits, so no schedule is shorter"
+        return done("turn by turn never makes the robot wait")
     hint = None
     if base is not None:
         lat = lattice_for(problem.workcell.bench)
@@ -95,6 +102,7 @@ def global_schedule(problem: Problem, robot: list[RobotSeg], settings: FixtureSe
     info["bound_s"] = _r(bound)
     if bound is not None:
         who = f"any {counts[-1]}-{n} of the {n} agents in turn" if len(counts) > 1 else "agents in turn"
+        info["bound_method"] = "the global fixture model's CP-SAT bound"
         info["bound_scope"] = ("this hole order, these supports' candidates (head positions of the placement, "
                                f"up to {js.candidates} base poses each), {who}")
     if best is None:

@@ -11,7 +11,7 @@ from coordplan.kinematics.casadi_fk import fk_function, mapped, tcp_velocity_fun
 from coordplan.manipulator.result import PathResult
 from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.problem.job import Problem
-from coordplan.timing.clearance import CHUNK_SAMPLES, ClearanceCheck
+from coordplan.timing.clearance import CHUNK_SAMPLES, ClearanceCheck, thinned
 from coordplan.timing.robot import RobotTiming
 from coordplan.timing.settings import Mode, TimingSettings
 from coordplan.timing.trajectory import Trajectory
@@ -138,24 +138,31 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
                                             f"TCP speed {spd[int(np.argmax(err))]:.3f} mm/s, off the tool feed by "
                                             f"{100 * res.max_feed_error:.2f} %"))
     # Clearance: every sample's bodies above the sheet by the clearance; the bit outside strokes.
+    # Thinned to samples at most clearance_check_periods apart at the joints' speed limits (the
+    # validator checks every sample): paper mode's 5 mm/s moves would otherwise be checked
+    # hundreds of times per millimetre.
     cc = ClearanceCheck(problem)
-    margin, disc = cc.margins(traj.q)
+    step = np.asarray(robot.velocity) * settings.period * settings.clearance_check_periods
+    kept = thinned(traj.q, step)
+    margin, disc = cc.margins(traj.q[kept])
     i = int(np.argmin(margin))
+    k_min = int(kept[i])
     res.min_clearance = float(margin[i] + problem.workcell.collision.clearance)
-    res.min_clearance_time = float(traj.t[i])
+    res.min_clearance_time = float(traj.t[k_min])
     res.min_clearance_body = cc.body_name(int(disc[i]))
     if margin[i] < -CLEARANCE_SLACK_MM:
-        res.violations.append(Violation(float(traj.t[i]), f"the {res.min_clearance_body.replace('_', ' ')}",
+        res.violations.append(Violation(float(traj.t[k_min]), f"the {res.min_clearance_body.replace('_', ' ')}",
                                         f"{res.min_clearance:.2f} mm from the sheet, closer than the "
                                         f"{problem.workcell.collision.clearance:g} mm clearance"))
-    outside = ~np.isin(traj.segment_of, stroke_idx)
-    if outside.any():
+    outside = np.flatnonzero(~np.isin(traj.segment_of, stroke_idx))
+    if len(outside):
+        outside = outside[thinned(traj.q[outside], step)]
         need = problem.workcell.collision.bit_clearance
         above = cc.bit_margins(traj.q[outside]) + need  # the bit's lowest point above the sheet
         j = int(np.argmin(above))
         res.min_bit_height = float(above[j])
         if above[j] < need - CLEARANCE_SLACK_MM:
-            res.violations.append(Violation(float(traj.t[np.where(outside)[0][j]]), "the drill bit",
+            res.violations.append(Violation(float(traj.t[outside[j]]), "the drill bit",
                                             f"{above[j]:.2f} mm above the sheet outside a stroke, less than its "
                                             f"{need:g} mm clearance"))
     # Waypoints: path-following segments pass through their NLP waypoints' configurations.

@@ -21,6 +21,25 @@ from coordplan.problem.job import Problem
 CHUNK_SAMPLES = 50_000
 
 
+def thinned(Q: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """Indices of the samples ``Q`` (K, 6) that keep consecutive kept samples at most about
+    ``step`` (6,) apart in every joint [rad]: a sample is kept when the largest joint travel since
+    the last kept one, in units of its step, reaches 1 (the first and last always). A move whose
+    samples are already ``step`` apart keeps every sample.
+
+    The travel is measured sample to sample, so a move that turns back is followed, never cut
+    short.
+    """
+    Q = np.atleast_2d(Q)
+    if len(Q) <= 2:
+        return np.arange(len(Q))
+    inc = (np.abs(np.diff(Q, axis=0)) / step).max(axis=1)  # each sample's largest joint step, in steps
+    travel = np.concatenate([[0.0], np.cumsum(inc)])
+    keep = np.flatnonzero(np.diff(np.floor(travel)) > 0) + 1  # the first sample past each whole step
+    keep = np.union1d(keep, keep - 1)  # and the one before it: no kept gap is longer than one step
+    return np.union1d(keep, [0, len(Q) - 1]).astype(int)
+
+
 @dataclass(frozen=True)
 class ClearanceCheck:
     """Clearance of sampled configurations against the sheet's surface.

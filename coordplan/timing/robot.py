@@ -14,7 +14,7 @@ from coordplan.manipulator.home import JointMove
 from coordplan.manipulator.result import PathResult
 from coordplan.manipulator.waypoints import SegmentKind, segment_waypoints
 from coordplan.problem.job import Problem
-from coordplan.timing.clearance import ClearanceCheck
+from coordplan.timing.clearance import ClearanceCheck, thinned
 from coordplan.timing.paths import JointPath, configuration_path, joint_path
 from coordplan.timing.pieces import (
     Chain,
@@ -137,6 +137,7 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
     lift = float(np.linalg.norm(wps.positions[0] - wps.positions[wps.segments[0].end]))
     home = np.array(robot.home)
     clearance = ClearanceCheck(problem)
+    check_step = np.asarray(robot.velocity) * settings.period * settings.clearance_check_periods
 
     def toppra(jp: JointPath, per_waypoint: int | None = None) -> ToppraPath:
         t1 = time.perf_counter()
@@ -155,7 +156,8 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
         method = ""
         mv = ruckig_move(robot, move.start, move.end, minimum_duration=minimum, straight=True)
         timing.ruckig_time += time.perf_counter() - t0
-        if clearance.clear(mv.sample(_samples(mv.duration, settings.period))[0]):
+        Qs = mv.sample(_samples(mv.duration, settings.period))[0]
+        if clearance.clear(Qs[thinned(Qs, check_step)]):
             piece, method = mv, "ruckig" if minimum is None else "ruckig (paper duration)"
         else:
             tp = toppra(configuration_path(move.q), settings.toppra_gridpoints_per_home_waypoint)

@@ -39,6 +39,12 @@ class TimingSettings:
         toppra_limit_fraction: TOPP-RA plans against this fraction of the joint velocity and
             acceleration limits [-]: its piecewise-constant-acceleration output may overshoot
             the limits slightly between grid points (assumption: 0.98).
+        clearance_check_periods: The planner's own clearance checks (while timing, and of the
+            sampled trajectory before it is written) take the samples no farther apart in any
+            joint than that joint's speed limit moves it in this many periods [-]: a slow move
+            (paper mode's 5 mm/s) is checked as densely in joint space as the fastest move the
+            limits allow, not sample by sample (assumption: 0.5; the validator checks every
+            sample).
     """
 
     mode: Mode = Mode.FAST
@@ -49,13 +55,14 @@ class TimingSettings:
     feed_tolerance: float = 0.01
     velocity_step_periods: float = 2.0
     toppra_limit_fraction: float = 0.98
+    clearance_check_periods: float = 0.5
 
     def __post_init__(self) -> None:
         if not isinstance(self.mode, Mode):
             raise ProblemError("settings.mode", self.mode, "must be 'paper' or 'fast'")
         if not 0.0 < self.toppra_limit_fraction <= 1.0:
             raise ProblemError("settings.toppra_limit_fraction", self.toppra_limit_fraction, "must be in (0, 1]")
-        for name in ("period", "tube", "feed_tolerance", "velocity_step_periods"):
+        for name in ("period", "tube", "feed_tolerance", "velocity_step_periods", "clearance_check_periods"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ProblemError(f"settings.{name}", v, "must be > 0")
