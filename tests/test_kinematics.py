@@ -124,3 +124,25 @@ def test_urdf_round_trip(workcell) -> None:
 def test_fk_function_is_built_once(workcell) -> None:
     assert fk_function(workcell.robot.chain) is fk_function(workcell.robot.chain)
     assert build_model(workcell.robot.chain) is build_model(workcell.robot.chain)
+
+
+def test_wrist_scan_skips_only_steps_that_cannot_fail(workcell) -> None:
+    # The wrist-bend scan passes over J5 steps using a lever bound; the bound holds (no gap moves
+    # faster than lever x dJ5 on seeded random wrists), and the answer equals evaluating every step.
+    from coordplan.kinematics import clearance as C
+
+    chain = workcell.robot.chain
+    pairs = C.wrist_pairs(chain)
+    f = C.wrist_gaps_function(chain, pairs)
+    lever = C.wrist_lever(chain, pairs)
+    rng = np.random.default_rng(11)
+    W = rng.uniform(-math.pi, math.pi, (3, 500))
+    d = rng.uniform(-0.05, 0.05, 500)
+    W2 = W.copy()
+    W2[1] += d
+    change = np.abs(np.asarray(f.map(500)(W2)) - np.asarray(f.map(500)(W))).ravel()
+    assert np.all(change <= lever * np.abs(d) + 1e-9)
+    assert change.max() > 0.1 * lever * np.abs(d).max()  # and the bound is not vacuous
+    j5s = np.arange(0.0, 2.1, C.WRIST_BEND_STEP_RAD)
+    for clearance in (workcell.collision.self_clearance, 40.0, 120.0, 400.0):
+        assert C.wrist_scan(f, j5s, clearance, lever) == C.wrist_scan(f, j5s, clearance, math.inf)

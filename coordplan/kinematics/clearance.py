@@ -315,10 +315,22 @@ def wrist_bend_limit(chain: Chain, clearance: float) -> float:
     bending the wrist further swings the flange and spindle into the forearm, which the whole-path
     NLP has no self row for: the planner keeps J5 inside this bend instead (one box bound).
     """
-    pairs = [(b1, b2) for b1, b2 in self_pairs(chain) if min(b1.frame, b2.frame) >= WRIST_SIDE_FRAME]
+    pairs = wrist_pairs(chain)
     hi = float(chain.upper[4])
     if not pairs:
         return hi
+    f = wrist_gaps_function(chain, pairs)
+    j5s = np.arange(0.0, min(hi, -float(chain.lower[4])) + 1e-12, WRIST_BEND_STEP_RAD)
+    return wrist_scan(f, j5s, clearance, wrist_lever(chain, pairs))
+
+
+def wrist_pairs(chain: Chain) -> list[tuple[Body, Body]]:
+    """The self pairs on the wrist side (both bodies on the forearm's frame or beyond)."""
+    return [(b1, b2) for b1, b2 in self_pairs(chain) if min(b1.frame, b2.frame) >= WRIST_SIDE_FRAME]
+
+
+def wrist_gaps_function(chain: Chain, pairs: list[tuple[Body, Body]]) -> ca.Function:
+    """``(J4, J5, J6) -> `` the least gap between the pairs' enclosing spheres [mm]."""
     # J1..J3 fixed at 0 in the expression itself (they do not move these bodies relative to each
     # other), and common subexpressions shared: the scan below evaluates it 140 000 times.
     wrist = ca.SX.sym("wrist", 3)
@@ -330,20 +342,52 @@ def wrist_bend_limit(chain: Chain, clearance: float) -> float:
                 c1 = ca.mtimes(frames[b1.frame], ca.SX([*s1.centre, 1.0]))[:3]
                 c2 = ca.mtimes(frames[b2.frame], ca.SX([*s2.centre, 1.0]))[:3]
                 gaps.append(ca.norm_2(c1 - c2) - s1.radius - s2.radius)
-    f = ca.Function("wrist_gaps", [wrist], [ca.mmin(ca.vertcat(*gaps))], {"cse": True})
+    return ca.Function("wrist_gaps", [wrist], [ca.mmin(ca.vertcat(*gaps))], {"cse": True})
+
+
+def wrist_lever(chain: Chain, pairs: list[tuple[Body, Body]]) -> float:
+    """An upper bound on how far any sphere centre beyond J5 lies from J5's axis [mm]: turning
+    J5 by d rad moves it at most this times d, so no wrist-side gap shrinks faster.
+
+    Frame 4's origin lies on J5's axis; a centre c in frame k >= 5 is at most |c| plus the DH
+    offsets sqrt(d^2 + a^2) of frames 5..k (and the tool's offset for frame 7) from it.
+    """
+    hops = [math.hypot(r.d, r.a) for r in chain.dh]
+    tool = float(np.linalg.norm(np.asarray(chain.tool)[:3, 3]))
+    lever = 0.0
+    for b in {b for pair in pairs for b in pair if b.frame >= 5}:
+        reach = sum(hops[4:min(b.frame, 6)]) + (tool if b.frame >= 7 else 0.0)
+        for s in enclosing_spheres(b):
+            lever = max(lever, reach + float(np.linalg.norm(s.centre)))
+    return lever
+
+
+def wrist_scan(f: ca.Function, j5s: np.ndarray, clearance: float, lever: float) -> float:
+    """The last J5 step of ``j5s`` [rad] before the first at which ``f`` (the least wrist-side
+    gap [mm] of (J4, J5, J6)) drops below ``clearance`` for some J4, J6 on the grid, either sign.
+
+    The steps a gap's lead over the clearance cannot lose at ``lever`` [mm/rad] are passed over
+    without evaluating them (the same answer as evaluating every step; ``lever = inf``: every
+    step is evaluated).
+    """
     turn = np.linspace(-math.pi, math.pi, WRIST_SCAN_STEPS, endpoint=False)
     j4, j6 = np.meshgrid(turn, turn)
     n = j4.size
-    fm = f.map(n)
-    best = 0.0
-    for j5 in np.arange(0.0, min(hi, -float(chain.lower[4])) + 1e-12, WRIST_BEND_STEP_RAD):
-        ok = True
-        for sign in (1.0, -1.0):
-            Q = np.zeros((3, n))
-            Q[0], Q[1], Q[2] = j4.ravel(), sign * j5, j6.ravel()
-            if float(np.min(np.asarray(fm(Q)))) < clearance:
-                ok = False
-        if not ok:
+    fm = f.map(2 * n)
+    Q = np.zeros((3, 2 * n))
+    Q[0], Q[2] = np.tile(j4.ravel(), 2), np.tile(j6.ravel(), 2)
+    sign = np.repeat([1.0, -1.0], n)
+    best, i = 0.0, 0
+    while i < len(j5s):
+        Q[1] = sign * j5s[i]
+        least = float(np.min(np.asarray(fm(Q))))
+        if least < clearance:
             break
-        best = float(j5)
+        skip = 0
+        if i + 1 < len(j5s) and math.isfinite(lever) and lever > 0:
+            step = float(j5s[i + 1] - j5s[i])
+            skip = max(0, int(math.floor((least - clearance) / (lever * step) * (1 - 1e-9))))
+        last = min(i + skip, len(j5s) - 1)
+        best = float(j5s[last])
+        i = last + 1
     return best
