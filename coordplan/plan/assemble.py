@@ -27,6 +27,8 @@ from coordplan.plan.order import Ordering, order_problem, tour_bound
 from coordplan.plan.settings import PlanSettings
 from coordplan.problem.job import Order, Problem
 from coordplan.schedule import RobotSeg, Schedule, plan_time
+from coordplan.sequence import OPTIMAL_RTOL
+from coordplan.status import Status
 from coordplan.timing import RobotTiming, Trajectory, check_trajectory, sample_trajectory, time_robot
 
 log = logging.getLogger(__name__)
@@ -247,6 +249,45 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
     return path, timing, fixture, sched, None
 
 
+def _fixture_search(problem: Problem, settings: PlanSettings, ordering: Ordering, timing: RobotTiming,
+                    fixture: FixturePlan, sched: Schedule, say: Callable[[str], None], times: dict[str, float]
+                    ) -> tuple[dict[str, Any] | None, Ordering | None]:
+    """The fixture-aware order search from the planned tour (plan/fixture_order.py): its
+    diagnostics block (None when the job is outside its scope) and the order it found, as an
+    Ordering to plan (None: nothing better than the tour)."""
+    fs = settings.ordering.fixture_search
+    n_holes = len(problem.job.holes)
+    if n_holes > fs.max_holes or settings.schedule != "global" or settings.assignment != "round-robin":
+        return None, None
+    if sched.robot_idle < fs.min_idle_share * sched.makespan:
+        return {"skipped": (f"the robot waits {sched.robot_idle:.2f} s of the {sched.makespan:.2f} s makespan, under "
+                            f"{fs.min_idle_share:.0%}: the robot's tour sets the cycle")}, None
+    from coordplan.plan.fixture_order import plan_goals, search_order
+    from coordplan.sequence import clusters_contiguous, gap
+
+    say("fixture-aware order search")
+    t0 = time.perf_counter()
+    segs = [RobotSeg(s.kind, s.hole, s.duration) for s in timing.segments]
+    found = search_order(problem, ordering.order, segs, ordering.costs, settings.fixture, fs,
+                         hint=plan_goals(ordering.problem, fixture))
+    times["fixture_order_s"] = time.perf_counter() - t0
+    info = found.summary([h.id for h in problem.job.holes], fs)
+    best = found.best.order
+    if best == ordering.order:
+        return info, None
+    res = ordering.result
+    assert res is not None
+    cost = float(ordering.costs.tour_cost(best))
+    method = f"{res.method}; then the fixture-aware order search ({found.scored} orders scored by the joint fixture model)"
+    status = Status.OPTIMAL if cost <= res.bound * (1 + OPTIMAL_RTOL) else Status.FEASIBLE
+    result = dataclasses.replace(res, order=best, cost=cost, gap=gap(cost, res.bound), method=method, status=status,
+                                 contiguous=(clusters_contiguous(best, res.clusters.labels) if res.clusters is not None
+                                             else res.contiguous))
+    job = dataclasses.replace(problem.job, holes=tuple(problem.job.holes[i] for i in best), order=Order.KEEP)
+    return info, Ordering(dataclasses.replace(problem, job=job), best, result, ordering.costs, ordering.file_cost,
+                          ordering.time)
+
+
 def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
               progress: Callable[[str], None] | None = None) -> PlanBundle:
     """Plan ``problem`` end to end and validate the result.
@@ -294,23 +335,35 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     compared: list[dict[str, Any]] = []
     asked = problem.job.order
     n_holes = len(problem.job.holes)
+    alternatives: list[Ordering] = []
     if (problem.job.order == Order.OPTIMIZE and ordering.result is not None
             and n_holes <= settings.ordering.compare_table_order_holes):
         # "optimize" is never worse than the table's own order: plan that too, keep the shorter.
         keep = order_problem(dataclasses.replace(problem, job=dataclasses.replace(problem.job, order=Order.KEEP)),
                              settings.mode, settings.ordering)
         if keep.order != ordering.order:
-            say("the table's order, for comparison")
-            compared.append({"order": _order_name(ordering), "makespan_s": _r(sched.makespan)})
-            try:
-                k_path, k_timing, k_fixture, k_sched, k_info = _plan_stages(keep.problem, settings, say, {})
-            except InfeasibleError as exc:
-                compared.append({"order": _order_name(keep), "refused": exc.one_line()})
-            else:
-                compared.append({"order": _order_name(keep), "makespan_s": _r(k_sched.makespan)})
-                if k_sched.makespan < sched.makespan - 1e-6:
-                    ordering = keep
-                    path, timing, fixture, sched, joint_info = k_path, k_timing, k_fixture, k_sched, k_info
+            alternatives.append(keep)
+    search_info: dict[str, Any] | None = None
+    searched: Ordering | None = None
+    if problem.job.order == Order.OPTIMIZE and ordering.result is not None:
+        search_info, searched = _fixture_search(problem, settings, ordering, timing, fixture, sched, say, times)
+        if searched is not None and searched.order not in {a.order for a in alternatives}:
+            alternatives.append(searched)
+    if alternatives:
+        compared.append({"order": _order_name(ordering), "makespan_s": _r(sched.makespan)})
+    for alt in alternatives:
+        say("the table's order, for comparison" if alt.result is None else "the fixture-aware order, for comparison")
+        try:
+            a_path, a_timing, a_fixture, a_sched, a_info = _plan_stages(alt.problem, settings, say, {})
+        except InfeasibleError as exc:
+            compared.append({"order": _order_name(alt), "refused": exc.one_line()})
+            continue
+        compared.append({"order": _order_name(alt), "makespan_s": _r(a_sched.makespan)})
+        if a_sched.makespan < sched.makespan - 1e-6:
+            ordering = alt
+            path, timing, fixture, sched, joint_info = a_path, a_timing, a_fixture, a_sched, a_info
+    if search_info is not None and searched is not None:
+        search_info["kept"] = ordering.order == searched.order
     problem = ordering.problem
     t4 = time.perf_counter()
     traj = sample_trajectory(timing, settings.timing.period, sched.robot_starts)
@@ -324,6 +377,8 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
         plan["diagnostics"]["order"]["refused_orders"] = refused
     if compared:
         plan["diagnostics"]["order"]["compared"] = compared
+    if search_info is not None:
+        plan["diagnostics"]["order"]["fixture_search"] = search_info
     lb = plan["diagnostics"]["order"]["robot_alone_bound_s"]
     method = plan["diagnostics"]["order"]["bound_method"]
     if joint_info is not None:

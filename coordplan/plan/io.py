@@ -28,7 +28,7 @@ SCHEMA_PATH = Path(__file__).with_name("plan.schema.json")
 #: Keys holding wall-clock measurements: kept out of plan.json (they differ run to run).
 TIMING_KEYS = frozenset({"build_time_s", "seed_time_s", "solve_time_s", "learning_time_s", "timings_s",
                          "stage_times_s", "toppra_time_s", "ruckig_time_s", "feed_check_time_s",
-                         "sequencing_time_s", "schedule_time_s"})
+                         "sequencing_time_s", "schedule_time_s", "search_time_s"})
 
 
 def _is_timing(key: str) -> bool:

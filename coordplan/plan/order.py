@@ -11,12 +11,13 @@ rest of the pipeline plans that order as given.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from coordplan.errors import InfeasibleError
+from coordplan.errors import InfeasibleError, ProblemError
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.problem.job import Order, Problem
 from coordplan.sequence import (
@@ -40,6 +41,52 @@ FAST_TCP_ACCEL_MM_S2 = 2700.0
 
 
 @dataclass(frozen=True)
+class FixtureSearchSettings:
+    """Bounds of the fixture-aware order search (plan/fixture_order.py, docs/sequence.md).
+
+    Attributes:
+        max_holes: Jobs of up to this many holes are searched; larger ones keep the tour [-]
+            (assumption: every estimate is one joint model, at most JointSettings.exact_supports
+            = 40 supports; the 2-opt neighbourhood grows as n^2).
+        max_estimates: Most orders estimated per plan [-] (measured on paper_sparse's shuffled
+            copy: 0.7 s each, 21 s in all; its best order was the 24th estimated).
+        deterministic_time: CP-SAT's deterministic limit per estimate [CP-SAT deterministic s]
+            (measured on paper_sparse's shuffled copy, 30 estimates: 0.5 finds an order
+            estimated 49.8 s, 1.0 one of 44.9 s (planned: 48.0 s); 2.0 with 20 estimates, 49.4 s.
+            An estimate is CP-SAT's best schedule in that limit, an upper bound of the model's).
+        min_gain_s: An order replaces the incumbent only when its estimate is this much shorter
+            [s] (assumption: 50 times the joint model's 1 ms time unit, above its rounding).
+        max_run: Longest run of consecutive holes an Or-opt move relocates [-] (as the sequencer's
+            own local search, docs/sequence.md).
+        start_width: Prefixes kept by the beam search that finds CP-SAT a legal start when the
+            incumbent's poses break a pin rule in the new order [-] (assumption: 8; measured
+            0.04 s on paper_sparse).
+        min_idle_share: The search runs only when the robot waits for the fixture at least this
+            share of the planned makespan [-] (assumption: where the robot sets the cycle, the
+            tour already minimises it; measured robot idle: paper_sparse 36-42 %, the other
+            reference jobs of the order benchmark 1.3-6.6 %).
+    """
+
+    max_holes: int = 40
+    max_estimates: int = 30
+    deterministic_time: float = 1.0
+    min_gain_s: float = 0.05
+    max_run: int = 3
+    start_width: int = 8
+    min_idle_share: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name, least in (("max_holes", 0), ("max_estimates", 0), ("max_run", 0), ("start_width", 1)):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= least):
+                raise ProblemError(f"fixture_search.{name}", v, f"must be an integer >= {least}")
+        for name in ("deterministic_time", "min_gain_s", "min_idle_share"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ProblemError(f"fixture_search.{name}", v, "must be a finite number >= 0")
+
+
+@dataclass(frozen=True)
 class OrderSettings:
     """How coordplan orders the holes of an ``optimize`` job.
 
@@ -51,11 +98,15 @@ class OrderSettings:
             robot's own tour, and where the fixture sets the cycle the table's order can be
             shorter (measured: paper_sparse 51.5 s in its table's order, 58.1 s in the tour).
             Costs one more plan [-] (assumption: 200 keeps it to small and medium jobs).
+        fixture_search: The fixture-aware order search's bounds (plan/fixture_order.py): for
+            small jobs where the robot waits for the fixture, orders near the tour are scored by
+            the joint fixture model and the best one is planned too.
     """
 
     sequence: SequenceSettings = dataclasses.field(default_factory=SequenceSettings)
     clusters: bool = True
     compare_table_order_holes: int = 200
+    fixture_search: FixtureSearchSettings = dataclasses.field(default_factory=FixtureSearchSettings)
 
 
 @dataclass(frozen=True)
@@ -141,5 +192,5 @@ def tour_bound(costs: CostMatrix, iterations: int) -> float:
     return float(held_karp_bound(costs.times, iterations=iterations).bound)
 
 
-__all__ = ["FAST_TCP_ACCEL_MM_S2", "FAST_TCP_SPEED_MM_S", "OrderSettings", "Ordering", "approach_points",
+__all__ = ["FAST_TCP_ACCEL_MM_S2", "FAST_TCP_SPEED_MM_S", "FixtureSearchSettings", "OrderSettings", "Ordering", "approach_points",
            "order_problem", "tour_bound", "transfer_costs"]

@@ -496,6 +496,71 @@ def _solve(md, js: JointSettings, limit: float):  # noqa: ANN001, ANN202
     return solver, status
 
 
+def start_choice(data: JointData, prefer: list[int] | None, width: int) -> list[int] | None:
+    """A legal candidate per support (pins apart, every move possible), or None when the search
+    finds none: a beam search over the supports in order keeping the ``width`` prefixes whose
+    robot ends earliest (:func:`_forward`), the ``prefer``'d candidate first among equals
+    (``prefer[m]`` -1: none for support m)."""
+    n = data.agents
+    nodes: list[list[int]] = [[]]
+    for m in range(len(data.cands)):
+        ext: list[tuple[int, int, int, list[int]]] = []
+        for pre in nodes:
+            for k in range(len(data.cands[m])):
+                if m >= n and data.move[m][pre[m - n], k] < 0:
+                    continue
+                if any(data.pins[(s, m)][pre[s], k] for s in range(max(0, m - n + 1), m)):
+                    continue
+                ch = [*pre, k]
+                st = _forward(data, ch, m + 1)
+                ext.append((st.robot_end, int(prefer is None or prefer[m] != k), st.chain, ch))
+        if not ext:
+            return None
+        ext.sort()
+        nodes = [e[3] for e in ext[:width]]
+    return nodes[0]
+
+
+def solve_makespan(data: JointData, prefer: list[int] | None, js: JointSettings, deterministic_time: float,
+                   width: int) -> tuple[Status, list[int], float | None, float | None]:
+    """One CP-SAT model over every support of ``data``, the makespan only (no base-step objective,
+    no windows): the fixture-aware order search's estimate of an order (plan/fixture_order.py).
+
+    CP-SAT starts from ``prefer`` when that choice is legal, else from :func:`start_choice`'s; when
+    it finds nothing better within the limit, the start's forward pass is the answer.
+
+    Args:
+        data: The model's data (:func:`joint_data`).
+        prefer: One candidate index per support, the preferred start (or None).
+        js: Seed and presolve of the solve.
+        deterministic_time: CP-SAT's deterministic time limit [deterministic s].
+        width: Prefixes kept by :func:`start_choice` [-].
+
+    Returns:
+        Status (OPTIMAL, FEASIBLE, INFEASIBLE or ERROR), the choice (empty when none), the model's
+        makespan [s] and CP-SAT's bound on it [s] (None when not solved, or no bound).
+    """
+    from ortools.sat.python import cp_model
+
+    M = len(data.cands)
+    if M == 0 or min(len(c) for c in data.cands) == 0:
+        return Status.INFEASIBLE, [], None, None
+    start = (prefer if prefer is not None and min(prefer) >= 0 and evaluate(data, prefer) is not None
+             else start_choice(data, prefer, width))
+    md, P, T, _loco = _build(data, 0, M, [], start)
+    md.minimize(T)
+    solver, st = _solve(md, js, deterministic_time)
+    if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        choice = [int(solver.value(p)) for p in P]
+        return (Status.OPTIMAL if st == cp_model.OPTIMAL else Status.FEASIBLE, choice,
+                int(solver.value(T)) * TIME_UNIT_S, int(math.floor(solver.best_objective_bound)) * TIME_UNIT_S)
+    if start is not None and st != cp_model.INFEASIBLE:
+        value = evaluate(data, start)
+        if value is not None:
+            return Status.FEASIBLE, list(start), value * TIME_UNIT_S, None
+    return (Status.INFEASIBLE if st == cp_model.INFEASIBLE else Status.ERROR), [], None, None
+
+
 def solve_joint(problem: Problem, robot: list[RobotSeg], placement, settings: FixtureSettings,  # noqa: ANN001
                 hint: list[tuple[np.ndarray, int]] | None = None,
                 js: JointSettings = JointSettings(), agents: int | None = None) -> JointResult:
@@ -589,4 +654,5 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement, settings: Fi
                        solve_t, build, counts)
 
 
-__all__ = ["JointData", "JointResult", "JointSettings", "evaluate", "joint_data", "solve_joint"]
+__all__ = ["JointData", "JointResult", "JointSettings", "evaluate", "joint_data", "solve_joint", "solve_makespan",
+           "start_choice"]

@@ -1,0 +1,286 @@
+"""The fixture-aware order search (issue 15): a bounded local search over hole orders scored by an
+estimate of the makespan that includes the fixture.
+
+The sequencer (plan/order.py) minimises the robot's own transfers. Where the fixture sets the cycle
+(few holes far apart, a support each, the robot waiting for the agents) that tour can be seconds
+longer than an order that suits the agents. This search starts from the planned tour and scores
+orders by the global fixture schedule's model (schedule/joint.py):
+
+* the robot's segments of an order are estimated from the plan already made: each hole's stroke
+  as planned (a stroke does not depend on the order), each transfer the planned one where the plan
+  has that arc, else the order's transfer-cost matrix scaled by the planned / matrix ratio over
+  the plan's own arcs;
+* the support placement of that order (the placement program, as the plan runs it), then one
+  CP-SAT model over every support (agents in turn; :func:`solve_makespan`), hinted with the
+  incumbent's head and base pose of each support that holds the same holes. Its makespan is the
+  estimate (a relaxation of the LP's for the goals it chooses, as in the global schedule).
+
+The search: the tour, then the table's order and both reversed; then first-improvement local
+search over 2-opt reversals and Or-opt moves (a run of 1 to ``max_run`` holes moved elsewhere),
+tried in order of the robot's estimated tour time (cheapest first, ties by the move), an order
+taken when its estimate is at least ``min_gain_s`` shorter. It stops at a local optimum or after
+``max_estimates`` estimates. CP-SAT runs on one worker with a fixed seed and a deterministic
+limit, so the same input gives the same order. plan/assemble.py then plans the best order exactly
+and keeps the shortest real plan.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from coordplan.errors import CoordplanError
+from coordplan.fixture import FixturePlan, lattice_for
+from coordplan.fixture.planner import place_supports
+from coordplan.fixture.settings import FixtureSettings
+from coordplan.manipulator.waypoints import SegmentKind
+from coordplan.plan.order import FixtureSearchSettings
+from coordplan.problem.job import Order, Problem
+from coordplan.schedule.joint import JointSettings, joint_data, solve_makespan
+from coordplan.schedule.timeplan import RobotSeg
+from coordplan.sequence import CostMatrix
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One order's estimated makespan.
+
+    Attributes:
+        order: Indices into the table's holes, in drilling order.
+        makespan_s: The joint model's makespan [s], or None when the order was not scheduled.
+        bound_s: CP-SAT's bound on that model's makespan [s] (None: not solved).
+        status: ``optimal``/``feasible`` (CP-SAT), or the one-line reason it was not scheduled.
+        goals: Per support, the ids of the holes it holds -> (head x, y [mm], base pose index).
+    """
+
+    order: tuple[int, ...]
+    makespan_s: float | None
+    bound_s: float | None
+    status: str
+    goals: dict[frozenset[str], tuple[tuple[float, float], int]]
+
+
+@dataclass(frozen=True)
+class FixtureSearch:
+    """What the search tried and found.
+
+    Attributes:
+        start: The estimate of the order it started from (the planned tour).
+        best: The best estimate found.
+        scored: Orders estimated [-].
+        improvements: Orders taken during the search [-].
+        stopped: Why it stopped: ``local optimum`` or ``estimate limit``.
+        trace: The orders taken, in turn: (how, estimate [s]).
+        time_s: Wall time of the search [s].
+    """
+
+    start: Estimate
+    best: Estimate
+    scored: int
+    improvements: int
+    stopped: str
+    trace: tuple[tuple[str, float], ...]
+    time_s: float
+
+    def summary(self, ids: Sequence[str], settings: FixtureSearchSettings) -> dict[str, Any]:
+        """The plan's ``diagnostics.order.fixture_search`` block (times rounded to 1e-9 s)."""
+        def r(x: float | None) -> float | None:
+            return None if x is None else round(float(x), 9)
+
+        return {"method": ("first-improvement 2-opt and Or-opt local search from the tour, scored by the "
+                           "global fixture schedule's CP-SAT model (agents in turn) on the plan's stroke and "
+                           "transfer times"),
+                "start_order": [ids[i] for i in self.start.order], "start_estimate_s": r(self.start.makespan_s),
+                "best_order": [ids[i] for i in self.best.order], "best_estimate_s": r(self.best.makespan_s),
+                "best_model_bound_s": r(self.best.bound_s), "best_status": self.best.status,
+                "orders_scored": self.scored, "improvements": self.improvements, "stopped": self.stopped,
+                "taken": [{"move": how, "estimate_s": r(v)} for how, v in self.trace],
+                "limits": {"max_estimates": settings.max_estimates,
+                           "deterministic_time": settings.deterministic_time, "min_gain_s": settings.min_gain_s},
+                "search_time_s": self.time_s}
+
+
+def in_order(problem: Problem, order: Sequence[int]) -> Problem:
+    """``problem`` with its table's holes in ``order`` (its job's order ``keep``)."""
+    job = dataclasses.replace(problem.job, holes=tuple(problem.job.holes[i] for i in order), order=Order.KEEP)
+    return dataclasses.replace(problem, job=job)
+
+
+def robot_times(planned: Sequence[int], segments: Sequence[RobotSeg], costs: CostMatrix
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Each hole's stroke time and every arc's transfer time, estimated from one planned order.
+
+    Args:
+        planned: The planned order (indices into the table's holes).
+        segments: That plan's robot segments in order (hole: index into ``planned``).
+        costs: The transfer-cost matrix in the table's indexing (node 0 home, k + 1 hole k).
+
+    Returns:
+        (n,) stroke times [s] by table index; (n + 1, n + 1) transfer times [s], node 0 home: the
+        planned time on the plan's own arcs, elsewhere the matrix times the planned / matrix ratio
+        over those arcs.
+    """
+    n = costs.n_holes
+    stroke = np.zeros(n)
+    seen: dict[tuple[int, int], float] = {}
+    node, acc = 0, 0.0
+    for s in segments:
+        if s.kind == SegmentKind.STROKE:
+            h = planned[s.hole]
+            seen[(node, h + 1)] = acc
+            stroke[h] = s.duration
+            node, acc = h + 1, 0.0
+        else:
+            acc += s.duration
+    seen[(node, 0)] = acc
+    model = sum(costs.times[a, b] for a, b in seen)
+    ratio = sum(seen.values()) / model if model > 0 else 1.0
+    arcs = np.array(costs.times) * ratio
+    for (a, b), v in seen.items():
+        arcs[a, b] = v
+    return stroke, arcs
+
+
+def robot_segments(order: Sequence[int], stroke: np.ndarray, arcs: np.ndarray) -> list[RobotSeg]:
+    """The robot's estimated segments for ``order`` (hole: index into ``order``)."""
+    segs = [RobotSeg(SegmentKind.HOME_MOVE, -1, float(arcs[0, order[0] + 1]))]
+    for k, h in enumerate(order):
+        segs.append(RobotSeg(SegmentKind.STROKE, k, float(stroke[h])))
+        if k + 1 < len(order):
+            segs.append(RobotSeg(SegmentKind.TRANSFER, k, float(arcs[h + 1, order[k + 1] + 1])))
+        else:
+            segs.append(RobotSeg(SegmentKind.HOME_MOVE, k, float(arcs[h + 1, 0])))
+    return segs
+
+
+def estimate(problem: Problem, order: tuple[int, ...], stroke: np.ndarray, arcs: np.ndarray,
+             fixture: FixtureSettings, settings: FixtureSearchSettings, js: JointSettings,
+             hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None) -> Estimate:
+    """The joint model's makespan of ``order`` (module docstring); ``hint``: the incumbent's
+    (head, pose) by the holes a support holds."""
+    p = in_order(problem, order)
+    try:
+        placement = place_supports(p, fixture)
+        data = joint_data(p, robot_segments(order, stroke, arcs), placement, fixture, js)
+    except CoordplanError as exc:
+        return Estimate(order, None, None, f"refused: {exc.one_line()}", {})
+    ids = [h.id for h in p.job.holes]
+    keys = [frozenset(ids[i] for i in spec.holes) for spec in placement.supports]
+    h0: list[int] | None = None
+    if hint:
+        h0 = []
+        for key, cands in zip(keys, data.cands):
+            want = hint.get(key)
+            h0.append(next((k for k, c in enumerate(cands) if want is not None and c.pose == want[1]
+                            and np.allclose(c.head[:2], want[0], atol=1e-6)), -1))
+    status, choice, value, bound = solve_makespan(data, h0, js, settings.deterministic_time, settings.start_width)
+    if value is None:
+        return Estimate(order, None, None, f"no schedule (CP-SAT: {status.value})", {})
+    goals = {key: ((float(data.cands[m][k].head[0]), float(data.cands[m][k].head[1])), int(data.cands[m][k].pose))
+             for m, (key, k) in enumerate(zip(keys, choice))}
+    return Estimate(order, value, bound, status.value, goals)
+
+
+def neighbours(order: tuple[int, ...], arcs: np.ndarray, max_run: int) -> list[tuple[str, tuple[int, ...]]]:
+    """Every 2-opt reversal and Or-opt move of ``order``, each distinct order once, cheapest robot
+    tour on ``arcs`` first (ties: the move's place in the list, so deterministic)."""
+    n = len(order)
+    moves: list[tuple[str, tuple[int, ...]]] = []
+    for i in range(n - 1):
+        for j in range(i + 1, n):
+            moves.append((f"2-opt: reverse positions {i + 1}-{j + 1}", order[:i] + order[i:j + 1][::-1] + order[j + 1:]))
+    for run in range(1, max_run + 1):
+        for i in range(n - run + 1):
+            rest = order[:i] + order[i + run:]
+            for p in range(len(rest) + 1):
+                if p == i:
+                    continue
+                moves.append((f"Or-opt: move positions {i + 1}-{i + run} to {p + 1}", rest[:p] + order[i:i + run] + rest[p:]))
+    seen = {order}
+    out: list[tuple[float, int, str, tuple[int, ...]]] = []
+    for k, (how, o) in enumerate(moves):
+        if o in seen:
+            continue
+        seen.add(o)
+        nodes = [0, *(h + 1 for h in o), 0]
+        out.append((float(sum(arcs[a, b] for a, b in zip(nodes, nodes[1:]))), k, how, o))
+    out.sort()
+    return [(how, o) for _c, _k, how, o in out]
+
+
+def plan_goals(problem: Problem, plan: FixturePlan) -> dict[frozenset[str], tuple[tuple[float, float], int]]:
+    """A fixture plan's (head x, y [mm], base pose index) by the ids of the holes each support holds
+    (``problem``: in the plan's order), the search's hint for the planned order."""
+    lat = lattice_for(problem.workcell.bench)
+    ids = [h.id for h in problem.job.holes]
+    return {frozenset(ids[i] for i in s.holes): ((float(s.head[0]), float(s.head[1])), int(lat.index[s.base]))
+            for s in plan.supports}
+
+
+def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[RobotSeg], costs: CostMatrix,
+                 fixture: FixtureSettings, settings: FixtureSearchSettings = FixtureSearchSettings(),
+                 js: JointSettings = JointSettings(),
+                 hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None) -> FixtureSearch:
+    """The bounded fixture-aware local search from ``planned`` (module docstring).
+
+    Args:
+        problem: The job with its holes in the table's order.
+        planned: The planned order (indices into the table's holes).
+        segments: That plan's robot segments (hole: index into ``planned``).
+        costs: The transfer-cost matrix in the table's indexing.
+        fixture: The fixture planner's settings (placement, clearances).
+        settings: The search's bounds.
+        js: The joint model's settings (candidates, seed).
+        hint: The planned order's supports (:func:`plan_goals`), CP-SAT's start for that order.
+    """
+    t0 = time.perf_counter()
+    stroke, arcs = robot_times(planned, segments, costs)
+    scored: dict[tuple[int, ...], Estimate] = {}
+
+    def score(order: tuple[int, ...], hint: Estimate) -> Estimate | None:
+        if order in scored or len(scored) >= settings.max_estimates:
+            return None
+        e = estimate(problem, order, stroke, arcs, fixture, settings, js, hint.goals)
+        scored[order] = e
+        return e
+
+    def better(e: Estimate | None, than: Estimate) -> bool:
+        return e is not None and e.makespan_s is not None and (
+            than.makespan_s is None or e.makespan_s < than.makespan_s - settings.min_gain_s)
+
+    start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint)
+    scored[planned] = start
+    cur = start
+    trace: list[tuple[str, float]] = []
+    table = tuple(range(len(planned)))
+    for how, seed in (("the table's order", table), ("the tour reversed", planned[::-1]),
+                      ("the table's order reversed", table[::-1])):
+        e = score(seed, cur)
+        if better(e, cur):
+            assert e is not None and e.makespan_s is not None
+            cur = e
+            trace.append((how, e.makespan_s))
+    stopped = "estimate limit"
+    while len(scored) < settings.max_estimates:
+        for how, o in neighbours(cur.order, arcs, settings.max_run):
+            if len(scored) >= settings.max_estimates:
+                break
+            e = score(o, cur)
+            if better(e, cur):
+                assert e is not None and e.makespan_s is not None
+                cur = e
+                trace.append((how, e.makespan_s))
+                break
+        else:
+            stopped = "local optimum"
+            break
+    return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0)
+
+
+__all__ = ["Estimate", "FixtureSearch", "estimate", "in_order", "neighbours",
+           "plan_goals", "robot_segments", "robot_times", "search_order"]
