@@ -131,13 +131,15 @@ def test_a_refused_order_falls_back_to_the_next(monkeypatch) -> None:
 
 def test_optimize_is_never_worse_than_the_table_order() -> None:
     """paper_sparse, where the fixture sets the cycle: the sequenced tour plans 58.1 s and the table's
-    order 51.5 s. An ``optimize`` plan compares both and keeps the shorter, saying so."""
+    order 51.5 s. An ``optimize`` plan compares both, and the fixture-aware search's order too, and
+    keeps the shortest, saying so."""
     from coordplan.api import plan
 
     opt = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="optimize")
     keep = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="keep")
     o = opt.data["diagnostics"]["order"]
     assert opt.makespan_s <= keep.makespan_s + 1e-6
-    assert o["order"] == "optimize" and len(o["compared"]) == 2
+    assert o["order"] == "optimize" and len(o["compared"]) == 3  # the tour, the table's, the searched order
     assert min(c["makespan_s"] for c in o["compared"]) == pytest.approx(opt.makespan_s, abs=1e-9)
+    assert o["fixture_search"]["kept"] == (o["drilled_order"] == o["fixture_search"]["best_order"])
     assert opt.validate() == []

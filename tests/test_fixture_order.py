@@ -1,0 +1,114 @@
+"""The fixture-aware order search (issue 15, coordplan/plan/fixture_order.py): its neighbourhood,
+its robot-time estimate, its determinism, and the target on paper_sparse's shuffled copy."""
+
+from __future__ import annotations
+
+import dataclasses
+import random
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coordplan.errors import ProblemError
+from coordplan.plan import PlanSettings, make_plan
+from coordplan.plan.fixture_order import neighbours, robot_segments, robot_times, search_order
+from coordplan.plan.io import write_plan
+from coordplan.plan.order import FixtureSearchSettings, order_problem
+from coordplan.problem import Order, Problem, load_problem
+from coordplan.timing import Mode, TimingSettings
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+#: Issue 15's target: the optimized plan within 2 % of the best known order's [-].
+TARGET = 0.02
+
+
+def _shuffled(pr: Problem, seed: int) -> Problem:
+    """As benchmarks/order.py's ``shuffled``: the same holes in a seeded random table order."""
+    holes = list(pr.job.holes)
+    random.Random(seed).shuffle(holes)
+    return dataclasses.replace(pr, job=dataclasses.replace(pr.job, name=f"{pr.job.name}~shuffled{seed}",
+                                                           holes=tuple(holes)))
+
+
+def test_neighbours_are_distinct_permutations_cheapest_first() -> None:
+    rng = np.random.default_rng(15)
+    arcs = rng.uniform(0.1, 1.0, (7, 7))
+    order = (3, 0, 5, 1, 4, 2)
+    nb = neighbours(order, arcs, 3)
+    orders = [o for _how, o in nb]
+    assert len(set(orders)) == len(orders) and order not in orders
+    assert all(sorted(o) == list(range(6)) for o in orders)
+    assert order[::-1] in orders  # the whole reversal is a 2-opt move
+
+    def cost(o: tuple[int, ...]) -> float:
+        nodes = [0, *(h + 1 for h in o), 0]
+        return float(sum(arcs[a, b] for a, b in zip(nodes, nodes[1:])))
+
+    costs = [cost(o) for o in orders]
+    assert costs == sorted(costs)
+    assert nb == neighbours(order, arcs, 3)
+
+
+def test_robot_times_keep_the_planned_arcs() -> None:
+    """Planned segments in, the same segments out for the planned order; other arcs scaled."""
+    pr = load_problem(PROBLEMS / "paper_sparse.toml")
+    ordering = order_problem(dataclasses.replace(pr, job=dataclasses.replace(pr.job, order=Order.OPTIMIZE)),
+                             Mode.FAST)
+    arcs0 = np.array(ordering.costs.times) * 0.8
+    stroke0 = np.full(len(pr.job.holes), 3.0)
+    segs = robot_segments(ordering.order, stroke0, arcs0)
+    stroke, arcs = robot_times(ordering.order, segs, ordering.costs)
+    assert np.allclose(stroke, stroke0)
+    assert [s.duration for s in robot_segments(ordering.order, stroke, arcs)] == pytest.approx(
+        [s.duration for s in segs], abs=1e-12)
+    assert np.allclose(arcs, arcs0)  # one ratio everywhere: the unplanned arcs are scaled by it
+
+
+def test_settings_refuse_in_one_line() -> None:
+    with pytest.raises(ProblemError, match="fixture_search.max_estimates"):
+        FixtureSearchSettings(max_estimates=-1)
+    with pytest.raises(ProblemError, match="fixture_search.deterministic_time"):
+        FixtureSearchSettings(deterministic_time=float("nan"))
+
+
+def test_search_is_deterministic_and_never_worse_than_its_start() -> None:
+    """Two searches (a small budget) on paper_sparse's shuffled copy: the same orders and estimates."""
+    pr = _shuffled(load_problem(PROBLEMS / "paper_sparse.toml"), 1)
+    ordering = order_problem(dataclasses.replace(pr, job=dataclasses.replace(pr.job, order=Order.OPTIMIZE)),
+                             Mode.FAST)
+    segs = robot_segments(ordering.order, np.full(len(pr.job.holes), 3.0), np.array(ordering.costs.times))
+    fs = FixtureSearchSettings(max_estimates=6)
+    a = search_order(pr, ordering.order, segs, ordering.costs, PlanSettings().fixture, fs)
+    b = search_order(pr, ordering.order, segs, ordering.costs, PlanSettings().fixture, fs)
+    assert (a.best.order, a.best.makespan_s, a.trace, a.scored) == (b.best.order, b.best.makespan_s, b.trace, b.scored)
+    assert a.scored <= fs.max_estimates
+    assert a.start.makespan_s is not None and a.best.makespan_s is not None
+    assert a.best.makespan_s <= a.start.makespan_s
+
+
+@pytest.mark.slow
+def test_shuffled_paper_sparse_within_target_of_the_table_order_and_deterministic(tmp_path: Path) -> None:
+    """Issue 15's target on the job it missed: paper_sparse's seeded shuffled copy (the benchmark's
+    ``shuffled(pr, 1)``), optimized, within 2 % of the table order's plan (51.49 s); twice, the
+    same plan.json, byte for byte."""
+    base = load_problem(PROBLEMS / "paper_sparse.toml")
+    fast = TimingSettings(mode=Mode.FAST, period=0.004)
+    table = make_plan(base, PlanSettings(timing=fast, order=Order.KEEP)).plan["makespan_s"]
+    pr = _shuffled(base, 1)
+    runs = [make_plan(pr, PlanSettings(timing=fast, order=Order.OPTIMIZE)).plan for _ in range(2)]
+    assert runs[0]["makespan_s"] <= table * (1 + TARGET)
+    o = runs[0]["diagnostics"]["order"]
+    assert o["fixture_search"]["orders_scored"] <= FixtureSearchSettings().max_estimates
+    assert o["fixture_search"]["kept"] and o["drilled_order"] == o["fixture_search"]["best_order"]
+    for k, p in enumerate(runs):
+        write_plan(tmp_path / f"o{k}", p)
+    assert (tmp_path / "o0" / "plan.json").read_bytes() == (tmp_path / "o1" / "plan.json").read_bytes()
+
+
+def test_robot_bound_job_skips_the_search() -> None:
+    """paper_close_uneven: the robot waits under 10 % of the makespan, so the tour is kept as before."""
+    pr = load_problem(PROBLEMS / "paper_close_uneven.toml")
+    b = make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST, period=0.004), order=Order.OPTIMIZE))
+    o = b.plan["diagnostics"]["order"]
+    assert "skipped" in o["fixture_search"] and "fixture_order_s" not in b.plan["diagnostics"]["stage_times_s"]
