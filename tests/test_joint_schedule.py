@@ -176,3 +176,24 @@ def test_more_agents_never_lengthen_the_global_plan() -> None:
     assert p3.makespan_s <= p2.makespan_s + 1e-6
     assert p3.lower_bound_s <= p3.makespan_s
     assert p2.validate() == [] and p3.validate() == []
+
+
+def test_solve_makespan_matches_brute_force_and_its_start_is_legal(m3) -> None:  # noqa: ANN001
+    """The fixture-aware order search's estimate (solve_makespan, makespan only): on the brute-forced
+    instance it reaches the same optimum; its beam-search start is a legal choice, whose forward
+    pass is at or above that optimum; an illegal preference is repaired, not used."""
+    from coordplan.schedule.joint import solve_makespan, start_choice
+
+    pr, robot, _base, _, placement = m3
+    js = JointSettings(candidates=5)
+    data = joint_data(pr, robot, placement, FixtureSettings(), js)
+    values = [evaluate(data, list(c)) for c in itertools.product(*(range(len(c)) for c in data.cands))]
+    best = min(v for v in values if v is not None)
+    start = start_choice(data, None, 4)
+    assert start is not None
+    start_value = evaluate(data, start)
+    assert start_value is not None and start_value >= best
+    status, choice, value, bound = solve_makespan(data, [-1] * len(data.cands), js, 10.0, 4)
+    assert status == Status.OPTIMAL and value is not None and bound is not None
+    assert value == pytest.approx(best * TIME_UNIT_S, abs=tol.SCHEDULE_MODEL_S)
+    assert evaluate(data, choice) == best
