@@ -49,7 +49,8 @@ class FixtureSearchSettings:
             (assumption: every estimate is one joint model, at most JointSettings.exact_supports
             = 40 supports; the 2-opt neighbourhood grows as n^2).
         max_estimates: Most orders estimated per plan [-] (measured on paper_sparse's shuffled
-            copy: 0.7 s each, 21 s in all; its best order was the 24th estimated).
+            copy: 0.7 s each, 21 s in all, its best order the 24th estimated; 0.5-0.9 s each on
+            the 37- and 40-hole mrroc_50x100 and skin_cylinder).
         deterministic_time: CP-SAT's deterministic limit per estimate [CP-SAT deterministic s]
             (measured on paper_sparse's shuffled copy, 30 estimates: 0.5 finds an order
             estimated 49.8 s, 1.0 one of 44.9 s (planned: 48.0 s); 2.0 with 20 estimates, 49.4 s.
