@@ -197,3 +197,24 @@ def test_no_global_schedule_when_the_robot_never_waits() -> None:
     assert "tried" not in info and info["why"] == "turn by turn never makes the robot wait"
     assert info["bound_s"] == pytest.approx(sched.makespan, abs=1e-9)
     assert sched.makespan == pytest.approx(sum(s.duration for s in robot), abs=tol.SCHEDULE_LP_S)
+
+
+def test_solve_makespan_matches_brute_force_and_its_start_is_legal(m3) -> None:  # noqa: ANN001
+    """The fixture-aware order search's estimate (solve_makespan, makespan only): on the brute-forced
+    instance it reaches the same optimum; its beam-search start is a legal choice, whose forward
+    pass is at or above that optimum; an illegal preference is repaired, not used."""
+    from coordplan.schedule.joint import solve_makespan, start_choice
+
+    pr, robot, _base, _, placement = m3
+    js = JointSettings(candidates=5)
+    data = joint_data(pr, robot, placement, FixtureSettings(), js)
+    values = [evaluate(data, list(c)) for c in itertools.product(*(range(len(c)) for c in data.cands))]
+    best = min(v for v in values if v is not None)
+    start = start_choice(data, None, 4)
+    assert start is not None
+    start_value = evaluate(data, start)
+    assert start_value is not None and start_value >= best
+    status, choice, value, bound = solve_makespan(data, [-1] * len(data.cands), js, 10.0, 4)
+    assert status == Status.OPTIMAL and value is not None and bound is not None
+    assert value == pytest.approx(best * TIME_UNIT_S, abs=tol.SCHEDULE_MODEL_S)
+    assert evaluate(data, choice) == best
