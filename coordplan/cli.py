@@ -86,6 +86,10 @@ def _load(args: argparse.Namespace) -> Problem:
     return loaded
 
 
+#: Top-level tables only a workcell file has (coordplan.problem.files.WorkcellFile).
+WORKCELL_TABLES = ("robot", "bench", "fixture", "process", "collision")
+
+
 def _is_workcell_file(path: Path | None) -> bool:
     if path is None or path.suffix.lower() != ".toml":
         return False
@@ -95,7 +99,8 @@ def _is_workcell_file(path: Path | None) -> bool:
         data = tomllib.loads(path.read_text())
     except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
         return False
-    return "robot" in data and "holes" not in data and "holes_csv" not in data
+    # A workcell file has the cell's tables; a job file names holes and (usually) its workcell.
+    return any(k in data for k in WORKCELL_TABLES) and "workcell" not in data
 
 
 def cmd_check(args: argparse.Namespace) -> int:

@@ -36,12 +36,21 @@ class ProblemError(CoordplanError):
 
     def _render(self) -> str:
         where = f"{self.source}: " if self.source else ""
-        shown = "" if self.value is _MISSING else f" = {self.value!r}"
+        shown = "" if self.value is _MISSING else f" = {_short(self.value)}"
         return f"{where}{self.field}{shown}: {self.reason}"
 
     def with_source(self, source: str) -> ProblemError:
         """The same error, naming the file it came from."""
         return ProblemError(self.field, self.value, self.reason, source)
+
+
+#: A value longer than this in a message is cut (a whole table shown as the culprit) [characters].
+MESSAGE_VALUE_CHARS = 80
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= MESSAGE_VALUE_CHARS else text[:MESSAGE_VALUE_CHARS - 3] + "..."
 
 
 class _Missing:

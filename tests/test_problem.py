@@ -215,3 +215,51 @@ def test_planner_outline_geometry_agrees_with_the_validators_own() -> None:
     assert sheet.signed_area == pytest.approx(1000.0 * 600.0 - 0.5 * 1000.0 * 350.0)
     with pytest.raises(ProblemError, match=r"sheet.outline_mm = '...': not a simple polygon: Self-intersection"):
         Sheet(outline=((0.0, 0.0), (1000.0, 600.0), (1000.0, 0.0), (0.0, 300.0)), height=900.0, thickness=2.0)
+
+
+def _job_copy(tmp_path: Path, edit) -> Path:  # noqa: ANN001
+    text = (PROBLEMS / "paper_sparse.toml").read_text().replace(
+        'workcell = "workcell_default.toml"', f'workcell = "{WORKCELL}"')
+    p = tmp_path / "job.toml"
+    out = edit(text)
+    p.write_bytes(out.encode("utf-8") if isinstance(out, str) else out)
+    return p
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda t: t.replace("sparsely", "sparsely \udcff").encode("utf-8", "surrogateescape"),
+     r"toml: not UTF-8 text \(byte \d+\): TOML files are UTF-8"),
+    (lambda t: t.replace('id = "P2"', 'id = " "', 1), r"holes\[1\]\.id = ' ': must be a non-empty string"),
+    (lambda t: t.replace(f'workcell = "{WORKCELL}"', f'workcell = "{WORKCELL}"\nholes_csv = "nope.csv"'),
+     r"holes_csv = 'nope.csv': not found: .*nope\.csv"),
+    (lambda t: t.replace(f'workcell = "{WORKCELL}"', 'workcell = "nope.toml"'), r"workcell = 'nope.toml': not found"),
+])
+def test_job_file_refusals_name_the_key(tmp_path: Path, edit, message: str) -> None:
+    p = _job_copy(tmp_path, edit)
+    with pytest.raises(ProblemError, match=message) as e:
+        load_problem(p)
+    assert str(p) in e.value.one_line() and "\n" not in e.value.one_line()
+
+
+def test_joint_limit_refusals_name_the_file_key_and_position(tmp_path: Path) -> None:
+    text = WORKCELL.read_text()
+    lo = next(line for line in text.splitlines() if line.startswith("lower_limits_deg"))
+    vals = [float(v) for v in lo.split("[")[1].split("]")[0].split(",")]
+    vals[3] = 400.0
+    p = tmp_path / "wc.toml"
+    p.write_text(text.replace(lo, f"lower_limits_deg = {vals}"))
+    with pytest.raises(ProblemError, match=r"robot\.lower_limits_deg\[3\] = 400\.0: must be below the upper limit "
+                                           r"upper_limits_deg\[3\]"):
+        load_workcell(p)
+
+
+def test_a_whole_table_as_the_culprit_is_cut_short() -> None:
+    e = ProblemError("robot", {f"key{i}": i for i in range(100)}, "expected a table")
+    assert len(e.one_line()) < 120 and e.one_line().endswith("...: expected a table")
+
+
+def test_check_tells_a_workcell_file_with_a_stray_key(tmp_path: Path) -> None:
+    p = tmp_path / "wc.toml"
+    p.write_text('holes_csv = "x.csv"\n' + WORKCELL.read_text())
+    r = run_cli("check", str(p))
+    assert r.returncode == 2 and r.stderr.strip().endswith("holes_csv = 'x.csv': unknown field")

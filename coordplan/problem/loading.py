@@ -62,6 +62,8 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ProblemError("file", str(path), "not found", str(path)) from None
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError("toml", MISSING, f"malformed TOML: {exc}", str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise ProblemError("toml", MISSING, f"not UTF-8 text (byte {exc.start}): TOML files are UTF-8", str(path)) from None
     except OSError as exc:
         raise ProblemError("file", str(path), f"cannot be read: {exc.strerror}", str(path)) from None
 
@@ -125,6 +127,8 @@ def _sheet(t: SheetT, where: str, base_dir: Path | None = None) -> Sheet:
     """``[sheet]``: a flat sheet (outline, height, thickness), or a mesh file of its top surface
     (``mesh``, relative to the file; outline and height then optional: the mesh's boundary and
     mean height)."""
+    if t.mesh is not None and not t.mesh.strip():
+        raise ProblemError(f"{where}.mesh", t.mesh, "must name a mesh file (STL, OBJ or PLY)")
     mesh = load_mesh((base_dir or Path(".")) / t.mesh) if t.mesh is not None else None
     if t.outline_mm is not None:
         outline = tuple((float(p[0]), float(p[1])) for p in t.outline_mm)
@@ -272,11 +276,16 @@ def job_from_dict(data: dict[str, Any], base_dir: Path) -> tuple[Job, Path | Non
         ProblemError: the first field that does not fit ``JobFile`` or the hole checks.
     """
     j = _validated(JobFile, data)
+    for i, h in enumerate(j.holes):
+        if not str(h.id).strip():
+            raise ProblemError(f"holes[{i}].id", h.id, "must be a non-empty string")
     sheet = _sheet(j.sheet, "sheet", base_dir) if j.sheet is not None else None
     holes = [Hole(id=str(h.id), x=h.x_mm, y=h.y_mm, z=h.z_mm, diameter=h.diameter_mm,
                   normal=tuple(h.normal) if h.normal is not None else None)  # type: ignore[arg-type]
              for h in j.holes]
     if j.holes_csv:
+        if not (base_dir / j.holes_csv).is_file():
+            raise ProblemError("holes_csv", j.holes_csv, f"not found: {base_dir / j.holes_csv}")
         holes.extend(load_holes_csv(base_dir / j.holes_csv))
     job = Job(name=j.name, holes=tuple(holes), sheet=sheet, description=j.description, order=Order(j.order))
     return job, (base_dir / j.workcell) if j.workcell else None
@@ -310,6 +319,8 @@ def load_problem(
         wc_path = Path(workcell) if workcell is not None else wc_path
         if wc_path is None:
             raise ProblemError("workcell", MISSING, "missing required field (or pass --workcell)", str(path))
+        if workcell is None and not wc_path.is_file():
+            raise ProblemError("workcell", data.get("workcell"), f"not found: {wc_path}", str(path))
         source = str(path)
     else:
         assert holes_csv is not None

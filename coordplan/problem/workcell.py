@@ -152,19 +152,19 @@ class Robot:
         for k in range(6):
             if not self.lower[k] < self.upper[k]:
                 raise ProblemError(
-                    f"robot.limits_deg[{k + 1}]",
-                    [math.degrees(self.lower[k]), math.degrees(self.upper[k])],
-                    "lower limit must be below upper limit",
+                    f"robot.lower_limits_deg[{k}]",
+                    math.degrees(self.lower[k]),
+                    f"must be below the upper limit upper_limits_deg[{k}] = {math.degrees(self.upper[k]):g}",
                 )
             for name, unit in (("velocity", "deg/s"), ("acceleration", "deg/s^2"), ("jerk", "deg/s^3")):
                 v = getattr(self, name)[k]
                 if v <= 0:
-                    raise ProblemError(f"robot.{name}_limits_{unit.replace('/', '_').replace('^', '')}[{k + 1}]",
+                    raise ProblemError(f"robot.{name}_limits_{unit.replace('/', '_').replace('^', '')}[{k}]",
                                        math.degrees(v), "must be > 0")
             lo = self.lower_effective[k]
             if not lo - 1e-12 <= self.home[k] <= self.upper[k] + 1e-12:
                 raise ProblemError(
-                    f"robot.home_deg[{k + 1}]",
+                    f"robot.home_deg[{k}]",
                     math.degrees(self.home[k]),
                     f"must be within the joint limits [{math.degrees(lo):g}, {math.degrees(self.upper[k]):g}] deg",
                 )
