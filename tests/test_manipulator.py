@@ -175,3 +175,43 @@ def test_hand_built_lagrangian_hessian_matches_finite_differences() -> None:
         d /= np.linalg.norm(d)
         fd = (np.asarray(grad(x + h * d, p, lam_f, lam_g)) - np.asarray(grad(x - h * d, p, lam_f, lam_g))).ravel() / (2 * h)
         assert np.max(np.abs(H @ d - fd)) <= tol.HESSIAN_FD * max(1.0, np.max(np.abs(fd)))
+
+
+def test_a_failed_nlp_is_solved_again_from_the_next_chained_start(monkeypatch) -> None:
+    # The first start's answer is made to fail its checks: the NLP is solved again from the next
+    # chained start, and that answer is the one returned (and says so).
+    import coordplan.manipulator.path as P
+
+    real = P.failures
+    calls: list[int] = []
+
+    def first_fails(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        calls.append(1)
+        return ["injected: the first start's answer"] if len(calls) == 1 else real(*args, **kwargs)
+
+    monkeypatch.setattr(P, "failures", first_fails)
+    r = solve_path(load_problem(PROBLEMS / "paper_close_even.toml"))
+    assert len(calls) == 2 and r.status.ok and not r.messages
+    assert r.seed_method.endswith("the NLP solved from 2 starts")
+    monkeypatch.setattr(P, "failures", lambda *a, **k: ["injected: always"])
+    with pytest.raises(InfeasibleError, match="injected: always"):
+        solve_path(load_problem(PROBLEMS / "paper_close_even.toml"), PathSettings(nlp_restarts=1))
+
+
+def test_m3_plans_when_its_tool_frame_changes_in_the_last_bit(monkeypatch) -> None:
+    # mrroc_m3's tool rotation built by scipy (equal to the hand formula to 1.6e-16) once picked
+    # another first-waypoint candidate whose NLP basin is infeasible at H1's bottom; the restart
+    # from the next chained start plans it.
+    from scipy.spatial.transform import Rotation
+
+    import coordplan.kinematics.chain as ch
+    import coordplan.problem.workcell as W
+
+    def rpy(r: tuple[float, float, float]) -> np.ndarray:
+        return Rotation.from_euler("xyz", r).as_matrix()
+
+    assert np.abs(rpy((0.1, -0.2, 0.3)) - ch.rpy_matrix((0.1, -0.2, 0.3))).max() < 1e-15
+    monkeypatch.setattr(ch, "rpy_matrix", rpy)
+    monkeypatch.setattr(W, "rpy_matrix", rpy)
+    r = solve_path(load_problem(PROBLEMS / "mrroc_m3.toml"))
+    assert r.status.ok and r.checks.max_axis_error <= PathSettings().axis_check

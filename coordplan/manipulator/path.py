@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from typing import Any
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from coordplan.manipulator.ik import Floor, WaypointIK
 from coordplan.manipulator.nlp import build_nlp, nlp_arguments, options_key, pair_weights, surface_key
 from coordplan.manipulator.pose import PoseSolver
 from coordplan.manipulator.result import PathResult
-from coordplan.manipulator.seed import chained_seed, target_for
+from coordplan.manipulator.seed import chained_seeds, target_for
 from coordplan.manipulator.settings import PathSettings
 from coordplan.manipulator.waypoints import Kind, Waypoints, build_waypoints
 from coordplan.problem.job import Problem
@@ -66,25 +67,40 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings()) -> Pat
             culprits=["robot.home_deg"], constraint="clearance")
     drill = build_waypoints(problem, settings.waypoints)
     ik = WaypointIK(robot, floor, settings.limit_margin)
-    seed = chained_seed(drill, ik, settings)
+    seeds = chained_seeds(drill, ik, settings)
+    seed = next(seeds)
     if seed.failed:
         diagnose(problem, drill, ik, settings, seed_failed=seed.failed)
     wps = drill
-    q0 = seed.q
     surface = problem.sheet.surface
     t0 = time.perf_counter()
     cache_before = build_nlp.cache_info().hits
     built = build_nlp(robot, surface_key(surface), wps.count, wps.prev, options_key(settings),
                       pair_weights(wps, settings))
     build_time = (time.perf_counter() - t0) if build_nlp.cache_info().hits == cache_before else 0.0
-    args = nlp_arguments(robot, wps, settings, q0, surface, floor.offset, floor.wrist_bend)
-    t1 = time.perf_counter()
-    sol = built.solver(**args)
-    solve_time = time.perf_counter() - t1
-    stats = built.solver.stats()
-    Q = np.asarray(sol["x"]).reshape(wps.count, 6)
-    checks = check_path(robot, wps, Q, settings, floor)
-    fails = failures(wps, checks, settings)
+    solve_time = seed_time = 0.0
+    first: tuple[Any, dict[str, Any], np.ndarray, Any, list[str], Any] | None = None
+    restarts = 0
+    while True:
+        seed_time += seed.time
+        args = nlp_arguments(robot, wps, settings, seed.q, surface, floor.offset, floor.wrist_bend)
+        t1 = time.perf_counter()
+        sol = built.solver(**args)
+        solve_time += time.perf_counter() - t1
+        stats = built.solver.stats()
+        Q = np.asarray(sol["x"]).reshape(wps.count, 6)
+        checks = check_path(robot, wps, Q, settings, floor)
+        fails = failures(wps, checks, settings)
+        if not fails and from_ipopt(str(stats.get("return_status", ""))).ok:
+            break
+        # A local solver's answer depends on its start: the next chained start, if any.
+        first = first or (sol, stats, Q, checks, fails, seed)
+        nxt = next(seeds, None) if restarts < settings.nlp_restarts and not seed.failed else None
+        if nxt is None or nxt.failed:
+            sol, stats, Q, checks, fails, seed = first  # none did better: the first start's answer
+            break
+        restarts += 1
+        seed = nxt
     home_in: tuple[JointMove, ...] = ()
     home_out: tuple[JointMove, ...] = ()
     if not fails:
@@ -112,10 +128,10 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings()) -> Pat
         checks=checks,
         iterations=int(stats.get("iter_count", 0)),
         build_time=build_time,
-        seed_time=seed.time,
+        seed_time=seed_time,
         solve_time=solve_time,
         objective=float(sol["f"]),
-        seed_method=seed.method,
+        seed_method=seed.method + (f"; the NLP solved from {restarts + 1} starts" if restarts else ""),
         history=history,
         messages=tuple(fails),
         clearance_offset=floor.offset,

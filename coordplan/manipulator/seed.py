@@ -14,6 +14,7 @@ through every waypoint.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -129,15 +130,31 @@ def _candidates(ik: WaypointIK, poses: PoseSolver | None, target: IKTarget, star
 
 
 def chained_seed(wps: Waypoints, ik: WaypointIK, settings: PathSettings) -> Seed:
-    """Build the start (see the module docstring)."""
+    """Build the start (see the module docstring): the first of :func:`chained_seeds`."""
+    return next(chained_seeds(wps, ik, settings))
+
+
+def chained_seeds(wps: Waypoints, ik: WaypointIK, settings: PathSettings) -> Iterator[Seed]:
+    """The starts in turn: each first-waypoint candidate (best room first, batch after batch up to
+    ``settings.seed_starts``) that chains through every waypoint; when none does, one best-effort
+    start from the candidate that got furthest. The first is :func:`chained_seed`'s; the next ones
+    are computed only when asked (the whole-path NLP asks when it fails from the one before)."""
     t0 = time.perf_counter()
     poses = PoseSolver(ik.robot, ik.floor, ik.limit_margin) if ik.floor is not None else None
     first = target_for(wps, 0, settings, seeding=True)
     reached: list[tuple[int, np.ndarray]] = []
     tried = converged = started = 0
-    result: tuple[np.ndarray, list[int]] | None = None
+    found = False
     batch = 0
-    while result is None and started < settings.seed_starts:
+
+    def seed(Q: np.ndarray, failed: list[int]) -> Seed:
+        method = (f"chained IK: multi-start pose solves at {wps.label(0)} ({started} starts in batches of "
+                  f"{BATCH_STARTS}, seed {settings.seed}, {converged} clear, candidate {tried} chained"
+                  f"{'' if not failed else f', {len(failed)} waypoints unconverged'}), "
+                  "warm-started waypoint to waypoint")
+        return Seed(Q, method, tuple(failed), time.perf_counter() - t0)
+
+    while started < settings.seed_starts:
         n = min(BATCH_STARTS, settings.seed_starts - started)
         cands = _candidates(ik, poses, first, n, settings.seed + 7919 * batch)
         started += n
@@ -148,16 +165,12 @@ def chained_seed(wps: Waypoints, ik: WaypointIK, settings: PathSettings) -> Seed
             tried += 1
             Q, failed = _chain(ik, poses, wps, settings, cand.q, stop_at_failure=True)
             if not failed:
-                result = (Q, failed)
-                break
+                found = True
+                yield seed(Q, failed)
+                t0 = time.perf_counter()
+                continue
             reached.append((failed[0], cand.q))
-    if result is None:  # no candidate chains: best effort from the one that got furthest
+    if not found:  # no candidate chains: best effort from the one that got furthest
         q_first = (max(reached, key=lambda t: t[0])[1] if reached else
                    ik.solve(first, np.array(ik.robot.home)).q)
-        result = _chain(ik, poses, wps, settings, q_first, stop_at_failure=False)
-    Q, failed = result
-    method = (f"chained IK: multi-start pose solves at {wps.label(0)} ({started} starts in batches of {BATCH_STARTS}, "
-              f"seed {settings.seed}, {converged} clear, candidate {tried} chained"
-              f"{'' if not failed else f', {len(failed)} waypoints unconverged'}), "
-              "warm-started waypoint to waypoint")
-    return Seed(Q, method, tuple(failed), time.perf_counter() - t0)
+        yield seed(*_chain(ik, poses, wps, settings, q_first, stop_at_failure=False))

@@ -35,6 +35,11 @@ class PathSettings:
         constr_viol_tol: IPOPT constraint violation tolerance [mm for positions].
         seed_starts: Random starts of the multi-start IK at the first approach point.
         seed: Seed of the random starts.
+        nlp_restarts: When the whole-path NLP fails from the chained start, it is solved again
+            from up to this many further chained starts (the next first-waypoint candidates that
+            chain through; a local solver's basin depends on its start: measured on mrroc_m3, a
+            last-bit change of the tool frame picks another first candidate, whose basin is
+            locally infeasible) [-] (assumption: 2).
         position_check: Largest TCP residual accepted after the solve [mm] (issue target 1e-6 mm).
         axis_check: Largest drill-axis error accepted beyond the cone after the solve [rad].
         clearance_margin: Added to the workcell's clearance at the NLP's waypoints [mm], so that
@@ -63,6 +68,7 @@ class PathSettings:
     constr_viol_tol: float = 1e-8
     seed_starts: int = 24
     seed: int = 0
+    nlp_restarts: int = 2
     position_check: float = 1e-6
     axis_check: float = 1e-7
     clearance_margin: float = 3.0
