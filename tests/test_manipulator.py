@@ -181,8 +181,8 @@ def test_a_failed_nlp_is_solved_again_from_the_next_chained_start(monkeypatch) -
     # The first start's answer is made to fail its checks: the NLP is solved again from the next
     # chained start, and that answer is the one returned (and says so).
     import coordplan.manipulator.path as P
+    from coordplan.manipulator.checks import failures as real
 
-    real = P.failures
     calls: list[int] = []
 
     def first_fails(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
