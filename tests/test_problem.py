@@ -213,7 +213,7 @@ def test_planner_outline_geometry_agrees_with_the_validators_own() -> None:
     assert np.allclose([sheet.edge_distance(x, y) for x, y in pts], ref_d, atol=1e-9)
     assert [sheet.contains(x, y) for x, y in pts] == list(ref_in)
     assert sheet.signed_area == pytest.approx(1000.0 * 600.0 - 0.5 * 1000.0 * 350.0)
-    with pytest.raises(ProblemError, match=r"sheet.outline_mm = '...': not a simple polygon: Self-intersection"):
+    with pytest.raises(ProblemError, match=r"sheet.outline_mm = \[\[0.0, 0.0\], .*\]: not a simple polygon: Self-intersection"):
         Sheet(outline=((0.0, 0.0), (1000.0, 600.0), (1000.0, 0.0), (0.0, 300.0)), height=900.0, thickness=2.0)
 
 

@@ -139,7 +139,7 @@ class Robot:
 
     def __post_init__(self) -> None:
         if len(self.dh) != 6:
-            raise ProblemError("robot.dh", len(self.dh), "expected 6 DH rows")
+            raise ProblemError("robot.dh", f"{len(self.dh)} rows", "expected 6 DH rows")
         for k, row in enumerate(self.dh):
             check_dh_row(f"robot.dh[{k}]", row)
         if not isinstance(self.tool, Tool):
@@ -309,13 +309,14 @@ class Sheet:
 
     def __post_init__(self) -> None:
         if len(self.outline) < 3:
-            raise ProblemError("sheet.outline_mm", len(self.outline), "needs at least 3 vertices")
+            raise ProblemError("sheet.outline_mm", [list(p) for p in self.outline], "needs at least 3 vertices")
         for i, p in enumerate(self.outline):
             checks.vector(f"sheet.outline_mm[{i}]", p, 2)
         if abs(self.signed_area) < 1e-6:
-            raise ProblemError("sheet.outline_mm", "...", "polygon has zero area")
+            raise ProblemError("sheet.outline_mm", [list(p) for p in self.outline], "polygon has zero area")
         if not self.polygon.is_valid:
-            raise ProblemError("sheet.outline_mm", "...", f"not a simple polygon: {shapely.is_valid_reason(self.polygon)}")
+            raise ProblemError("sheet.outline_mm", [list(p) for p in self.outline],
+                               f"not a simple polygon: {shapely.is_valid_reason(self.polygon)}")
         checks.finite("sheet.height_mm", self.height)
         checks.positive("sheet.thickness_mm", self.thickness)
 
