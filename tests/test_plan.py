@@ -221,9 +221,9 @@ def test_assignment_milp(name: str, bundles) -> None:
     assert plan["makespan_s"] <= turn + 1e-6  # never worse than turn by turn
     # The MILP itself: one agent per support, the first n supports on agents 0..n-1, and its
     # (optimistic, pin-free) makespan no longer than the exact turn-by-turn plan's.
-    from coordplan.schedule import RobotSeg
+    from coordplan.plan.assemble import robot_segments
 
-    segs = [RobotSeg(s.kind, s.hole, s.duration) for s in rr.timing.segments]
+    segs = robot_segments(rr.timing)
     choice = choose_assignment(pr, segs, rr.fixture)
     n = pr.workcell.fixture.agents
     assert choice.assignment[:n] == list(range(n))

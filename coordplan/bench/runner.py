@@ -77,7 +77,8 @@ def run_task(task: Task) -> list[dict[str, Any]]:
     from coordplan.manipulator import PathSettings, solve_path, solve_per_waypoint
     from coordplan.manipulator.nlp import build_nlp
     from coordplan.plan import PlanSettings, make_plan
-    from coordplan.schedule import RobotSeg, plan_time
+    from coordplan.plan.assemble import robot_segments
+    from coordplan.schedule import plan_time
     from coordplan.timing import Mode, TimingSettings, time_robot
 
     pr, overrides = build_problem(task.case, Path(task.problems_dir))
@@ -118,7 +119,7 @@ def run_task(task: Task) -> list[dict[str, Any]]:
             "feed_check_s": timing.feed_time, "segments": len(timing.segments),
             "per_segment_ms": {k: 1e3 * sum(v) / len(v) for k, v in per.items()},
             "methods": {k: len(v) for k, v in per.items()}})
-        segs = [RobotSeg(s.kind, s.hole, s.duration) for s in timing.segments]
+        segs = robot_segments(timing)
         # The fixture three ways: the program's supports with the default goal rule, the Eq. 5
         # supports, and the program's supports with the paper's Eq. 6-8 as written (goal-paper).
         for label, fs in (("program", FixtureSettings()), ("eq5", FixtureSettings(placement="eq5")),

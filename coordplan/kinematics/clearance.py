@@ -386,6 +386,7 @@ def wrist_scan(f: ca.Function, j5s: np.ndarray, clearance: float, lever: float) 
         skip = 0
         if i + 1 < len(j5s) and math.isfinite(lever) and lever > 0:
             step = float(j5s[i + 1] - j5s[i])
+            # A hair under the bound's count, so that rounding never passes over a step that could fail.
             skip = max(0, int(math.floor((least - clearance) / (lever * step) * (1 - 1e-9))))
         last = min(i + skip, len(j5s) - 1)
         best = float(j5s[last])

@@ -24,7 +24,7 @@ from coordplan.fixture.planner import place_supports
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.manipulator import PathResult, solve_path
 from coordplan.plan.model import FORMAT_VERSION
-from coordplan.plan.order import Ordering, order_problem, tour_bound
+from coordplan.plan.order import Ordering, in_order, order_problem, tour_bound
 from coordplan.plan.settings import PlanSettings
 from coordplan.problem.job import Order, Problem
 from coordplan.schedule import RobotSeg, Schedule, plan_time
@@ -40,8 +40,11 @@ log = logging.getLogger(__name__)
 
 #: Decimal places kept in the plan file: 1e-9 s, mm, rad (well inside every tolerance).
 DIGITS = 9
+#: Times that differ by less than this are the LP's round-off (HiGHS's feasibility tolerance on
+#: times of tens to thousands of seconds): equal makespans, no wait [s].
+LP_ROUND_OFF_S = 1e-6
 #: Robot idle time below this is LP round-off, written as 0 [s].
-IDLE_FLOOR_S = 1e-6
+IDLE_FLOOR_S = LP_ROUND_OFF_S
 
 
 def _r(x: float) -> float:
@@ -195,6 +198,11 @@ def _orderings(problem: Problem, settings: PlanSettings, ordering: Ordering) -> 
         yield keep
 
 
+def robot_segments(timing: RobotTiming) -> list[RobotSeg]:
+    """The robot's timed segments as the schedule takes them (kind, hole, duration)."""
+    return [RobotSeg(s.kind, s.hole, s.duration) for s in timing.segments]
+
+
 def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], None], times: dict[str, float]
                  ) -> tuple[PathResult, RobotTiming, FixturePlan, Schedule, dict[str, Any] | None]:
     """The whole-path NLP, the robot's timing, the fixture and the time plan for one hole order
@@ -208,7 +216,7 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
     timing = time_robot(problem, path, settings.timing)
     times["timing_s"] = time.perf_counter() - t1
     t2 = time.perf_counter()
-    segs = [RobotSeg(s.kind, s.hole, s.duration) for s in timing.segments]
+    segs = robot_segments(timing)
     if settings.assignment == "milp":
         from coordplan.plan.global_schedule import plan_with_assignment
 
@@ -272,7 +280,7 @@ def _fixture_search(problem: Problem, settings: PlanSettings, ordering: Ordering
 
     say("fixture-aware order search")
     t0 = time.perf_counter()
-    segs = [RobotSeg(s.kind, s.hole, s.duration) for s in timing.segments]
+    segs = robot_segments(timing)
     found = search_order(problem, ordering.order, segs, ordering.costs, settings.fixture, fs,
                          hint=plan_goals(ordering.problem, fixture))
     times["fixture_order_s"] = time.perf_counter() - t0
@@ -288,9 +296,7 @@ def _fixture_search(problem: Problem, settings: PlanSettings, ordering: Ordering
     result = dataclasses.replace(res, order=best, cost=cost, gap=gap(cost, res.bound), method=method, status=status,
                                  contiguous=(clusters_contiguous(best, res.clusters.labels) if res.clusters is not None
                                              else res.contiguous))
-    job = dataclasses.replace(problem.job, holes=tuple(problem.job.holes[i] for i in best), order=Order.KEEP)
-    return info, Ordering(dataclasses.replace(problem, job=job), best, result, ordering.costs, ordering.file_cost,
-                          ordering.time)
+    return info, Ordering(in_order(problem, best), best, result, ordering.costs, ordering.file_cost, ordering.time)
 
 
 def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
@@ -364,7 +370,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
             compared.append({"order": _order_name(alt), "refused": exc.one_line()})
             continue
         compared.append({"order": _order_name(alt), "makespan_s": _r(a_sched.makespan)})
-        if a_sched.makespan < sched.makespan - 1e-6:
+        if a_sched.makespan < sched.makespan - LP_ROUND_OFF_S:
             ordering = alt
             path, timing, fixture, sched, joint_info = a_path, a_timing, a_fixture, a_sched, a_info
     if search_info is not None and searched is not None:
@@ -389,7 +395,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     if joint_info is not None:
         plan["diagnostics"]["time_plan"]["fixture_schedule"] = joint_info
         fb = joint_info.get("bound_s")
-        if fb is not None and lb < fb <= plan["makespan_s"] + 1e-6:
+        if fb is not None and lb < fb <= plan["makespan_s"] + LP_ROUND_OFF_S:
             lb = fb
             method = f"{joint_info['bound_method']} ({joint_info['bound_scope']}), above the {method}"
     plan["diagnostics"]["lower_bound_s"] = lb
@@ -503,8 +509,7 @@ def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing
                     "head_height_mm": _r(fx.head_height), "head_z_mm": [_r(fx.head_z_min), _r(fx.head_z_max)],
                     "pkm_range_rad": _rl(PKM_RANGE_RAD), "pkm_rotation_fixed_s": _r(fx.timing.pkm_rotation_fixed),
                     "pkm_rotation_per_rad_s": _r(fx.timing.pkm_rotation_per_rad),
-                    "head_separation_mm": _r(settings.fixture.head_separation if settings.fixture.head_separation
-                                             is not None else 2.0 * fx.head_circumradius)},
+                    "head_separation_mm": _r(fx.head_separation(settings.fixture.head_separation))},
         "collision": {"clearance_mm": _r(wc.collision.clearance), "bit_clearance_mm": _r(wc.collision.bit_clearance),
                       "self_clearance_mm": _r(wc.collision.self_clearance)},
         "segments": [{"kind": r.kind, "hole": r.hole_id, "start_s": _r(r.start), "end_s": _r(r.end), "method": r.method}
@@ -525,7 +530,7 @@ def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing
             "time_plan": {"solved": sched.problem_kind, "status": sched.status.value, "makespan_s": _r(sched.makespan),
                           "robot_idle_s": _r(sched.robot_idle), "solve_time_s": sched.solve_time,
                           "critical": sched.critical[:50],
-                          "waits": [{"before_segment": k, "wait_s": _r(w)} for k, w in enumerate(sched.waits) if w > 1e-6]},
+                          "waits": [{"before_segment": k, "wait_s": _r(w)} for k, w in enumerate(sched.waits) if w > LP_ROUND_OFF_S]},
             "home_tcp_mm": _rl(home_p),
         },
     }

@@ -26,7 +26,6 @@ and keeps the shortest real plan.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -39,9 +38,9 @@ from coordplan.fixture import FixturePlan, lattice_for
 from coordplan.fixture.planner import place_supports
 from coordplan.fixture.settings import FixtureSettings
 from coordplan.manipulator.waypoints import SegmentKind
-from coordplan.plan.order import FixtureSearchSettings
-from coordplan.problem.job import Order, Problem
-from coordplan.schedule.joint import JointSettings, joint_data, solve_makespan
+from coordplan.plan.order import FixtureSearchSettings, in_order
+from coordplan.problem.job import Problem
+from coordplan.schedule.joint import JointSettings, candidate_index, joint_data, solve_makespan
 from coordplan.schedule.timeplan import RobotSeg
 from coordplan.sequence import CostMatrix
 
@@ -103,12 +102,6 @@ class FixtureSearch:
                 "limits": {"max_estimates": settings.max_estimates,
                            "deterministic_time": settings.deterministic_time, "min_gain_s": settings.min_gain_s},
                 "search_time_s": self.time_s}
-
-
-def in_order(problem: Problem, order: Sequence[int]) -> Problem:
-    """``problem`` with its table's holes in ``order`` (its job's order ``keep``)."""
-    job = dataclasses.replace(problem.job, holes=tuple(problem.job.holes[i] for i in order), order=Order.KEEP)
-    return dataclasses.replace(problem, job=job)
 
 
 def robot_times(planned: Sequence[int], segments: Sequence[RobotSeg], costs: CostMatrix
@@ -176,8 +169,8 @@ def estimate(problem: Problem, order: tuple[int, ...], stroke: np.ndarray, arcs:
         h0 = []
         for key, cands in zip(keys, data.cands):
             want = hint.get(key)
-            h0.append(next((k for k, c in enumerate(cands) if want is not None and c.pose == want[1]
-                            and np.allclose(c.head[:2], want[0], atol=1e-6)), -1))
+            k = candidate_index(cands, want[0], want[1]) if want is not None else None
+            h0.append(-1 if k is None else k)
     status, choice, value, bound = solve_makespan(data, h0, js, settings.deterministic_time, settings.start_width)
     if value is None:
         return Estimate(order, None, None, f"no schedule (CP-SAT: {status.value})", {})

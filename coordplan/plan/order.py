@@ -11,15 +11,16 @@ rest of the pipeline plans that order as given.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from coordplan.errors import InfeasibleError, ProblemError
+from coordplan.errors import InfeasibleError
 from coordplan.kinematics.casadi_fk import tool_pose
+from coordplan.problem import checks
 from coordplan.problem.job import Order, Problem
 from coordplan.sequence import (
     CostMatrix,
@@ -82,13 +83,9 @@ class FixtureSearchSettings:
 
     def __post_init__(self) -> None:
         for name, least in (("max_holes", 0), ("max_estimates", 0), ("max_run", 0), ("start_width", 1)):
-            v = getattr(self, name)
-            if not (isinstance(v, int) and not isinstance(v, bool) and v >= least):
-                raise ProblemError(f"fixture_search.{name}", v, f"must be an integer >= {least}")
+            checks.positive_int(f"fixture_search.{name}", getattr(self, name), least)
         for name in ("deterministic_time", "min_gain_s", "min_idle_share"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ProblemError(f"fixture_search.{name}", v, "must be a finite number >= 0")
+            checks.non_negative(f"fixture_search.{name}", getattr(self, name))
 
 
 @dataclass(frozen=True)
@@ -188,8 +185,13 @@ def order_problem(problem: Problem, mode: Mode, settings: OrderSettings = OrderS
         seq = dataclasses.replace(seq, method=SequenceMethod.ORTOOLS_CLUSTERED)
     result = sequence_holes(costs, seq, clusters)
     order = tuple(int(i) for i in result.order)
+    return Ordering(in_order(problem, order), order, result, costs, file_cost, time.perf_counter() - t0)
+
+
+def in_order(problem: Problem, order: Sequence[int]) -> Problem:
+    """``problem`` with its table's holes in ``order`` (its job's order ``keep``)."""
     job = dataclasses.replace(problem.job, holes=tuple(problem.job.holes[i] for i in order), order=Order.KEEP)
-    return Ordering(dataclasses.replace(problem, job=job), order, result, costs, file_cost, time.perf_counter() - t0)
+    return dataclasses.replace(problem, job=job)
 
 
 def tour_bound(costs: CostMatrix, iterations: int) -> float:

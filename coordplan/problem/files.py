@@ -222,6 +222,10 @@ def _child(node: Any, part: int | str) -> Any:
     return None
 
 
+#: The tags pydantic appends to an error's location inside a union (``id: str | int``).
+UNION_TAGS = ("str", "int")
+
+
 def problem_error(exc: ValidationError, data: Any) -> ProblemError:
     """The first error of a file's validation as one line naming the field, the value and why.
 
@@ -229,8 +233,10 @@ def problem_error(exc: ValidationError, data: Any) -> ProblemError:
     length say how many numbers they need.
     """
     err = exc.errors(include_url=False)[0]
-    loc = tuple(p for p in err["loc"] if not (isinstance(p, str) and p in ("str", "int", "list[float]")))
     kind = err["type"]
+    loc = tuple(err["loc"])
+    if kind != "extra_forbidden" and loc and loc[-1] in UNION_TAGS:  # a hole id's str | int: the field itself
+        loc = loc[:-1]
     value = MISSING if kind == "missing" else err.get("input", MISSING)
     ctx = err.get("ctx") or {}
     n = ctx.get("min_length", ctx.get("max_length"))

@@ -12,6 +12,7 @@ import csv
 import dataclasses
 import math
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -269,6 +270,20 @@ def load_holes_csv(path: str | Path) -> tuple[Hole, ...]:
         raise exc.with_source(str(path)) from None
 
 
+_Loaded = TypeVar("_Loaded")
+
+
+def _named_file(key: str, value: Any, path: Path, load: Callable[[Path], _Loaded]) -> _Loaded:
+    """``load(path)``, where a file that cannot be opened is told as the fault of ``key`` (the job
+    file's key that names it); every other refusal stays the named file's own."""
+    try:
+        return load(path)
+    except ProblemError as exc:
+        if exc.field != "file":
+            raise
+        raise ProblemError(key, value, f"{exc.reason}: {path}") from None
+
+
 def job_from_dict(data: dict[str, Any], base_dir: Path) -> tuple[Job, Path | None]:
     """Build a Job from a parsed job TOML; returns it with the workcell path it names.
 
@@ -284,9 +299,7 @@ def job_from_dict(data: dict[str, Any], base_dir: Path) -> tuple[Job, Path | Non
                   normal=tuple(h.normal) if h.normal is not None else None)  # type: ignore[arg-type]
              for h in j.holes]
     if j.holes_csv:
-        if not (base_dir / j.holes_csv).is_file():
-            raise ProblemError("holes_csv", j.holes_csv, f"not found: {base_dir / j.holes_csv}")
-        holes.extend(load_holes_csv(base_dir / j.holes_csv))
+        holes.extend(_named_file("holes_csv", j.holes_csv, base_dir / j.holes_csv, load_holes_csv))
     job = Job(name=j.name, holes=tuple(holes), sheet=sheet, description=j.description, order=Order(j.order))
     return job, (base_dir / j.workcell) if j.workcell else None
 
@@ -319,8 +332,6 @@ def load_problem(
         wc_path = Path(workcell) if workcell is not None else wc_path
         if wc_path is None:
             raise ProblemError("workcell", MISSING, "missing required field (or pass --workcell)", str(path))
-        if workcell is None and not wc_path.is_file():
-            raise ProblemError("workcell", data.get("workcell"), f"not found: {wc_path}", str(path))
         source = str(path)
     else:
         assert holes_csv is not None
@@ -332,7 +343,13 @@ def load_problem(
             raise (exc if exc.source else exc.with_source(str(holes_csv))) from None
         wc_path = Path(workcell)
         source = str(holes_csv)
-    wc = load_workcell(wc_path)
+    if workcell is None:  # the job's own key names the file: one that cannot be opened is that key's fault
+        try:
+            wc = _named_file("workcell", data.get("workcell"), wc_path, load_workcell)
+        except ProblemError as exc:
+            raise (exc if exc.source else exc.with_source(source)) from None
+    else:
+        wc = load_workcell(wc_path)
     try:
         return Problem(workcell=wc, job=with_surface(job, wc), source=source)
     except ProblemError as exc:

@@ -464,6 +464,11 @@ class Fixture:
         """Circumradius of the triangular head [mm]: the head lies within this disc."""
         return self.head_side / math.sqrt(3.0)
 
+    def head_separation(self, given: float | None = None) -> float:
+        """Least distance between two engaged heads' centres [mm]: ``given``, else two
+        circumradii (their discs never overlap, whatever their yaw)."""
+        return given if given is not None else 2.0 * self.head_circumradius
+
 
 @dataclass(frozen=True)
 class Process:
@@ -572,6 +577,12 @@ class Workcell:
     fixture: Fixture
     process: Process
     collision: Collision = field(default_factory=Collision)
+
+    @property
+    def cup_need(self) -> float:
+        """How far a head's vacuum cup must keep from a hole's centre [mm]: the hole's radius
+        plus the bit clearance."""
+        return self.process.hole_diameter / 2.0 + self.collision.bit_clearance
 
     def __post_init__(self) -> None:
         if self.process.clearance <= self.collision.bit_clearance:

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -190,7 +191,7 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResu
     dist = _pose_distances(tr)
     holes = problem.job.holes
     hole_xy = np.array([[h.x, h.y] for h in holes])
-    cup_need = wc.process.hole_diameter / 2.0 + wc.collision.bit_clearance
+    cup_need = wc.cup_need
     sups = placement.supports
     n = fx.agents if agents is None else agents
     cands: list[list[Candidate]] = []
@@ -241,7 +242,7 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResu
                     S[i, j] = _floor(dd)
                     M[i, j] = _floor(fixed + dd)
         move[m], steps[m] = M, S
-    sep = settings.head_separation if settings.head_separation is not None else 2.0 * fx.head_circumradius
+    sep = fx.head_separation(settings.head_separation)
     bodies: list[list[Pose]] = [[hold_pose(fx, wc.bench, np.array([lat.xy[p] for p in lat.triangles[c.pose]]),
                                            c.head, c.yaw) for c in cs] for cs in cands]
     pins: dict[tuple[int, int], np.ndarray] = {}
@@ -499,6 +500,19 @@ def _solve(md: Any, js: JointSettings, limit: float) -> tuple[Any, Any]:  # (CpS
     return solver, status
 
 
+#: A hinted head position is the candidate's when they agree within this [mm] (both come from the
+#: placement's candidate list, written to 1e-9 mm).
+HEAD_MATCH_MM = 1e-6
+
+
+def candidate_index(cands: Sequence[Candidate], head: Any, pose: int) -> int | None:
+    """The index of the candidate with base pose ``pose`` and head position ``head`` (x, y [mm]),
+    or None."""
+    xy = np.asarray(head, dtype=float)[:2]
+    return next((k for k, c in enumerate(cands) if c.pose == pose and np.allclose(c.head[:2], xy, atol=HEAD_MATCH_MM)),
+                None)
+
+
 def start_choice(data: JointData, prefer: list[int] | None, width: int) -> list[int] | None:
     """A legal candidate per support (pins apart, every move possible), or None when the search
     finds none: a beam search over the supports in order keeping the ``width`` prefixes whose
@@ -586,9 +600,8 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
     if hint is not None:
         h0 = []
         for m, (head, pose) in enumerate(hint):
-            k = next((i for i, c in enumerate(data.cands[m]) if c.pose == pose
-                      and np.allclose(c.head[:2], np.asarray(head)[:2], atol=1e-6)), 0)
-            h0.append(k)
+            k = candidate_index(data.cands[m], head, pose)
+            h0.append(0 if k is None else k)
     solve_t = 0.0
     windows = 0
     if M <= js.exact_supports:

@@ -244,7 +244,7 @@ def _heads_under_holes(b: _Builder, v: _Vars, problem: Problem, robot: list[Robo
     proc, fx = wc.process, wc.fixture
     stroke_of = {s.hole: k for k, s in enumerate(robot) if s.kind == SegmentKind.STROKE}
     H = np.array([[h.x, h.y] for h in problem.job.holes])
-    need = proc.hole_diameter / 2.0 + wc.collision.bit_clearance
+    need = wc.cup_need
     for s in fixture.supports:
         d = np.linalg.norm(H - s.head[:2], axis=1)
         under = distance_to_triangle(H, corners(s.head[:2], fx.head_side, s.head_yaw)) < need
@@ -272,7 +272,7 @@ def plan_time(problem: Problem, robot: list[RobotSeg], fixture: FixturePlan,
         SolverError: when it fails otherwise.
     """
     fx = problem.workcell.fixture
-    sep = head_separation if head_separation is not None else 2.0 * fx.head_circumradius
+    sep = fx.head_separation(head_separation)
     b = _Builder()
     v = _variables(b, robot, fixture)
     _robot_order(b, v, robot)
