@@ -60,6 +60,7 @@ class Units(_Block):
     length: Literal["mm"]
     time: Literal["s"]
     angle: Literal["rad"]
+    frame: str | None = None
 
 
 class HoleRow(_Block):
@@ -80,9 +81,14 @@ class ProblemInfo(_Block):
 
 
 class Surface(_Block):
+    """The sheet's top surface z(x, y) [mm]: a polynomial in ((x, y) - centre_mm) / scale_mm."""
+
     kind: str
     degree: int
     coefficients_mm: list[float]
+    centre_mm: Vec2 | None = None
+    scale_mm: Pos | None = None
+    note: str | None = None
 
 
 class Mesh(_Block):
@@ -153,6 +159,13 @@ class SampledTrajectory(BaseModel):
     qdd: InstanceOf[np.ndarray] | None = None
 
 
+class ToolPose(_Block):
+    """The tool frame in the flange frame as the workcell gives it: xyz [mm], roll-pitch-yaw [rad]."""
+
+    xyz_mm: Vec3
+    rpy_rad: Vec3
+
+
 class RobotInfo(_Block):
     dh: Annotated[list[DHRow], Len(6, 6)]
     tool: Mat4
@@ -167,6 +180,7 @@ class RobotInfo(_Block):
                           Field(union_mode="left_to_right")]
     name: str | None = None
     bodies: list[Body] | None = None
+    tool_pose: ToolPose | None = None
 
 
 class Ramps(_Block):
@@ -207,6 +221,51 @@ class BenchPin(_Block):
 class BenchInfo(_Block):
     pitch_mm: Pos
     pins: list[BenchPin]
+    rows: Annotated[int, Field(ge=1)] | None = None
+    cols: Annotated[int, Field(ge=1)] | None = None
+    pin_z_mm: float | None = None
+    plate_mm: Annotated[list[float], Len(4, 4), Field(description="the plate's outline xmin, ymin, xmax, ymax")] | None = None
+    plate_thickness_mm: NonNeg | None = None
+    pin_radius_mm: NonNeg | None = None
+    pin_height_mm: NonNeg | None = None
+
+
+class CollisionInfo(_Block):
+    """Clearances the collision checks keep [mm]: arm to sheet and fixture, the drill bit beside
+    its hole, the arm's bodies from each other."""
+
+    clearance_mm: NonNeg
+    bit_clearance_mm: NonNeg
+    self_clearance_mm: NonNeg
+
+
+class Clearance(_Block):
+    """The closest approach the validator's collision pass measured (one obstacle, or overall)."""
+
+    min_mm: float
+    time_s: float | None
+    body: str
+    obstacle: str
+
+
+class ClearanceSummary(Clearance):
+    checked_by: str
+    by_obstacle: dict[str, Clearance]
+
+
+class FixtureAction(_Block):
+    name: str
+    start_s: float
+    end_s: float
+
+
+class FixtureActions(_Block):
+    """One agent's actions between two supports (release, park, SAD steps, approach, engage...)."""
+
+    agent: Annotated[int, Field(ge=0)]
+    to_support: Annotated[int, Field(ge=0)] | None
+    from_support: Annotated[int, Field(ge=0)] | None
+    actions: list[FixtureAction]
 
 
 class FixtureInfo(_Block):
@@ -281,6 +340,10 @@ class Diagnostics(_Block):
     lower_bound_s: float | None = None
     lower_bound_method: str | None = None
     lower_bound_gap: float | None = None
+    order: dict[str, Any] | None = None
+    collision_pass: dict[str, Any] | None = None
+    home_tcp_mm: Vec3 | None = None
+    stage_times_s: dict[str, float] | None = None
 
 
 class PlanFile(_Block):
@@ -305,6 +368,9 @@ class PlanFile(_Block):
     supports: list[Support]
     base_moves: list[BaseMove]
     diagnostics: Diagnostics
+    collision: CollisionInfo | None = None
+    fixture_actions: list[FixtureActions] | None = None
+    clearance: ClearanceSummary | None = None
 
 
 def json_schema() -> dict[str, Any]:
