@@ -61,13 +61,14 @@ def run(pr: Problem, variant: tuple, mode: Mode) -> dict:
         b = make_plan(pr, settings)
     except CoordplanError as exc:
         return {**row, "status": f"refused: {exc.one_line()[:120]}", "plan_s": time.perf_counter() - t0}
-    p, d = b.plan, b.plan["diagnostics"]
-    return {**row, "makespan_s": p["makespan_s"], "robot_idle_s": p["robot_idle_s"],
-            "supports": d["fixture"]["supports"], "base_steps": d["fixture"]["base_steps"],
-            "sequencing_s": round(b.stage_times.get("order_s", 0.0), 3), "lower_bound_s": d["lower_bound_s"],
-            "gap": d["lower_bound_gap"], "plan_s": round(time.perf_counter() - t0, 2),
-            "status": "planned" if not d["order"].get("refused_orders") else
-            f"planned in {d['order']['method'][:40]} (this order refused: {d['order']['refused_orders'][0][-90:]})"}
+    p, d = b.plan, b.plan.diagnostics
+    order = d.order or {}
+    return {**row, "makespan_s": p.makespan_s, "robot_idle_s": p.robot_idle_s,
+            "supports": d.fixture["supports"], "base_steps": d.fixture["base_steps"],
+            "sequencing_s": round(b.stage_times.get("order_s", 0.0), 3), "lower_bound_s": d.lower_bound_s,
+            "gap": d.lower_bound_gap, "plan_s": round(time.perf_counter() - t0, 2),
+            "status": "planned" if not order.get("refused_orders") else
+            f"planned in {order['method'][:40]} (this order refused: {order['refused_orders'][0][-90:]})"}
 
 
 def markdown(rows: list[dict]) -> str:

@@ -59,11 +59,11 @@ def write_figures(stem: str, mode: str, repeats: int) -> dict[str, float]:
             s2 = _size_mb(Path(d))
         with tempfile.TemporaryDirectory() as d:
             t = time.perf_counter()
-            clean, _ = split_timings(b.plan)
+            clean, _ = split_timings(b.plan.to_dict())
             tr = clean["robot"]["trajectory"]  # format 1 wrote t and q inline (no qd, qdd)
             clean = {**clean, "robot": {**clean["robot"], "trajectory": {"t": tr["t"], "q": tr["q"]}}}
             (Path(d) / "plan.json").write_text(dumps(clean))
-            (Path(d) / "trajectory.csv").write_text(trajectory_csv(clean))
+            (Path(d) / "trajectory.csv").write_text(trajectory_csv(b.plan))
             f1.append(time.perf_counter() - t)
             s1 = _size_mb(Path(d))
     return {"samples": len(b.trajectory.t), "format2_write_s": statistics.median(f2), "format2_mb": s2,

@@ -58,7 +58,7 @@ def run(case: str, mode: Mode, repeats: int) -> list[dict]:
             rows.append({"case": case, "surface": surface, "mode": mode.value, "holes": len(p.job.holes), "repeat": r,
                          "nlp_s": round(nlp, 3), "nlp_iterations": path.iterations, "plan_s": round(plan_s, 3),
                          "validation_s": round(b.stage_times.get("validation_s", float("nan")), 3),
-                         "min_clearance_mm": b.plan["clearance"]["min_mm"]})
+                         "min_clearance_mm": b.plan.clearance.min_mm if b.plan.clearance is not None else float("nan")})
             print(rows[-1], flush=True)
     return rows
 

@@ -32,18 +32,20 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class Plan:
-    """A validated plan: the plan file's content, and the stage results when planned in this process.
+    """A validated plan: the typed plan (plan.json's model), and the stage results when planned in
+    this process.
 
     Attributes:
-        data: The plan as plan.json holds it (docs/plan_format.md), the samples as numpy arrays
-            under ``data["robot"]["trajectory"]`` (t, q, qd, qdd).
+        model: The plan (coordplan.plan.model.PlanFile, docs/plan_format.md): ``plan.model.robot.home``,
+            ``plan.model.supports[0].head_position``; its samples as numpy arrays in
+            ``plan.model.robot.trajectory`` (t, q, qd, qdd).
         bundle: Every stage's result (path, timing, fixture, schedule) when planned here; None
             for a plan read from a file.
         source: The plan file it was read from, if any.
         wall_time_s: Planning wall time [s] (0 for a plan read from a file).
     """
 
-    data: dict[str, Any]
+    model: PlanFile
     bundle: PlanBundle | None = field(default=None, repr=False, compare=False)
     source: Path | None = None
     wall_time_s: float = 0.0
@@ -51,48 +53,47 @@ class Plan:
     @property
     def makespan_s(self) -> float:
         """End of the robot's last motion home [s]."""
-        return float(self.data["makespan_s"])
+        return self.model.makespan_s
 
     @property
     def robot_idle_s(self) -> float:
         """Total time the robot waits for the fixture [s]."""
-        return float(self.data["robot_idle_s"])
+        return self.model.robot_idle_s or 0.0
 
     @property
     def mode(self) -> str:
         """``paper`` or ``fast``."""
-        return str(self.data["mode"])
+        return self.model.mode.value
 
     @property
     def holes(self) -> tuple[str, ...]:
         """Hole ids in drilling order."""
-        return tuple(h["id"] for h in sorted(self.data["holes"], key=lambda h: h["drill_start_s"]))
+        return tuple(h.id for h in sorted(self.model.holes, key=lambda h: h.drill_start_s))
 
     @property
     def lower_bound_s(self) -> float:
-        """A valid lower bound on the makespan [s] (diagnostics.lower_bound_s)."""
-        return float(self.data["diagnostics"]["lower_bound_s"])
+        """A valid lower bound on the makespan [s] (diagnostics.lower_bound_s; 0, the trivial bound,
+        for a file without one)."""
+        lb = self.model.diagnostics.lower_bound_s
+        return 0.0 if lb is None else lb
 
-    @property
-    def model(self) -> PlanFile:
-        """The plan as the typed model (coordplan.plan.model.PlanFile); its
-        ``robot.trajectory`` holds the samples as numpy arrays (t, q, qd, qdd)."""
-        from coordplan.plan.model import PlanFile
-
-        return PlanFile.model_validate(self.data)
+    def to_dict(self) -> dict[str, Any]:
+        """The plan as a plain dict in plan.json's shape, a copy to edit (e.g. to break it on purpose
+        and see ``coordplan.validate`` catch it)."""
+        return self.model.to_dict()
 
     def write(self, out_dir: str | Path, csv: bool = False) -> list[Path]:
         """Write plan.json, trajectory.npz, timings.json (and trajectory.csv with ``csv``) into ``out_dir``."""
         from coordplan.plan.io import write_plan
 
-        return write_plan(Path(out_dir), self.data, {"total_s": self.wall_time_s} if self.wall_time_s else None,
+        return write_plan(Path(out_dir), self.model, {"total_s": self.wall_time_s} if self.wall_time_s else None,
                           csv=csv)
 
     def validate(self) -> list[Violation]:
         """Re-check the plan independently (the validator of ``coordplan validate``)."""
         from coordplan.plan.validate import validate_plan
 
-        return validate_plan(self.data)
+        return validate_plan(self.model)
 
     def export(self, format: str, path: str | Path | None = None, rate_hz: float | None = None) -> str:
         """The robot's motion for a controller: ``ros2`` (JointTrajectory YAML), ``pdl2`` (COMAU C5G
@@ -107,7 +108,7 @@ class Plan:
         from coordplan.atomic import write_atomic
         from coordplan.export.from_plan import export_plan
 
-        text, _ = export_plan(self.data, format, rate_hz, "rate_hz", str(self.source) if self.source else None)
+        text, _ = export_plan(self.model, format, rate_hz, "rate_hz", str(self.source) if self.source else None)
         if path is not None:
             write_atomic(Path(path), text)
         return text
@@ -163,14 +164,14 @@ def load_plan(path: str | Path) -> Plan:
     return Plan(_load(Path(path)), None, Path(path))
 
 
-def validate(plan: Plan | dict[str, Any] | str | Path) -> list[Violation]:
-    """Every violation of a plan (a Plan, a plan dict, or a plan.json path); empty when valid."""
+def validate(plan: Plan | PlanFile | dict[str, Any] | str | Path) -> list[Violation]:
+    """Every violation of a plan (a Plan, the typed model, a plan dict, or a plan.json path); empty
+    when valid. A dict that does not fit the plan format gives one violation naming the field."""
     from coordplan.plan.validate import validate_plan
 
     if isinstance(plan, (str, Path)):
         plan = load_plan(plan)
-    data = plan.data if isinstance(plan, Plan) else plan
-    return validate_plan(data)
+    return validate_plan(plan.model if isinstance(plan, Plan) else plan)
 
 
 __all__ = ["Plan", "load_plan", "plan", "validate"]

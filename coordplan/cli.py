@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 from coordplan.errors import CoordplanError
 
 if TYPE_CHECKING:
+    from coordplan.plan.model import PlanFile
     from coordplan.problem.job import Problem
 
 EXIT_OK = 0
@@ -147,23 +148,24 @@ def _schedule_note(fs: dict[str, Any] | None) -> str:
     return f"; turn by turn kept ({fs.get('why', '')})"
 
 
-def _summary_lines(plan: dict[str, Any], timings: dict[str, float]) -> list[str]:
-    diag = plan["diagnostics"]
-    fx = diag["fixture"]
-    nlp = diag["nlp"]
-    tp = diag["time_plan"]
+def _summary_lines(plan: PlanFile, timings: dict[str, float]) -> list[str]:
+    diag = plan.diagnostics
+    fx = diag.fixture
+    nlp = diag.nlp
+    tp = diag.time_plan
+    order = diag.order or {}
     stage = "  ".join(f"{k.removesuffix('_s')} {v:.2f}" for k, v in timings.items())
     return [
-        f"plan      {plan['problem']['name']}: {plan['problem']['holes']} holes, mode {plan['mode']}",
-        f"makespan  {plan['makespan_s']:.2f} s (drilling span {plan['drilling_span_s']:.2f} s), "
-        f"robot idle {plan['robot_idle_s']:.2f} s",
+        f"plan      {plan.problem.name}: {len(plan.holes)} holes, mode {plan.mode.value}",
+        f"makespan  {plan.makespan_s:.2f} s (drilling span {plan.drilling_span_s or 0.0:.2f} s), "
+        f"robot idle {plan.robot_idle_s or 0.0:.2f} s",
         f"fixture   {fx['supports']} supports, {fx['base_steps']} base steps, locomotion {fx['locomotion_time_s']:.1f} s, "
         f"SARSA gaps {fx['sarsa_nonzero_gaps']}/{fx['sarsa_moves']} ({fx['placement']['method']})",
         f"nlp       {nlp['status']} in {nlp['iterations']} iterations, {nlp['waypoints']} waypoints, "
         f"residual {nlp['max_position_residual_mm']:.1e} mm",
         f"time plan {tp['solved']} {tp['status']}" + _schedule_note(tp.get("fixture_schedule")),
-        f"bound     makespan >= {diag['lower_bound_s']:.2f} s (gap {100 * diag['lower_bound_gap']:.1f} %; "
-        f"order: {diag['order']['order']}, {diag['order']['method']})",
+        f"bound     makespan >= {diag.lower_bound_s or 0.0:.2f} s (gap {100 * (diag.lower_bound_gap or 0.0):.1f} %; "
+        f"order: {order.get('order')}, {order.get('method')})",
         f"solvers   {stage} (s)",
     ]
 
@@ -228,7 +230,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
             print(f"violation: {v}")
         print(f"{args.plan}: {len(violations)} violation(s)", file=sys.stderr)
         return EXIT_VIOLATIONS
-    print(f"{args.plan}: valid ({len(plan['holes'])} holes, makespan {plan['makespan_s']:.2f} s)")
+    print(f"{args.plan}: valid ({len(plan.holes)} holes, makespan {plan.makespan_s:.2f} s)")
     return EXIT_OK
 
 

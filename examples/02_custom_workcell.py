@@ -31,7 +31,7 @@ def main(out: Path) -> None:
     plan = coordplan.plan(problem, mode="fast")
     print(f"{len(plan.holes)} holes at {FEED_MM_S:g} mm/s: makespan {plan.makespan_s:.1f} s")
     print("coordplan's order:", " ".join(plan.holes))
-    assert plan.data["process"]["tool_feed_mm_s"] == FEED_MM_S
+    assert plan.model.process.tool_feed_mm_s == FEED_MM_S
     assert plan.validate() == []
     plan.write(out)
     print("wrote", out / "plan.json")

@@ -26,13 +26,13 @@ def main(out: Path) -> None:
     plan.write(out)
     loaded = coordplan.load_plan(out / "plan.json")
     loaded.export("ros2", out / "trajectory.yaml", rate_hz=RATE_HZ)
-    loaded.export("pdl2", out / f"{loaded.data['problem']['name']}.pdl")
+    loaded.export("pdl2", out / f"{loaded.model.problem.name}.pdl")
     back = read_ros2_yaml((out / "trajectory.yaml").read_text())
     print(f"ROS 2: {len(back.t)} points over {back.t[-1]:.2f} s, joints {', '.join(back.joint_names)}")
-    home = np.asarray(loaded.data["robot"]["home"])
+    home = np.asarray(loaded.model.robot.home)
     assert np.abs(back.q[0] - home).max() < 1e-6, "the first point is the plan's start state (home)"
     assert abs(back.t[-1] - plan.makespan_s) < 1e-6
-    print("wrote", out / "trajectory.yaml", "and", out / f"{loaded.data['problem']['name']}.pdl")
+    print("wrote", out / "trajectory.yaml", "and", out / f"{loaded.model.problem.name}.pdl")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,7 @@ DIP_RAD = 0.2
 
 def main(out: Path) -> None:
     plan = coordplan.plan(PROBLEMS / "paper_close_even.toml", mode="fast")
-    data = plan.data
+    data = plan.to_dict()  # a plain copy to edit (plan.model is the typed, frozen plan)
     q = data["robot"]["trajectory"]["q"].copy()
     k = len(q) // 2
     q[k, 1] += DIP_RAD

@@ -37,15 +37,15 @@ def test_ros2_export_is_the_plan(planned: Path, tmp_path: Path) -> None:
     r = _cli("export", str(planned), "--format", "ros2", "--out", str(out))
     assert r.returncode == 0, r.stderr
     plan = load_plan(planned)
-    tr = plan["robot"]["trajectory"]
+    tr = plan.samples()
     back = read_ros2_yaml(out.read_text())
     assert back.joint_names == ("joint1", "joint2", "joint3", "joint4", "joint5", "joint6")
     assert back.t[0] == 0.0
-    assert np.abs(back.q[0] - np.asarray(plan["robot"]["home"])).max() <= ROS_RAD  # starts at home, at rest
+    assert np.abs(back.q[0] - np.asarray(plan.robot.home)).max() <= ROS_RAD  # starts at home, at rest
     # Every plan sample is exported, but for the earlier of two written 1e-9 s apart (one instant).
     t = tr["t"] - tr["t"][0]
     kept = np.append(np.diff(t) > TIME_S, True)
-    assert len(back.t) == kept.sum() and (~kept).sum() <= len(plan["segments"])
+    assert len(back.t) == kept.sum() and (~kept).sum() <= len(plan.segments or [])
     for a, b in ((back.q, tr["q"]), (back.qd, tr["qd"]), (back.qdd, tr["qdd"])):
         assert np.abs(a - b[kept]).max() <= ROS_RAD
     assert np.abs(back.t - t[kept]).max() <= TIME_S
@@ -57,10 +57,10 @@ def test_pdl2_export_has_every_hole_and_the_stroke_states(planned: Path, tmp_pat
     assert r.returncode == 0, r.stderr
     plan = load_plan(planned)
     prog = read_pdl2(out.read_text())
-    assert list(prog.holes) == [h["id"] for h in plan["holes"]]
-    tr = plan["robot"]["trajectory"]
+    assert list(prog.holes) == [h.id for h in plan.holes]
+    tr = plan.samples()
     t = tr["t"]
-    strokes = {k: s for k, s in enumerate(plan["segments"]) if s["kind"] == "stroke"}
+    strokes = {k: s for k, s in enumerate(plan.segments or []) if s.kind == "stroke"}
     seen = 0
     for tg in prog.targets:
         if tg.kind != "stroke":
@@ -69,7 +69,7 @@ def test_pdl2_export_has_every_hole_and_the_stroke_states(planned: Path, tmp_pat
         i = int(np.argmin(np.abs(t - tg.t_s)))
         assert abs(t[i] - tg.t_s) <= TIME_S
         assert np.abs(tg.q_deg - np.degrees(tr["q"][i])).max() <= PDL2_DEG
-        assert tg.lin_spd_m_s == pytest.approx(plan["process"]["tool_feed_mm_s"] / 1000, abs=1e-12)
+        assert tg.lin_spd_m_s == pytest.approx(plan.process.tool_feed_mm_s / 1000, abs=1e-12)
     assert seen == 2 * len(strokes)  # bottom and back up, per hole
 
 
@@ -84,22 +84,22 @@ def test_csv_export_and_resampling_keep_the_limits(planned: Path, tmp_path: Path
         assert r.returncode == 0, r.stderr
         back = read_csv(out.read_text())
         if rate is None:
-            tr = plan["robot"]["trajectory"]
+            tr = plan.samples()
             kept = np.append(np.diff(tr["t"]) > TIME_S, True)  # one instant written twice: once
             assert np.abs(back.q - tr["q"][kept]).max() <= CSV_RAD
             continue
         # On the new grid (plus every segment boundary), and within the plan's limits.
         assert np.all(np.diff(back.t) <= 1.0 / rate + TIME_S)
-        vmax = np.asarray(plan["robot"]["velocity_limits"])
-        amax = np.asarray(plan["robot"]["acceleration_limits"])
+        vmax = np.asarray(plan.robot.velocity_limits)
+        amax = np.asarray(plan.robot.acceleration_limits)
         assert (np.abs(back.qd) <= vmax * (1 + LIMIT_SLACK)).all()
         assert (np.abs(back.qdd) <= amax * (1 + LIMIT_SLACK)).all()
         # Every segment boundary is a sample, with the plan's state there.
-        tr = plan["robot"]["trajectory"]
-        for s in plan["segments"]:
-            i = int(np.argmin(np.abs(back.t - s["start_s"])))
-            assert abs(back.t[i] - s["start_s"]) <= TIME_S
-            j = int(np.argmin(np.abs(tr["t"] - s["start_s"])))
+        tr = plan.samples()
+        for s in plan.segments or []:
+            i = int(np.argmin(np.abs(back.t - s.start_s)))
+            assert abs(back.t[i] - s.start_s) <= TIME_S
+            j = int(np.argmin(np.abs(tr["t"] - s.start_s)))
             assert np.abs(back.q[i] - tr["q"][j]).max() <= CSV_RAD
 
 
@@ -124,7 +124,7 @@ def test_a_resampling_over_the_limits_is_refused_by_name(planned: Path, tmp_path
 
 
 def test_export_refuses_a_plan_without_velocities(planned: Path, tmp_path: Path) -> None:
-    plan = load_plan(planned)
+    plan = load_plan(planned).to_dict()
     tr = plan["robot"]["trajectory"]
     from coordplan.plan.io import dumps
 

@@ -82,10 +82,41 @@ def test_a_format_2_file_is_read_as_format_3(written: Path, tmp_path: Path) -> N
     shutil.copy(written.parent / "trajectory.npz", tmp_path / "trajectory.npz")
     (tmp_path / "plan.json").write_text(json.dumps(old))
     plan = load_plan(tmp_path / "plan.json")
-    assert plan["format_version"] == 3 and plan["process"]["tool_feed_mm_s"] == feed
-    assert "tool_v_mm_s" not in plan["process"]
+    assert plan.format_version == 3 and plan.process.tool_feed_mm_s == feed
+    assert "tool_v_mm_s" not in plan.process.model_dump()
     assert validate_plan(plan) == []
     old["format_version"] = 1
     (tmp_path / "plan.json").write_text(json.dumps(old))
     with pytest.raises(PlanFileError, match=r"format_version: Input should be 3"):
         load_plan(tmp_path / "plan.json")
+
+
+def _untyped(obj: object, path: str = "plan") -> list[str]:
+    """Dotted paths of keys a model holds as extras (not declared fields), through every block."""
+    from pydantic import BaseModel
+
+    out: list[str] = []
+    if isinstance(obj, BaseModel):
+        out += [f"{path}.{k}" for k in (obj.model_extra or {})]
+        for k in type(obj).model_fields:
+            out += _untyped(getattr(obj, k), f"{path}.{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            out += _untyped(v, f"{path}[{i}]")
+    return out
+
+
+@pytest.mark.parametrize("stem", ["paper_close_uneven", "skin_double"])
+def test_the_planner_builds_the_typed_model_with_every_key_declared(stem: str, tmp_path: Path) -> None:
+    """make_plan returns the model itself, and every key it writes is a declared, typed field (the
+    extras the model tolerates are for other writers' files); written and read back, it is equal."""
+    import coordplan.api
+
+    p = coordplan.api.plan(PROBLEMS / f"{stem}.toml", mode="fast")
+    assert isinstance(p.model, PlanFile) and p.bundle is not None and p.bundle.plan is p.model
+    assert _untyped(p.model) == []
+    p.write(tmp_path)
+    back = load_plan(tmp_path / "plan.json")
+    assert back.file_dict() == json.loads((tmp_path / "plan.json").read_text())
+    for k, v in p.model.samples().items():
+        assert float(abs(back.samples()[k] - v).max()) <= 1e-9, k  # the file's 1e-9 quantum

@@ -137,7 +137,7 @@ def test_optimize_is_never_worse_than_the_table_order() -> None:
 
     opt = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="optimize")
     keep = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="keep")
-    o = opt.data["diagnostics"]["order"]
+    o = opt.model.diagnostics.order or {}
     assert opt.makespan_s <= keep.makespan_s + 1e-6
     assert o["order"] == "optimize" and len(o["compared"]) == 3  # the tour, the table's, the searched order
     assert min(c["makespan_s"] for c in o["compared"]) == pytest.approx(opt.makespan_s, abs=1e-9)

@@ -13,7 +13,7 @@ from conftest import JOBS, PROBLEMS, run_cli
 from coordplan.errors import PlanFileError
 from coordplan.kinematics import tool_pose
 from coordplan.plan import PlanSettings, load_plan, make_plan, validate_plan, write_plan
-from coordplan.plan.io import SCHEMA_PATH, TIMING_KEYS, _split_trajectory, check_schema, dumps, split_timings
+from coordplan.plan.io import SCHEMA_PATH, TIMING_KEYS, check_schema, dumps, plan_json, split_timings
 from coordplan.problem import load_problem
 from coordplan.schedule import paper_engagement_times
 from coordplan.timing import Mode, TimingSettings
@@ -70,8 +70,8 @@ def test_paper_mode_reproduces_eq12_13(name: str, bundles) -> None:
     pr, b = bundles[(name, Mode.PAPER)]
     home = tool_pose(pr.workcell.robot.chain, np.array(pr.workcell.robot.home))[0]
     expected = paper_engagement_times(pr, (home[0], home[1]), [s.holes for s in b.fixture.supports])
-    got = [s["engaged_s"] for s in b.plan["supports"]]
-    assert b.plan["robot_idle_s"] == 0.0
+    got = [s.engaged_s for s in b.plan.supports]
+    assert b.plan.robot_idle_s == 0.0
     assert np.max(np.abs(np.array(got) - np.array(expected))) < EQ12_TOL_S
 
 
@@ -79,7 +79,7 @@ def test_fast_mode_at_least_twice_as_fast_as_the_real_planner(bundles) -> None:
     # The real SwarmItFIX planner: 221.9 s (M3) and 361.4 s (50x100), first drill start to last drill end.
     for name, real in (("mrroc_m3", 221.915), ("mrroc_50x100", 361.425)):
         _, b = bundles[(name, Mode.FAST)]
-        assert b.plan["drilling_span_s"] <= real / 2
+        assert b.plan.drilling_span_s <= real / 2
 
 
 def test_paper_mode_matches_the_real_planners_span(bundles) -> None:
@@ -88,9 +88,9 @@ def test_paper_mode_matches_the_real_planners_span(bundles) -> None:
     # real planner's clock (x, y run length) ignores: within 0.05 s. The real figure is rounded
     # to the millisecond: 1 ms slack.
     _, b = bundles[("mrroc_50x100", Mode.PAPER)]
-    assert b.plan["drilling_span_s"] <= 361.425 + 0.001
+    assert b.plan.drilling_span_s <= 361.425 + 0.001
     _, b = bundles[("mrroc_m3", Mode.PAPER)]
-    assert b.plan["drilling_span_s"] <= 221.915 + 0.05
+    assert b.plan.drilling_span_s <= 221.915 + 0.05
 
 
 @pytest.fixture(scope="module")
@@ -200,12 +200,13 @@ def test_written_plan_round_trips(tmp_path: Path, bundles) -> None:
 def test_full_schema_on_a_small_plan(bundles) -> None:
     import jsonschema
 
-    plan, _ = split_timings(bundles[("paper_close_uneven", Mode.FAST)][1].plan)
+    model = bundles[("paper_close_uneven", Mode.FAST)][1].plan
+    plan, _ = split_timings(model)
     schema = json.loads(SCHEMA_PATH.read_text())
     jsonschema.validate(json.loads(dumps(plan)), schema)  # samples inline
-    stripped, data = _split_trajectory(plan)
-    jsonschema.validate(json.loads(dumps(stripped)), schema)  # as written: a reference to trajectory.npz
-    assert data is not None and stripped["robot"]["trajectory"]["file"] == "trajectory.npz"
+    written, data = plan_json(model)
+    jsonschema.validate(json.loads(dumps(split_timings(written)[0])), schema)  # as written: a reference to trajectory.npz
+    assert data is not None and written["robot"]["trajectory"]["file"] == "trajectory.npz"
 
 
 @pytest.mark.parametrize("name", ["paper_sparse", "mrroc_m3"])
@@ -217,7 +218,7 @@ def test_assignment_milp(name: str, bundles) -> None:
     plan, _ = split_timings(b.plan)
     assert validate_plan(plan) == []
     assert plan["diagnostics"]["time_plan"]["solved"].startswith("MILP (optimal")
-    turn = rr.plan["diagnostics"]["time_plan"]["fixture_schedule"]["turn_by_turn_makespan_s"]
+    turn = rr.plan.diagnostics.time_plan["fixture_schedule"]["turn_by_turn_makespan_s"]
     assert plan["makespan_s"] <= turn + 1e-6  # never worse than turn by turn
     # The MILP itself: one agent per support, the first n supports on agents 0..n-1, and its
     # (optimistic, pin-free) makespan no longer than the exact turn-by-turn plan's.
@@ -240,7 +241,7 @@ def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, bundles) -> Non
     ref = json.loads((tmp_path / "plan.json").read_text())["robot"]["trajectory"]
     assert ref["file"] == "trajectory.npz" and ref["samples"] == len(b.trajectory.t)
     plan = load_plan(tmp_path / "plan.json")
-    tr = plan["robot"]["trajectory"]
+    tr = plan.samples()
     for k in ("t", "q", "qd", "qdd"):
         want = np.round(getattr(b.trajectory, k), 9)
         assert np.abs(tr[k] - want).max() <= QUANTUM * 1e-3, k  # integers in 1e-9 units: exact

@@ -155,8 +155,8 @@ def run_task(task: Task) -> list[dict[str, Any]]:
         t0 = time.perf_counter()
         bundle = make_plan(pr, PlanSettings(path=path_settings, timing=ts))
         row("plan", time.perf_counter() - t0, {
-            "makespan_s": bundle.plan["makespan_s"], "drilling_span_s": bundle.plan["drilling_span_s"],
-            "robot_idle_s": bundle.plan["robot_idle_s"], "stage_times_s": bundle.stage_times,
+            "makespan_s": bundle.plan.makespan_s, "drilling_span_s": bundle.plan.drilling_span_s,
+            "robot_idle_s": bundle.plan.robot_idle_s, "stage_times_s": bundle.stage_times,
             "supports": len(bundle.fixture.supports), "base_steps": bundle.fixture.base_steps,
             "peak_memory_mb": peak_memory_mb()})
     except CoordplanError as exc:

@@ -1,4 +1,4 @@
-"""From a plan (as ``load_plan`` returns it, or a PlanBundle's dict) to the exports' input, and the
+"""From a plan (the typed model, as ``load_plan`` or make_plan gives it) to the exports' input, and the
 check of a resampled trajectory against the plan's joint limits.
 
 ``coordplan export`` runs: load_plan -> ``trajectory_from_plan`` -> (``resample_trajectory`` at
@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
-from typing import Any
 
 import numpy as np
 
 from coordplan.export.model import URDF_JOINT_NAMES, ExportError, ExportSegment, ExportTrajectory
+from coordplan.plan.model import PlanFile
 from coordplan.violation import Violation
 
 #: Slack on the joint limits for a resampled trajectory [fraction of the limit] (assumption: the
@@ -29,65 +29,70 @@ ANGLE_SLACK_RAD = 1e-6
 FORMATS = ("ros2", "pdl2", "csv")
 
 
-def trajectory_from_plan(plan: dict[str, Any]) -> ExportTrajectory:
+def trajectory_from_plan(plan: PlanFile) -> ExportTrajectory:
     """The plan's samples and segment table as an ExportTrajectory.
 
     Raises:
         ExportError: the plan has no velocities and accelerations (a plan file of format 1, or a
             hand-made one with t and q only), or its segments do not fit its samples.
     """
-    tr = plan["robot"]["trajectory"]
+    tr = plan.samples()
     missing = [k for k in ("qd", "qdd") if k not in tr]
     if missing:
         raise ExportError(f"robot.trajectory.{missing[0]}", None,
                           "the plan has no joint velocities/accelerations (plan it again with this coordplan)")
-    t = np.asarray(tr["t"], dtype=float)
-    q, qd, qdd = (np.asarray(tr[k], dtype=float) for k in ("q", "qd", "qdd"))
+    t, q, qd, qdd = tr["t"], tr["q"], tr["qd"], tr["qdd"]
     # A segment's end and the next one's start can be two samples 1e-9 s apart (each rounded to
     # the file's 1e-9 s on its own); a controller needs them as one: keep the later (its state is
     # the next segment's, as at every shared instant).
     keep = np.append(np.diff(t) > SNAP_S, True)
     t, q, qd, qdd = t[keep], q[keep], qd[keep], qdd[keep]
-    holes = {h["id"]: h for h in plan.get("holes", [])}
-    dwell = float(plan.get("process", {}).get("dwell_s", 0.0))
+    holes = {h.id: h for h in plan.holes}
+    dwell = plan.process.dwell_s
+
     def snap(x: float) -> float:
         # Boundaries are rounded to 1e-9 s on their own in plan.json; put each on its sample.
         i = int(np.clip(np.searchsorted(t, x), 1, len(t) - 1))
         j = i - 1 if abs(t[i - 1] - x) <= abs(t[i] - x) else i
         return float(t[j]) if abs(t[j] - x) <= SNAP_S else x
 
+    if plan.segments is None:
+        raise ExportError("segments", None, "the plan has no segment table (plan it again with this coordplan)")
     segs = []
-    for s in plan["segments"]:
-        kind = s["kind"]
-        hole = s.get("hole") or ""
-        tcp = holes.get(hole, {}).get("position") if kind == "stroke" else None
-        segs.append(ExportSegment(kind, hole, snap(float(s["start_s"])), snap(float(s["end_s"])), s.get("method", ""),
+    for s in plan.segments:
+        kind = s.kind.value
+        hole = holes.get(s.hole) if kind == "stroke" else None
+        segs.append(ExportSegment(kind, s.hole, snap(s.start_s), snap(s.end_s), s.method,
                                   dwell_s=dwell if kind == "stroke" else 0.0,
-                                  tcp_bottom_mm=tuple(tcp) if tcp is not None else None))
-    name = str(plan.get("problem", {}).get("name", "coordplan"))
+                                  tcp_bottom_mm=_xyz(hole.position) if hole is not None else None))
     return ExportTrajectory(URDF_JOINT_NAMES, t - t[0], q, qd, qdd,
                             tuple(_shift(s, float(t[0])) for s in segs),
-                            float(plan["process"]["tool_feed_mm_s"]), program_name=name,
-                            source_problem=str(plan.get("problem", {}).get("path", "")),
-                            coordplan_version=str(plan.get("coordplan_version", "")))
+                            plan.process.tool_feed_mm_s, program_name=plan.problem.name,
+                            source_problem=plan.problem.path, coordplan_version=plan.coordplan_version or "")
+
+
+def _xyz(p: list[float]) -> tuple[float, float, float]:
+    return (p[0], p[1], p[2])
 
 
 def _shift(s: ExportSegment, t0: float) -> ExportSegment:
     return replace(s, start_s=s.start_s - t0, end_s=s.end_s - t0)
 
 
-def check_against_limits(traj: ExportTrajectory, plan: dict[str, Any]) -> list[Violation]:
+def check_against_limits(traj: ExportTrajectory, plan: PlanFile) -> list[Violation]:
     """Joint positions, speeds and accelerations of ``traj`` against the plan's limits.
 
     Returns:
         One violation per joint and quantity over its limit (its worst time, value, limit); empty
         when within.
     """
-    robot = plan["robot"]
+    robot = plan.robot
     out = []
-    lim = np.asarray(robot["joint_limits"], dtype=float)
-    checks = [("position", traj.q, None), ("speed", traj.qd, np.asarray(robot["velocity_limits"], dtype=float)),
-              ("acceleration", traj.qdd, np.asarray(robot["acceleration_limits"], dtype=float))]
+    lim = np.asarray(robot.joint_limits, dtype=float)
+    if robot.acceleration_limits is None:
+        raise ExportError("robot.acceleration_limits", None, "the plan has none: a resampled motion cannot be checked")
+    checks = [("position", traj.q, None), ("speed", traj.qd, np.asarray(robot.velocity_limits, dtype=float)),
+              ("acceleration", traj.qdd, np.asarray(robot.acceleration_limits, dtype=float))]
     for what, x, bound in checks:
         for j in range(x.shape[1]):
             if bound is None:
@@ -103,7 +108,7 @@ def check_against_limits(traj: ExportTrajectory, plan: dict[str, Any]) -> list[V
     return out
 
 
-def export_plan(plan: dict[str, Any], format: str, rate_hz: float | None = None, rate_field: str = "rate_hz",
+def export_plan(plan: PlanFile, format: str, rate_hz: float | None = None, rate_field: str = "rate_hz",
                 source: str | None = None) -> tuple[str, ExportTrajectory]:
     """The plan's motion as ``format`` text (and the trajectory written), resampled at ``rate_hz``
     [Hz] and checked against the plan's limits when given.

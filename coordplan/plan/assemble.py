@@ -1,8 +1,9 @@
 """Run every stage and assemble the plan: problem -> path -> timing; -> fixture; -> time plan -> plan.
 
-The plan is a plain dict in the documented file format (docs/plan_format.md, plan.schema.json),
-mm, rad and s, world frame. :func:`make_plan` validates it with the same checks as
-``coordplan validate`` before returning it; a plan that fails raises ValidationError.
+The plan is the typed model of the file format (coordplan.plan.model.PlanFile; docs/plan_format.md),
+mm, rad and s, world frame, each block built from the stages' results. :func:`make_plan` validates
+it with the same checks as ``coordplan validate`` before returning it; a plan that fails raises
+ValidationError.
 """
 
 from __future__ import annotations
@@ -21,8 +22,10 @@ from coordplan.errors import InfeasibleError, ProblemError, ValidationError
 from coordplan.fixture import FixturePlan, plan_fixture
 from coordplan.fixture.pkm import PKM_RANGE_RAD
 from coordplan.fixture.planner import place_supports
+from coordplan.fixture.result import Action, ActionKind
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.manipulator import PathResult, solve_path
+from coordplan.plan import model as M
 from coordplan.plan.model import FORMAT_VERSION
 from coordplan.plan.order import Ordering, in_order, order_problem, tour_bound
 from coordplan.plan.settings import PlanSettings
@@ -60,9 +63,10 @@ def _rl(a: Any) -> list[Any]:
 
 @dataclass
 class PlanBundle:
-    """Everything one run produced: the plan dict, the sampled trajectory and each stage's result."""
+    """Everything one run produced: the plan (the typed model of plan.json), the sampled trajectory
+    and each stage's result."""
 
-    plan: dict[str, Any]
+    plan: M.PlanFile
     trajectory: Trajectory
     path: PathResult
     timing: RobotTiming
@@ -71,64 +75,59 @@ class PlanBundle:
     stage_times: dict[str, float] = field(default_factory=dict)
 
 
-def _pins(problem: Problem) -> list[dict[str, Any]]:
-    b = problem.workcell.bench
-    return [{"row": r, "col": c, "xy": _rl(b.pin_xy(r, c))} for r, c in b.pins()]
-
-
-def _sheet_block(problem: Problem) -> dict[str, Any]:
+def _sheet_block(problem: Problem) -> M.SheetInfo:
     sh = problem.sheet
     surf = sh.surface
-    return {"outline": _rl(sh.outline), "height_mm": _r(sh.height), "thickness_mm": _r(sh.thickness),
-            "surface": {"kind": "polynomial", "degree": surf.degree, "coefficients_mm": _rl(surf.coefficients),
-                        "centre_mm": _rl(surf.centre), "scale_mm": _r(surf.scale),
-                        "note": sh.shape_note or "flat: the plane z = height_mm"},
-            **({"mesh": {"source": sh.mesh.source, "vertices_mm": _rl(sh.mesh.vertices), "faces": sh.mesh.faces.tolist(),
-                         "fit_max_residual_mm": _r(sh.mesh.fit.max_residual)}} if sh.mesh is not None else {})}
+    mesh = {} if sh.mesh is None else {"mesh": M.Mesh(
+        source=sh.mesh.source, vertices_mm=_rl(sh.mesh.vertices), faces=sh.mesh.faces.tolist(),
+        fit_max_residual_mm=_r(sh.mesh.fit.max_residual))}
+    return M.SheetInfo(
+        outline=_rl(sh.outline), height_mm=_r(sh.height), thickness_mm=_r(sh.thickness),
+        surface=M.Surface(kind="polynomial", degree=surf.degree, coefficients_mm=_rl(surf.coefficients),
+                          centre_mm=_rl(surf.centre), scale_mm=_r(surf.scale),
+                          note=sh.shape_note or "flat: the plane z = height_mm"), **mesh)
 
 
-def _hole_table(problem: Problem) -> list[dict[str, Any]]:
+def _hole_table(problem: Problem) -> list[M.HoleRow]:
     """The job's holes as the user gave them (z and the normal only where the table has them):
     the validator checks the drilling against these, not against the planner's copy in holes[]."""
     out = []
     for h in problem.job.holes:
-        row: dict[str, Any] = {"id": h.id, "x_mm": _r(h.x), "y_mm": _r(h.y)}
+        given: dict[str, Any] = {}
         if h.z is not None:
-            row["z_mm"] = _r(h.z)
+            given["z_mm"] = _r(h.z)
         if h.normal is not None:
-            row["normal"] = _rl(h.normal)
-        out.append(row)
+            given["normal"] = _rl(h.normal)
+        out.append(M.HoleRow(id=h.id, x_mm=_r(h.x), y_mm=_r(h.y), **given))
     return out
 
 
-def _bench_block(problem: Problem) -> dict[str, Any]:
+def _bench_block(problem: Problem) -> M.BenchInfo:
     b = problem.workcell.bench
-    return {"pitch_mm": _r(b.pitch), "rows": b.rows, "cols": b.cols, "pins": _pins(problem), "pin_z_mm": _r(b.pin_z),
-            "plate_mm": _rl(b.plate), "plate_thickness_mm": _r(b.plate_thickness), "pin_radius_mm": _r(b.pin_radius),
-            "pin_height_mm": _r(b.pin_height)}
+    return M.BenchInfo(pitch_mm=_r(b.pitch), rows=b.rows, cols=b.cols,
+                       pins=[M.BenchPin(row=r, col=c, xy=_rl(b.pin_xy(r, c))) for r, c in b.pins()],
+                       pin_z_mm=_r(b.pin_z), plate_mm=_rl(b.plate), plate_thickness_mm=_r(b.plate_thickness),
+                       pin_radius_mm=_r(b.pin_radius), pin_height_mm=_r(b.pin_height))
 
 
-def _robot_block(problem: Problem, traj: Trajectory, eta: float) -> dict[str, Any]:
+def _robot_block(problem: Problem, traj: Trajectory, eta: float) -> M.RobotInfo:
     r = problem.workcell.robot
-    return {
-        "name": r.name,
-        "dh": [{"theta_offset_rad": _r(d.theta_offset), "d_mm": _r(d.d), "a_mm": _r(d.a), "alpha_rad": _r(d.alpha)}
-               for d in r.dh],
-        "tool": _rl(r.tool_in_flange),
-        "tool_pose": {"xyz_mm": _rl(r.tool.xyz), "rpy_rad": _rl(r.tool.rpy)},
-        "bodies": [{"name": b.name, "frame": b.frame, "shape": b.shape.value, "a_mm": _rl(b.a), "b_mm": _rl(b.b),
-                    "radius_mm": _r(b.radius), "cutting": b.cutting} for b in r.all_bodies],
-        "base_in_world": _rl(r.base_in_world),
-        "joint_limits": [[_r(lo), _r(hi)] for lo, hi in zip(r.lower_effective, r.upper)],
-        "velocity_limits": _rl(r.velocity),
-        "acceleration_limits": _rl(r.acceleration),
-        "jerk_limits": _rl(r.jerk),
-        "home": _rl(r.home),
-        "eta": _r(eta),
+    return M.RobotInfo(
+        name=r.name,
+        dh=[M.DHRow(theta_offset_rad=_r(d.theta_offset), d_mm=_r(d.d), a_mm=_r(d.a), alpha_rad=_r(d.alpha))
+            for d in r.dh],
+        tool=_rl(r.tool_in_flange),
+        tool_pose=M.ToolPose(xyz_mm=_rl(r.tool.xyz), rpy_rad=_rl(r.tool.rpy)),
+        bodies=[M.Body(name=b.name, frame=b.frame, shape=b.shape.value, a_mm=_rl(b.a), b_mm=_rl(b.b),
+                       radius_mm=_r(b.radius), cutting=b.cutting) for b in r.all_bodies],
+        base_in_world=_rl(r.base_in_world),
+        joint_limits=[[_r(lo), _r(hi)] for lo, hi in zip(r.lower_effective, r.upper)],
+        velocity_limits=_rl(r.velocity), acceleration_limits=_rl(r.acceleration), jerk_limits=_rl(r.jerk),
+        home=_rl(r.home), eta=_r(eta),
         # The sampled arrays themselves (rounded to 1e-9 and read-only, timing/trajectory.py);
         # write_plan stores them in trajectory.npz beside plan.json.
-        "trajectory": {"t": traj.t, "q": traj.q, "qd": traj.qd, "qdd": traj.qdd},
-    }
+        trajectory=M.SampledTrajectory(t=traj.t, q=traj.q, qd=traj.qd, qdd=traj.qdd),
+    )
 
 
 def _order_block(ordering: Ordering, timing: RobotTiming, path: PathResult, settings: PlanSettings,
@@ -382,94 +381,90 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     if not tchecks.ok:
         raise ValidationError(tchecks.violations)
     times["trajectory_s"] = time.perf_counter() - t4
-    plan = _assemble(problem, settings, path, timing, fixture, sched, traj, tchecks, times)
-    plan["diagnostics"]["order"] = _order_block(ordering, timing, path, settings, problem.workcell.robot, asked)
+    order = _order_block(ordering, timing, path, settings, problem.workcell.robot, asked)
     if refused:
-        plan["diagnostics"]["order"]["refused_orders"] = refused
+        order["refused_orders"] = refused
     if compared:
-        plan["diagnostics"]["order"]["compared"] = compared
+        order["compared"] = compared
     if search_info is not None:
-        plan["diagnostics"]["order"]["fixture_search"] = search_info
-    lb = plan["diagnostics"]["order"]["robot_alone_bound_s"]
-    method = plan["diagnostics"]["order"]["bound_method"]
-    if joint_info is not None:
-        plan["diagnostics"]["time_plan"]["fixture_schedule"] = joint_info
-        fb = joint_info.get("bound_s")
-        if fb is not None and lb < fb <= plan["makespan_s"] + LP_ROUND_OFF_S:
-            lb = fb
-            method = f"{joint_info['bound_method']} ({joint_info['bound_scope']}), above the {method}"
-    plan["diagnostics"]["lower_bound_s"] = lb
-    plan["diagnostics"]["lower_bound_method"] = method
-    plan["diagnostics"]["lower_bound_gap"] = _r((plan["makespan_s"] - lb) / plan["makespan_s"])
+        order["fixture_search"] = search_info
+    plan = _assemble(problem, settings, path, timing, fixture, sched, traj, tchecks, order, joint_info)
     t5 = time.perf_counter()
     say("validation")
-    from coordplan.plan.io import check_schema
     from coordplan.plan.validate import validate_plan_report
 
-    check_schema(plan, "the planned plan")  # the typed model (a misfit is a planner bug, named by field)
-
-    violations, report = validate_plan_report(plan)
+    violations, report = validate_plan_report(plan.to_dict())  # SHIM until the typed validator
     times["validation_s"] = time.perf_counter() - t5
-    plan["diagnostics"]["stage_times_s"] = {k: _r(v) for k, v in times.items()}
+    stage_times = {k: _r(v) for k, v in times.items()}
     if violations:
         raise ValidationError(violations)
+    update: dict[str, Any] = {}
+    diag_update: dict[str, Any] = {"stage_times_s": stage_times}
     if report is not None:
         summary = report.summary()
-        plan["clearance"] = {"min_mm": _r(summary["min_mm"]), "time_s": _r(summary["time_s"]), "body": summary["body"],
-                             "obstacle": summary["obstacle"], "checked_by": summary["checked_by"],
-                             "by_obstacle": {k: {"min_mm": _r(v["min_mm"]), "time_s": _r(v["time_s"]), "body": v["body"],
-                                                 "obstacle": v["obstacle"]} for k, v in sorted(summary["by_obstacle"].items())}}
-        plan["diagnostics"]["collision_pass"] = {"coal_calls": summary["coal_calls"], "samples": summary["samples"],
-                                                 "pairs_within_mm": summary["pairs_within_mm"]}
+
+        def closest(v: dict[str, Any]) -> M.Clearance:
+            return M.Clearance(min_mm=_r(v["min_mm"]), time_s=_r(v["time_s"]), body=v["body"], obstacle=v["obstacle"])
+
+        update["clearance"] = M.ClearanceSummary(
+            **closest(summary).model_dump(), checked_by=summary["checked_by"],
+            by_obstacle={k: closest(v) for k, v in sorted(summary["by_obstacle"].items())})
+        diag_update["collision_pass"] = {"coal_calls": summary["coal_calls"], "samples": summary["samples"],
+                                         "pairs_within_mm": summary["pairs_within_mm"]}
+    # The validator's measurements join the checked plan (copies: the model is frozen).
+    plan = plan.model_copy(update={**update, "diagnostics": plan.diagnostics.model_copy(update=diag_update)})
     return PlanBundle(plan, traj, path, timing, fixture, sched, times)
 
 
+def _base_step(a: Action, start: float) -> M.BaseStep:
+    """A swing-and-dock step as the plan file gives it (pivot, k, the base's pins before and after)."""
+    assert a.step is not None and a.from_pins is not None and a.to_pins is not None, "a SAD step names its pins"
+    return M.BaseStep(pivot=list(a.step.pivot), k=a.step.k, angle_deg=60 * a.step.k,
+                      from_pins=[list(p) for p in a.from_pins], to_pins=[list(p) for p in a.to_pins],
+                      start_s=_r(start), end_s=_r(start + a.duration))
+
+
 def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing: RobotTiming,
-              fixture: FixturePlan, sched: Schedule, traj: Trajectory, tchecks: TrajectoryChecks, times: dict[str, float]
-              ) -> dict[str, Any]:
+              fixture: FixturePlan, sched: Schedule, traj: Trajectory, tchecks: TrajectoryChecks,
+              order: dict[str, Any], joint_info: dict[str, Any] | None) -> M.PlanFile:
+    """The plan as the typed model, every block built from the stages' results (validated by the
+    model as it is built: a misfit is a planner bug, named by field)."""
     wc = problem.workcell
     proc, fx = wc.process, wc.fixture
     seg_rows = traj.segments
-    holes = []
     stroke_rows = {r.hole_id: r for r in seg_rows if r.kind == "stroke"}
     ramp_of = {s.hole_id: s.ramps for s in timing.segments if s.kind == "stroke"}
+    holes = []
     for h in problem.job.holes:
         row = stroke_rows[h.id]
         rp = ramp_of.get(h.id)
         ta = proc.tool_feed / rp.a if rp is not None and rp.any else 0.0
-        holes.append({"id": h.id, "position": _rl([h.x, h.y, problem.hole_z(h)]), "normal": _rl(problem.hole_normal(h)),
-                      "drill_start_s": _r(row.start), "drill_end_s": _r(row.end),
-                      "ramps_s": {"start": _r(ta if rp is not None and rp.start else 0.0),
-                                  "bottom": _r(ta if rp is not None and rp.bottom else 0.0),
-                                  "end": _r(ta if rp is not None and rp.end else 0.0)}})
-    supports = []
-    for s, (eng, rel) in zip(fixture.supports, sched.engaged):
-        supports.append({"index": s.index, "agent": s.agent, "head_position": _rl(s.head),
-                         "base_pins": [list(p) for p in s.base], "pkm_theta_rad": _r(s.pkm_theta),
-                         "pkm_rotation_rad": _r(s.pkm_rotation), "head_yaw_rad": _r(s.head_yaw),
-                         "engaged_s": _r(eng), "released_s": _r(rel),
-                         "holes": [problem.job.holes[i].id for i in s.holes]})
+        holes.append(M.HoleResult(
+            id=h.id, position=_rl([h.x, h.y, problem.hole_z(h)]), normal=_rl(problem.hole_normal(h)),
+            drill_start_s=_r(row.start), drill_end_s=_r(row.end),
+            ramps_s=M.Ramps(start=_r(ta if rp is not None and rp.start else 0.0),
+                            bottom=_r(ta if rp is not None and rp.bottom else 0.0),
+                            end=_r(ta if rp is not None and rp.end else 0.0))))
+    supports = [M.Support(index=s.index, agent=s.agent, head_position=_rl(s.head), base_pins=[list(p) for p in s.base],
+                          pkm_theta_rad=_r(s.pkm_theta), pkm_rotation_rad=_r(s.pkm_rotation),
+                          head_yaw_rad=_r(s.head_yaw), engaged_s=_r(eng), released_s=_r(rel),
+                          holes=[problem.job.holes[i].id for i in s.holes])
+                for s, (eng, rel) in zip(fixture.supports, sched.engaged)]
     base_moves = []
     actions_out = []
     for mi, mv in enumerate(fixture.moves):
         starts = sched.action_starts[mi]
-        acts = []
-        for a, st in zip(mv.actions, starts):
-            acts.append({"name": a.name, "start_s": _r(st), "end_s": _r(st + a.duration)})
-        actions_out.append({"agent": mv.agent, "to_support": mv.to_support, "from_support": mv.from_support,
-                            "actions": acts})
-        steps = [(a, st) for a, st in zip(mv.actions, starts) if a.name == "sad-step"]
+        actions_out.append(M.FixtureActions(
+            agent=mv.agent, to_support=mv.to_support, from_support=mv.from_support,
+            actions=[M.FixtureAction(name=a.name, start_s=_r(st), end_s=_r(st + a.duration))
+                     for a, st in zip(mv.actions, starts)]))
+        steps = [_base_step(a, st) for a, st in zip(mv.actions, starts) if a.name == ActionKind.SAD_STEP]
         if steps:
-            base_moves.append({
-                "agent": mv.agent, "to_support": mv.to_support,
-                "planned_by": mv.learning.used if mv.learning is not None else "dijkstra",
-                "start_s": _r(steps[0][1]), "end_s": _r(steps[-1][1] + steps[-1][0].duration),
-                "from_pins": [list(p) for p in steps[0][0].from_pins],  # type: ignore[union-attr]
-                "to_pins": [list(p) for p in steps[-1][0].to_pins],  # type: ignore[union-attr]
-                "steps": [{"pivot": list(a.step.pivot), "k": a.step.k, "angle_deg": 60 * a.step.k,  # type: ignore[union-attr]
-                           "from_pins": [list(p) for p in a.from_pins], "to_pins": [list(p) for p in a.to_pins],  # type: ignore[union-attr]
-                           "start_s": _r(st), "end_s": _r(st + a.duration)} for a, st in steps],
-            })
+            base_moves.append(M.BaseMove(
+                agent=mv.agent, to_support=mv.to_support,
+                planned_by=mv.learning.used if mv.learning is not None else "dijkstra",
+                start_s=steps[0].start_s, end_s=steps[-1].end_s, from_pins=steps[0].from_pins,
+                to_pins=steps[-1].to_pins, steps=steps))
     strokes = [r for r in seg_rows if r.kind == "stroke"]
     home_p = tool_pose(wc.robot.chain, np.array(wc.robot.home))[0]
     learning = [{"agent": mv.agent, "to_support": mv.to_support, "sarsa_s": _r(mv.learning.sarsa_duration),
@@ -480,60 +475,65 @@ def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing
     nlp = path.summary()
     nlp["history"] = {k: _rl(v) for k, v in path.history.items()}
     nlp["per_waypoint"] = {k: _rl(v) for k, v in nlp["per_waypoint"].items()}
-    return {
-        "format": "coordplan-plan",
-        "format_version": FORMAT_VERSION,
-        "coordplan_version": __version__,
-        "units": {"length": "mm", "time": "s", "angle": "rad", "frame": "world: origin at the bench's front-right corner, z up"},
-        "mode": settings.mode.value,
-        "makespan_s": _r(sched.makespan),
-        "drilling_span_s": _r(strokes[-1].end - strokes[0].start),
-        "robot_idle_s": _r(sched.robot_idle) if sched.robot_idle > IDLE_FLOOR_S else 0.0,
-        "problem": {"name": problem.name, "path": problem.source, "holes": len(problem.job.holes),
-                    "hole_table": _hole_table(problem)},
-        "robot": _robot_block(problem, traj, settings.path.eta),
-        "holes": holes,
-        "process": {"tool_feed_mm_s": _r(proc.tool_feed), "safe_d_mm": _r(proc.safe_d),
-                    "max_support_d_mm": _r(proc.max_support_d), "clearance_mm": _r(proc.clearance),
-                    "drill_depth_mm": _r(proc.drill_depth), "dwell_s": _r(proc.dwell),
-                    "position_tolerance_mm": _r(proc.position_tolerance),
-                    "axis_tolerance_rad": _r(proc.axis_tolerance), "feed_tolerance": _r(settings.timing.feed_tolerance),
-                    "edge_margin_mm": _r(proc.edge_margin), "hole_diameter_mm": _r(proc.hole_diameter)},
-        "sheet": _sheet_block(problem),
-        "bench": _bench_block(problem),
-        "fixture": {"agents": fx.agents, "head_side_mm": _r(fx.head_side), "reach_mm": [_r(fx.reach_min), _r(fx.reach_max)],
-                    "sad_fixed_s": _r(fx.timing.sad_fixed), "sad_per_60deg_s": _r(fx.timing.sad_per_60deg),
-                    "max_steps": fx.max_steps, "release_s": _r(fx.timing.release), "to_park_s": _r(fx.timing.to_park),
-                    "to_approach_s": _r(fx.timing.to_approach), "engage_s": _r(fx.timing.engage),
-                    "base_height_mm": _r(fx.base_height), "pkm_radius_mm": _r(fx.pkm_radius),
-                    "head_height_mm": _r(fx.head_height), "head_z_mm": [_r(fx.head_z_min), _r(fx.head_z_max)],
-                    "pkm_range_rad": _rl(PKM_RANGE_RAD), "pkm_rotation_fixed_s": _r(fx.timing.pkm_rotation_fixed),
-                    "pkm_rotation_per_rad_s": _r(fx.timing.pkm_rotation_per_rad),
-                    "head_separation_mm": _r(fx.head_separation(settings.fixture.head_separation))},
-        "collision": {"clearance_mm": _r(wc.collision.clearance), "bit_clearance_mm": _r(wc.collision.bit_clearance),
-                      "self_clearance_mm": _r(wc.collision.self_clearance)},
-        "segments": [{"kind": r.kind, "hole": r.hole_id, "start_s": _r(r.start), "end_s": _r(r.end), "method": r.method}
-                     for r in seg_rows],
-        "supports": supports,
-        "base_moves": base_moves,
-        "fixture_actions": actions_out,
-        "diagnostics": {
-            "nlp": nlp,
-            "timing": {**timing.summary(), "checks": {
-                "max_velocity_ratio": tchecks.max_velocity_ratio, "max_acceleration_ratio": tchecks.max_acceleration_ratio,
-                "max_jerk_ratio": tchecks.max_jerk_ratio, "max_feed_error": tchecks.max_feed_error,
-                "max_waypoint_error_mm": tchecks.max_waypoint_error,
-                "min_clearance_mm": _r(tchecks.min_clearance), "min_clearance_time_s": _r(tchecks.min_clearance_time),
-                "min_clearance_body": tchecks.min_clearance_body, "min_bit_height_mm": _r(tchecks.min_bit_height)}},
-            "fixture": fixture.summary(),
-            "sarsa": learning,
-            "time_plan": {"solved": sched.problem_kind, "status": sched.status.value, "makespan_s": _r(sched.makespan),
-                          "robot_idle_s": _r(sched.robot_idle), "solve_time_s": sched.solve_time,
-                          "critical": sched.critical[:50],
-                          "waits": [{"before_segment": k, "wait_s": _r(w)} for k, w in enumerate(sched.waits) if w > LP_ROUND_OFF_S]},
-            "home_tcp_mm": _rl(home_p),
-        },
-    }
+    makespan = _r(sched.makespan)
+    time_plan: dict[str, Any] = {
+        "solved": sched.problem_kind, "status": sched.status.value, "makespan_s": makespan,
+        "robot_idle_s": _r(sched.robot_idle), "solve_time_s": sched.solve_time, "critical": sched.critical[:50],
+        "waits": [{"before_segment": k, "wait_s": _r(w)} for k, w in enumerate(sched.waits) if w > LP_ROUND_OFF_S]}
+    # The lower bound: the robot alone, or the joint fixture model's bound when that is higher.
+    lb, method = order["robot_alone_bound_s"], order["bound_method"]
+    if joint_info is not None:
+        time_plan["fixture_schedule"] = joint_info
+        fb = joint_info.get("bound_s")
+        if fb is not None and lb < fb <= makespan + LP_ROUND_OFF_S:
+            lb = fb
+            method = f"{joint_info['bound_method']} ({joint_info['bound_scope']}), above the {method}"
+    timing_diag = {**timing.summary(), "checks": {
+        "max_velocity_ratio": tchecks.max_velocity_ratio, "max_acceleration_ratio": tchecks.max_acceleration_ratio,
+        "max_jerk_ratio": tchecks.max_jerk_ratio, "max_feed_error": tchecks.max_feed_error,
+        "max_waypoint_error_mm": tchecks.max_waypoint_error,
+        "min_clearance_mm": _r(tchecks.min_clearance), "min_clearance_time_s": _r(tchecks.min_clearance_time),
+        "min_clearance_body": tchecks.min_clearance_body, "min_bit_height_mm": _r(tchecks.min_bit_height)}}
+    return M.PlanFile(
+        format="coordplan-plan", format_version=FORMAT_VERSION, coordplan_version=__version__,
+        units=M.Units(length="mm", time="s", angle="rad", frame="world: origin at the bench's front-right corner, z up"),
+        mode=M.Mode(settings.mode.value), makespan_s=makespan,
+        drilling_span_s=_r(strokes[-1].end - strokes[0].start),
+        robot_idle_s=_r(sched.robot_idle) if sched.robot_idle > IDLE_FLOOR_S else 0.0,
+        problem=M.ProblemInfo(name=problem.name, path=problem.source, holes=len(problem.job.holes),
+                              hole_table=_hole_table(problem)),
+        robot=_robot_block(problem, traj, settings.path.eta),
+        holes=holes,
+        process=M.ProcessInfo(
+            tool_feed_mm_s=_r(proc.tool_feed), safe_d_mm=_r(proc.safe_d), max_support_d_mm=_r(proc.max_support_d),
+            clearance_mm=_r(proc.clearance), drill_depth_mm=_r(proc.drill_depth), dwell_s=_r(proc.dwell),
+            position_tolerance_mm=_r(proc.position_tolerance), axis_tolerance_rad=_r(proc.axis_tolerance),
+            feed_tolerance=_r(settings.timing.feed_tolerance), edge_margin_mm=_r(proc.edge_margin),
+            hole_diameter_mm=_r(proc.hole_diameter)),
+        sheet=_sheet_block(problem),
+        bench=_bench_block(problem),
+        fixture=M.FixtureInfo(
+            agents=fx.agents, head_side_mm=_r(fx.head_side), reach_mm=[_r(fx.reach_min), _r(fx.reach_max)],
+            sad_fixed_s=_r(fx.timing.sad_fixed), sad_per_60deg_s=_r(fx.timing.sad_per_60deg), max_steps=fx.max_steps,
+            release_s=_r(fx.timing.release), to_park_s=_r(fx.timing.to_park), to_approach_s=_r(fx.timing.to_approach),
+            engage_s=_r(fx.timing.engage), base_height_mm=_r(fx.base_height), pkm_radius_mm=_r(fx.pkm_radius),
+            head_height_mm=_r(fx.head_height), head_z_mm=[_r(fx.head_z_min), _r(fx.head_z_max)],
+            pkm_range_rad=_rl(PKM_RANGE_RAD), pkm_rotation_fixed_s=_r(fx.timing.pkm_rotation_fixed),
+            pkm_rotation_per_rad_s=_r(fx.timing.pkm_rotation_per_rad),
+            head_separation_mm=_r(fx.head_separation(settings.fixture.head_separation))),
+        collision=M.CollisionInfo(clearance_mm=_r(wc.collision.clearance),
+                                  bit_clearance_mm=_r(wc.collision.bit_clearance),
+                                  self_clearance_mm=_r(wc.collision.self_clearance)),
+        segments=[M.Segment(kind=M.SegmentKind(r.kind), hole=r.hole_id, start_s=_r(r.start), end_s=_r(r.end),
+                            method=r.method) for r in seg_rows],
+        supports=supports,
+        base_moves=base_moves,
+        fixture_actions=actions_out,
+        diagnostics=M.Diagnostics(
+            nlp=nlp, timing=timing_diag, fixture=fixture.summary(), sarsa=learning, time_plan=time_plan,
+            home_tcp_mm=_rl(home_p), order=order, lower_bound_s=lb, lower_bound_method=method,
+            lower_bound_gap=_r((makespan - lb) / makespan)),
+    )
 
 
 __all__ = ["PlanBundle", "make_plan"]

@@ -4,7 +4,8 @@ request), diagnostics.json.
 Everything is written to a temporary name in the output folder and renamed at the end, so a
 failed run never leaves a half-written file. plan.json holds no wall-clock times (they go to
 timings.json), so the same problem, mode and seed give a byte-identical plan.json and
-trajectory.npz. In memory (and after ``load_plan``) ``plan["robot"]["trajectory"]`` holds the
+trajectory.npz. In memory a plan is the typed model (coordplan.plan.model.PlanFile): make_plan
+builds it, ``load_plan`` reads it, ``write_plan`` writes it; its ``robot.trajectory`` holds the
 samples as numpy arrays ``t``, ``q``, ``qd``, ``qdd``; on disk plan.json names the file that
 holds them (plan/trajectory_file.py). A plan.json with the samples inline (lists ``t``, ``q``)
 is read as well (hand-made or hand-edited plans).
@@ -22,6 +23,7 @@ import numpy as np
 
 from coordplan.atomic import temporary_beside, write_atomic
 from coordplan.errors import PlanFileError
+from coordplan.plan.model import PlanFile, TrajectoryRef
 from coordplan.plan.trajectory_file import COLUMNS, TRAJECTORY_FILE, pack_trajectory, read_trajectory
 
 SCHEMA_PATH = Path(__file__).with_name("plan.schema.json")
@@ -36,7 +38,9 @@ def _is_timing(key: str) -> bool:
 
 
 def split_timings(obj: Any, path: str = "") -> tuple[Any, dict[str, Any]]:
-    """(obj without wall-clock keys, {dotted path: value} of those keys)."""
+    """(obj without wall-clock keys, {dotted path: value} of those keys); a PlanFile is taken as its dict."""
+    if isinstance(obj, PlanFile):
+        obj = obj.to_dict()
     timings: dict[str, Any] = {}
     if isinstance(obj, dict):
         clean = {}
@@ -76,35 +80,37 @@ def dumps(obj: Any) -> str:
     return json.dumps(finite_or_null(obj), sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
 
 
-def trajectory_csv(plan: dict[str, Any]) -> str:
+def trajectory_csv(plan: PlanFile) -> str:
     """t, q1..q6 [s, rad], one row per sample (qd, qdd too with ``coordplan export --format csv``)."""
-    tr = plan["robot"]["trajectory"]
-    t = np.asarray(tr["t"], dtype=float)
-    q = np.asarray(tr["q"], dtype=float).reshape(len(t), 6)
+    tr = plan.samples()
+    t, q = tr["t"], tr["q"].reshape(len(tr["t"]), 6)
     buf = io.StringIO()
     buf.write("t_s,q1_rad,q2_rad,q3_rad,q4_rad,q5_rad,q6_rad\n")
     np.savetxt(buf, np.column_stack([t, q]), fmt="%.9f", delimiter=",")
     return buf.getvalue()
 
 
-def _split_trajectory(plan: dict[str, Any]) -> tuple[dict[str, Any], bytes | None]:
-    """(the plan with its trajectory replaced by a reference to the file, the file's bytes); a plan
-    without samples in memory (already a reference) is returned as it is."""
-    tr = plan.get("robot", {}).get("trajectory")
-    if not isinstance(tr, dict) or "t" not in tr:
-        return plan, None
-    packed = pack_trajectory({k: v for k, v in tr.items() if k in COLUMNS})
-    return {**plan, "robot": {**plan["robot"], "trajectory": packed.reference}}, packed.data
+def plan_json(plan: PlanFile) -> tuple[dict[str, Any], bytes | None]:
+    """(plan.json's content, trajectory.npz's bytes): the samples go to the file beside plan.json
+    and plan.json names it; a plan whose trajectory is already a reference keeps it."""
+    content = plan.file_dict()
+    tr = plan.robot.trajectory
+    if isinstance(tr, TrajectoryRef):
+        content["robot"]["trajectory"] = tr.model_dump(mode="json", exclude_unset=True)
+        return content, None
+    packed = pack_trajectory(plan.samples())
+    content["robot"]["trajectory"] = packed.reference
+    return content, packed.data
 
 
-def write_plan(out_dir: Path, plan: dict[str, Any], extra_timings: dict[str, Any] | None = None,
+def write_plan(out_dir: Path, plan: PlanFile, extra_timings: dict[str, Any] | None = None,
                csv: bool = False) -> list[Path]:
     """Write plan.json, trajectory.npz and timings.json (and trajectory.csv with ``csv``) into
     ``out_dir``, atomically: all files appear together or none does. Without ``csv`` an earlier
     run's trajectory.csv there is removed (it would not match the new plan)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    stripped, data = _split_trajectory(plan)
-    clean, timings = split_timings(stripped)
+    content, data = plan_json(plan)
+    clean, timings = split_timings(content)
     timings.update(extra_timings or {})
     files: dict[str, str | bytes] = {"plan.json": dumps(clean),
                                      "timings.json": json.dumps(timings, indent=1, sort_keys=True) + "\n"}
@@ -137,8 +143,8 @@ def _jsonable(o: Any) -> Any:
     return str(o)
 
 
-def load_plan(path: Path) -> dict[str, Any]:
-    """Read and schema-check a plan file.
+def load_plan(path: Path) -> PlanFile:
+    """Read a plan file into the typed model (the samples as numpy arrays), schema-checked.
 
     Raises:
         PlanFileError: missing, truncated, not JSON, or not in the documented format (naming the field).
@@ -155,14 +161,42 @@ def load_plan(path: Path) -> dict[str, Any]:
         raise PlanFileError(f"{path}: not valid JSON (truncated or edited?): {exc.msg} at line {exc.lineno}, "
                             f"column {exc.colno}") from None
     plan = upgrade(plan)
-    check_schema(plan, str(path))
-    tr = plan["robot"]["trajectory"]
-    if "file" in tr:
-        plan["robot"]["trajectory"] = read_trajectory(Path(path), tr)
-        _check_samples(plan["robot"]["trajectory"], str(path))
+    tr = plan.get("robot", {}).get("trajectory") if isinstance(plan, dict) and isinstance(plan.get("robot"), dict) else None
+    if isinstance(tr, dict) and "file" in tr:
+        # The reference first (the samples' file is read by it), then the plan once, with the samples.
+        from pydantic import ValidationError
+
+        from coordplan.plan.model import first_error
+
+        try:
+            TrajectoryRef.model_validate(tr)
+        except ValidationError as exc:
+            raise PlanFileError(f"{path}: robot.trajectory.{first_error(exc)}") from None
+        arrays = read_trajectory(Path(path), tr)
+        _check_samples(arrays, str(path))
     else:
-        plan["robot"]["trajectory"] = {k: np.asarray(v, dtype=float) for k, v in tr.items() if k in COLUMNS}
-    return plan
+        check_schema(plan, str(path))  # inline samples: shape-checked whole, model-checked on their first rows
+        arrays = {k: np.asarray(v, dtype=float) for k, v in plan["robot"]["trajectory"].items() if k in COLUMNS}
+    plan["robot"]["trajectory"] = arrays
+    return as_model(plan, str(path))
+
+
+def as_model(plan: Any, source: str = "plan") -> PlanFile:
+    """A plan dict (plan.json's shape, the samples as arrays or lists) as the typed model.
+
+    Raises:
+        PlanFileError: naming the first field that does not fit.
+    """
+    from pydantic import ValidationError
+
+    from coordplan.plan.model import first_error
+
+    if isinstance(plan, PlanFile):
+        return plan
+    try:
+        return PlanFile.model_validate(plan)
+    except ValidationError as exc:
+        raise PlanFileError(f"{source}: {first_error(exc)}") from None
 
 
 #: Keys renamed between plan format versions: {old version: [(block, old key, new key)]}.

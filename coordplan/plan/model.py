@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import enum
 import json
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Final, Literal
 
 import numpy as np
 from annotated_types import Len
@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, InstanceOf, ValidationError
 from pydantic.json_schema import SkipJsonSchema
 
 #: plan.json's format_version written and read by this coordplan.
-FORMAT_VERSION = 3
+FORMAT_VERSION: Final = 3
 
 Vec3 = Annotated[list[float], Len(3, 3)]
 Vec2 = Annotated[list[float], Len(2, 2)]
@@ -317,7 +317,7 @@ class BaseStep(_Block):
     end_s: float
     from_pins: Pins3
     to_pins: Pins3
-    angle_deg: float | None = None
+    angle_deg: Annotated[int | None, Field(description="the swing angle, 60 k")] = None
 
 
 class BaseMove(_Block):
@@ -371,6 +371,29 @@ class PlanFile(_Block):
     collision: CollisionInfo | None = None
     fixture_actions: list[FixtureActions] | None = None
     clearance: ClearanceSummary | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The plan as a plain dict in plan.json's shape (a deep copy to edit; the samples stay numpy
+        arrays when in memory). Keys the plan never had are left out, as in the file."""
+        return self.model_dump(exclude_unset=True)
+
+    def file_dict(self) -> dict[str, Any]:
+        """JSON-ready content of plan.json without ``robot.trajectory`` (the writer adds the
+        reference to the samples' file, or the inline lists)."""
+        return self.model_dump(mode="json", exclude_unset=True, exclude={"robot": {"trajectory"}})
+
+    def samples(self) -> dict[str, np.ndarray]:
+        """The sampled trajectory as arrays (t [s]; q, qd, qdd [rad, rad/s, rad/s^2]; the ones the
+        plan has).
+
+        Raises:
+            ValueError: the plan holds only a reference to a trajectory file that was not read.
+        """
+        tr = self.robot.trajectory
+        if isinstance(tr, TrajectoryRef):
+            raise ValueError(f"robot.trajectory: the samples in {tr.file} were not read")
+        return {k: np.asarray(v, dtype=float) for k, v in (("t", tr.t), ("q", tr.q), ("qd", tr.qd), ("qdd", tr.qdd))
+                if v is not None}
 
 
 def json_schema() -> dict[str, Any]:
