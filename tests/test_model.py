@@ -12,7 +12,7 @@ import pytest
 from conftest import PROBLEMS
 
 from coordplan.errors import PlanFileError
-from coordplan.plan import load_plan
+from coordplan.plan import load_plan, write_plan
 from coordplan.plan.io import SCHEMA_PATH
 from coordplan.plan.model import PlanFile, TrajectoryRef, schema_text
 
@@ -115,8 +115,10 @@ def test_the_planner_builds_the_typed_model_with_every_key_declared(stem: str, t
     p = coordplan.api.plan(PROBLEMS / f"{stem}.toml", mode="fast")
     assert isinstance(p.model, PlanFile) and p.bundle is not None and p.bundle.plan is p.model
     assert _untyped(p.model) == []
-    p.write(tmp_path)
-    back = load_plan(tmp_path / "plan.json")
-    assert back.file_dict() == json.loads((tmp_path / "plan.json").read_text())
+    p.write(tmp_path / "a")
+    back = load_plan(tmp_path / "a" / "plan.json")
     for k, v in p.model.samples().items():
         assert float(abs(back.samples()[k] - v).max()) <= 1e-9, k  # the file's 1e-9 quantum
+    write_plan(tmp_path / "b", back)  # the model read back writes the same files, byte for byte
+    for name in ("plan.json", "trajectory.npz"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name

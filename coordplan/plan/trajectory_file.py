@@ -104,7 +104,7 @@ def pack_trajectory(columns: dict[str, Any]) -> TrajectoryFile:
     t = arrays["t"]
     ref = {"file": TRAJECTORY_FILE, "samples": int(len(t)), "encoding": ENCODING,
            "columns": {k: COLUMNS[k][1] for k in COLUMNS if k in arrays},
-           "start_s": float(t[0]), "end_s": float(t[-1]), "sha256": hashlib.sha256(data).hexdigest()}
+           "start_s": float(t[0]) + 0.0, "end_s": float(t[-1]) + 0.0, "sha256": hashlib.sha256(data).hexdigest()}
     return TrajectoryFile(ref, data)
 
 
