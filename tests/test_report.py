@@ -13,6 +13,7 @@ import pytest
 from conftest import JOBS, PROBLEMS, Lazy, job_params
 
 from coordplan.plan import PlanSettings, make_plan, write_plan
+from coordplan.plan.model import PlanFile, RobotInfo, SheetInfo
 from coordplan.problem import load_problem
 from coordplan.report import FIGURES, write_report
 from coordplan.timing import Mode, TimingSettings
@@ -146,7 +147,7 @@ def m3_curve(reports):
     from coordplan.report import clearance as C
 
     _, plan = _m3(reports)
-    return plan, C.clearance_curve(plan)
+    return plan, C.clearance_curve(PlanFile.model_validate(plan))
 
 
 def test_clearance_figures_for_m3(reports) -> None:
@@ -176,7 +177,7 @@ def test_clearance_kinematics_match_pinocchio(reports) -> None:
 
     _, plan = _m3(reports)
     Q = np.asarray(plan["robot"]["trajectory"]["q"])[::97]
-    F = C.frames(plan["robot"], Q)
+    F = C.frames(RobotInfo.model_validate(plan["robot"]), Q)
     model, fid = model_from_plan(plan["robot"])
     P, Z = tool_positions(model, fid, Q)
     assert np.abs(F[:, C.TOOL_FRAME, :3, 3] - P).max() < CLEARANCE_FK_MM
@@ -193,7 +194,7 @@ def _coal_sheet(plan: dict):
     sheet = plan["sheet"]
     assert sheet["surface"]["degree"] <= 1  # planar: the prism is exact
     out = np.asarray(sheet["outline"], dtype=float)
-    top = C.surface_height(sheet, out[:, 0], out[:, 1])
+    top = C.surface_height(SheetInfo.model_validate(sheet), out[:, 0], out[:, 1])
     pts = coal.StdVec_Vec3s()
     for (x, y), z in zip(out, top):
         pts.append(np.array([x, y, z]))
@@ -228,10 +229,10 @@ def _coal_sheet_minimum(plan: dict) -> tuple[float, int, str, np.ndarray]:
 
     prism, top = _coal_sheet(plan)
     eye = coal.Transform3s()
-    F = C.frames(plan["robot"], np.asarray(plan["robot"]["trajectory"]["q"]))
+    F = C.frames(RobotInfo.model_validate(plan["robot"]), np.asarray(plan["robot"]["trajectory"]["q"]))
     req, res = coal.DistanceRequest(), coal.DistanceResult()
     best = (np.inf, -1, "", np.zeros(3))
-    for b in C.arm_bodies(plan["robot"]):
+    for b in C.arm_bodies(RobotInfo.model_validate(plan["robot"])):
         A, B = C.ends(F, b)
         shape = _shape(b)
         bound = np.minimum(A[:, 2], B[:, 2]) - b.radius - top
@@ -285,11 +286,11 @@ def test_heights_are_coals_vertical_gaps(m3_curve, m3_coal) -> None:
     robot = plan["robot"]
     Q = np.asarray(robot["trajectory"]["q"])
     outline = np.asarray(plan["sheet"]["outline"], dtype=float)
-    arm = C.arm_bodies(robot)
-    F = C.frames(robot, Q)
+    arm = C.arm_bodies(RobotInfo.model_validate(robot))
+    F = C.frames(RobotInfo.model_validate(robot), Q)
     edge_samples = []
     for b in arm:
-        g = C.body_gaps(plan["sheet"], b, *C.ends(F, b))
+        g = C.body_gaps(SheetInfo.model_validate(plan["sheet"]), b, *C.ends(F, b))
         P = g["over_sheet_point"]
         on_edge = np.isfinite(g["over_sheet"]) & (_edge_distance(P, outline) < 1e-6)
         edge_samples += np.where(on_edge)[0][:: max(1, int(on_edge.sum()) // 8)][:8].tolist()
@@ -302,7 +303,7 @@ def test_heights_are_coals_vertical_gaps(m3_curve, m3_coal) -> None:
         Fk = F[k:k + 1]
         for b in arm:
             A, B = C.ends(Fk, b)
-            h = float(C.body_gaps(plan["sheet"], b, A, B)["over_sheet"][0])
+            h = float(C.body_gaps(SheetInfo.model_validate(plan["sheet"]), b, A, B)["over_sheet"][0])
             if not math.isfinite(h):
                 continue
             assert not _coal_touches(plan, prism, b, A[0], B[0], h - HEIGHT_MM), (k, b.name, h)
@@ -324,9 +325,9 @@ def test_clearance_curve_matches_coal(m3_curve, m3_coal) -> None:
     assert math.degrees(curve.slope_rad) < 2.5  # M3: 2.29 deg, inside GAP_REL's reach
     assert d - GAP_MM <= g, (g, tg, bg, d, kd, bd)
     # The height at coal's closest approach bounds the curve's minimum from above.
-    F = C.frames(plan["robot"], np.asarray(plan["robot"]["trajectory"]["q"])[kd:kd + 1])
-    body = next(b for b in C.arm_bodies(plan["robot"]) if b.name == bd)
-    h_at = float(C.body_gaps(plan["sheet"], body, *C.ends(F, body))["over_sheet"][0])
+    F = C.frames(RobotInfo.model_validate(plan["robot"]), np.asarray(plan["robot"]["trajectory"]["q"])[kd:kd + 1])
+    body = next(b for b in C.arm_bodies(RobotInfo.model_validate(plan["robot"])) if b.name == bd)
+    h_at = float(C.body_gaps(SheetInfo.model_validate(plan["sheet"]), body, *C.ends(F, body))["over_sheet"][0])
     assert g <= h_at + GAP_MM
     outline = np.asarray(plan["sheet"]["outline"], dtype=float)
     if _edge_distance(near, outline)[0] > EDGE_MM:  # coal's closest sheet point inside the outline
@@ -335,7 +336,7 @@ def test_clearance_curve_matches_coal(m3_curve, m3_coal) -> None:
     assert g >= need and np.nanmin(curve.over_sheet) >= need  # never below the required clearance
     # Above the surface extended beyond the sheet (the planner's rule), up to the tilt's effect on
     # the exact lowest point vs the planner's z - r: r_max (1/cos - 1) = 130 mm x 8.0e-4.
-    r_max = max(b.radius for b in C.arm_bodies(plan["robot"]))
+    r_max = max(b.radius for b in C.arm_bodies(RobotInfo.model_validate(plan["robot"])))
     assert curve.minimum("anywhere")[0] >= need - r_max * (1.0 / math.cos(curve.slope_rad) - 1.0) - GAP_MM
     # Over the sheet is a restriction of anywhere: never lower.
     fin = np.isfinite(curve.over_sheet)
@@ -361,10 +362,10 @@ def test_clearance_curve_agrees_with_the_plan_record(m3_curve) -> None:
         # defect of the validator's collision pass, reported, not hidden.
         pytest.xfail(f"the validator's record ({r:.3f} mm at {rec['time_s']} s, {rec['body']}) is above the plan's "
                      f"least clearance ({g:.3f} mm high at {tg} s, {bg}): the validator misses the minimum")
-    k = C.sample_at(plan, float(rec["time_s"]))
-    F = C.frames(plan["robot"], np.asarray(plan["robot"]["trajectory"]["q"])[k:k + 1])
-    body = next(b for b in C.arm_bodies(plan["robot"]) if b.name == rec["body"])
-    gg = C.body_gaps(plan["sheet"], body, *C.ends(F, body))
+    k = C.sample_at(PlanFile.model_validate(plan), float(rec["time_s"]))
+    F = C.frames(RobotInfo.model_validate(plan["robot"]), np.asarray(plan["robot"]["trajectory"]["q"])[k:k + 1])
+    body = next(b for b in C.arm_bodies(RobotInfo.model_validate(plan["robot"])) if b.name == rec["body"])
+    gg = C.body_gaps(SheetInfo.model_validate(plan["sheet"]), body, *C.ends(F, body))
     h_rec = float(gg["over_sheet"][0])
     assert r - GAP_MM <= g <= h_rec + GAP_MM, (g, tg, bg, r, h_rec)
     outline = np.asarray(plan["sheet"]["outline"], dtype=float)
@@ -435,10 +436,11 @@ def test_gap_beside_and_over_a_tilted_sheet() -> None:
                           "centre_mm": [50.0, 50.0], "scale_mm": 100.0}}  # z = 5 + 0.1 (x - 50)
     cap = C.Body("c", 1, False, np.zeros(3), np.zeros(3), 25.0, False)
     A, B = np.array([[40.0, 50.0, 60.0]]), np.array([[45.0, 50.0, 70.0]])
-    g = C.body_gaps(tilted, cap, A, B)
+    g = C.body_gaps(SheetInfo.model_validate(tilted), cap, A, B)
     want = 60.0 - (5.0 + 0.1 * (40.0 - 50.0)) - 25.0 * math.sqrt(1.0 + 0.1**2)
     assert abs(g["over_sheet"][0] - want) < 1e-9 and abs(g["anywhere"][0] - want) < 1e-9
-    flat = {k: v for k, v in tilted.items() if k != "surface"}  # flat at height_mm = 0
+    flat = SheetInfo.model_validate({**tilted, "surface": {"kind": "polynomial", "degree": 0, "coefficients_mm": [0.0],
+                                                           "centre_mm": [50.0, 50.0], "scale_mm": 100.0}})  # z = 0
     A, B = np.array([[-30.0, 50.0, 40.0]]), np.array([[-20.0, 50.0, 40.0]])
     g = C.body_gaps(flat, cap, A, B)
     assert abs(g["anywhere"][0] - 15.0) < 1e-9  # its lowest point, beside the sheet
@@ -470,9 +472,9 @@ def test_least_clearance_moment_prefers_the_record_unless_the_curve_is_lower(m3_
     g, tg, bg = curve.minimum("over_sheet")
     agree = copy.deepcopy(plan)
     agree["clearance"].update(min_mm=g * (1.0 - 0.5 * GAP_REL), time_s=tg, body=bg, obstacle="sheet")
-    m = C.least_clearance(agree, curve)
+    m = C.least_clearance(PlanFile.model_validate(agree), curve)
     assert m["source"] == "validator" and m["time_s"] == tg
     above = copy.deepcopy(plan)
     above["clearance"].update(min_mm=g + 5.0, time_s=0.0)
-    m = C.least_clearance(above, curve)
+    m = C.least_clearance(PlanFile.model_validate(above), curve)
     assert m["source"] == "independent" and m["time_s"] == tg and m["body"] == bg

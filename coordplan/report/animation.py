@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -16,38 +16,41 @@ from matplotlib.patches import Polygon  # noqa: E402
 
 from coordplan.report.figures import AGENT_COLOURS, tcp_path  # noqa: E402
 
+if TYPE_CHECKING:
+    from coordplan.plan.model import PlanFile
+
 #: Frames of the animation and frames per second [-].
 FRAMES = 80
 FPS = 8
 
 
-def _base_at(plan: dict[str, Any], agent: int, t: float) -> list[tuple[int, int]]:
+def _base_at(plan: PlanFile, agent: int, t: float) -> list[tuple[int, int]]:
     """The agent's base pins at time t (from its supports and steps)."""
     pins = None
-    for s in sorted(plan["supports"], key=lambda s: s["index"]):
-        if s["agent"] == agent:
-            pins = [tuple(p) for p in s["base_pins"]]
+    for s in sorted(plan.supports, key=lambda s: s.index):
+        if s.agent == agent:
+            pins = [(p[0], p[1]) for p in s.base_pins]
             break
-    for mv in plan["base_moves"]:
-        if mv["agent"] != agent:
+    for mv in plan.base_moves:
+        if mv.agent != agent:
             continue
-        for st in mv["steps"]:
-            if st["end_s"] <= t:
-                pins = [tuple(p) for p in st["to_pins"]]
+        for st in mv.steps:
+            if st.end_s <= t:
+                pins = [(p[0], p[1]) for p in st.to_pins]
     return pins or []
 
 
-def animate(plan: dict[str, Any], out: Path) -> Path:
+def animate(plan: PlanFile, out: Path) -> Path:
     """Write the animation to ``out`` (GIF)."""
-    pins = {(p["row"], p["col"]): np.array(p["xy"]) for p in plan["bench"]["pins"]}
+    pins = {(p.row, p.col): np.array(p.xy) for p in plan.bench.pins}
     tt, P = tcp_path(plan, 2000)
-    T = float(plan["makespan_s"])
+    T = plan.makespan_s
     fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=80)
     xy = np.array(list(pins.values()))
     ax.scatter(xy[:, 0], xy[:, 1], s=8, c="0.7")
-    if "sheet" in plan:
-        ax.add_patch(Polygon(np.array(plan["sheet"]["outline"]), closed=True, fc="0.94", ec="0.5", lw=0.8))
-    H = np.array([h["position"] for h in plan["holes"]])
+    if plan.sheet is not None:
+        ax.add_patch(Polygon(np.array(plan.sheet.outline), closed=True, fc="0.94", ec="0.5", lw=0.8))
+    H = np.array([h.position for h in plan.holes])
     ax.plot(H[:, 0], H[:, 1], "k.", ms=3)
     ax.set_aspect("equal")
     ax.set_xlim(xy[:, 0].min() - 100, xy[:, 0].max() + 100)
@@ -55,9 +58,8 @@ def animate(plan: dict[str, Any], out: Path) -> Path:
     tcp_dot, = ax.plot([], [], "o", c="k", ms=6, label="TCP")
     trail, = ax.plot([], [], "-", c="0.3", lw=0.7)
     title = ax.set_title("")
-    n_ag = int(plan["fixture"]["agents"])
-    side = float(plan["fixture"].get("head_side_mm", 100.0))
-    r = side / math.sqrt(3.0)
+    n_ag = plan.fixture.agents
+    r = plan.fixture.head_side_mm / math.sqrt(3.0)
     heads = [Polygon(np.zeros((3, 2)), closed=True, alpha=0.6, fc=AGENT_COLOURS[a % 8], ec=AGENT_COLOURS[a % 8]) for a in range(n_ag)]
     bases = [Polygon(np.zeros((3, 2)), closed=True, fill=False, ec=AGENT_COLOURS[a % 8], lw=1.5) for a in range(n_ag)]
     for p in heads + bases:
@@ -70,9 +72,9 @@ def animate(plan: dict[str, Any], out: Path) -> Path:
         tcp_dot.set_data([P[k, 0]], [P[k, 1]])
         trail.set_data(P[: k + 1, 0], P[: k + 1, 1])
         for a in range(n_ag):
-            sup = [s for s in plan["supports"] if s["agent"] == a and s["engaged_s"] <= t <= s["released_s"]]
+            sup = [s for s in plan.supports if s.agent == a and s.engaged_s <= t <= s.released_s]
             if sup:
-                c = np.array(sup[0]["head_position"][:2])
+                c = np.array(sup[0].head_position[:2])
                 heads[a].set_xy(np.array([c + r * np.array([math.cos(x), math.sin(x)])
                                           for x in (math.pi / 2 + j * 2 * math.pi / 3 for j in range(3))]))
                 heads[a].set_visible(True)
@@ -81,7 +83,7 @@ def animate(plan: dict[str, Any], out: Path) -> Path:
             b = _base_at(plan, a, t)
             if len(b) == 3:
                 bases[a].set_xy(np.array([pins[p] for p in b]))
-        title.set_text(f"{plan['problem']['name']}  t = {t:6.1f} s")
+        title.set_text(f"{plan.problem.name}  t = {t:6.1f} s")
         return [tcp_dot, trail, title, *heads, *bases]
 
     anim = FuncAnimation(fig, frame, frames=FRAMES, blit=False)

@@ -39,10 +39,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import shapely
+
+if TYPE_CHECKING:
+    from coordplan.plan.model import PlanFile, RobotInfo, SheetInfo, Surface
 
 #: Samples per chunk of the vectorised kinematics (memory: 8 frames x 16 doubles a sample) [-].
 CHUNK = 50_000
@@ -68,32 +71,47 @@ class Body:
     cutting: bool
 
 
-def bodies(robot: dict[str, Any]) -> list[Body]:
+def bodies(robot: RobotInfo) -> list[Body]:
     """The plan's collision bodies (``robot.bodies``), in file order."""
-    return [Body(str(b["name"]), int(b["frame"]), b["shape"] == "cylinder", np.asarray(b["a_mm"], dtype=float),
-                 np.asarray(b["b_mm"], dtype=float), float(b["radius_mm"]), bool(b.get("cutting", False)))
-            for b in robot.get("bodies", [])]
+    return [Body(b.name, b.frame, b.shape == "cylinder", np.asarray(b.a_mm, dtype=float),
+                 np.asarray(b.b_mm, dtype=float), b.radius_mm, b.cutting) for b in robot.bodies or []]
 
 
-def arm_bodies(robot: dict[str, Any]) -> list[Body]:
+def arm_bodies(robot: RobotInfo) -> list[Body]:
     """The bodies the clearance is about: moving (frame >= 1) and not cutting (not the bit)."""
     return [b for b in bodies(robot) if b.frame >= 1 and not b.cutting]
 
 
 # --- kinematics ---------------------------------------------------------------------------------
 
-def frames(robot: dict[str, Any], Q: np.ndarray) -> np.ndarray:
+def samples(robot: RobotInfo) -> tuple[np.ndarray, np.ndarray]:
+    """The trajectory's sample times t (n,) [s] and joint angles q (n, 6) [rad], held in memory
+    (``SampledTrajectory``) or inline (``InlineTrajectory``).
+
+    Raises:
+        ValueError: the trajectory is only a reference to its file (``load_plan`` reads the samples).
+    """
+    from coordplan.plan.model import TrajectoryRef
+
+    tr = robot.trajectory
+    if isinstance(tr, TrajectoryRef):
+        raise ValueError(f"robot.trajectory: the samples are in {tr.file}, not loaded (load_plan reads them)")
+    t = np.asarray(tr.t, dtype=float)
+    return t, np.asarray(tr.q, dtype=float).reshape(len(t), 6)
+
+
+def frames(robot: RobotInfo, Q: np.ndarray) -> np.ndarray:
     """(n, 8, 4, 4) world transforms for samples Q (n, 6): base, the six DH frames, the tool frame."""
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     n = len(Q)
-    base = np.asarray(robot["base_in_world"], dtype=float)
-    tool = np.asarray(robot["tool"], dtype=float)
+    base = np.asarray(robot.base_in_world, dtype=float)
+    tool = np.asarray(robot.tool, dtype=float)
     F = np.empty((n, 8, 4, 4))
     F[:, 0] = base
     T = np.broadcast_to(base, (n, 4, 4))
-    for k, row in enumerate(robot["dh"]):
-        th = Q[:, k] + float(row["theta_offset_rad"])
-        d, a, al = float(row["d_mm"]), float(row["a_mm"]), float(row["alpha_rad"])
+    for k, row in enumerate(robot.dh):
+        th = Q[:, k] + row.theta_offset_rad
+        d, a, al = row.d_mm, row.a_mm, row.alpha_rad
         ct, st, ca, sa = np.cos(th), np.sin(th), math.cos(al), math.sin(al)
         A = np.zeros((n, 4, 4))
         A[:, 0, 0], A[:, 0, 1], A[:, 0, 2], A[:, 0, 3] = ct, -st * ca, st * sa, a * ct
@@ -118,36 +136,29 @@ def _monomials(degree: int) -> list[tuple[int, int]]:
     return [(i, d - i) for d in range(degree + 1) for i in range(d, -1, -1)]
 
 
-def surface_height(sheet: dict[str, Any], x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def _uv(surf: Surface, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """The polynomial's variables at (x, y): ``u = (x - x0)/scale``, ``v = (y - y0)/scale`` [-], and the scale [mm]."""
+    assert surf.centre_mm is not None and surf.scale_mm is not None  # the planner writes both
+    (x0, y0), sc = surf.centre_mm, surf.scale_mm
+    return (x - x0) / sc, (y - y0) / sc, sc
+
+
+def surface_height(sheet: SheetInfo, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """The sheet's top z at (x, y) [mm]: ``sum c_k u^i v^j`` over the monomials (by total degree,
-    then i descending), ``u = (x - x0)/scale``, ``v = (y - y0)/scale``; flat at ``height_mm``
-    without a surface."""
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    surf = sheet.get("surface")
-    if surf is None:
-        return np.full(np.broadcast(x, y).shape, float(sheet["height_mm"]))
-    x0, y0 = (float(v) for v in surf["centre_mm"])
-    sc = float(surf["scale_mm"])
-    u, v = (x - x0) / sc, (y - y0) / sc
+    then i descending), ``u = (x - x0)/scale``, ``v = (y - y0)/scale``."""
+    u, v, _ = _uv(sheet.surface, np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     out = np.zeros(np.broadcast(u, v).shape)
-    for c, (i, j) in zip(surf["coefficients_mm"], _monomials(int(surf["degree"]))):
-        out = out + float(c) * u**i * v**j
+    for c, (i, j) in zip(sheet.surface.coefficients_mm, _monomials(sheet.surface.degree)):
+        out = out + c * u**i * v**j
     return out
 
 
-def surface_gradient(sheet: dict[str, Any], x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def surface_gradient(sheet: SheetInfo, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(ds/dx, ds/dy) of the top surface at (x, y) [-], analytic."""
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    shape = np.broadcast(x, y).shape
-    surf = sheet.get("surface")
-    if surf is None:
-        return np.zeros(shape), np.zeros(shape)
-    x0, y0 = (float(v) for v in surf["centre_mm"])
-    sc = float(surf["scale_mm"])
-    u, v = (x - x0) / sc, (y - y0) / sc
+    u, v, sc = _uv(sheet.surface, np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    shape = np.broadcast(u, v).shape
     gx, gy = np.zeros(shape), np.zeros(shape)
-    for c, (i, j) in zip(surf["coefficients_mm"], _monomials(int(surf["degree"]))):
-        c = float(c)
+    for c, (i, j) in zip(sheet.surface.coefficients_mm, _monomials(sheet.surface.degree)):
         if i:
             gx = gx + c * i * u ** (i - 1) * v**j / sc
         if j:
@@ -155,9 +166,9 @@ def surface_gradient(sheet: dict[str, Any], x: np.ndarray, y: np.ndarray) -> tup
     return gx, gy
 
 
-def max_slope_rad(sheet: dict[str, Any], n: int = 41) -> float:
+def max_slope_rad(sheet: SheetInfo, n: int = 41) -> float:
     """The sheet's steepest slope over its outline's bounding box [rad] (sampled on an n x n grid)."""
-    out = np.asarray(sheet["outline"], dtype=float)
+    out = np.asarray(sheet.outline, dtype=float)
     X, Y = np.meshgrid(np.linspace(out[:, 0].min(), out[:, 0].max(), n), np.linspace(out[:, 1].min(), out[:, 1].max(), n))
     gx, gy = surface_gradient(sheet, X, Y)
     return float(np.arctan(np.sqrt(gx**2 + gy**2).max()))
@@ -176,7 +187,7 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v / np.where(L > 0, L, 1.0), L[..., 0]
 
 
-def _tangent_lowest(sheet: dict[str, Any], body: Body, A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _tangent_lowest(sheet: SheetInfo, body: Body, A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The body's smallest ``z - s`` with the tangent plane at each end: (gap (n,), point (n, 3))."""
     u, _ = _unit(B - A)
     best_gap = np.full(len(A), np.inf)
@@ -239,7 +250,7 @@ def lowest_z_on_vertical(body: Body, A: np.ndarray, B: np.ndarray, X: np.ndarray
     return z
 
 
-def _edge_minimum(sheet: dict[str, Any], body: Body, A: np.ndarray, B: np.ndarray, outline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _edge_minimum(sheet: SheetInfo, body: Body, A: np.ndarray, B: np.ndarray, outline: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The body's smallest gap above the surface along the outline's edges: (gap (n,), point (n, 3))."""
     n = len(A)
     r = body.radius
@@ -300,7 +311,7 @@ def _edge_minimum(sheet: dict[str, Any], body: Body, A: np.ndarray, B: np.ndarra
     return best, best_pt
 
 
-def body_gaps(sheet: dict[str, Any], body: Body, A: np.ndarray, B: np.ndarray,
+def body_gaps(sheet: SheetInfo, body: Body, A: np.ndarray, B: np.ndarray,
               only_below: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """One body's gaps at each sample: ``anywhere`` (above the extended surface) and ``over_sheet``
     (inf where no point of the body is over the sheet), with the points that realise them.
@@ -309,7 +320,7 @@ def body_gaps(sheet: dict[str, Any], body: Body, A: np.ndarray, B: np.ndarray,
     its gap over the sheet) is already at least this (another body is lower there); ``over_sheet``
     is then left inf at those samples.
     """
-    outline = np.asarray(sheet["outline"], dtype=float)
+    outline = np.asarray(sheet.outline, dtype=float)
     g_any, p_any = _tangent_lowest(sheet, body, A, B)
     ins = inside(outline, p_any[:, 0], p_any[:, 1])
     g_over, p_over = np.where(ins, g_any, np.inf), np.where(ins[:, None], p_any, 0.0)
@@ -358,13 +369,12 @@ class ClearanceCurve:
         return float(g[k]), float(self.t[k]), self.names[int(who[k])]
 
 
-def clearance_curve(plan: dict[str, Any], chunk: int = CHUNK) -> ClearanceCurve:
+def clearance_curve(plan: PlanFile, chunk: int = CHUNK) -> ClearanceCurve:
     """Every trajectory sample's smallest gap of the arm's bodies above the sheet (vectorised)."""
-    robot = plan["robot"]
-    sheet = plan["sheet"]
+    robot, sheet = plan.robot, plan.sheet
+    assert sheet is not None  # has_bodies(plan)
     arm = arm_bodies(robot)
-    t = np.asarray(robot["trajectory"]["t"], dtype=float)
-    Q = np.asarray(robot["trajectory"]["q"], dtype=float).reshape(len(t), 6)
+    t, Q = samples(robot)
     over, anyw = np.full(len(t), np.inf), np.full(len(t), np.inf)
     ob, ab = np.full(len(t), -1), np.full(len(t), -1)
     for lo in range(0, len(t), chunk):
@@ -374,7 +384,7 @@ def clearance_curve(plan: dict[str, Any], chunk: int = CHUNK) -> ClearanceCurve:
         # Pass 1 (cheap): every body's lowest point; where it lies over the sheet that is its gap
         # there, and the smallest such gap bounds the rest.
         low = [_tangent_lowest(sheet, b, *e) for b, e in zip(arm, E)]
-        outline = np.asarray(sheet["outline"], dtype=float)
+        outline = np.asarray(sheet.outline, dtype=float)
         bound = np.full(sl.stop - sl.start, np.inf)
         for g, p in low:
             bound = np.minimum(bound, np.where(inside(outline, p[:, 0], p[:, 1]), g, np.inf))
@@ -411,17 +421,22 @@ GAP_VS_DISTANCE_REL = 1e-3
 GAP_VS_DISTANCE_MM = 1e-6
 
 
-def least_clearance(plan: dict[str, Any], curve: ClearanceCurve) -> dict[str, Any]:
+def required_clearance_mm(plan: PlanFile) -> float:
+    """The clearance the arm keeps above the sheet [mm]: ``collision.clearance_mm``, else ``process.clearance_mm``."""
+    return (plan.process if plan.collision is None else plan.collision).clearance_mm
+
+
+def least_clearance(plan: PlanFile, curve: ClearanceCurve) -> dict[str, Any]:
     """The moment to show: the validator's record (``plan.clearance``) unless the independent
     curve proves a smaller distance (a vertical gap is never below the distance, so a gap below
-    the record means the record is not the minimum); then the curve's minimum."""
-    rec = plan.get("clearance") or {}
+    the record means the record is not the minimum); then the curve's minimum. The result's
+    ``record`` is that ClearanceSummary (None without one)."""
+    rec = plan.clearance
     g, tg, bg = curve.minimum("over_sheet")
-    out = {"independent": {"min_mm": g, "time_s": tg, "body": bg, "obstacle": "sheet"}, "record": rec or None}
-    r_min = float(rec.get("min_mm", math.inf)) if rec else math.inf
-    if rec and not g < r_min * (1.0 - GAP_VS_DISTANCE_REL) - GAP_VS_DISTANCE_MM:
-        out.update({"source": "validator", "time_s": float(rec["time_s"]), "min_mm": r_min, "body": rec["body"],
-                    "obstacle": rec["obstacle"], "measure": "distance (coal)"})
+    out: dict[str, Any] = {"independent": {"min_mm": g, "time_s": tg, "body": bg, "obstacle": "sheet"}, "record": rec}
+    if rec is not None and not g < rec.min_mm * (1.0 - GAP_VS_DISTANCE_REL) - GAP_VS_DISTANCE_MM:
+        out.update({"source": "validator", "time_s": rec.time_s, "min_mm": rec.min_mm, "body": rec.body,
+                    "obstacle": rec.obstacle, "measure": "distance (coal)"})
     else:
         out.update({"source": "independent", "time_s": tg, "min_mm": g, "body": bg, "obstacle": "sheet",
                     "measure": "height above the sheet"})
@@ -430,28 +445,30 @@ def least_clearance(plan: dict[str, Any], curve: ClearanceCurve) -> dict[str, An
 
 # --- the pose at one moment ----------------------------------------------------------------------
 
-def sample_at(plan: dict[str, Any], time: float) -> int:
+def sample_at(plan: PlanFile, time: float) -> int:
     """Index of the trajectory sample nearest ``time``."""
-    t = np.asarray(plan["robot"]["trajectory"]["t"], dtype=float)
+    t, _ = samples(plan.robot)
     return int(np.argmin(np.abs(t - float(time))))
 
 
-def pose(plan: dict[str, Any], time: float) -> dict[str, Any]:
+def pose(plan: PlanFile, time: float) -> dict[str, Any]:
     """Every body's world axis ends at the sample nearest ``time``, the TCP, and each arm body's
     gaps (over the sheet, anywhere) with the points that realise them."""
-    robot = plan["robot"]
+    robot, sheet = plan.robot, plan.sheet
     k = sample_at(plan, time)
-    q = np.asarray(robot["trajectory"]["q"][k], dtype=float)
+    t, Q = samples(robot)
+    q = Q[k]
     F = frames(robot, q[None])
     out = []
     for b in bodies(robot):
         A, B = ends(F, b)
         item = {"body": b, "a": A[0], "b": B[0]}
         if b.frame >= 1 and not b.cutting:
-            g = body_gaps(plan["sheet"], b, A, B)
+            assert sheet is not None  # has_bodies(plan)
+            g = body_gaps(sheet, b, A, B)
             item.update({kk: (float(v[0]) if v.ndim == 1 else v[0]) for kk, v in g.items()})
         out.append(item)
-    return {"index": k, "t": float(robot["trajectory"]["t"][k]), "q": q, "bodies": out,
+    return {"index": k, "t": float(t[k]), "q": q, "bodies": out,
             "tcp": F[0, TOOL_FRAME, :3, 3], "base": F[0, 0, :3, 3], "drill_axis": F[0, TOOL_FRAME, :3, 2]}
 
 
@@ -496,25 +513,25 @@ def projected_outline(body: Body, A: np.ndarray, B: np.ndarray, axes: np.ndarray
     return hull(pts)
 
 
-def summary(plan: dict[str, Any], curve: ClearanceCurve | None) -> dict[str, Any] | None:
+def summary(plan: PlanFile, curve: ClearanceCurve | None) -> dict[str, Any] | None:
     """For the page and report.md: the validator's record, the independent minimum (over the sheet
-    and anywhere), the required clearance, and whether the two agree."""
+    and anywhere), the required clearance, and whether the two agree. ``record`` is
+    ``plan.clearance`` (a ClearanceSummary, None without one)."""
     if curve is None:
         return None
-    rec = plan.get("clearance") or None
-    need = float(plan.get("collision", {}).get("clearance_mm", plan["process"]["clearance_mm"]))
+    rec = plan.clearance
+    need = required_clearance_mm(plan)
     g, tg, bg = curve.minimum("over_sheet")
     ga, ta, ba = curve.minimum("anywhere")
     out: dict[str, Any] = {"required_mm": need, "record": rec, "slope_deg": math.degrees(curve.slope_rad),
                            "over_sheet": {"min_mm": g, "time_s": tg, "body": bg},
                            "anywhere": {"min_mm": ga, "time_s": ta, "body": ba}, "samples": len(curve.t)}
-    if rec:
-        r = float(rec["min_mm"])
-        out["record_overstates"] = bool(g < r * (1.0 - GAP_VS_DISTANCE_REL) - GAP_VS_DISTANCE_MM)
+    if rec is not None:
+        out["record_overstates"] = bool(g < rec.min_mm * (1.0 - GAP_VS_DISTANCE_REL) - GAP_VS_DISTANCE_MM)
     out["below_required"] = bool(min(g, ga) < need - GAP_VS_DISTANCE_MM)
     return out
 
 
 __all__ = ["Body", "ClearanceCurve", "arm_bodies", "bodies", "body_gaps", "clearance_curve", "decimate_min", "ends",
            "frames", "inside", "least_clearance", "lowest_z_on_vertical", "max_slope_rad", "pose", "projected_outline",
-           "hull", "sample_at", "summary", "surface_gradient", "surface_height"]
+           "hull", "required_clearance_mm", "sample_at", "samples", "summary", "surface_gradient", "surface_height"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -14,6 +14,10 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Patch, Polygon  # noqa: E402
 
 from coordplan.plan.validate import model_from_plan, tool_positions  # noqa: E402
+from coordplan.report.clearance import samples  # noqa: E402
+
+if TYPE_CHECKING:
+    from coordplan.plan.model import PlanFile
 
 #: Figure size [in] and resolution [dpi] of every PNG: 1200 x 720 pixels.
 FIG_SIZE_IN = (10.0, 6.0)
@@ -23,13 +27,12 @@ AGENT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple",
 TCP_SAMPLES = 4000
 
 
-def tcp_path(plan: dict[str, Any], max_samples: int = TCP_SAMPLES) -> tuple[np.ndarray, np.ndarray]:
+def tcp_path(plan: PlanFile, max_samples: int = TCP_SAMPLES) -> tuple[np.ndarray, np.ndarray]:
     """(t, TCP positions) over the trajectory, thinned to ``max_samples`` [s, mm]."""
-    t = np.asarray(plan["robot"]["trajectory"]["t"])
-    Q = np.asarray(plan["robot"]["trajectory"]["q"])
+    t, Q = samples(plan.robot)
     step = max(1, len(t) // max_samples)
     idx = np.r_[np.arange(0, len(t), step), len(t) - 1]
-    model, fid = model_from_plan(plan["robot"])
+    model, fid = model_from_plan(plan.robot.model_dump())  # shim: takes RobotInfo after the merge
     P, _ = tool_positions(model, fid, Q[idx])
     return t[idx], P
 
@@ -41,50 +44,48 @@ def _save(fig: Any, path: Path) -> Path:  # a matplotlib Figure
     return path
 
 
-def bench_view(plan: dict[str, Any], out: Path) -> Path:
+def bench_view(plan: PlanFile, out: Path) -> Path:
     """The bench from above: pins, sheet, holes in order, TCP path, heads and their bases (paper Fig. 4)."""
     fig, ax = plt.subplots(figsize=FIG_SIZE_IN)
-    pins = {(p["row"], p["col"]): p["xy"] for p in plan["bench"]["pins"]}
+    pins = {(p.row, p.col): p.xy for p in plan.bench.pins}
     xy = np.array(list(pins.values()))
     ax.scatter(xy[:, 0], xy[:, 1], s=14, c="0.6", marker="o", label="docking pins", zorder=1)
-    if "sheet" in plan:
-        ax.add_patch(Polygon(np.array(plan["sheet"]["outline"]), closed=True, fill=True, fc="0.93", ec="0.4",
+    if plan.sheet is not None:
+        ax.add_patch(Polygon(np.array(plan.sheet.outline), closed=True, fill=True, fc="0.93", ec="0.4",
                              lw=1.0, label="sheet", zorder=0))
     _, P = tcp_path(plan)
     ax.plot(P[:, 0], P[:, 1], "-", c="0.25", lw=0.8, label="TCP path", zorder=2)
-    H = np.array([h["position"] for h in plan["holes"]])
+    H = np.array([h.position for h in plan.holes])
     ax.plot(H[:, 0], H[:, 1], "k.", ms=5, zorder=3)
-    for i, h in enumerate(plan["holes"]):
-        if len(plan["holes"]) <= 60 or i % max(1, len(plan["holes"]) // 30) == 0:
-            ax.annotate(h["id"], h["position"][:2], fontsize=6, xytext=(2, 2), textcoords="offset points")
-    side = float(plan["fixture"].get("head_side_mm", 100.0))
-    r = side / math.sqrt(3.0)
-    for s in plan["supports"]:
-        col = AGENT_COLOURS[s["agent"] % len(AGENT_COLOURS)]
-        c = np.array(s["head_position"][:2])
+    for i, h in enumerate(plan.holes):
+        if len(plan.holes) <= 60 or i % max(1, len(plan.holes) // 30) == 0:
+            ax.annotate(h.id, (h.position[0], h.position[1]), fontsize=6, xytext=(2, 2), textcoords="offset points")
+    r = plan.fixture.head_side_mm / math.sqrt(3.0)
+    for s in plan.supports:
+        col = AGENT_COLOURS[s.agent % len(AGENT_COLOURS)]
+        c = np.array(s.head_position[:2])
         tri = np.array([c + r * np.array([math.cos(a), math.sin(a)]) for a in (math.pi / 2 + k * 2 * math.pi / 3 for k in range(3))])
         ax.add_patch(Polygon(tri, closed=True, fc=col, ec=col, alpha=0.35, zorder=4))
-        base = np.array([pins[tuple(p)] for p in s["base_pins"]])
+        base = np.array([pins[p[0], p[1]] for p in s.base_pins])
         ax.add_patch(Polygon(base, closed=True, fill=False, ec=col, lw=1.2, ls="--", zorder=4))
         bc = base.mean(axis=0)
         ax.plot([bc[0], c[0]], [bc[1], c[1]], c=col, lw=0.6, alpha=0.7, zorder=4)
-        ax.annotate(str(s["index"] + 1), (float(c[0]), float(c[1])), fontsize=7, color=col, ha="center", va="center", zorder=5)
-    for a in range(int(plan["fixture"]["agents"])):
+        ax.annotate(str(s.index + 1), (float(c[0]), float(c[1])), fontsize=7, color=col, ha="center", va="center", zorder=5)
+    for a in range(plan.fixture.agents):
         ax.plot([], [], c=AGENT_COLOURS[a % len(AGENT_COLOURS)], lw=6, alpha=0.5, label=f"agent {a + 1}: heads, bases (dashed)")
     ax.set_aspect("equal")
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
-    ax.set_title(f"{plan['problem']['name']}: bench from above, {len(plan['holes'])} holes, {len(plan['supports'])} supports")
+    ax.set_title(f"{plan.problem.name}: bench from above, {len(plan.holes)} holes, {len(plan.supports)} supports")
     ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
     return _save(fig, out)
 
 
-def joints_and_tcp(plan: dict[str, Any], out: Path) -> Path:
+def joints_and_tcp(plan: PlanFile, out: Path) -> Path:
     """Joint angles with their limits, and TCP x, y, z against time (paper Fig. 5a)."""
-    t = np.asarray(plan["robot"]["trajectory"]["t"])
-    Q = np.asarray(plan["robot"]["trajectory"]["q"])
+    t, Q = samples(plan.robot)
     step = max(1, len(t) // TCP_SAMPLES)
-    lim = np.asarray(plan["robot"]["joint_limits"])
+    lim = np.asarray(plan.robot.joint_limits)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=FIG_SIZE_IN, sharex=True)
     for j in range(6):
         line, = a1.plot(t[::step], np.degrees(Q[::step, j]), lw=1.0, label=f"J{j + 1}")
@@ -102,19 +103,19 @@ def joints_and_tcp(plan: dict[str, Any], out: Path) -> Path:
     return _save(fig, out)
 
 
-def coordination(plan: dict[str, Any], out: Path) -> Path:
+def coordination(plan: PlanFile, out: Path) -> Path:
     """TCP x, y and the engaged heads' x, y against time, drilling shaded (paper Fig. 5b)."""
     fig, axes = plt.subplots(2, 1, figsize=FIG_SIZE_IN, sharex=True)
     tt, P = tcp_path(plan)
     for k, ax in enumerate(axes):
         ax.plot(tt, P[:, k], c="k", lw=1.0, label=f"TCP {'xy'[k]}")
-        for h in plan["holes"]:
-            ax.axvspan(h["drill_start_s"], h["drill_end_s"], color="0.85", lw=0)
-        for s in plan["supports"]:
-            col = AGENT_COLOURS[s["agent"] % len(AGENT_COLOURS)]
-            ax.plot([s["engaged_s"], s["released_s"]], [s["head_position"][k]] * 2, c=col, lw=2.5)
+        for h in plan.holes:
+            ax.axvspan(h.drill_start_s, h.drill_end_s, color="0.85", lw=0)
+        for s in plan.supports:
+            col = AGENT_COLOURS[s.agent % len(AGENT_COLOURS)]
+            ax.plot([s.engaged_s, s.released_s], [s.head_position[k]] * 2, c=col, lw=2.5)
         ax.set_ylabel(f"{'xy'[k]} [mm]")
-    for a in range(int(plan["fixture"]["agents"])):
+    for a in range(plan.fixture.agents):
         axes[0].plot([], [], c=AGENT_COLOURS[a % len(AGENT_COLOURS)], lw=2.5, label=f"head of agent {a + 1} (engaged)")
     axes[0].plot([], [], c="0.85", lw=6, label="drilling")
     axes[0].legend(fontsize=7, ncol=2)
@@ -123,28 +124,28 @@ def coordination(plan: dict[str, Any], out: Path) -> Path:
     return _save(fig, out)
 
 
-def gantt(plan: dict[str, Any], out: Path) -> Path:
+def gantt(plan: PlanFile, out: Path) -> Path:
     """Robot segments (and waits) and every agent's actions and supports over time."""
     fig, ax = plt.subplots(figsize=FIG_SIZE_IN)
     colours = {"home-move": "0.6", "transfer": "tab:cyan", "stroke": "tab:red"}
-    segs = plan["segments"]
+    assert plan.segments is not None  # the planner writes them
     prev_end = 0.0
-    for s in segs:
-        ax.barh(0, s["end_s"] - s["start_s"], left=s["start_s"], color=colours.get(s["kind"], "0.5"), height=0.6)
-        if s["start_s"] > prev_end + 1e-6:
-            ax.barh(0, s["start_s"] - prev_end, left=prev_end, color="white", ec="k", hatch="///", height=0.6)
-        prev_end = s["end_s"]
+    for seg in plan.segments:
+        ax.barh(0, seg.end_s - seg.start_s, left=seg.start_s, color=colours.get(seg.kind.value, "0.5"), height=0.6)
+        if seg.start_s > prev_end + 1e-6:
+            ax.barh(0, seg.start_s - prev_end, left=prev_end, color="white", ec="k", hatch="///", height=0.6)
+        prev_end = seg.end_s
     act_col = {"release": "tab:gray", "park": "tab:olive", "sad-step": "tab:purple", "pkm-rotation": "tab:pink",
                "approach": "tab:olive", "engage": "tab:gray"}
-    n_ag = int(plan["fixture"]["agents"])
-    for mv in plan.get("fixture_actions", []):
-        y = 1 + mv["agent"]
-        for a in mv["actions"]:
-            ax.barh(y, a["end_s"] - a["start_s"], left=a["start_s"], color=act_col.get(a["name"], "0.5"), height=0.35)
-    for s in plan["supports"]:
-        y = 1 + s["agent"]
-        col = AGENT_COLOURS[s["agent"] % len(AGENT_COLOURS)]
-        ax.barh(y + 0.3, s["released_s"] - s["engaged_s"], left=s["engaged_s"], color=col, height=0.2, alpha=0.8)
+    n_ag = plan.fixture.agents
+    for mv in plan.fixture_actions or []:
+        y = 1 + mv.agent
+        for a in mv.actions:
+            ax.barh(y, a.end_s - a.start_s, left=a.start_s, color=act_col.get(a.name, "0.5"), height=0.35)
+    for s in plan.supports:
+        y = 1 + s.agent
+        col = AGENT_COLOURS[s.agent % len(AGENT_COLOURS)]
+        ax.barh(y + 0.3, s.released_s - s.engaged_s, left=s.engaged_s, color=col, height=0.2, alpha=0.8)
     ax.set_yticks(range(n_ag + 1), ["robot"] + [f"agent {a + 1}" for a in range(n_ag)])
     handles = [Patch(color=col, label=name) for name, col in [
         ("stroke", colours["stroke"]), ("transfer", colours["transfer"]), ("home move", colours["home-move"]),
@@ -156,14 +157,14 @@ def gantt(plan: dict[str, Any], out: Path) -> Path:
     ax.legend(handles=handles, fontsize=7, ncol=5, loc="upper center", bbox_to_anchor=(0.5, -0.1))
     ax.invert_yaxis()
     ax.set_xlabel("t [s]")
-    ax.set_title(f"time plan: makespan {plan['makespan_s']:.2f} s, robot idle {plan['robot_idle_s']:.2f} s")
+    ax.set_title(f"time plan: makespan {plan.makespan_s:.2f} s, robot idle {plan.robot_idle_s:.2f} s")
     return _save(fig, out)
 
 
-def solver_evidence(plan: dict[str, Any], out: Path) -> Path:
+def solver_evidence(plan: PlanFile, out: Path) -> Path:
     """IPOPT convergence, per-waypoint residuals and margins, eta usage, SARSA curves, robot waits."""
-    d = plan["diagnostics"]
-    nlp = d["nlp"]
+    d = plan.diagnostics
+    nlp = d.nlp
     fig, axes = plt.subplots(2, 3, figsize=(FIG_SIZE_IN[0] * 1.2, FIG_SIZE_IN[1]))
     ax = axes[0, 0]
     h = nlp.get("history", {})
@@ -190,14 +191,14 @@ def solver_evidence(plan: dict[str, Any], out: Path) -> Path:
     ax.set_title("per waypoint: limit margin, eta usage", fontsize=9)
     ax.set_xlabel("waypoint")
     ax = axes[1, 0]
-    for m in d.get("sarsa", [])[:12]:
+    for m in d.sarsa[:12]:
         line, = ax.plot(m["curve"], lw=0.8)
         ax.axhline(-m["optimum_s"], color=line.get_color(), lw=0.5, ls=":")
     ax.set_title("SARSA return per episode (dotted: minus the optimum)", fontsize=9)
     ax.set_xlabel("episode")
     ax.set_ylabel("return [s]")
     ax = axes[1, 1]
-    gaps = [m["gap_s"] for m in d.get("sarsa", [])]
+    gaps = [m["gap_s"] for m in d.sarsa]
     if gaps:
         ax.bar(range(1, len(gaps) + 1), gaps)
         if not any(abs(g) > 1e-9 for g in gaps):
@@ -207,13 +208,14 @@ def solver_evidence(plan: dict[str, Any], out: Path) -> Path:
     ax.set_xlabel("move")
     ax.set_ylabel("gap [s]")
     ax = axes[1, 2]
-    waits = d["time_plan"].get("waits", [])
-    segs = plan["segments"]
+    waits = d.time_plan.get("waits", [])
+    segs = plan.segments
     if waits:
-        ts = [segs[w["before_segment"]]["start_s"] for w in waits]
-        ax.bar(ts, [w["wait_s"] for w in waits], width=max(1.0, plan["makespan_s"] / 100), align="edge")
-    ax.set_xlim(0.0, plan["makespan_s"])
-    ax.set_title(f"robot waits for the fixture: {plan['robot_idle_s']:.1f} s in all", fontsize=9)
+        assert segs is not None  # the planner writes them
+        ts = [segs[w["before_segment"]].start_s for w in waits]
+        ax.bar(ts, [w["wait_s"] for w in waits], width=max(1.0, plan.makespan_s / 100), align="edge")
+    ax.set_xlim(0.0, plan.makespan_s)
+    ax.set_title(f"robot waits for the fixture: {plan.robot_idle_s:.1f} s in all", fontsize=9)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("wait [s]")
     return _save(fig, out)
@@ -240,22 +242,22 @@ def _no_bodies(out: Path, size: tuple[float, float], what: str) -> Path:
     return _save(fig, out)
 
 
-def _body_colour(plan: dict[str, Any], name: str) -> str:
+def _body_colour(plan: PlanFile, name: str) -> str:
     """One colour per body, the same in both clearance figures (by the body's place in the file)."""
-    names = [b["name"] for b in plan["robot"]["bodies"]]
+    names = [b.name for b in plan.robot.bodies or []]
     return BODY_COLOURS[names.index(name) % len(BODY_COLOURS)] if name in names else "0.5"
 
 
-def has_bodies(plan: dict[str, Any]) -> bool:
+def has_bodies(plan: PlanFile) -> bool:
     """True when the plan carries collision bodies and a sheet (the clearance figures need both)."""
-    return bool(plan.get("robot", {}).get("bodies")) and "sheet" in plan
+    return bool(plan.robot.bodies) and plan.sheet is not None
 
 
-def _strokes(plan: dict[str, Any]) -> list[tuple[float, float]]:
-    return [(float(h["drill_start_s"]), float(h["drill_end_s"])) for h in plan["holes"]]
+def _strokes(plan: PlanFile) -> list[tuple[float, float]]:
+    return [(h.drill_start_s, h.drill_end_s) for h in plan.holes]
 
 
-def clearance_pose(plan: dict[str, Any], out: Path, curve: Any = None) -> Path:
+def clearance_pose(plan: PlanFile, out: Path, curve: Any = None) -> Path:
     """The arm's bodies over the sheet at the moment of least clearance: a side elevation in the
     vertical plane through the base axis and the TCP, a close-up of it around the closest point,
     and the view from above."""
@@ -267,8 +269,9 @@ def clearance_pose(plan: dict[str, Any], out: Path, curve: Any = None) -> Path:
     curve = curve if curve is not None else C.clearance_curve(plan)
     least = C.least_clearance(plan, curve)
     ps = C.pose(plan, least["time_s"])
-    sheet = plan["sheet"]
-    need = float(plan.get("collision", {}).get("clearance_mm", plan["process"]["clearance_mm"]))
+    sheet = plan.sheet
+    assert sheet is not None  # has_bodies(plan)
+    need = C.required_clearance_mm(plan)
     base, tcp = ps["base"], ps["tcp"]
     e = tcp[:2] - base[:2]
     e = e / np.linalg.norm(e) if np.linalg.norm(e) > 1e-6 else np.array([1.0, 0.0])
@@ -291,7 +294,7 @@ def clearance_pose(plan: dict[str, Any], out: Path, curve: Any = None) -> Path:
     else:
         p_body, gap_here = tcp, math.nan
     p_sheet = np.array([p_body[0], p_body[1], float(C.surface_height(sheet, p_body[0], p_body[1]))])
-    outline = np.asarray(sheet["outline"], dtype=float)
+    outline = np.asarray(sheet.outline, dtype=float)
     on_edge = bool(_dist_to_outline(p_body[None, :2], outline)[0] < 1e-3)
 
     fig = plt.figure(figsize=size)
@@ -307,7 +310,7 @@ def clearance_pose(plan: dict[str, Any], out: Path, curve: Any = None) -> Path:
     bnd = np.vstack([np.linspace(outline[i], outline[(i + 1) % len(outline)], 50) for i in range(len(outline))])
     spts = np.vstack([gpts, bnd])
     zt = C.surface_height(sheet, spts[:, 0], spts[:, 1])
-    th = float(sheet.get("thickness_mm", 0.0))
+    th = sheet.thickness_mm
     sil = np.vstack([to_s(np.column_stack([spts, zt])), to_s(np.column_stack([spts, zt - th]))])
     # The section is taken by the vertical plane through the closest point parallel to the
     # elevation's plane (the same projection), so the surface line is the one under that point.
@@ -325,15 +328,13 @@ def clearance_pose(plan: dict[str, Any], out: Path, curve: Any = None) -> Path:
     a_el.plot([], [], c="tab:red", lw=1.0, ls="--", label=f"required clearance {need:g} mm above the surface")
 
     # Engaged heads (cups) at this moment.
-    fx = plan.get("fixture", {})
-    side = float(fx.get("head_side_mm", 100.0))
-    hh = float(fx.get("head_height_mm", 60.0))
-    for s_ in plan.get("supports", []):
-        if not (s_["engaged_s"] <= ps["t"] <= s_["released_s"]):
+    side, hh = plan.fixture.head_side_mm, plan.fixture.head_height_mm
+    for s_ in plan.supports:
+        if not (s_.engaged_s <= ps["t"] <= s_.released_s):
             continue
-        col = AGENT_COLOURS[s_["agent"] % len(AGENT_COLOURS)]
-        h = np.asarray(s_["head_position"], dtype=float)
-        yaw = float(s_.get("head_yaw_rad", math.pi / 2))
+        col = AGENT_COLOURS[s_.agent % len(AGENT_COLOURS)]
+        h = np.asarray(s_.head_position, dtype=float)
+        yaw = s_.head_yaw_rad
         R = side / math.sqrt(3.0)
         cup = np.array([[h[0] + R * math.cos(yaw + k * 2 * math.pi / 3), h[1] + R * math.sin(yaw + k * 2 * math.pi / 3)]
                         for k in range(3)])
@@ -342,13 +343,13 @@ def clearance_pose(plan: dict[str, Any], out: Path, curve: Any = None) -> Path:
         prism = np.vstack([np.column_stack([cup, np.full(3, h[2])]), np.column_stack([cup, np.full(3, h[2] - hh)])])
         for ax in (a_el, a_zoom):
             ax.add_patch(Polygon(C.hull(to_s(prism)), **kw))
-        a_el.add_patch(Polygon(np.zeros((3, 2)), label=f"head of agent {s_['agent'] + 1} (engaged, under the sheet)", **kw))
+        a_el.add_patch(Polygon(np.zeros((3, 2)), label=f"head of agent {s_.agent + 1} (engaged, under the sheet)", **kw))
 
     # The sheet from above, the pins, the holes.
     a_top.add_patch(Polygon(outline, closed=True, fc="0.92", ec="0.3", lw=1.0, zorder=1))
-    pins = np.array([p["xy"] for p in plan["bench"]["pins"]])
+    pins = np.array([p.xy for p in plan.bench.pins])
     a_top.scatter(pins[:, 0], pins[:, 1], s=10, c="0.65", zorder=1)
-    H = np.array([hh_["position"] for hh_ in plan["holes"]])
+    H = np.array([hh_.position for hh_ in plan.holes])
     a_top.plot(H[:, 0], H[:, 1], "k.", ms=3, zorder=2)
     a_top.plot(*(base[:2] + np.array([[-3000.0], [3000.0]]) * e).T, c="0.4", lw=0.7, ls="-.", zorder=2)
 
@@ -421,10 +422,10 @@ def clearance_pose(plan: dict[str, Any], out: Path, curve: Any = None) -> Path:
     fig.suptitle(f"least clearance: {least['min_mm']:.2f} mm at t = {least['time_s']:.3f} s, "
                  f"{str(least['body']).replace('_', ' ')} to the {least['obstacle']}{where}; {src}; "
                  f"required {need:g} mm", fontsize=10)
-    rec = least.get("record")
-    if least["source"] == "independent" and rec:
-        fig.text(0.5, 0.005, f"the validator's record ({float(rec['min_mm']):.2f} mm at {float(rec['time_s']):.3f} s, "
-                 f"{rec['body']} to the {rec['obstacle']}) is above this: it is not the plan's least clearance",
+    rec = least["record"]
+    if least["source"] == "independent" and rec is not None:
+        fig.text(0.5, 0.005, f"the validator's record ({rec.min_mm:.2f} mm at {rec.time_s:.3f} s, "
+                 f"{rec.body} to the {rec.obstacle}) is above this: it is not the plan's least clearance",
                  ha="center", va="bottom", fontsize=8, color="darkred")
     fig.tight_layout(rect=(0, 0.03, 1, 0.95))
     fig.savefig(out, dpi=DPI)
@@ -444,7 +445,7 @@ def _dist_to_outline(P: np.ndarray, outline: np.ndarray) -> np.ndarray:
     return best
 
 
-def clearance_time(plan: dict[str, Any], out: Path, curve: Any = None) -> Path:
+def clearance_time(plan: PlanFile, out: Path, curve: Any = None) -> Path:
     """Clearance against time: every sample's smallest height of an arm body above the sheet
     (window minima kept), the required clearance, strokes shaded, which body is lowest."""
     from coordplan.report import clearance as C
@@ -452,7 +453,7 @@ def clearance_time(plan: dict[str, Any], out: Path, curve: Any = None) -> Path:
     if not has_bodies(plan):
         return _no_bodies(out, FIG_SIZE_IN, "clearance against time")
     curve = curve if curve is not None else C.clearance_curve(plan)
-    need = float(plan.get("collision", {}).get("clearance_mm", plan["process"]["clearance_mm"]))
+    need = C.required_clearance_mm(plan)
     fig, (ax, strip) = plt.subplots(2, 1, figsize=FIG_SIZE_IN, sharex=True, gridspec_kw={"height_ratios": [5, 1]})
     for a, b in _strokes(plan):
         ax.axvspan(a, b, color="0.88", lw=0)
@@ -469,11 +470,11 @@ def clearance_time(plan: dict[str, Any], out: Path, curve: Any = None) -> Path:
     if math.isfinite(g):
         ax.plot(tg, g, "o", mfc="none", mec="k", ms=9, mew=1.4,
                 label=f"least: {g:.2f} mm at {tg:.3f} s ({bg.replace('_', ' ')})")
-    rec = plan.get("clearance")
-    if rec:
-        ax.plot(float(rec["time_s"]), float(rec["min_mm"]), "x", c="tab:blue", ms=9, mew=1.6,
-                label=f"validator's record (coal distance): {float(rec['min_mm']):.2f} mm at {float(rec['time_s']):.3f} s "
-                      f"({rec['body'].replace('_', ' ')} to the {rec['obstacle']})")
+    rec = plan.clearance
+    if rec is not None:
+        ax.plot(rec.time_s, rec.min_mm, "x", c="tab:blue", ms=9, mew=1.6,
+                label=f"validator's record (coal distance): {rec.min_mm:.2f} mm at {rec.time_s:.3f} s "
+                      f"({rec.body.replace('_', ' ')} to the {rec.obstacle})")
     ax.plot([], [], c="0.88", lw=6, label="strokes (the bit is exempt; the spindle is not)")
     if positive:
         from matplotlib.ticker import FuncFormatter

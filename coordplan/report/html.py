@@ -9,10 +9,13 @@ import base64
 import functools
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import jinja2
 from markupsafe import Markup
+
+if TYPE_CHECKING:
+    from coordplan.plan.model import PlanFile
 
 
 @functools.cache
@@ -65,15 +68,15 @@ EVIDENCE_FIGURES = ("fig_solvers.png",)
 
 def clearance_lines(clear: dict[str, Any] | None) -> list[tuple[str, bool]]:
     """Plain-text lines on the clearance (the validator's record, the independent check, the
-    verdict), each with whether it is a warning."""
+    verdict), each with whether it is a warning; ``clear`` is clearance.summary's."""
     if not clear:
         return [("no collision bodies in the plan file: clearance not shown", False)]
     need = clear["required_mm"]
     rec = clear.get("record")
     lines = []
-    if rec:
-        lines.append((f"minimum {float(rec['min_mm']):.2f} mm at t = {float(rec['time_s']):.3f} s, {rec['body']} to the "
-                      f"{rec['obstacle']}, by {rec.get('checked_by', 'the validator')}; required {need:g} mm", False))
+    if rec is not None:
+        lines.append((f"minimum {rec.min_mm:.2f} mm at t = {rec.time_s:.3f} s, {rec.body} to the "
+                      f"{rec.obstacle}, by {rec.checked_by}; required {need:g} mm", False))
     o, a = clear["over_sheet"], clear["anywhere"]
     if math.isfinite(o["min_mm"]):
         lines.append((f"independent check from the DH table ({clear['samples']} samples): lowest arm body "
@@ -89,21 +92,21 @@ def clearance_lines(clear: dict[str, Any] | None) -> list[tuple[str, bool]]:
     return lines
 
 
-def page(plan: dict[str, Any], figures: list[tuple[Path, str]], animation: Path | None, violations: list[str],
+def page(plan: PlanFile, figures: list[tuple[Path, str]], animation: Path | None, violations: list[str],
          timings: dict[str, Any], clearance: dict[str, Any] | None = None) -> str:
     """The HTML page of a valid (or invalid) plan."""
-    d = plan["diagnostics"]
-    nlp, tp, fx, tim = d["nlp"], d["time_plan"], d["fixture"], d["timing"]
-    proc = plan["process"]
-    params = [("problem", plan["problem"]["name"]), ("problem file", plan["problem"]["path"]),
-              ("holes", len(plan["holes"])), ("mode", plan["mode"]),
-              ("tool feed [mm/s]", proc["tool_feed_mm_s"]), ("safe_d [mm]", proc["safe_d_mm"]),
-              ("max support distance [mm]", proc["max_support_d_mm"]), ("clearance [mm]", proc["clearance_mm"]),
-              ("drill depth [mm]", proc["drill_depth_mm"]), ("eta [deg]", math.degrees(plan["robot"]["eta"])),
-              ("agents", plan["fixture"]["agents"]), ("bench pitch [mm]", plan["bench"]["pitch_mm"]),
-              ("PKM reach [mm]", plan["fixture"]["reach_mm"]),
-              ("joint limits [deg]", [f"[{math.degrees(a):.0f}, {math.degrees(b):.0f}]" for a, b in plan["robot"]["joint_limits"]]),
-              ("joint speed limits [deg/s]", [round(math.degrees(v)) for v in plan["robot"]["velocity_limits"]])]
+    d = plan.diagnostics
+    nlp, tp, fx, tim = d.nlp, d.time_plan, d.fixture, d.timing
+    proc = plan.process
+    params = [("problem", plan.problem.name), ("problem file", plan.problem.path),
+              ("holes", len(plan.holes)), ("mode", plan.mode.value),
+              ("tool feed [mm/s]", proc.tool_feed_mm_s), ("safe_d [mm]", proc.safe_d_mm),
+              ("max support distance [mm]", proc.max_support_d_mm), ("clearance [mm]", proc.clearance_mm),
+              ("drill depth [mm]", proc.drill_depth_mm), ("eta [deg]", math.degrees(plan.robot.eta)),
+              ("agents", plan.fixture.agents), ("bench pitch [mm]", plan.bench.pitch_mm),
+              ("PKM reach [mm]", plan.fixture.reach_mm),
+              ("joint limits [deg]", [f"[{math.degrees(a):.0f}, {math.degrees(b):.0f}]" for a, b in plan.robot.joint_limits]),
+              ("joint speed limits [deg/s]", [round(math.degrees(v)) for v in plan.robot.velocity_limits])]
     t_of: dict[str, Any] = {}
     for k, v in timings.items():
         if isinstance(v, dict):
@@ -129,18 +132,19 @@ def page(plan: dict[str, Any], figures: list[tuple[Path, str]], animation: Path 
                         f"turn by turn {fs['turn_by_turn_makespan_s'] if fs['turn_by_turn_makespan_s'] is not None else '-'} s, "
                         f"global {glob if glob is not None else '-'} s, model bound "
                         f"{fs['bound_s'] if fs.get('bound_s') is not None else '-'} s"))
-    if d.get("lower_bound_s") is not None:
-        solvers.append(("lower bound", f"makespan >= {d['lower_bound_s']:.3f} s (gap {100 * d['lower_bound_gap']:.2f} %): "
-                        f"{d['lower_bound_method']}"))
+    if d.lower_bound_s is not None:
+        assert d.lower_bound_gap is not None and d.lower_bound_method is not None  # written with lower_bound_s
+        solvers.append(("lower bound", f"makespan >= {d.lower_bound_s:.3f} s (gap {100 * d.lower_bound_gap:.2f} %): "
+                        f"{d.lower_bound_method}"))
     times = [(k, f"{v:.3f} s") for k, v in sorted(t_of.items()) if isinstance(v, (int, float))]
     by_section: dict[str, list[dict[str, str]]] = {"planned": [], "clearance": [], "evidence": []}
     for path, alt in figures:
         key = "clearance" if path.name in CLEARANCE_FIGURES else "evidence" if path.name in EVIDENCE_FIGURES else "planned"
         by_section[key].append(_figure(path, alt))
     return _env().get_template("report.html.j2").render(
-        style=STYLE, img_check_js=Markup(IMG_CHECK_JS), name=plan["problem"]["name"],
-        mode=plan["mode"], makespan_s=plan["makespan_s"], drilling_span_s=plan["drilling_span_s"],
-        robot_idle_s=plan["robot_idle_s"], n_holes=len(plan["holes"]), n_supports=len(plan["supports"]),
+        style=STYLE, img_check_js=Markup(IMG_CHECK_JS), name=plan.problem.name,
+        mode=plan.mode.value, makespan_s=plan.makespan_s, drilling_span_s=plan.drilling_span_s,
+        robot_idle_s=plan.robot_idle_s, n_holes=len(plan.holes), n_supports=len(plan.supports),
         base_steps=fx["base_steps"], violations=violations, planned=by_section["planned"],
         animation=_figure(animation, "the plan from above: TCP, engaged heads, bases", "image/gif") if animation else None,
         clearance_figures=by_section["clearance"],
@@ -163,14 +167,14 @@ def failure_page(diag: dict[str, Any]) -> str:
         waypoints=waypoints, violations=diag.get("violations", []))
 
 
-def markdown(plan: dict[str, Any], violations: list[str], figure_names: list[str],
+def markdown(plan: PlanFile, violations: list[str], figure_names: list[str],
              clearance: dict[str, Any] | None = None) -> str:
     """A short Markdown summary."""
-    d = plan["diagnostics"]
+    d = plan.diagnostics
     return _env().get_template("report.md.j2").render(
-        name=plan["problem"]["name"], mode=plan["mode"], makespan_s=plan["makespan_s"],
-        drilling_span_s=plan["drilling_span_s"], robot_idle_s=plan["robot_idle_s"], n_holes=len(plan["holes"]),
-        n_supports=len(plan["supports"]), base_steps=d["fixture"]["base_steps"], nlp_status=d["nlp"]["status"],
-        nlp_iterations=d["nlp"]["iterations"], tp_solved=d["time_plan"]["solved"], tp_status=d["time_plan"]["status"],
-        sarsa_nonzero_gaps=d["fixture"]["sarsa_nonzero_gaps"], sarsa_moves=d["fixture"]["sarsa_moves"],
+        name=plan.problem.name, mode=plan.mode.value, makespan_s=plan.makespan_s,
+        drilling_span_s=plan.drilling_span_s, robot_idle_s=plan.robot_idle_s, n_holes=len(plan.holes),
+        n_supports=len(plan.supports), base_steps=d.fixture["base_steps"], nlp_status=d.nlp["status"],
+        nlp_iterations=d.nlp["iterations"], tp_solved=d.time_plan["solved"], tp_status=d.time_plan["status"],
+        sarsa_nonzero_gaps=d.fixture["sarsa_nonzero_gaps"], sarsa_moves=d.fixture["sarsa_moves"],
         violations=violations, clearance_lines=clearance_lines(clearance), figure_names=figure_names)
