@@ -53,12 +53,10 @@ def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path
         write_atomic(out / "report.md", f"# coordplan: refused\n\n{diag.get('error', '')}\n")
         return report
     from coordplan.plan import load_plan, validate_plan
-    from coordplan.plan.model import PlanFile
     from coordplan.report import figures as F
 
-    data = load_plan(path)
-    plan = data if isinstance(data, PlanFile) else PlanFile.model_validate(data)  # shim: load_plan returns a PlanFile after the merge
-    violations = [str(v) for v in validate_plan(data)]
+    plan = load_plan(path)
+    violations = [str(v) for v in validate_plan(plan)]
     timings = {}
     tpath = out / "timings.json"
     if tpath.exists():
