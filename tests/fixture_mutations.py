@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from coordplan.plan.model import SheetInfo
 from coordplan.plan.validate_collision import surface_height
 
 Plan = dict[str, Any]
@@ -89,7 +90,7 @@ def lattice_triangles(plan: Plan) -> list[tuple[tuple[int, int], ...]]:
 
 
 def underside(plan: Plan, x: float, y: float) -> float:
-    return float(surface_height(plan["sheet"], x, y)) - float(plan["sheet"]["thickness_mm"])
+    return float(surface_height(SheetInfo.model_validate(plan["sheet"]), x, y)) - float(plan["sheet"]["thickness_mm"])
 
 
 def hole_xy(plan: Plan) -> dict[str, np.ndarray]:
@@ -235,7 +236,7 @@ def head_through_sheet(plan: Plan) -> Iterator[Mutation]:
     p = clone(plan)
     t = p["supports"][s["index"]]
     h = t["head_position"]
-    h[2] = float(surface_height(p["sheet"], h[0], h[1])) + 60.0
+    h[2] = float(surface_height(SheetInfo.model_validate(p["sheet"]), h[0], h[1])) + 60.0
     yield Mutation("head contact", "head_through_sheet", p, f"support {t['index'] + 1}: head at z = {h[2]:.1f} mm, "
                    f"{h[2] - underside(p, h[0], h[1]):.1f} mm above the underside", frozenset({"head height range"}))
 

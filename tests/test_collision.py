@@ -216,11 +216,13 @@ def test_validator_bounds_never_exceed_coal(m3_fast) -> None:
     random placements of every body near every kind of obstacle of a real plan, the bound is at
     most coal's exact distance."""
     from coordplan.plan import validate_collision as vc
+    from coordplan.plan.model import PlanFile
 
     _, plan = m3_fast
+    typed = PlanFile.model_validate(plan)
     rng = np.random.default_rng(21)
-    bodies = [b for b in vc._bodies(plan["robot"]) if b.frame >= 1]
-    obstacles = vc._sheet_obstacles(plan) + vc._bench_obstacles(plan) + vc._fixture_obstacles(plan)
+    bodies = [b for b in vc._bodies(typed.robot) if b.frame >= 1]
+    obstacles = vc._sheet_obstacles(typed) + vc._bench_obstacles(typed) + vc._fixture_obstacles(typed)
     kinds: dict[str, Any] = {}
     for ob in obstacles:
         kinds.setdefault(ob.name.split(" ")[0], ob)
@@ -256,19 +258,21 @@ def test_validator_minimum_is_coal_minimum_over_every_sample(m3_fast, monkeypatc
     around the plan's tightest spot, in chunks of 120 (so that the bound prunes across chunks; the
     brute force costs ~25 ms a sample)."""
     from coordplan.plan import validate_collision as vc
+    from coordplan.plan.model import PlanFile
 
     _, plan = m3_fast
+    typed = PlanFile.model_validate(plan)
     t = np.asarray(plan["robot"]["trajectory"]["t"])
     Q = np.asarray(plan["robot"]["trajectory"]["q"])
     k0 = max(0, int(np.searchsorted(t, plan["clearance"]["time_s"])) - 250)
     t, Q = t[k0:k0 + 500], Q[k0:k0 + 500]
     monkeypatch.setattr(vc, "CHUNK", 120)
-    _, report = vc.check_collisions(plan, t, Q, lambda *a: a)
-    F = vc._frames(plan["robot"], Q)
-    sheet = vc._sheet_obstacles(plan)
+    _, report = vc.check_collisions(typed, t, Q, lambda *a: a)
+    F = vc._frames(typed.robot, Q)
+    sheet = vc._sheet_obstacles(typed)
     req, res = coal.DistanceRequest(), coal.DistanceResult()
     brute = math.inf
-    for body in vc._bodies(plan["robot"]):
+    for body in vc._bodies(typed.robot):
         if body.frame < 1 or body.cutting:
             continue
         a, b = vc._ends(F, body)

@@ -171,13 +171,14 @@ def test_clearance_figures_for_m3(reports) -> None:
 
 def test_clearance_kinematics_match_pinocchio(reports) -> None:
     """The report's own numpy forward kinematics (no planner code) against the validator's Pinocchio model."""
+    from coordplan.plan.model import RobotInfo
     from coordplan.plan.validate import model_from_plan, tool_positions
     from coordplan.report import clearance as C
 
     _, plan = _m3(reports)
     Q = np.asarray(plan["robot"]["trajectory"]["q"])[::97]
     F = C.frames(plan["robot"], Q)
-    model, fid = model_from_plan(plan["robot"])
+    model, fid = model_from_plan(RobotInfo.model_validate(plan["robot"]))
     P, Z = tool_positions(model, fid, Q)
     assert np.abs(F[:, C.TOOL_FRAME, :3, 3] - P).max() < CLEARANCE_FK_MM
     assert np.abs(F[:, C.TOOL_FRAME, :3, 2] - Z).max() < 1e-12

@@ -238,13 +238,15 @@ def test_heads_hold_the_sheet_in_its_tangent_plane(cylinder_fast) -> None:
     centre at R 3500 mm: 0.48 mm) and the head's contact tolerance, where a level head would stand
     up to 6 mm through the sheet."""
     from coordplan.plan import validate_collision as vc
+    from coordplan.plan.model import PlanFile
 
     pr, plan = cylinder_fast
+    typed = PlanFile.model_validate(plan)
     sag = (pr.workcell.fixture.head_side / math.sqrt(3.0)) ** 2 / (2 * 3500.0)
     worst_level = 0.0
     for s in plan["supports"]:
         head = np.asarray(s["head_position"], dtype=float)
-        solid = vc.agent_solids(plan, s["base_pins"], head, "t", float(s.get("head_yaw_rad", 0.0)))[-1]
+        solid = vc.agent_solids(typed, s["base_pins"], head, "t", float(s.get("head_yaw_rad", 0.0)))[-1]
         corners = vc.cup_corners(head, pr.workcell.fixture.head_side, float(s.get("head_yaw_rad", 0.0)))
         for x, y in corners:
             under = _top(pr, x, y) - pr.sheet.thickness

@@ -8,7 +8,9 @@ a test keeps the file in step). Units in the field names (mm, s, rad), as in the
 
 Blocks accept keys the model does not list (``extra="allow"``): diagnostics grow with the solvers,
 and a reader of an older or newer minor variant should not fail on them; everything the
-validator relies on is typed and required here.
+validator relies on is typed here, and required but for the blocks and sizes a hand-made file may
+leave out (the sheet, the robot's bodies, the collision block, the bench's plate and pins, the
+surface's centre and scale), which the validator names when it needs them.
 """
 
 from __future__ import annotations
@@ -83,6 +85,9 @@ class Surface(_Block):
     kind: str
     degree: int
     coefficients_mm: list[float]
+    centre_mm: Annotated[Vec2 | None, Field(description="x0, y0 of the polynomial's variables u = (x - x0)/scale, "
+                                                        "v = (y - y0)/scale [mm]")] = None
+    scale_mm: Annotated[float | None, Field(description="the scale of u and v [mm]")] = None
 
 
 class Mesh(_Block):
@@ -207,6 +212,12 @@ class BenchPin(_Block):
 class BenchInfo(_Block):
     pitch_mm: Pos
     pins: list[BenchPin]
+    pin_z_mm: Annotated[float | None, Field(description="z of the plate's top, where the pins and bases stand [mm]")] = None
+    plate_mm: Annotated[Annotated[list[float], Len(4, 4)] | None,
+                        Field(description="the plate seen from above: xmin, ymin, xmax, ymax [mm]")] = None
+    plate_thickness_mm: Annotated[float | None, Field(description="the plate's thickness below pin_z_mm [mm]")] = None
+    pin_radius_mm: Annotated[float | None, Field(description="a pin's radius [mm]")] = None
+    pin_height_mm: Annotated[float | None, Field(description="a pin's height above pin_z_mm [mm]")] = None
 
 
 class FixtureInfo(_Block):
@@ -228,6 +239,32 @@ class FixtureInfo(_Block):
     base_height_mm: NonNeg
     pkm_radius_mm: NonNeg
     head_height_mm: NonNeg
+
+
+class CollisionInfo(_Block):
+    """The clearances the collision pass checks [mm]."""
+
+    clearance_mm: Annotated[float, Field(description="of every robot body from the sheet, the bench and the agents")]
+    bit_clearance_mm: Annotated[float, Field(description="of the bit from the sheet outside its strokes and from the "
+                                                          "heads; also a hole edge's from an engaged cup")]
+    self_clearance_mm: Annotated[float, Field(description="of two robot bodies from each other")]
+
+
+class FixtureAction(_Block):
+    """One action of an agent's move: release, park, sad-step, pkm-rotation, approach or engage."""
+
+    name: str
+    start_s: float
+    end_s: float
+
+
+class FixtureMove(_Block):
+    """An agent's move to a support, action by action (fixture_actions[])."""
+
+    agent: int
+    to_support: int
+    from_support: Annotated[int | None, Field(description="the support it leaves; none for the agent's first")] = None
+    actions: list[FixtureAction]
 
 
 class Segment(_Block):
@@ -301,9 +338,12 @@ class PlanFile(_Block):
     process: ProcessInfo
     bench: BenchInfo
     fixture: FixtureInfo
+    collision: Annotated[CollisionInfo | None, Field(description="the collision pass's clearances")] = None
     segments: list[Segment] | None = None
     supports: list[Support]
     base_moves: list[BaseMove]
+    fixture_actions: Annotated[list[FixtureMove] | None, Field(description="every agent's moves with their actions' "
+                                                                           "times")] = None
     diagnostics: Diagnostics
 
 

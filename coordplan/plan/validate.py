@@ -6,17 +6,32 @@ The robot's rules are here, the collision pass in validate_collision.py and the 
 steps, pins, vacuum cups, agents' bodies, stroke support, locomotion) in validate_fixture.py.
 Each violation names its time and what it concerns (and, for a fixture rule, the rule); a plan is
 valid when there is none.
+
+The checks read the typed model of the file (coordplan/plan/model.py): an entry point given a
+plan-file dict reads it once with the model (:func:`as_plan_file`), and a dict the model refuses,
+or a plan without a field the model leaves optional but a check needs, is one violation naming the
+field (rule :data:`PLAN_FORMAT`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from pydantic import ValidationError
 
-from coordplan.plan.validate_collision import CollisionReport, check_collisions, surface_height, surface_normal
+from coordplan.plan.model import PlanFile, RobotInfo, SampledTrajectory, SegmentKind, TrajectoryRef, first_error
+from coordplan.plan.validate_collision import (
+    CollisionReport,
+    MissingField,
+    check_collisions,
+    require,
+    surface_height,
+    surface_normal,
+)
 from coordplan.violation import Violation
 
 #: Slack for times compared across the file (they are written to 1e-9 s) [s].
@@ -33,6 +48,45 @@ LENGTH_SLACK_MM = 1e-6
 #: Shortest sample interval used for chord speeds [s]: joints are written to 1e-9 rad, so over
 #: shorter intervals the chord speed is round-off (1e-9 rad x 1 m / 1e-6 s = 1 mm/s).
 MIN_CHORD_DT_S = 1e-3
+#: The feed tolerance of a plan whose process block gives none [-].
+DEFAULT_FEED_TOLERANCE = 0.01
+#: The rule of a violation that says the plan cannot be checked: a field the model refuses or that
+#: a check needs and the plan leaves out.
+PLAN_FORMAT = "plan format"
+
+
+def as_plan_file(plan: PlanFile | Mapping[str, Any]) -> PlanFile | Violation:
+    """``plan`` as the typed model: a PlanFile as it is; a plan-file dict read once with
+    ``PlanFile.model_validate`` (inline samples first made numpy arrays, so that the model does
+    not check them one number at a time); a dict the model refuses as one violation naming the
+    first field that does not fit."""
+    if isinstance(plan, PlanFile):
+        return plan
+    try:
+        return PlanFile.model_validate(_samples_as_arrays(plan))
+    except ValidationError as exc:
+        where, _, why = first_error(exc).partition(": ")
+        return Violation(None, where, why, rule=PLAN_FORMAT)
+
+
+def _samples_as_arrays(plan: Any) -> Any:
+    """``plan`` with its inline trajectory columns (t, q, qd, qdd) as float arrays, their shapes
+    then checked by the validator as for samples in memory; a trajectory whose columns do not all
+    convert is left as it is, for the model to name."""
+    try:
+        tr = plan["robot"]["trajectory"]
+        if "file" in tr:
+            return plan
+        cols = {k: np.asarray(v, dtype=float) for k, v in tr.items() if k in SampledTrajectory.model_fields
+                and v is not None}
+        return {**plan, "robot": {**plan["robot"], "trajectory": {**tr, **cols}}}
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return plan
+
+
+def missing_field(exc: MissingField) -> Violation:
+    """The violation of a plan that leaves out a field a check needs (the model leaves it optional)."""
+    return Violation(None, exc.field, exc.reason, rule=PLAN_FORMAT)
 
 
 def _rz(t: float) -> np.ndarray:
@@ -45,20 +99,27 @@ def _after_joint(d: float, a: float, alpha: float) -> pin.SE3:
     return pin.SE3(np.array([[1.0, 0, 0], [0, ca, -sa], [0, sa, ca]]), np.array([a, 0.0, d]))
 
 
-def model_from_plan(robot: dict[str, Any]) -> tuple[pin.Model, int]:
-    """A Pinocchio model of the DH chain in the file, with the tool frame; (model, tool frame id)."""
-    base = np.array(robot["base_in_world"], dtype=float)
-    tool = np.array(robot["tool"], dtype=float)
-    dh = robot["dh"]
+def model_from_plan(robot: RobotInfo | Mapping[str, Any]) -> tuple[pin.Model, int]:
+    """A Pinocchio model of the DH chain in the file, with the tool frame; (model, tool frame id).
+
+    Args:
+        robot: The plan's robot block (a plan-file dict block is read with the model first:
+            coordplan/report/figures.py still passes one).
+    """
+    if not isinstance(robot, RobotInfo):
+        robot = RobotInfo.model_validate(robot)
+    base = np.array(robot.base_in_world, dtype=float)
+    tool = np.array(robot.tool, dtype=float)
+    dh = robot.dh
     model = pin.Model()
     parent = 0
-    placement = pin.SE3(base[:3, :3], base[:3, 3]) * pin.SE3(_rz(dh[0]["theta_offset_rad"]), np.zeros(3))
+    placement = pin.SE3(base[:3, :3], base[:3, 3]) * pin.SE3(_rz(dh[0].theta_offset_rad), np.zeros(3))
     jid = 0
     for k, row in enumerate(dh):
         jid = model.addJoint(parent, pin.JointModelRZ(), placement, f"j{k + 1}")
-        after = _after_joint(row["d_mm"], row["a_mm"], row["alpha_rad"])
+        after = _after_joint(row.d_mm, row.a_mm, row.alpha_rad)
         if k + 1 < len(dh):
-            placement = after * pin.SE3(_rz(dh[k + 1]["theta_offset_rad"]), np.zeros(3))
+            placement = after * pin.SE3(_rz(dh[k + 1].theta_offset_rad), np.zeros(3))
         parent = jid
     fid = model.addFrame(pin.Frame("tool", jid, 0, after * pin.SE3(tool[:3, :3], tool[:3, 3]), pin.FrameType.OP_FRAME))
     return model, fid
@@ -77,62 +138,75 @@ def tool_positions(model: pin.Model, fid: int, Q: np.ndarray) -> tuple[np.ndarra
     return P, Z
 
 
-def _check_segments(plan: dict[str, Any], makespan: float) -> list[Violation]:
+def _check_segments(plan: PlanFile, makespan: float) -> list[Violation]:
     """The segment table: in order from t = 0 to the makespan (waits allowed between segments, never
     overlaps), and each stroke segment at its hole's drill times."""
     out: list[Violation] = []
-    segs = plan.get("segments", [])
+    segs = plan.segments
     if not segs:
         return out
     prev = 0.0
     for k, sg in enumerate(segs):
-        a, b = float(sg["start_s"]), float(sg["end_s"])
+        a, b = sg.start_s, sg.end_s
         if a < prev - TIME_SLACK_S or b < a - TIME_SLACK_S:
-            out.append(Violation(a, f"segments[{k}] ({sg['kind']})", f"runs {a:.6f}-{b:.6f} s, overlapping the one "
+            out.append(Violation(a, f"segments[{k}] ({sg.kind.value})", f"runs {a:.6f}-{b:.6f} s, overlapping the one "
                                  f"before (ends {prev:.6f} s) or backwards"))
         prev = max(prev, b)
     if abs(prev - makespan) > TIME_SLACK_S:
         out.append(Violation(prev, "segments", f"end at {prev:.6f} s, not at the makespan {makespan:.6f} s"))
-    drill = {h["id"]: (float(h["drill_start_s"]), float(h["drill_end_s"])) for h in plan["holes"]
-             if "drill_start_s" in h and "drill_end_s" in h}
-    strokes = [sg for sg in segs if sg["kind"] == "stroke"]
+    drill = {h.id: (h.drill_start_s, h.drill_end_s) for h in plan.holes}
+    strokes = [sg for sg in segs if sg.kind is SegmentKind.STROKE]
     for sg in strokes:
-        d = drill.get(sg["hole"])
-        if d is None or abs(d[0] - float(sg["start_s"])) > TIME_SLACK_S or abs(d[1] - float(sg["end_s"])) > TIME_SLACK_S:
-            out.append(Violation(float(sg["start_s"]), f"stroke segment of hole {sg['hole']}",
-                                 f"runs {float(sg['start_s']):.6f}-{float(sg['end_s']):.6f} s, not at the hole's drill "
-                                 f"times {d}"))
+        d = drill.get(sg.hole)
+        if d is None or abs(d[0] - sg.start_s) > TIME_SLACK_S or abs(d[1] - sg.end_s) > TIME_SLACK_S:
+            out.append(Violation(sg.start_s, f"stroke segment of hole {sg.hole}",
+                                 f"runs {sg.start_s:.6f}-{sg.end_s:.6f} s, not at the hole's drill times {d}"))
     if len(strokes) != len(drill):
         out.append(Violation(None, "segments", f"{len(strokes)} stroke segments for {len(drill)} holes"))
     return out
 
 
-def validate_plan(plan: dict[str, Any]) -> list[Violation]:
-    """Every violation found in ``plan`` (empty when valid)."""
+def validate_plan(plan: PlanFile | Mapping[str, Any]) -> list[Violation]:
+    """Every violation found in ``plan`` (the typed model, or a plan-file dict; empty when valid)."""
     return validate_plan_report(plan)[0]
 
 
-def validate_plan_report(plan: dict[str, Any]) -> tuple[list[Violation], CollisionReport | None]:
-    """Every violation found in ``plan``, and what the collision pass measured."""
+def validate_plan_report(plan: PlanFile | Mapping[str, Any]) -> tuple[list[Violation], CollisionReport | None]:
+    """Every violation found in ``plan`` (the typed model, or a plan-file dict), and what the
+    collision pass measured (None when the plan could not be checked)."""
+    typed = as_plan_file(plan)
+    if isinstance(typed, Violation):
+        return [typed], None
+    try:
+        return _validate(typed)
+    except MissingField as exc:
+        return [missing_field(exc)], None
+
+
+def _validate(plan: PlanFile) -> tuple[list[Violation], CollisionReport | None]:
+    """:func:`validate_plan_report` on the typed model (MissingField when it leaves out a field a check needs)."""
     out: list[Violation] = []
-    robot = plan["robot"]
-    tr = robot["trajectory"]
-    t = np.asarray(tr["t"], dtype=float)
-    Q = np.asarray(tr["q"], dtype=float)
+    robot = plan.robot
+    tr = robot.trajectory
+    if isinstance(tr, TrajectoryRef):
+        return [Violation(None, "robot.trajectory", f"the samples are not loaded (a reference to {tr.file}: read "
+                          "the plan with load_plan)")], None
+    t = np.asarray(tr.t, dtype=float)
+    Q = np.asarray(tr.q, dtype=float)
     if len(t) != len(Q) or len(t) < 2:
         return [Violation(None, "robot.trajectory", "t and q must have the same length (at least 2 samples)")], None
     if np.any(np.diff(t) <= 0):
         i = int(np.argmax(np.diff(t) <= 0))
         out.append(Violation(float(t[i]), "robot.trajectory", "time does not increase"))
-    lim = np.asarray(robot["joint_limits"], dtype=float)
+    lim = np.asarray(robot.joint_limits, dtype=float)
     for j in range(Q.shape[1]):
         bad = np.where((Q[:, j] < lim[j, 0] - ANGLE_SLACK_RAD) | (Q[:, j] > lim[j, 1] + ANGLE_SLACK_RAD))[0]
         if len(bad):
             i = int(bad[0])
             out.append(Violation(float(t[i]), f"joint J{j + 1}", f"at {Q[i, j]:.6f} rad, outside its limits "
                                  f"[{lim[j, 0]:.6f}, {lim[j, 1]:.6f}] rad"))
-    eta = float(robot["eta"])
-    vmax = np.asarray(robot["velocity_limits"], dtype=float)
+    eta = robot.eta
+    vmax = np.asarray(robot.velocity_limits, dtype=float)
     # Largest joint step and speed between samples, in chunks (a 1000-hole paper plan has 1.9
     # million samples; whole-array temporaries took 0.5 GB).
     step_max, step_at, ratio_max, ratio_at, speed_at = 0.0, (0, 0), 0.0, (0, 0), 0.0
@@ -157,41 +231,40 @@ def validate_plan_report(plan: dict[str, Any]) -> tuple[list[Violation], Collisi
         i, j = ratio_at
         out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"moves at {speed_at:.4f} rad/s, above its "
                              f"{vmax[j]:.4f} rad/s limit"))
-    makespan = float(plan["makespan_s"])
+    makespan = plan.makespan_s
     if abs(makespan - float(t[-1])) > TIME_SLACK_S:
         out.append(Violation(makespan, "makespan_s", f"differs from the trajectory's end {t[-1]:.6f} s"))
     out.extend(_check_segments(plan, makespan))
-    lb = plan.get("diagnostics", {}).get("lower_bound_s")
-    if lb is not None and float(lb) > makespan + TIME_SLACK_S:
-        out.append(Violation(None, "diagnostics.lower_bound_s", f"{float(lb):.6f} s is above the makespan "
+    lb = plan.diagnostics.lower_bound_s
+    if lb is not None and lb > makespan + TIME_SLACK_S:
+        out.append(Violation(None, "diagnostics.lower_bound_s", f"{lb:.6f} s is above the makespan "
                              f"{makespan:.6f} s: not a lower bound"))
     model, fid = model_from_plan(robot)
-    home = np.asarray(robot["home"], dtype=float)
+    home = np.asarray(robot.home, dtype=float)
     for end, name in ((Q[0], "start"), (Q[-1], "end")):
         if np.abs(end - home).max() > ANGLE_SLACK_RAD:
             out.append(Violation(float(t[0] if name == "start" else t[-1]), "robot", f"not at home at the {name}"))
     out.extend(_check_strokes(plan, t, Q, model, fid))
     collisions, report = check_collisions(plan, t, Q, Violation)
     out.extend(collisions)
-    from coordplan.plan.validate_fixture import check_fixture  # it imports Violation from here
+    from coordplan.plan.validate_fixture import fixture_violations  # it imports this module's slacks
 
-    out.extend(check_fixture(plan))
+    out.extend(fixture_violations(plan))
     return out, report
 
 
-def _check_strokes(plan: dict[str, Any], t: np.ndarray, Q: np.ndarray, model: pin.Model, fid: int) -> list[Violation]:
+def _check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model, fid: int) -> list[Violation]:
     out = []
-    proc = plan["process"]
-    tol_p = float(proc["position_tolerance_mm"])
-    tol_a = float(proc["axis_tolerance_rad"])
-    v = float(proc["tool_feed_mm_s"])
-    ftol = float(proc.get("feed_tolerance", 0.01))
-    depth, clearance = float(proc["drill_depth_mm"]), float(proc["clearance_mm"])
+    proc = plan.process
+    sheet = require(plan.sheet, "sheet")
+    tol_p, tol_a, v = proc.position_tolerance_mm, proc.axis_tolerance_rad, proc.tool_feed_mm_s
+    ftol = DEFAULT_FEED_TOLERANCE if proc.feed_tolerance is None else proc.feed_tolerance
+    depth, clearance = proc.drill_depth_mm, proc.clearance_mm
     prev_end = -math.inf
-    table = {str(r["id"]): r for r in plan.get("problem", {}).get("hole_table", [])}
-    for h in plan["holes"]:
-        hid = h["id"]
-        t0, t1 = float(h["drill_start_s"]), float(h["drill_end_s"])
+    table = {r.id: r for r in plan.problem.hole_table or []}
+    for h in plan.holes:
+        hid = h.id
+        t0, t1 = h.drill_start_s, h.drill_end_s
         if not t0 < t1:
             out.append(Violation(t0, f"hole {hid}", "drill_end_s is not after drill_start_s"))
             continue
@@ -203,26 +276,26 @@ def _check_strokes(plan: dict[str, Any], t: np.ndarray, Q: np.ndarray, model: pi
             out.append(Violation(t0, f"hole {hid}", "no trajectory samples during its stroke"))
             continue
         P, Z = tool_positions(model, fid, Q[m])
-        pos = np.asarray(h["position"], dtype=float)
+        pos = np.asarray(h.position)
         # The hole and its normal from the problem (the hole table as given, else the sheet's own
         # surface in the file), never the planner's copy in holes[].
         row = table.get(hid)
         if table and row is None:
             out.append(Violation(None, f"hole {hid}", "is not in the problem's hole table"))
-        if row is not None and math.hypot(pos[0] - float(row["x_mm"]), pos[1] - float(row["y_mm"])) > LENGTH_SLACK_MM:
+        if row is not None and math.hypot(pos[0] - row.x_mm, pos[1] - row.y_mm) > LENGTH_SLACK_MM:
             out.append(Violation(None, f"hole {hid}", f"drilled at ({pos[0]:.3f}, {pos[1]:.3f}) mm, not at the hole "
-                                 f"table's ({float(row['x_mm']):.3f}, {float(row['y_mm']):.3f}) mm"))
-        if row is not None and "z_mm" in row and abs(pos[2] - float(row["z_mm"])) > LENGTH_SLACK_MM:
+                                 f"table's ({row.x_mm:.3f}, {row.y_mm:.3f}) mm"))
+        if row is not None and row.z_mm is not None and abs(pos[2] - row.z_mm) > LENGTH_SLACK_MM:
             out.append(Violation(None, f"hole {hid}", f"drilled at z {pos[2]:.3f} mm, not at the hole table's "
-                                 f"{float(row['z_mm']):.3f} mm"))
-        if row is not None and "normal" in row:
-            n = np.asarray(row["normal"], dtype=float)
+                                 f"{row.z_mm:.3f} mm"))
+        if row is not None and row.normal is not None:
+            n = np.asarray(row.normal)
             n = n / np.linalg.norm(n)
             normal_from = "hole table's normal"
         else:
-            n = surface_normal(plan["sheet"], float(pos[0]), float(pos[1]))
+            n = surface_normal(sheet, float(pos[0]), float(pos[1]))
             normal_from = "sheet normal"
-        z_s = float(surface_height(plan["sheet"], pos[0], pos[1]))
+        z_s = float(surface_height(sheet, pos[0], pos[1]))
         if not math.isfinite(z_s) or not np.all(np.isfinite(n)):
             out.append(Violation(None, f"hole {hid}", "lies off the sheet's surface mesh"))
             continue
@@ -253,8 +326,8 @@ def _check_strokes(plan: dict[str, Any], t: np.ndarray, Q: np.ndarray, model: pi
         spd = np.linalg.norm(np.diff(P, axis=0), axis=1) / np.maximum(dts, 1e-12)
         moving = np.abs(dz) > 1e-9
         same_dir = np.r_[True, np.sign(dz[1:]) == np.sign(dz[:-1])] & np.r_[np.sign(dz[:-1]) == np.sign(dz[1:]), True]
-        ramps = h.get("ramps_s", {})
-        r0, rb, r1 = (float(ramps.get(k, 0.0)) for k in ("start", "bottom", "end"))
+        ramps = h.ramps_s
+        r0, rb, r1 = (0.0, 0.0, 0.0) if ramps is None else (ramps.start, ramps.bottom, ramps.end)
         t_bottom = float(t[m][int(np.argmin(along))])
         lo_t, hi_t = t[m][:-1], t[m][1:]
         in_ramp = np.zeros(len(lo_t), dtype=bool)

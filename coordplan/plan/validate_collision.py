@@ -1,10 +1,11 @@
 """The validator's collision pass: every robot body against the sheet, the bench, the pins, the
 fixture's agents and the robot's own other bodies, at every trajectory sample, with coal.
 
-Like the rest of the validator it reads only the plan file: the DH table, base and tool
-transforms, the collision bodies (capsules and cylinders on the DH frames), the sheet's outline,
-height and thickness, the bench plate and pins, and the agents' poses and body sizes. Its forward
-kinematics is its own (numpy, vectorised over the samples); none of the planner's code is used.
+Like the rest of the validator it reads only the plan file, through its typed model
+(coordplan/plan/model.py): the DH table, base and tool transforms, the collision bodies (capsules
+and cylinders on the DH frames), the sheet's outline, surface and thickness, the bench plate and
+pins, and the agents' poses and body sizes. Its forward kinematics is its own (numpy, vectorised
+over the samples); none of the planner's code is used.
 
 Cost: coal's exact distance costs ~1-3 us a call plus Python overhead, too much for every body at
 each of the ~2 million samples of a long paper-mode plan. So every (body, obstacle) pair first gets
@@ -21,11 +22,14 @@ not a bound. Pairs that never come within ``REPORT_RANGE_MM`` are not computed.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import coal
 import numpy as np
+
+from coordplan.plan.model import Mesh, PlanFile, RobotInfo, SheetInfo, Surface
 
 #: Samples per chunk of the vectorised kinematics (memory: 8 frames x 16 doubles a sample).
 CHUNK = 50_000
@@ -46,6 +50,29 @@ REPORT_TOL_MM = 1e-3
 REPORT_TOL_MARGIN = 0.25
 #: The tool frame's number in the plan's bodies (after the six DH frames).
 TOOL_FRAME = 7
+
+_T = TypeVar("_T")
+
+
+class MissingField(ValueError):
+    """A plan leaves out a field that the model leaves optional (a hand-made or older file) and a
+    check needs; the validator's entry points report it as a violation naming the field."""
+
+    def __init__(self, field: str) -> None:
+        self.field = field
+        self.reason = "missing: the validator needs it"
+        super().__init__(f"{field}: {self.reason}")
+
+
+def require(value: _T | None, name: str) -> _T:
+    """``value``, a field the model leaves optional but a check needs (dotted ``name``).
+
+    Raises:
+        MissingField: the plan leaves it out.
+    """
+    if value is None:
+        raise MissingField(name)
+    return value
 
 
 @dataclass
@@ -93,18 +120,18 @@ class CollisionReport:
 
 # --- kinematics of the file ------------------------------------------------------------------
 
-def _frames(robot: dict[str, Any], Q: np.ndarray) -> np.ndarray:
+def _frames(robot: RobotInfo, Q: np.ndarray) -> np.ndarray:
     """(8, 4, 3, n): for the base frame, the six DH frames and the tool frame, the three axes and
     the origin (each a (3, n) block, contiguous over the samples) for samples Q (n, 6)."""
     n = len(Q)
-    base = np.asarray(robot["base_in_world"], dtype=float)
-    tool = np.asarray(robot["tool"], dtype=float)
+    base = np.asarray(robot.base_in_world)
+    tool = np.asarray(robot.tool)
     F = np.empty((8, 4, 3, n))
     for j in range(4):
         F[0, j] = base[:3, j][:, None]
-    for k, row in enumerate(robot["dh"]):
-        th = Q[:, k] + float(row["theta_offset_rad"])
-        d, a, al = float(row["d_mm"]), float(row["a_mm"]), float(row["alpha_rad"])
+    for k, row in enumerate(robot.dh):
+        th = Q[:, k] + row.theta_offset_rad
+        d, a, al = row.d_mm, row.a_mm, row.alpha_rad
         ct, st, ca_, sa = np.cos(th), np.sin(th), math.cos(al), math.sin(al)
         # A = Rz(th) Tz(d) Tx(a) Rx(al), columns: x = (ct, st, 0), y = (-st ca, ct ca, sa),
         # z = (st sa, -ct sa, ca), origin (a ct, a st, d); T_{k+1} = T_k A, column by column.
@@ -134,10 +161,9 @@ class _Body:
         return float(np.linalg.norm(self.b - self.a))
 
 
-def _bodies(robot: dict[str, Any]) -> list[_Body]:
-    return [_Body(b["name"], int(b["frame"]), b["shape"] == "cylinder", np.asarray(b["a_mm"], dtype=float),
-                  np.asarray(b["b_mm"], dtype=float), float(b["radius_mm"]), bool(b.get("cutting", False)))
-            for b in robot["bodies"]]
+def _bodies(robot: RobotInfo) -> list[_Body]:
+    return [_Body(b.name, b.frame, b.shape == "cylinder", np.asarray(b.a_mm), np.asarray(b.b_mm), b.radius_mm, b.cutting)
+            for b in require(robot.bodies, "robot.bodies")]
 
 
 def _ends(F: np.ndarray, body: _Body) -> tuple[np.ndarray, np.ndarray]:
@@ -237,60 +263,54 @@ SHEET_TILE_MM = 100.0
 SURFACE_CELL_MM = 25.0
 
 
-def _poly_height(surf: dict[str, Any], x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def _poly_height(surf: Surface, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """The polynomial in the file: sum c_ij u^i v^j over i + j <= degree (by total degree, then i
     descending), u = (x - x0)/scale, v = (y - y0)/scale [mm]."""
-    x0, y0 = (float(v) for v in surf["centre_mm"])
-    sc = float(surf["scale_mm"])
+    x0, y0 = require(surf.centre_mm, "sheet.surface.centre_mm")
+    sc = require(surf.scale_mm, "sheet.surface.scale_mm")
     u, v = (np.asarray(x, dtype=float) - x0) / sc, (np.asarray(y, dtype=float) - y0) / sc
     out = np.zeros(np.broadcast(u, v).shape)
     k = 0
-    for d in range(int(surf["degree"]) + 1):
+    for d in range(surf.degree + 1):
         for i in range(d, -1, -1):
-            out = out + float(surf["coefficients_mm"][k]) * u**i * v ** (d - i)
+            out = out + surf.coefficients_mm[k] * u**i * v ** (d - i)
             k += 1
     return out
 
 
-def _mesh_arrays(sheet: dict[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    m = sheet["mesh"]
-    return np.asarray(m["vertices_mm"], dtype=float), np.asarray(m["faces"], dtype=int)
+def _mesh_arrays(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray(mesh.vertices_mm, dtype=float), np.asarray(mesh.faces, dtype=int)
 
 
-_MESHES: dict[int, tuple[Any, Any, Any, np.ndarray, np.ndarray]] = {}
+_MESHES: dict[int, tuple[Mesh, Any, Any, np.ndarray, np.ndarray]] = {}
 
 
-def _mesh_lookup(sheet: dict[str, Any]) -> tuple[Any, Any, Any, np.ndarray, np.ndarray]:
+def _mesh_lookup(mesh: Mesh) -> tuple[Any, Any, np.ndarray, np.ndarray]:
     """The file's mesh as a matplotlib triangulation with its linear interpolator of z (point
-    location by trapezoid map), cached for the sheet dict being validated."""
+    location by trapezoid map), its faces and vertices; cached for the mesh being validated."""
     import matplotlib.tri as mtri
 
-    key = id(sheet["mesh"])
-    hit = _MESHES.get(key)
-    if hit is None or hit[2] is not sheet["mesh"]["vertices_mm"]:
-        V, F = _mesh_arrays(sheet)
+    hit = _MESHES.get(id(mesh))
+    if hit is None or hit[0] is not mesh:
+        V, F = _mesh_arrays(mesh)
         tri = mtri.Triangulation(V[:, 0], V[:, 1], F)
         _MESHES.clear()
-        hit = (tri, mtri.LinearTriInterpolator(tri, V[:, 2]), sheet["mesh"]["vertices_mm"], F, V)
-        _MESHES[key] = hit
-    return hit
+        hit = _MESHES[id(mesh)] = (mesh, tri, mtri.LinearTriInterpolator(tri, V[:, 2]), F, V)
+    return hit[1:]
 
 
-def surface_height(sheet: dict[str, Any], x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
+def surface_height(sheet: SheetInfo, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
     """The sheet's top z at (x, y) [mm]: the mesh's where the file has one (NaN off it), else the
-    polynomial's, else the flat height."""
-    if "mesh" in sheet:
-        _, interp, _, _, _ = _mesh_lookup(sheet)
+    polynomial's."""
+    if sheet.mesh is not None:
+        _, interp, _, _ = _mesh_lookup(sheet.mesh)
         xs, ys = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         z = interp(xs.ravel(), ys.ravel())
         return np.ma.filled(z.astype(float), np.nan).reshape(xs.shape)
-    surf = sheet.get("surface")
-    if surf is None:
-        return np.full(np.broadcast(np.asarray(x), np.asarray(y)).shape, float(sheet["height_mm"]))
-    return _poly_height(surf, np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+    return _poly_height(sheet.surface, np.asarray(x, dtype=float), np.asarray(y, dtype=float))
 
 
-def surface_normal(sheet: dict[str, Any], x: float, y: float, h: float = 1e-3) -> np.ndarray:
+def surface_normal(sheet: SheetInfo, x: float, y: float, h: float = 1e-3) -> np.ndarray:
     """Outward unit normal of the sheet's top at (x, y).
 
     A mesh: the area-weighted mean of the normals of the facet over (x, y) and of every facet
@@ -298,8 +318,8 @@ def surface_normal(sheet: dict[str, Any], x: float, y: float, h: float = 1e-3) -
     between neighbours; the ring around it averages that out). Else by central differences of the
     polynomial (step ``h`` mm).
     """
-    if "mesh" in sheet:
-        tri, _, _, F, V = _mesh_lookup(sheet)
+    if sheet.mesh is not None:
+        tri, _, F, V = _mesh_lookup(sheet.mesh)
         f = int(tri.get_trifinder()(np.array([float(x)]), np.array([float(y)]))[0])
         if f < 0:
             return np.full(3, np.nan)
@@ -314,11 +334,8 @@ def surface_normal(sheet: dict[str, Any], x: float, y: float, h: float = 1e-3) -
     return n / np.linalg.norm(n)
 
 
-def _is_flat(sheet: dict[str, Any]) -> bool:
-    if "mesh" in sheet:
-        return False
-    surf = sheet.get("surface")
-    return surf is None or all(float(c) == 0.0 for c in surf["coefficients_mm"][1:])
+def _is_flat(sheet: SheetInfo) -> bool:
+    return sheet.mesh is None and all(c == 0.0 for c in sheet.surface.coefficients_mm[1:])
 
 
 def _inside(outline: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -363,14 +380,13 @@ def _tiles(V: np.ndarray, T: np.ndarray) -> list[_Obstacle]:
     return out
 
 
-def _curved_sheet(plan: dict[str, Any]) -> list[_Obstacle]:
+def _curved_sheet(sh: SheetInfo) -> list[_Obstacle]:
     """A curved sheet's top surface as tiles of a triangle mesh: the file's own mesh, else a grid
     of SURFACE_CELL_MM cells on its polynomial (the triangles whose centre lies inside the
     outline)."""
-    sh = plan["sheet"]
-    outline = np.asarray(sh["outline"], dtype=float)
-    if "mesh" in sh:  # the file's own mesh
-        return _tiles(*_mesh_arrays(sh))
+    outline = np.asarray(sh.outline)
+    if sh.mesh is not None:  # the file's own mesh
+        return _tiles(*_mesh_arrays(sh.mesh))
     x0, y0 = outline.min(axis=0)
     x1, y1 = outline.max(axis=0)
     nx = max(2, int(math.ceil((x1 - x0) / SURFACE_CELL_MM)) + 1)
@@ -406,15 +422,15 @@ def _hull_xy(points: np.ndarray) -> np.ndarray:
     return np.asarray(lower[:-1] + upper[:-1], dtype=float)
 
 
-def _sheet_obstacles(plan: dict[str, Any]) -> list[_Obstacle]:
+def _sheet_obstacles(plan: PlanFile) -> list[_Obstacle]:
     """The sheet: flat, as convex prisms (the outline split into triangles when it is not convex);
     curved, as its triangulated top surface."""
-    sh = plan["sheet"]
+    sh = require(plan.sheet, "sheet")
     if not _is_flat(sh):
-        return _curved_sheet(plan)
-    outline = np.asarray(sh["outline"], dtype=float)
+        return _curved_sheet(sh)
+    outline = np.asarray(sh.outline)
     top = float(surface_height(sh, outline[:1, 0], outline[:1, 1])[0])
-    bottom = top - float(sh["thickness_mm"])
+    bottom = top - sh.thickness_mm
     I = coal.Transform3s()
     if _is_convex(outline):
         return [_Obstacle("sheet", _prism(outline, bottom, top), I, top, poly=outline, group="sheet")]
@@ -446,21 +462,19 @@ def _in_triangle(p: np.ndarray, tri: np.ndarray) -> bool:
     return all(v >= 0 for v in s) or all(v <= 0 for v in s)
 
 
-def _bench_obstacles(plan: dict[str, Any]) -> list[_Obstacle]:
-    bench = plan["bench"]
-    pins = np.array([p["xy"] for p in bench["pins"]], dtype=float)
-    pin_z = float(bench["pin_z_mm"])
-    x0, y0, x1, y1 = (float(v) for v in bench["plate_mm"])
-    th = float(bench["plate_thickness_mm"])
+def _bench_obstacles(plan: PlanFile) -> list[_Obstacle]:
+    bench = plan.bench
+    pin_z = require(bench.pin_z_mm, "bench.pin_z_mm")
+    x0, y0, x1, y1 = require(bench.plate_mm, "bench.plate_mm")
+    th = require(bench.plate_thickness_mm, "bench.plate_thickness_mm")
     plate = coal.Box(np.array([x1 - x0, y1 - y0, th]))
     out = [_Obstacle("bench plate", plate, coal.Transform3s(np.eye(3), np.array([(x0 + x1) / 2, (y0 + y1) / 2,
                                                                                 pin_z - th / 2])), pin_z, group="bench")]
-    r, h = float(bench["pin_radius_mm"]), float(bench["pin_height_mm"])
-    for p in bench["pins"]:
-        out.append(_Obstacle(f"pin {p['row']},{p['col']}", coal.Cylinder(r, h),
-                             coal.Transform3s(np.eye(3), np.array([p["xy"][0], p["xy"][1], pin_z + h / 2])), pin_z + h,
-                             xy=(float(p["xy"][0]), float(p["xy"][1]), r), group="bench"))
-    del pins
+    r, h = require(bench.pin_radius_mm, "bench.pin_radius_mm"), require(bench.pin_height_mm, "bench.pin_height_mm")
+    for p in bench.pins:
+        out.append(_Obstacle(f"pin {p.row},{p.col}", coal.Cylinder(r, h),
+                             coal.Transform3s(np.eye(3), np.array([p.xy[0], p.xy[1], pin_z + h / 2])), pin_z + h,
+                             xy=(p.xy[0], p.xy[1], r), group="bench"))
     return out
 
 
@@ -471,18 +485,18 @@ def cup_corners(head: np.ndarray, side: float, yaw: float) -> np.ndarray:
                      for k in range(3)])
 
 
-def agent_solids(plan: dict[str, Any], base_pins: list[list[int]], head: np.ndarray | None, label: str,
+def agent_solids(plan: PlanFile, base_pins: Sequence[Sequence[int]], head: np.ndarray | None, label: str,
                  yaw: float = 0.0) -> list[_Obstacle]:
     """An agent's base (prism over its three pins, up to the PKM's base plane), and with a head
     position its PKM (capsule from the base's top centre to under the head, its rounded end below
     the head) and head (a triangular prism, the cup's outline turned by ``yaw``, its top at the
     head position)."""
-    fx = plan["fixture"]
-    bench = plan["bench"]
-    xy = {(p["row"], p["col"]): np.asarray(p["xy"], dtype=float) for p in bench["pins"]}
-    pin_z = float(bench["pin_z_mm"])
+    fx = plan.fixture
+    bench = plan.bench
+    xy = {(p.row, p.col): np.asarray(p.xy) for p in bench.pins}
+    pin_z = require(bench.pin_z_mm, "bench.pin_z_mm")
     tri = np.array([xy[(p[0], p[1])] for p in base_pins])
-    top = pin_z + float(fx["base_height_mm"])
+    top = pin_z + fx.base_height_mm
     I = coal.Transform3s()
     c_tri = tri.mean(axis=0)
     r_tri = float(np.linalg.norm(tri - c_tri, axis=1).max())
@@ -490,10 +504,10 @@ def agent_solids(plan: dict[str, Any], base_pins: list[list[int]], head: np.ndar
                      poly=tri, group="agent bases")]
     if head is not None:
         hz = float(head[2])
-        hh = float(fx["head_height_mm"])
-        rc = float(fx["head_side_mm"]) / math.sqrt(3.0)
+        hh = fx.head_height_mm
+        rc = fx.head_side_mm / math.sqrt(3.0)
         centre = tri.mean(axis=0)
-        r = float(fx["pkm_radius_mm"])
+        r = fx.pkm_radius_mm
         a = np.array([centre[0], centre[1], top])
         b = np.array([head[0], head[1], hz - hh - r])
         L = float(np.linalg.norm(b - a))
@@ -501,11 +515,11 @@ def agent_solids(plan: dict[str, Any], base_pins: list[list[int]], head: np.ndar
         out.append(_Obstacle(f"agent-pkm {label}", coal.Capsule(r, L), _placement(a, b), max(a[2], b[2]) + r,
                              xy=(float(mid[0]), float(mid[1]), float(np.linalg.norm(b[:2] - a[:2])) / 2 + r),
                              axis=(a, b, r), group=f"agent {label}"))
-        cup = cup_corners(head, float(fx["head_side_mm"]), yaw)
+        cup = cup_corners(head, fx.head_side_mm, yaw)
         # The head sits on a spherical joint and holds the sheet flat against its cup: its top
         # face lies in the underside's tangent plane at the head (on a curved or tilted sheet a
         # level head would stand through the sheet on its downhill side).
-        n = surface_normal(plan["sheet"], float(head[0]), float(head[1]))
+        n = surface_normal(require(plan.sheet, "sheet"), float(head[0]), float(head[1]))
         if not np.all(np.isfinite(n)) or n[2] <= 0.0:  # a head off the sheet's mesh: level (the
             n = np.array([0.0, 0.0, 1.0])             # fixture rules refuse it by name)
         rise = -(n[0] * (cup[:, 0] - head[0]) + n[1] * (cup[:, 1] - head[1])) / n[2]
@@ -519,44 +533,44 @@ def agent_solids(plan: dict[str, Any], base_pins: list[list[int]], head: np.ndar
     return out
 
 
-def _support_windows(plan: dict[str, Any]) -> dict[int, tuple[float, float]]:
+def _support_windows(plan: PlanFile) -> dict[int, tuple[float, float]]:
     """When each support's PKM and head stand at it [s]: from the start of the approach that brings
     the head under it to the end of the park that takes it away (for an agent's last support: its
     release plus the release and park times)."""
-    fx = plan["fixture"]
-    after = float(fx["release_s"]) + float(fx["to_park_s"])
-    win: dict[int, list[float]] = {s["index"]: [-math.inf, float(s["released_s"]) + after] for s in plan["supports"]}
-    for mv in plan.get("fixture_actions", []):
-        acts = {a["name"]: a for a in mv["actions"]}
-        if mv.get("to_support") in win and "approach" in acts:
-            win[mv["to_support"]][0] = float(acts["approach"]["start_s"])
-        if mv.get("from_support") is not None and mv["from_support"] in win and "park" in acts:
-            win[mv["from_support"]][1] = float(acts["park"]["end_s"])
+    fx = plan.fixture
+    after = fx.release_s + fx.to_park_s
+    win: dict[int, list[float]] = {s.index: [-math.inf, s.released_s + after] for s in plan.supports}
+    for mv in plan.fixture_actions or []:
+        acts = {a.name: a for a in mv.actions}
+        if mv.to_support in win and "approach" in acts:
+            win[mv.to_support][0] = acts["approach"].start_s
+        if mv.from_support is not None and mv.from_support in win and "park" in acts:
+            win[mv.from_support][1] = acts["park"].end_s
     return {k: (v[0], v[1]) for k, v in win.items()}
 
 
-def _fixture_obstacles(plan: dict[str, Any]) -> list[_Obstacle]:
+def _fixture_obstacles(plan: PlanFile) -> list[_Obstacle]:
     """The agents: each support's base, PKM and head while they stand at it (from the approach to
     the park), and the base of every pose an agent's moves pass through (at all times: a base is
     low under the sheet, so a superset costs nothing)."""
     out: list[_Obstacle] = []
     seen: set[tuple[Any, ...]] = set()
     windows = _support_windows(plan)
-    for s in plan["supports"]:
-        solids = agent_solids(plan, s["base_pins"], np.asarray(s["head_position"], dtype=float),
-                              f"{s['agent'] + 1} at support {s['index'] + 1}", float(s.get("head_yaw_rad", 0.0)))
+    for s in plan.supports:
+        solids = agent_solids(plan, s.base_pins, np.asarray(s.head_position), f"{s.agent + 1} at support {s.index + 1}",
+                              s.head_yaw_rad)
         for ob in solids:
             if not ob.name.startswith("agent-base"):
-                ob.window = windows[s["index"]]
+                ob.window = windows[s.index]
         out += solids
-        seen.add(tuple(sorted(tuple(p) for p in s["base_pins"])))
-    for mv in plan.get("base_moves", []):
-        for st in mv["steps"]:
-            for pins in (st["from_pins"], st["to_pins"]):
+        seen.add(tuple(sorted(tuple(p) for p in s.base_pins)))
+    for mv in plan.base_moves:
+        for st in mv.steps:
+            for pins in (st.from_pins, st.to_pins):
                 key = tuple(sorted(tuple(p) for p in pins))
                 if key not in seen:
                     seen.add(key)
-                    out += agent_solids(plan, [list(p) for p in key], None, f"{mv['agent'] + 1} moving")
+                    out += agent_solids(plan, key, None, f"{mv.agent + 1} moving")
     return out
 
 
@@ -631,12 +645,12 @@ def _segment_polygon_xy(poly: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     return np.where(inside, 0.0, d)
 
 
-def stroke_mask(plan: dict[str, Any], t: np.ndarray) -> np.ndarray:
+def stroke_mask(plan: PlanFile, t: np.ndarray) -> np.ndarray:
     """True at samples inside any hole's stroke (the bit may be in the sheet there)."""
     m = np.zeros(len(t), dtype=bool)
-    for h in plan["holes"]:
-        i0 = int(np.searchsorted(t, float(h["drill_start_s"]) - 1e-6, side="left"))
-        i1 = int(np.searchsorted(t, float(h["drill_end_s"]) + 1e-6, side="right"))
+    for h in plan.holes:
+        i0 = int(np.searchsorted(t, h.drill_start_s - 1e-6, side="left"))
+        i1 = int(np.searchsorted(t, h.drill_end_s + 1e-6, side="right"))
         m[i0:i1] = True
     return m
 
@@ -700,13 +714,11 @@ def _ascending_below(bound: np.ndarray, best: float) -> np.ndarray:
     return cand[np.argsort(bound[cand], kind="stable")]
 
 
-def check_collisions(plan: dict[str, Any], t: np.ndarray, Q: np.ndarray, violation: Any) -> tuple[list[Any], CollisionReport]:
+def check_collisions(plan: PlanFile, t: np.ndarray, Q: np.ndarray, violation: Any) -> tuple[list[Any], CollisionReport]:
     """Every clearance rule at every sample; ``violation(time, what, reason)`` builds a violation."""
-    robot = plan["robot"]
-    col = plan["collision"]
-    clearance = float(col["clearance_mm"])
-    bit_clear = float(col["bit_clearance_mm"])
-    self_clear = float(col["self_clearance_mm"])
+    robot = plan.robot
+    col = require(plan.collision, "collision")
+    clearance, bit_clear, self_clear = col.clearance_mm, col.bit_clearance_mm, col.self_clearance_mm
     bodies = _bodies(robot)
     moving = [b for b in bodies if b.frame >= 1]
     obstacles = _sheet_obstacles(plan) + _bench_obstacles(plan) + _fixture_obstacles(plan)
@@ -738,7 +750,7 @@ def check_collisions(plan: dict[str, Any], t: np.ndarray, Q: np.ndarray, violati
     # Self pairs: frames at least SELF_FRAME_GAP apart and apart at the home pose (the
     # allowed-collision rule: bodies that overlap by design, e.g. the spindle on the flange, are
     # not a pair).
-    F0 = _frames(robot, np.asarray(robot["home"], dtype=float)[None])
+    F0 = _frames(robot, np.asarray(robot.home)[None])
     pairs = []
     for i, bi in enumerate(moving):
         for bj in moving[i + 1:]:
@@ -841,4 +853,5 @@ def check_collisions(plan: dict[str, Any], t: np.ndarray, Q: np.ndarray, violati
     return out, report
 
 
-__all__ = ["CollisionReport", "agent_solids", "check_collisions", "stroke_mask", "surface_height", "surface_normal"]
+__all__ = ["CollisionReport", "MissingField", "agent_solids", "check_collisions", "require", "stroke_mask",
+           "surface_height", "surface_normal"]
