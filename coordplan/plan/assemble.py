@@ -393,7 +393,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     say("validation")
     from coordplan.plan.validate import validate_plan_report
 
-    violations, report = validate_plan_report(plan.to_dict())  # SHIM until the typed validator
+    violations, report = validate_plan_report(plan)
     times["validation_s"] = time.perf_counter() - t5
     stage_times = {k: _r(v) for k, v in times.items()}
     if violations:

@@ -8,7 +8,9 @@ a test keeps the file in step). Units in the field names (mm, s, rad), as in the
 
 Blocks accept keys the model does not list (``extra="allow"``): diagnostics grow with the solvers,
 and a reader of an older or newer minor variant should not fail on them; everything the
-validator relies on is typed and required here.
+validator relies on is typed here, and required but for the blocks and sizes a hand-made file may
+leave out (the sheet, the robot's bodies, the collision block, the bench's plate and pins, the
+surface's centre and scale), which the validator names when it needs them.
 """
 
 from __future__ import annotations
@@ -86,8 +88,9 @@ class Surface(_Block):
     kind: str
     degree: int
     coefficients_mm: list[float]
-    centre_mm: Vec2 | None = None
-    scale_mm: Pos | None = None
+    centre_mm: Annotated[Vec2 | None, Field(description="x0, y0 of the polynomial's variables u = (x - x0)/scale, "
+                                                        "v = (y - y0)/scale [mm]")] = None
+    scale_mm: Annotated[Pos | None, Field(description="the scale of u and v [mm]")] = None
     note: str | None = None
 
 
@@ -223,20 +226,21 @@ class BenchInfo(_Block):
     pins: list[BenchPin]
     rows: Annotated[int, Field(ge=1)] | None = None
     cols: Annotated[int, Field(ge=1)] | None = None
-    pin_z_mm: float | None = None
-    plate_mm: Annotated[list[float], Len(4, 4), Field(description="the plate's outline xmin, ymin, xmax, ymax")] | None = None
-    plate_thickness_mm: NonNeg | None = None
-    pin_radius_mm: NonNeg | None = None
-    pin_height_mm: NonNeg | None = None
+    pin_z_mm: Annotated[float | None, Field(description="z of the plate's top, where the pins and bases stand [mm]")] = None
+    plate_mm: Annotated[Annotated[list[float], Len(4, 4)] | None,
+                        Field(description="the plate seen from above: xmin, ymin, xmax, ymax [mm]")] = None
+    plate_thickness_mm: Annotated[NonNeg | None, Field(description="the plate's thickness below pin_z_mm [mm]")] = None
+    pin_radius_mm: Annotated[NonNeg | None, Field(description="a pin's radius [mm]")] = None
+    pin_height_mm: Annotated[NonNeg | None, Field(description="a pin's height above pin_z_mm [mm]")] = None
 
 
 class CollisionInfo(_Block):
-    """Clearances the collision checks keep [mm]: arm to sheet and fixture, the drill bit beside
-    its hole, the arm's bodies from each other."""
+    """The clearances the collision pass checks [mm]."""
 
-    clearance_mm: NonNeg
-    bit_clearance_mm: NonNeg
-    self_clearance_mm: NonNeg
+    clearance_mm: Annotated[NonNeg, Field(description="of every robot body from the sheet, the bench and the agents")]
+    bit_clearance_mm: Annotated[NonNeg, Field(description="of the bit from the sheet outside its strokes and from the "
+                                                          "heads; also a hole edge's from an engaged cup")]
+    self_clearance_mm: Annotated[NonNeg, Field(description="of two robot bodies from each other")]
 
 
 class Clearance(_Block):
@@ -254,6 +258,8 @@ class ClearanceSummary(Clearance):
 
 
 class FixtureAction(_Block):
+    """One action of an agent's move: release, park, sad-step, pkm-rotation, approach or engage."""
+
     name: str
     start_s: float
     end_s: float
@@ -263,8 +269,9 @@ class FixtureActions(_Block):
     """One agent's actions between two supports (release, park, SAD steps, approach, engage...)."""
 
     agent: Annotated[int, Field(ge=0)]
-    to_support: Annotated[int, Field(ge=0)] | None
-    from_support: Annotated[int, Field(ge=0)] | None
+    to_support: Annotated[int, Field(ge=0)]
+    from_support: Annotated[Annotated[int, Field(ge=0)] | None, Field(description="the support it leaves; none for "
+                                                                                  "the agent's first")]
     actions: list[FixtureAction]
 
 
@@ -368,9 +375,10 @@ class PlanFile(_Block):
     supports: list[Support]
     base_moves: list[BaseMove]
     diagnostics: Diagnostics
-    collision: CollisionInfo | None = None
-    fixture_actions: list[FixtureActions] | None = None
-    clearance: ClearanceSummary | None = None
+    collision: Annotated[CollisionInfo | None, Field(description="the collision pass's clearances")] = None
+    fixture_actions: Annotated[list[FixtureActions] | None, Field(description="every agent's moves with their "
+                                                                              "actions' times")] = None
+    clearance: Annotated[ClearanceSummary | None, Field(description="the closest approach the validator measured")] = None
 
     def to_dict(self) -> dict[str, Any]:
         """The plan as a plain dict in plan.json's shape (a deep copy to edit; the samples stay numpy

@@ -32,7 +32,7 @@ def tcp_path(plan: PlanFile, max_samples: int = TCP_SAMPLES) -> tuple[np.ndarray
     t, Q = samples(plan.robot)
     step = max(1, len(t) // max_samples)
     idx = np.r_[np.arange(0, len(t), step), len(t) - 1]
-    model, fid = model_from_plan(plan.robot.model_dump())  # shim: takes RobotInfo after the merge
+    model, fid = model_from_plan(plan.robot)
     P, _ = tool_positions(model, fid, Q[idx])
     return t[idx], P
 
