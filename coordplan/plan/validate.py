@@ -99,15 +99,8 @@ def _after_joint(d: float, a: float, alpha: float) -> pin.SE3:
     return pin.SE3(np.array([[1.0, 0, 0], [0, ca, -sa], [0, sa, ca]]), np.array([a, 0.0, d]))
 
 
-def model_from_plan(robot: RobotInfo | Mapping[str, Any]) -> tuple[pin.Model, int]:
-    """A Pinocchio model of the DH chain in the file, with the tool frame; (model, tool frame id).
-
-    Args:
-        robot: The plan's robot block (a plan-file dict block is read with the model first:
-            coordplan/report/figures.py still passes one).
-    """
-    if not isinstance(robot, RobotInfo):
-        robot = RobotInfo.model_validate(robot)
+def model_from_plan(robot: RobotInfo) -> tuple[pin.Model, int]:
+    """A Pinocchio model of the DH chain in the file, with the tool frame; (model, tool frame id)."""
     base = np.array(robot.base_in_world, dtype=float)
     tool = np.array(robot.tool, dtype=float)
     dh = robot.dh
