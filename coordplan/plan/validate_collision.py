@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -35,6 +36,8 @@ from coordplan.plan.model import Mesh, PlanFile, RobotInfo, SheetInfo, Surface
 CHUNK = 50_000
 #: Slack on clearances [mm]: the file's joint angles carry 1e-9 rad (1e-6 mm at 1 m).
 CLEARANCE_SLACK_MM = 1e-6
+#: Slack on an obstacle's time window (times are written to 1e-9 s) [s].
+WINDOW_SLACK_S = 1e-6
 #: Lowest frame difference of two robot bodies that are checked against each other [-]: links
 #: one or two joints apart are kept apart by the joint ranges (docs/collision.md).
 SELF_FRAME_GAP = 3
@@ -761,19 +764,19 @@ def check_collisions(plan: PlanFile, t: np.ndarray, Q: np.ndarray, violation: An
             d = float(_segment_distance(ai, ei, aj, ej)[0]) - bi.radius - bj.radius
             if d > 0.0:
                 pairs.append((bi, bj))
-    for lo in range(0, len(t), CHUNK):
-        sl = slice(lo, min(len(t), lo + CHUNK))
-        tt, F = t[sl], _frames(robot, Q[sl])
+
+    def _check_chunk(lo: int, ends: dict[str, tuple[np.ndarray, np.ndarray]], lows: dict[str, np.ndarray]) -> None:
+        """Every rule over the chunk of samples starting at lo (bodies' ends and lowest points given)."""
+        tt = t[lo:lo + CHUNK]
         placed.clear()
-        stroke = in_stroke[sl]
-        ends = {b.name: _ends(F, b) for b in moving}
+        stroke = in_stroke[lo:lo + CHUNK]
         for body in moving:
             a, b = ends[body.name]
-            low = _lowest(body, a, b)
+            low = lows[body.name]
             for gname, members in groups:
                 w0, w1 = members[0].window
-                i0 = int(np.searchsorted(tt, w0 - CLEARANCE_SLACK_MM, side="left"))
-                i1 = int(np.searchsorted(tt, w1 + CLEARANCE_SLACK_MM, side="right"))
+                i0 = int(np.searchsorted(tt, w0 - WINDOW_SLACK_S, side="left"))
+                i1 = int(np.searchsorted(tt, w1 + WINDOW_SLACK_S, side="right"))
                 if i1 <= i0:
                     continue
                 idx = np.arange(i0, i1)
@@ -838,6 +841,22 @@ def check_collisions(plan: PlanFile, t: np.ndarray, Q: np.ndarray, violation: An
                     prev = worst_bad.get(key)
                     if prev is None or d < prev[0]:
                         worst_bad[key] = (d, float(tt[k]))
+
+    def bodies_at(lo: int) -> tuple[dict[str, tuple[np.ndarray, np.ndarray]], dict[str, np.ndarray]]:
+        """Every moving body's axis ends and lowest point over the chunk starting at sample lo."""
+        F = _frames(robot, Q[lo:lo + CHUNK])
+        ends = {b.name: _ends(F, b) for b in moving}
+        return ends, {b.name: _lowest(b, *ends[b.name]) for b in moving}
+
+    # The next chunk's kinematics (numpy, which frees the GIL) are computed on a second thread
+    # while this chunk's bounds and coal calls run: the same numbers, in less wall time.
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        ahead = pool.submit(bodies_at, 0)
+        for lo in range(0, len(t), CHUNK):
+            ends, lows = ahead.result()
+            if lo + CHUNK < len(t):
+                ahead = pool.submit(bodies_at, lo + CHUNK)
+            _check_chunk(lo, ends, lows)
     for (body_name, obs_name), pm in report.pairs.items():
         if body_name != "bit" and obs_name == "sheet" and pm.distance < report.minimum:
             report.minimum, report.time, report.body, report.obstacle = pm.distance, pm.time, body_name, obs_name
