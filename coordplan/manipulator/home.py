@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from coordplan.errors import InfeasibleError
-from coordplan.kinematics.casadi_fk import frames_symbolic
+from coordplan.kinematics.casadi_fk import MAP_THREADS, frames_symbolic
 from coordplan.kinematics.clearance import ceiling, highest_points_symbolic, self_gaps_symbolic, upper_points
 from coordplan.manipulator.ik import Floor, WaypointIK
 from coordplan.manipulator.nlp import (
@@ -136,7 +136,7 @@ def _home_hessian(robot: Robot, skey: SurfaceKey, nc: int, K: int) -> ca.Functio
     lam_g = ca.MX.sym("lam_g", HOME_ROWS * K + 6 * (K + 1))
     X = ca.reshape(x, 6, K)
     L = ca.reshape(lam_g[: HOME_ROWS * K], HOME_ROWS, K)
-    Hm = home_row_hessian(robot, skey).map(K)(X, L, p[12:])
+    Hm = home_row_hessian(robot, skey).map(K, "thread", MAP_THREADS)(X, L, p[12:])
     H_rows = ca.MX(_block_diagonal(K, 6), ca.vec(Hm))
     main = sps.diags([np.full(6 * K, 4.0), np.full(6 * K - 6, -2.0), np.full(6 * K - 6, -2.0)], [0, 6, -6]).tocsc()
     A = ca.DM(ca.Sparsity(6 * K, 6 * K, main.indptr.tolist(), main.indices.tolist()), main.data)
@@ -153,7 +153,7 @@ def home_move_solver(robot: Robot, skey: SurfaceKey, eta: float, K: int = HOME_M
     X = ca.MX.sym("X", 6, K)
     qa, qb = ca.MX.sym("qa", 6), ca.MX.sym("qb", 6)
     c = ca.MX.sym("c", nc)
-    rows = home_row_function(robot, skey).map(K)(X, c)  # one SX function, mapped: cheap to build
+    rows = home_row_function(robot, skey).map(K, "thread", MAP_THREADS)(X, c)  # one SX function, mapped on threads
     Q = ca.horzcat(qa, X, qb)
     D = Q[:, 1:] - Q[:, :-1]
     nlp: dict[str, Any] = {"x": ca.vec(X), "p": ca.vertcat(qa, qb, c), "f": ca.sumsqr(D),

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
-from coordplan.kinematics.casadi_fk import frames_symbolic
+from coordplan.kinematics.casadi_fk import MAP_THREADS, frames_symbolic
 from coordplan.kinematics.clearance import lowest_points_symbolic
 from coordplan.manipulator.settings import PathSettings
 from coordplan.manipulator.waypoints import DRILL_KINDS, Waypoints
@@ -137,7 +137,7 @@ def _hessian_function(robot: Robot, skey: SurfaceKey, W: int, ws: list[int], ps:
     P = ca.reshape(p[: PARAMS_PER_WAYPOINT * W], PARAMS_PER_WAYPOINT, W)
     C = p[PARAMS_PER_WAYPOINT * W + 2:]
     L = ca.reshape(lam_g[: rows * W], rows, W)
-    Hm = waypoint_hessian(robot, skey).map(W)(Q, L, P[0:3, :], P[3:6, :], P[6:9, :], P[9:12, :], C)
+    Hm = waypoint_hessian(robot, skey).map(W, "thread", MAP_THREADS)(Q, L, P[0:3, :], P[3:6, :], P[6:9, :], P[9:12, :], C)
     H_fk = ca.MX(_block_diagonal(W, 6), ca.vec(Hm))
     # Objective: w_s * sum |q_w - q_p|^2 + w_l * sum ((q - mid)/half)^2 -> constant patterns.
     import scipy.sparse as sps
@@ -223,7 +223,7 @@ def path_formulation(robot: Robot, skey: SurfaceKey, W: int, prev: tuple[int, ..
     P = ca.MX.sym("P", PARAMS_PER_WAYPOINT, W)
     weights = ca.MX.sym("weights", 2)
     C = ca.MX.sym("C", nc)
-    g_map = waypoint_constraint(robot, skey).map(W)
+    g_map = waypoint_constraint(robot, skey).map(W, "thread", MAP_THREADS)
     G = g_map(Q, P[0:3, :], P[3:6, :], P[6:9, :], P[9:12, :], C)
     ws = [w for w in range(W) if prev[w] >= 0]
     ps = [prev[w] for w in ws]
