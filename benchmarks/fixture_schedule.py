@@ -48,12 +48,12 @@ def run(stem: str, mode: str, schedule: str, agents: int | None = None) -> dict:
         return {"error": exc.one_line()}
     d = b.plan
     diag = d.diagnostics
-    fs = diag.time_plan.get("fixture_schedule") or {}
+    fs = diag.time_plan.fixture_schedule.model_dump() if diag.time_plan.fixture_schedule is not None else {}
     return {"makespan": d.makespan_s, "idle": d.robot_idle_s, "span": d.drilling_span_s,
             "lb": diag.lower_bound_s, "gap": diag.lower_bound_gap, "used": fs.get("used", "-"),
             "model_bound": fs.get("bound_s"), "schedule_s": fs.get("schedule_time_s") or 0.0,
-            "supports": diag.fixture["supports"], "steps": diag.fixture["base_steps"],
-            "locomotion": diag.fixture["locomotion_time_s"], "wall": time.perf_counter() - t0,
+            "supports": diag.fixture.supports, "steps": diag.fixture.base_steps,
+            "locomotion": diag.fixture.locomotion_time_s, "wall": time.perf_counter() - t0,
             "method": fs.get("method", "turn by turn")}
 
 

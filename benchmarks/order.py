@@ -62,9 +62,9 @@ def run(pr: Problem, variant: tuple, mode: Mode) -> dict:
     except CoordplanError as exc:
         return {**row, "status": f"refused: {exc.one_line()[:120]}", "plan_s": time.perf_counter() - t0}
     p, d = b.plan, b.plan.diagnostics
-    order = d.order or {}
+    order = d.order.model_dump() if d.order is not None else {}
     return {**row, "makespan_s": p.makespan_s, "robot_idle_s": p.robot_idle_s,
-            "supports": d.fixture["supports"], "base_steps": d.fixture["base_steps"],
+            "supports": d.fixture.supports, "base_steps": d.fixture.base_steps,
             "sequencing_s": round(b.stage_times.get("order_s", 0.0), 3), "lower_bound_s": d.lower_bound_s,
             "gap": d.lower_bound_gap, "plan_s": round(time.perf_counter() - t0, 2),
             "status": "planned" if not order.get("refused_orders") else

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 from coordplan.errors import CoordplanError
 
 if TYPE_CHECKING:
-    from coordplan.plan.model import PlanFile
+    from coordplan.plan.model import FixtureSchedule, PlanFile
     from coordplan.problem.job import Problem
 
 EXIT_OK = 0
@@ -19,6 +19,10 @@ EXIT_OK = 0
 EXIT_INVALID = 2
 #: A plan file that parses but breaks the plan's rules.
 EXIT_VIOLATIONS = 1
+#: Plans with at least this many samples have the stage results' reference cycles collected before
+#: writing (assumption: the 1000-hole paper plan's 1.9 million samples keep ~0.3 GB of NLP and
+#: timing objects alive; a collection costs ~0.07 s, not worth it for a small plan).
+GC_BEFORE_WRITE_SAMPLES = 500_000
 
 
 class _Status:
@@ -139,13 +143,13 @@ def cmd_export_urdf(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _schedule_note(fs: dict[str, Any] | None) -> str:
-    if not fs:
+def _schedule_note(fs: FixtureSchedule | None) -> str:
+    if fs is None:
         return ""
-    if fs["used"] == "global":
-        return (f"; global fixture schedule {fs['global_makespan_s']:.2f} s against turn by turn "
-                f"{fs['turn_by_turn_makespan_s']:.2f} s")
-    return f"; turn by turn kept ({fs.get('why', '')})"
+    if fs.used == "global":
+        turn = "refused" if fs.turn_by_turn_makespan_s is None else f"{fs.turn_by_turn_makespan_s:.2f} s"
+        return f"; global fixture schedule {fs.global_makespan_s or 0.0:.2f} s against turn by turn {turn}"
+    return f"; turn by turn kept ({fs.why or ''})"
 
 
 def _summary_lines(plan: PlanFile, timings: dict[str, float]) -> list[str]:
@@ -153,19 +157,18 @@ def _summary_lines(plan: PlanFile, timings: dict[str, float]) -> list[str]:
     fx = diag.fixture
     nlp = diag.nlp
     tp = diag.time_plan
-    order = diag.order or {}
     stage = "  ".join(f"{k.removesuffix('_s')} {v:.2f}" for k, v in timings.items())
     return [
         f"plan      {plan.problem.name}: {len(plan.holes)} holes, mode {plan.mode.value}",
         f"makespan  {plan.makespan_s:.2f} s (drilling span {plan.drilling_span_s or 0.0:.2f} s), "
         f"robot idle {plan.robot_idle_s or 0.0:.2f} s",
-        f"fixture   {fx['supports']} supports, {fx['base_steps']} base steps, locomotion {fx['locomotion_time_s']:.1f} s, "
-        f"SARSA gaps {fx['sarsa_nonzero_gaps']}/{fx['sarsa_moves']} ({fx['placement']['method']})",
-        f"nlp       {nlp['status']} in {nlp['iterations']} iterations, {nlp['waypoints']} waypoints, "
-        f"residual {nlp['max_position_residual_mm']:.1e} mm",
-        f"time plan {tp['solved']} {tp['status']}" + _schedule_note(tp.get("fixture_schedule")),
+        f"fixture   {fx.supports} supports, {fx.base_steps} base steps, locomotion {fx.locomotion_time_s:.1f} s, "
+        f"SARSA gaps {fx.sarsa_nonzero_gaps}/{fx.sarsa_moves} ({fx.placement.method})",
+        f"nlp       {nlp.status} in {nlp.iterations} iterations, {nlp.waypoints} waypoints, "
+        f"residual {nlp.max_position_residual_mm or 0.0:.1e} mm",
+        f"time plan {tp.solved} {tp.status}" + _schedule_note(tp.fixture_schedule),
         f"bound     makespan >= {diag.lower_bound_s or 0.0:.2f} s (gap {100 * (diag.lower_bound_gap or 0.0):.1f} %; "
-        f"order: {order.get('order')}, {order.get('method')})",
+        + (f"order: {diag.order.order}, {diag.order.method})" if diag.order is not None else "order unknown)"),
         f"solvers   {stage} (s)",
     ]
 
@@ -203,10 +206,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise
     status.done()
     plan, stage_times = bundle.plan, bundle.stage_times
+    samples = len(bundle.trajectory.t)
     del bundle  # the stage results (NLP, timing pieces, fixture) are not written: free them first
-    import gc
+    if samples >= GC_BEFORE_WRITE_SAMPLES:  # their reference cycles too, before the write's buffers
+        import gc
 
-    gc.collect()
+        gc.collect()
     written = write_plan(out, plan, {"total_s": _time.perf_counter() - t0}, csv=args.csv)
     if not args.quiet:
         for line in _summary_lines(plan, stage_times):

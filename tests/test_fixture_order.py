@@ -98,9 +98,10 @@ def test_shuffled_paper_sparse_within_target_of_the_table_order_and_deterministi
     pr = _shuffled(base, 1)
     runs = [make_plan(pr, PlanSettings(timing=fast, order=Order.OPTIMIZE)).plan for _ in range(2)]
     assert runs[0].makespan_s <= table * (1 + TARGET)
-    o = runs[0].diagnostics.order or {}
-    assert o["fixture_search"]["orders_scored"] <= FixtureSearchSettings().max_estimates
-    assert o["fixture_search"]["kept"] and o["drilled_order"] == o["fixture_search"]["best_order"]
+    o = runs[0].diagnostics.order
+    assert o is not None and o.fixture_search is not None
+    assert o.fixture_search["orders_scored"] <= FixtureSearchSettings().max_estimates
+    assert o.fixture_search["kept"] and o.drilled_order == o.fixture_search["best_order"]
     for k, p in enumerate(runs):
         write_plan(tmp_path / f"o{k}", p)
     assert (tmp_path / "o0" / "plan.json").read_bytes() == (tmp_path / "o1" / "plan.json").read_bytes()
@@ -110,5 +111,6 @@ def test_robot_bound_job_skips_the_search() -> None:
     """paper_close_uneven: the robot waits under 10 % of the makespan, so the tour is kept as before."""
     pr = load_problem(PROBLEMS / "paper_close_uneven.toml")
     b = make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST, period=0.004), order=Order.OPTIMIZE))
-    o = b.plan.diagnostics.order or {}
-    assert "skipped" in o["fixture_search"] and "fixture_order_s" not in (b.plan.diagnostics.stage_times_s or {})
+    o = b.plan.diagnostics.order
+    assert o is not None and o.fixture_search is not None
+    assert "skipped" in o.fixture_search and "fixture_order_s" not in (b.plan.diagnostics.stage_times_s or {})

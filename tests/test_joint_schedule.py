@@ -133,11 +133,11 @@ def test_global_schedule_at_least_halves_the_wait_on_m3() -> None:
 
     turn = plan(PROBLEMS / "mrroc_m3.toml", mode="fast", schedule="turn")
     glob = plan(PROBLEMS / "mrroc_m3.toml", mode="fast")
-    fs = glob.model.diagnostics.time_plan["fixture_schedule"]
-    assert fs["used"] == "global"
+    fs = glob.model.diagnostics.time_plan.fixture_schedule
+    assert fs is not None and fs.used == "global"
     assert glob.robot_idle_s <= turn.robot_idle_s / 2
     assert glob.makespan_s < turn.makespan_s
-    assert fs["turn_by_turn_makespan_s"] == pytest.approx(turn.makespan_s, abs=1e-6)
+    assert fs.turn_by_turn_makespan_s == pytest.approx(turn.makespan_s, abs=1e-6)
     assert glob.lower_bound_s <= glob.makespan_s
     assert glob.validate() == []
 
@@ -153,9 +153,9 @@ def test_a_turn_by_turn_refusal_is_planned_globally(monkeypatch) -> None:  # noq
 
     monkeypatch.setattr(assemble, "plan_fixture", refuse)
     p = plan(PROBLEMS / "paper_sparse.toml", mode="fast")
-    fs = p.model.diagnostics.time_plan["fixture_schedule"]
-    assert fs["used"] == "global" and "injected" in fs["turn_by_turn_refusal"]
-    assert fs["turn_by_turn_makespan_s"] is None
+    fs = p.model.diagnostics.time_plan.fixture_schedule
+    assert fs is not None and fs.used == "global" and "injected" in (fs.turn_by_turn_refusal or "")
+    assert fs.turn_by_turn_makespan_s is None
     assert "refused_orders" not in (p.model.diagnostics.order or {})
     assert p.validate() == []
 
@@ -171,7 +171,9 @@ def test_more_agents_never_lengthen_the_global_plan() -> None:
     wc = pr.workcell
     three = dataclasses.replace(pr, workcell=dataclasses.replace(wc, fixture=dataclasses.replace(wc.fixture, agents=3)))
     p2, p3 = plan(pr, mode="fast"), plan(three, mode="fast")
-    tried = p3.model.diagnostics.time_plan["fixture_schedule"]["tried"]
+    fs = p3.model.diagnostics.time_plan.fixture_schedule
+    assert fs is not None and fs.tried is not None
+    tried = fs.tried
     assert [t["agents_in_turn"] for t in tried] == [3, 2]
     assert p3.makespan_s <= p2.makespan_s + 1e-6
     assert p3.lower_bound_s <= p3.makespan_s

@@ -137,9 +137,10 @@ def test_optimize_is_never_worse_than_the_table_order() -> None:
 
     opt = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="optimize")
     keep = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="keep")
-    o = opt.model.diagnostics.order or {}
+    o = opt.model.diagnostics.order
+    assert o is not None and o.compared is not None and o.fixture_search is not None
     assert opt.makespan_s <= keep.makespan_s + 1e-6
-    assert o["order"] == "optimize" and len(o["compared"]) == 3  # the tour, the table's, the searched order
-    assert min(c["makespan_s"] for c in o["compared"]) == pytest.approx(opt.makespan_s, abs=1e-9)
-    assert o["fixture_search"]["kept"] == (o["drilled_order"] == o["fixture_search"]["best_order"])
+    assert o.order == "optimize" and len(o.compared) == 3  # the tour, the table's, the searched order
+    assert min(c["makespan_s"] for c in o.compared) == pytest.approx(opt.makespan_s, abs=1e-9)
+    assert o.fixture_search["kept"] == (o.drilled_order == o.fixture_search["best_order"])
     assert opt.validate() == []

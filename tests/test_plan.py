@@ -218,7 +218,9 @@ def test_assignment_milp(name: str, bundles) -> None:
     plan, _ = split_timings(b.plan)
     assert validate_plan(plan) == []
     assert plan["diagnostics"]["time_plan"]["solved"].startswith("MILP (optimal")
-    turn = rr.plan.diagnostics.time_plan["fixture_schedule"]["turn_by_turn_makespan_s"]
+    fs = rr.plan.diagnostics.time_plan.fixture_schedule
+    assert fs is not None and fs.turn_by_turn_makespan_s is not None
+    turn = fs.turn_by_turn_makespan_s
     assert plan["makespan_s"] <= turn + 1e-6  # never worse than turn by turn
     # The MILP itself: one agent per support, the first n supports on agents 0..n-1, and its
     # (optimistic, pin-free) makespan no longer than the exact turn-by-turn plan's.

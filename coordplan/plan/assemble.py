@@ -530,8 +530,11 @@ def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing
         base_moves=base_moves,
         fixture_actions=actions_out,
         diagnostics=M.Diagnostics(
-            nlp=nlp, timing=timing_diag, fixture=fixture.summary(), sarsa=learning, time_plan=time_plan,
-            home_tcp_mm=_rl(home_p), order=order, lower_bound_s=lb, lower_bound_method=method,
+            nlp=M.NlpDiagnostics.model_validate(nlp), timing=M.TimingDiagnostics.model_validate(timing_diag),
+            fixture=M.FixtureDiagnostics.model_validate(fixture.summary()),
+            sarsa=[M.SarsaMove.model_validate(m) for m in learning],
+            time_plan=M.TimePlanDiagnostics.model_validate(time_plan), home_tcp_mm=_rl(home_p),
+            order=M.OrderDiagnostics.model_validate(order), lower_bound_s=lb, lower_bound_method=method,
             lower_bound_gap=_r((makespan - lb) / makespan)),
     )
 

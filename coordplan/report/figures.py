@@ -167,14 +167,14 @@ def solver_evidence(plan: PlanFile, out: Path) -> Path:
     nlp = d.nlp
     fig, axes = plt.subplots(2, 3, figsize=(FIG_SIZE_IN[0] * 1.2, FIG_SIZE_IN[1]))
     ax = axes[0, 0]
-    h = nlp.get("history", {})
+    h = nlp.history or {}
     if h.get("inf_pr"):
         ax.semilogy(np.maximum(h["inf_pr"], 1e-16), label="primal infeasibility")
         ax.semilogy(np.maximum(h["inf_du"], 1e-16), label="dual infeasibility")
         ax.legend(fontsize=7)
-    ax.set_title(f"IPOPT: {nlp['solver_status']}, {nlp['iterations']} iterations", fontsize=9)
+    ax.set_title(f"IPOPT: {nlp.solver_status}, {nlp.iterations} iterations", fontsize=9)
     ax.set_xlabel("iteration")
-    pw = nlp.get("per_waypoint", {})
+    pw = nlp.per_waypoint or {}
     ax = axes[0, 1]
     if pw.get("residual_mm"):
         ax.semilogy(np.maximum(pw["residual_mm"], 1e-16), ".", ms=2, label="TCP residual [mm]")
@@ -192,13 +192,13 @@ def solver_evidence(plan: PlanFile, out: Path) -> Path:
     ax.set_xlabel("waypoint")
     ax = axes[1, 0]
     for m in d.sarsa[:12]:
-        line, = ax.plot(m["curve"], lw=0.8)
-        ax.axhline(-m["optimum_s"], color=line.get_color(), lw=0.5, ls=":")
+        line, = ax.plot(m.curve, lw=0.8)
+        ax.axhline(-m.optimum_s, color=line.get_color(), lw=0.5, ls=":")
     ax.set_title("SARSA return per episode (dotted: minus the optimum)", fontsize=9)
     ax.set_xlabel("episode")
     ax.set_ylabel("return [s]")
     ax = axes[1, 1]
-    gaps = [m["gap_s"] for m in d.sarsa]
+    gaps = [m.gap_s for m in d.sarsa]
     if gaps:
         ax.bar(range(1, len(gaps) + 1), gaps)
         if not any(abs(g) > 1e-9 for g in gaps):
@@ -208,12 +208,12 @@ def solver_evidence(plan: PlanFile, out: Path) -> Path:
     ax.set_xlabel("move")
     ax.set_ylabel("gap [s]")
     ax = axes[1, 2]
-    waits = d.time_plan.get("waits", [])
+    waits = d.time_plan.waits or []
     segs = plan.segments
     if waits:
         assert segs is not None  # the planner writes them
-        ts = [segs[w["before_segment"]].start_s for w in waits]
-        ax.bar(ts, [w["wait_s"] for w in waits], width=max(1.0, plan.makespan_s / 100), align="edge")
+        ts = [segs[w.before_segment].start_s for w in waits]
+        ax.bar(ts, [w.wait_s for w in waits], width=max(1.0, plan.makespan_s / 100), align="edge")
     ax.set_xlim(0.0, plan.makespan_s)
     ax.set_title(f"robot waits for the fixture: {plan.robot_idle_s:.1f} s in all", fontsize=9)
     ax.set_xlabel("t [s]")

@@ -114,24 +114,25 @@ def page(plan: PlanFile, figures: list[tuple[Path, str]], animation: Path | None
         else:
             t_of[k.split(".")[-1].removesuffix("_s")] = v
     solvers = [
-        ("whole-path NLP (CasADi/IPOPT)", f"{nlp['status']} ({nlp['solver_status']}), {nlp['iterations']} iterations, "
-         f"{nlp['waypoints']} waypoints, residual {nlp['max_position_residual_mm']:.2g} mm, axis error "
-         f"{nlp['max_axis_error_rad']:.2g} rad; start: {nlp['seed_method']}"),
-        ("robot timing (TOPP-RA, Ruckig)", f"methods {tim['methods']}; robot motion {tim['robot_motion_s']:.2f} s; "
-         f"checks: speed {tim['checks']['max_velocity_ratio']:.3f}, acceleration {tim['checks']['max_acceleration_ratio']:.3f}, "
-         f"jerk {tim['checks']['max_jerk_ratio']:.3f} of the limits; feed error {tim['checks']['max_feed_error']:.2e}"),
-        ("support placement", f"{fx['placement']['method']}: {fx['placement']['status']}, {fx['supports']} supports"),
-        ("base moves (SARSA vs Dijkstra)", f"{fx['sarsa_moves']} moves with base steps, {fx['sarsa_nonzero_gaps']} nonzero gaps, "
-         f"{fx['base_steps']} steps, locomotion {fx['locomotion_time_s']:.1f} s"),
-        ("time plan", f"{tp['solved']} {tp['status']}: makespan {tp['makespan_s']:.3f} s, robot idle {tp['robot_idle_s']:.3f} s"),
+        ("whole-path NLP (CasADi/IPOPT)", f"{nlp.status} ({nlp.solver_status}), {nlp.iterations} iterations, "
+         f"{nlp.waypoints} waypoints, residual {nlp.max_position_residual_mm:.2g} mm, axis error "
+         f"{nlp.max_axis_error_rad:.2g} rad; start: {nlp.seed_method}"),
+        ("robot timing (TOPP-RA, Ruckig)", f"methods {tim.methods}; robot motion {tim.robot_motion_s:.2f} s; "
+         f"checks: speed {tim.checks.max_velocity_ratio:.3f}, acceleration {tim.checks.max_acceleration_ratio:.3f}, "
+         f"jerk {tim.checks.max_jerk_ratio:.3f} of the limits; feed error {tim.checks.max_feed_error:.2e}"),
+        ("support placement", f"{fx.placement.method}: {fx.placement.status}, {fx.supports} supports"),
+        ("base moves (SARSA vs Dijkstra)", f"{fx.sarsa_moves} moves with base steps, {fx.sarsa_nonzero_gaps} nonzero gaps, "
+         f"{fx.base_steps} steps, locomotion {fx.locomotion_time_s:.1f} s"),
+        ("time plan", f"{tp.solved} {tp.status}: makespan {tp.makespan_s:.3f} s, robot idle {tp.robot_idle_s:.3f} s"),
     ]
-    fs = tp.get("fixture_schedule")
-    if fs:
-        glob = fs.get("global_makespan_s")
-        solvers.append(("global fixture schedule (CP-SAT)", f"{fs.get('method', '-')}: {fs['used']} used ({fs.get('why', '')}); "
-                        f"turn by turn {fs['turn_by_turn_makespan_s'] if fs['turn_by_turn_makespan_s'] is not None else '-'} s, "
-                        f"global {glob if glob is not None else '-'} s, model bound "
-                        f"{fs['bound_s'] if fs.get('bound_s') is not None else '-'} s"))
+    fs = tp.fixture_schedule
+    if fs is not None:
+        def shown(x: float | None) -> str:
+            return "-" if x is None else f"{x}"
+
+        solvers.append(("global fixture schedule (CP-SAT)", f"{fs.method or '-'}: {fs.used} used ({fs.why or ''}); "
+                        f"turn by turn {shown(fs.turn_by_turn_makespan_s)} s, global {shown(fs.global_makespan_s)} s, "
+                        f"model bound {shown(fs.bound_s)} s"))
     if d.lower_bound_s is not None:
         assert d.lower_bound_gap is not None and d.lower_bound_method is not None  # written with lower_bound_s
         solvers.append(("lower bound", f"makespan >= {d.lower_bound_s:.3f} s (gap {100 * d.lower_bound_gap:.2f} %): "
@@ -145,11 +146,11 @@ def page(plan: PlanFile, figures: list[tuple[Path, str]], animation: Path | None
         style=STYLE, img_check_js=Markup(IMG_CHECK_JS), name=plan.problem.name,
         mode=plan.mode.value, makespan_s=plan.makespan_s, drilling_span_s=plan.drilling_span_s,
         robot_idle_s=plan.robot_idle_s, n_holes=len(plan.holes), n_supports=len(plan.supports),
-        base_steps=fx["base_steps"], violations=violations, planned=by_section["planned"],
+        base_steps=fx.base_steps, violations=violations, planned=by_section["planned"],
         animation=_figure(animation, "the plan from above: TCP, engaged heads, bases", "image/gif") if animation else None,
         clearance_figures=by_section["clearance"],
         clearance_lines=clearance_lines(clearance) if (by_section["clearance"] or clearance) else [],
-        evidence=by_section["evidence"], solvers=solvers, times=times, critical=tp.get("critical", [])[:30],
+        evidence=by_section["evidence"], solvers=solvers, times=times, critical=(tp.critical or [])[:30],
         params=params)
 
 
@@ -174,7 +175,7 @@ def markdown(plan: PlanFile, violations: list[str], figure_names: list[str],
     return _env().get_template("report.md.j2").render(
         name=plan.problem.name, mode=plan.mode.value, makespan_s=plan.makespan_s,
         drilling_span_s=plan.drilling_span_s, robot_idle_s=plan.robot_idle_s, n_holes=len(plan.holes),
-        n_supports=len(plan.supports), base_steps=d.fixture["base_steps"], nlp_status=d.nlp["status"],
-        nlp_iterations=d.nlp["iterations"], tp_solved=d.time_plan["solved"], tp_status=d.time_plan["status"],
-        sarsa_nonzero_gaps=d.fixture["sarsa_nonzero_gaps"], sarsa_moves=d.fixture["sarsa_moves"],
+        n_supports=len(plan.supports), base_steps=d.fixture.base_steps, nlp_status=d.nlp.status,
+        nlp_iterations=d.nlp.iterations, tp_solved=d.time_plan.solved, tp_status=d.time_plan.status,
+        sarsa_nonzero_gaps=d.fixture.sarsa_nonzero_gaps, sarsa_moves=d.fixture.sarsa_moves,
         violations=violations, clearance_lines=clearance_lines(clearance), figure_names=figure_names)
