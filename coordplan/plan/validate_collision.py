@@ -815,14 +815,18 @@ def check_collisions(plan: PlanFile, t: np.ndarray, Q: np.ndarray, violation: An
                             prev = worst_bad.get(key)
                             if prev is None or d < prev[0]:
                                 worst_bad[key] = (d, float(tt[near[k]]))
+        # Twice each body's axis midpoint: the centre of the sphere around its capsule hull.
+        mids = {name: a + b for name, (a, b) in ends.items()} if pairs else {}
         for bi, bj in pairs:
             ai, ei = ends[bi.name]
             aj, ej = ends[bj.name]
             key = (bi.name, bj.name)
-            # First the spheres around each capsule hull (cheap), then the axes' distance.
+            # First the spheres around each capsule hull (cheap; a rigid body's axis keeps its
+            # length), then the axes' distance.
             thr = _stop(report.pairs.get(key, PairMinimum()).distance, self_clear)
-            reach = 0.5 * (np.linalg.norm(ei - ai, axis=1) + np.linalg.norm(ej - aj, axis=1)) + bi.radius + bj.radius
-            near = np.where(np.linalg.norm((ai + ei) - (aj + ej), axis=1) * 0.5 - reach < thr)[0]
+            reach = 0.5 * (bi.length + bj.length) + bi.radius + bj.radius
+            gap = mids[bi.name] - mids[bj.name]
+            near = np.where(np.sqrt(np.einsum("ij,ij->i", gap, gap)) * 0.5 - reach < thr)[0]
             if len(near) == 0:
                 continue
             bound = _segment_distance(ai[near], ei[near], aj[near], ej[near]) - bi.radius - bj.radius
