@@ -160,6 +160,8 @@ def load_plan(path: Path) -> PlanFile:
     except json.JSONDecodeError as exc:
         raise PlanFileError(f"{path}: not valid JSON (truncated or edited?): {exc.msg} at line {exc.lineno}, "
                             f"column {exc.colno}") from None
+    except (RecursionError, ValueError) as exc:  # nesting or an integer beyond the parser's limits
+        raise PlanFileError(f"{path}: not a plan file: {type(exc).__name__}: {str(exc)[:80]}") from None
     plan = upgrade(plan)
     tr = plan.get("robot", {}).get("trajectory") if isinstance(plan, dict) and isinstance(plan.get("robot"), dict) else None
     if isinstance(tr, dict) and "file" in tr:

@@ -21,9 +21,12 @@ from typing import Annotated, Any, Final, Literal
 
 import numpy as np
 from annotated_types import Len
-from pydantic import BaseModel, ConfigDict, Field, InstanceOf, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, InstanceOf, ValidationError, model_validator
 from pydantic.json_schema import SkipJsonSchema
 
+#: Most agents a plan may have (assumption: a bench holds a few dozen bases at most; the bound keeps
+#: the validator's pairwise agent checks short on a hand-edited count).
+MAX_AGENTS = 100
 #: plan.json's format_version written and read by this coordplan.
 FORMAT_VERSION: Final = 3
 
@@ -40,7 +43,16 @@ Pos = Annotated[float, Field(gt=0)]
 
 
 class _Block(BaseModel):
-    model_config = ConfigDict(extra="allow", frozen=True)
+    # Every number of the plan itself is finite: NaN compares false with everything and would
+    # pass any check (a NaN joint limit is no limit), so the model refuses it by name.
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
+
+
+class _Evidence(_Block):
+    """A block of solver evidence: its figures may be NaN or infinite (an objective that diverged,
+    a clearance never measured), which says something; nothing is checked against them."""
+
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=True)
 
 
 class Mode(str, enum.Enum):
@@ -85,13 +97,21 @@ class ProblemInfo(_Block):
 class Surface(_Block):
     """The sheet's top surface z(x, y) [mm]: a polynomial in ((x, y) - centre_mm) / scale_mm."""
 
-    kind: str
-    degree: int
-    coefficients_mm: list[float]
+    kind: Literal["polynomial"]
+    degree: Annotated[int, Field(ge=0)]
+    coefficients_mm: Annotated[list[float], Field(description="one per monomial of the degree, (d + 1)(d + 2) / 2")]
     centre_mm: Annotated[Vec2 | None, Field(description="x0, y0 of the polynomial's variables u = (x - x0)/scale, "
                                                         "v = (y - y0)/scale [mm]")] = None
     scale_mm: Annotated[Pos | None, Field(description="the scale of u and v [mm]")] = None
     note: str | None = None
+
+    @model_validator(mode="after")
+    def _one_coefficient_per_monomial(self) -> Surface:
+        need = (self.degree + 1) * (self.degree + 2) // 2
+        if len(self.coefficients_mm) != need:
+            raise ValueError(f"coefficients_mm: {len(self.coefficients_mm)} coefficients for degree {self.degree}, "
+                             f"which has {need} monomials")
+        return self
 
 
 class Mesh(_Block):
@@ -102,7 +122,7 @@ class Mesh(_Block):
 
 
 class SheetInfo(_Block):
-    outline: list[Vec2]
+    outline: Annotated[list[Vec2], Len(3)]
     height_mm: float
     thickness_mm: float
     surface: Surface
@@ -120,7 +140,7 @@ class Body(_Block):
     """A collision body: a capsule or cylinder along a_mm -> b_mm in DH frame ``frame``."""
 
     name: str
-    frame: int
+    frame: Annotated[int, Field(ge=0, le=7, description="0 the base, 1-6 after each joint, 7 the tool")]
     shape: Literal["capsule", "cylinder"]
     a_mm: Vec3
     b_mm: Vec3
@@ -182,7 +202,7 @@ class RobotInfo(_Block):
     trajectory: Annotated[SkipJsonSchema[SampledTrajectory] | TrajectoryRef | InlineTrajectory,
                           Field(union_mode="left_to_right")]
     name: str | None = None
-    bodies: list[Body] | None = None
+    bodies: Annotated[list[Body], Len(1)] | None = None
     tool_pose: ToolPose | None = None
 
 
@@ -276,7 +296,7 @@ class FixtureActions(_Block):
 
 
 class FixtureInfo(_Block):
-    agents: Annotated[int, Field(ge=1)]
+    agents: Annotated[int, Field(ge=1, le=MAX_AGENTS)]
     head_side_mm: Pos
     reach_mm: Range
     head_z_mm: Range
@@ -338,7 +358,7 @@ class BaseMove(_Block):
     planned_by: Annotated[str | None, Field(description="sarsa, or dijkstra when SARSA's path was not used")] = None
 
 
-class NlpDiagnostics(_Block):
+class NlpDiagnostics(_Evidence):
     """The whole-path NLP's evidence (coordplan.manipulator.PathResult.summary)."""
 
     status: str
@@ -367,7 +387,7 @@ class NlpDiagnostics(_Block):
     solve_time_s: float | None = None
 
 
-class TimingChecks(_Block):
+class TimingChecks(_Evidence):
     """The planner's own checks of the sampled trajectory (ratios of the limits; the validator
     re-checks every sample)."""
 
@@ -382,7 +402,7 @@ class TimingChecks(_Block):
     min_bit_height_mm: float | None = None
 
 
-class TimingDiagnostics(_Block):
+class TimingDiagnostics(_Evidence):
     """The robot's timing (coordplan.timing.RobotTiming.summary) and its checks."""
 
     mode: str
@@ -396,7 +416,7 @@ class TimingDiagnostics(_Block):
     feed_check_time_s: float | None = None
 
 
-class PlacementDiagnostics(_Block):
+class PlacementDiagnostics(_Evidence):
     method: str
     status: str
     objective: float | None = None
@@ -404,7 +424,7 @@ class PlacementDiagnostics(_Block):
     blocks: int | None = None
 
 
-class FixtureDiagnostics(_Block):
+class FixtureDiagnostics(_Evidence):
     """The fixture's plan (coordplan.fixture.FixturePlan.summary)."""
 
     status: str
@@ -421,7 +441,7 @@ class FixtureDiagnostics(_Block):
     timings_s: dict[str, float] | None = None
 
 
-class SarsaMove(_Block):
+class SarsaMove(_Evidence):
     """SARSA against the exact optimum (Dijkstra) for one base move."""
 
     agent: int
@@ -436,12 +456,12 @@ class SarsaMove(_Block):
     learning_time_s: float | None = None
 
 
-class Wait(_Block):
+class Wait(_Evidence):
     before_segment: Annotated[int, Field(ge=0)]
     wait_s: NonNeg
 
 
-class FixtureSchedule(_Block):
+class FixtureSchedule(_Evidence):
     """The global fixture schedule (joint CP-SAT model) against turn by turn (docs/fixture.md)."""
 
     used: Annotated[str, Field(description="global or turn by turn")]
@@ -466,7 +486,7 @@ class FixtureSchedule(_Block):
     solve_time_s: float | None = None
 
 
-class TimePlanDiagnostics(_Block):
+class TimePlanDiagnostics(_Evidence):
     """The time plan (LP): status, makespan, the robot's waits, the binding constraints."""
 
     solved: str
@@ -479,7 +499,7 @@ class TimePlanDiagnostics(_Block):
     solve_time_s: float | None = None
 
 
-class OrderDiagnostics(_Block):
+class OrderDiagnostics(_Evidence):
     """The hole order's evidence and the robot-alone bound (docs/benchmarks.md, issue 15)."""
 
     order: Literal["keep", "optimize"]

@@ -17,6 +17,7 @@ import hashlib
 import io
 import os
 import zipfile
+import zlib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -129,9 +130,16 @@ def read_trajectory(plan_path: Path, ref: dict[str, Any]) -> dict[str, np.ndarra
                             f"(edited, truncated or from another plan?)")
     try:
         with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            cols = {k: decode_column(z[k]) for k in COLUMNS if k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile, KeyError) as exc:
+            if not hasattr(z, "files"):  # a bare .npy, not the npz of columns
+                raise ValueError("not a zip of columns")
+            members = {k: z[k] for k in COLUMNS if k in z.files}
+    except (OSError, ValueError, TypeError, EOFError, zipfile.BadZipFile, zlib.error, KeyError) as exc:
         raise PlanFileError(f"{plan_path}: {where}: {path.name} is not a trajectory file: {exc}") from None
+    odd = [k for k, m in members.items() if m.dtype not in (np.int32, np.int64)]
+    if odd:
+        raise PlanFileError(f"{plan_path}: {where}: {path.name} column {odd[0]} holds {members[odd[0]].dtype}, not the "
+                            f"integer second differences of {ENCODING!r}")
+    cols = {k: decode_column(m) for k, m in members.items()}
     missing = [k for k in REQUIRED_COLUMNS if k not in cols]
     if missing:
         raise PlanFileError(f"{plan_path}: {where}: {path.name} has no column {missing[0]}")

@@ -184,10 +184,23 @@ def _validate(plan: PlanFile) -> tuple[list[Violation], CollisionReport | None]:
     if isinstance(tr, TrajectoryRef):
         return [Violation(None, "robot.trajectory", f"the samples are not loaded (a reference to {tr.file}: read "
                           "the plan with load_plan)")], None
-    t = np.asarray(tr.t, dtype=float)
-    Q = np.asarray(tr.q, dtype=float)
-    if len(t) != len(Q) or len(t) < 2:
-        return [Violation(None, "robot.trajectory", "t and q must have the same length (at least 2 samples)")], None
+    try:
+        t = np.asarray(tr.t, dtype=float)
+        Q = np.asarray(tr.q, dtype=float)
+        rates = [np.asarray(x, dtype=float) for x in (tr.qd, tr.qdd) if x is not None]
+    except (TypeError, ValueError):
+        return [Violation(None, "robot.trajectory", "t, q, qd and qdd must be numbers")], None
+    if t.ndim != 1 or Q.ndim != 2 or Q.shape[1:] != (6,) or len(t) != len(Q) or len(t) < 2:
+        return [Violation(None, "robot.trajectory", f"t must be one time per sample and q one row of 6 angles per "
+                          f"sample, at least 2 (got shapes {t.shape} and {Q.shape})")], None
+    if any(x.shape != Q.shape for x in rates):
+        return [Violation(None, "robot.trajectory", f"qd and qdd must have q's shape {Q.shape}")], None
+    for name, x in (("t", t), ("q", Q), *zip(("qd", "qdd"), rates)):
+        if not np.all(np.isfinite(x)):
+            i = int(np.argmax(~np.isfinite(x).reshape(len(x), -1).all(axis=1)))
+            return [Violation(None, f"robot.trajectory.{name}", f"sample {i} is not finite")], None
+    out += _check_rigid(robot)
+    out += _check_hole_lists(plan)
     if np.any(np.diff(t) <= 0):
         i = int(np.argmax(np.diff(t) <= 0))
         out.append(Violation(float(t[i]), "robot.trajectory", "time does not increase"))
@@ -244,6 +257,51 @@ def _validate(plan: PlanFile) -> tuple[list[Violation], CollisionReport | None]:
 
     out.extend(fixture_violations(plan))
     return out, report
+
+
+#: Slack on a rotation's orthonormality, |R^T R - I| and |det R - 1| [-] (the file's 1e-9 digits
+#: give ~1e-9; assumption: 1e-6 refuses a tool turned or stretched by a hand edit, never round-off).
+ROTATION_SLACK = 1e-6
+
+
+def _check_rigid(robot: RobotInfo) -> list[Violation]:
+    """The tool and the base placement are rigid transforms: orthonormal rotation, det +1, the last
+    row (0, 0, 0, 1). A stretched or sheared matrix would move the drill axis without the axis
+    check seeing it."""
+    out = []
+    for name, m in (("robot.tool", robot.tool), ("robot.base_in_world", robot.base_in_world)):
+        T = np.asarray(m, dtype=float)
+        R = T[:3, :3]
+        err = max(float(np.abs(R.T @ R - np.eye(3)).max()), abs(float(np.linalg.det(R)) - 1.0),
+                  float(np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max()))
+        if err > ROTATION_SLACK:
+            out.append(Violation(None, name, f"is not a rigid transform (its rotation is off orthonormal by {err:.2e}; "
+                                 f"tolerance {ROTATION_SLACK:g})"))
+    return out
+
+
+def _check_hole_lists(plan: PlanFile) -> list[Violation]:
+    """Every hole of the problem's table is drilled once, the count agrees, and each support holds
+    drilled holes only."""
+    out = []
+    drilled = [h.id for h in plan.holes]
+    seen: set[str] = set()
+    for hid in drilled:
+        if hid in seen:
+            out.append(Violation(None, f"hole {hid}", "is drilled twice (listed twice in holes)"))
+        seen.add(hid)
+    table = [r.id for r in plan.problem.hole_table or []]
+    for hid in table:
+        if hid not in seen:
+            out.append(Violation(None, f"hole {hid}", "is in the problem's hole table but never drilled"))
+    if plan.problem.holes is not None and plan.problem.holes != len(drilled):
+        out.append(Violation(None, "problem.holes", f"says {plan.problem.holes} holes; the plan drills {len(drilled)}"))
+    for s in plan.supports:
+        for hid in s.holes:
+            if hid not in seen:
+                out.append(Violation(s.engaged_s, f"support {s.index + 1}", f"holds hole {hid}, which the plan does "
+                                     "not drill"))
+    return out
 
 
 def _check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model, fid: int) -> list[Violation]:

@@ -59,11 +59,12 @@ _T = TypeVar("_T")
 
 class MissingField(ValueError):
     """A plan leaves out a field that the model leaves optional (a hand-made or older file) and a
-    check needs; the validator's entry points report it as a violation naming the field."""
+    check needs, or gives one the checks cannot use (a degenerate outline, a pin not on the
+    bench); the validator's entry points report it as a violation naming the field."""
 
-    def __init__(self, field: str) -> None:
+    def __init__(self, field: str, reason: str = "missing: the validator needs it") -> None:
         self.field = field
-        self.reason = "missing: the validator needs it"
+        self.reason = reason
         super().__init__(f"{field}: {self.reason}")
 
 
@@ -235,18 +236,32 @@ class _Obstacle:
     group: str = ""  # obstacles checked together (same kind and window)
 
 
-def _convex(points: np.ndarray) -> coal.ConvexBase:
-    if not np.all(np.isfinite(points)):  # qhull crashes the process on NaN: refuse in Python
-        raise ValueError("a solid with non-finite vertices")
+#: A solid whose vertices' smallest spread (singular value about their centroid) is below this
+#: fraction of the largest is flat: qhull, inside coal, crashes the process on one [-].
+FLAT_SOLID_RATIO = 1e-9
+
+
+def convex(points: np.ndarray, what: str = "a solid") -> coal.ConvexBase:
+    """coal's convex hull of ``points`` (n, 3), refused in Python (MissingField naming ``what``)
+    when they are not finite or span no volume (a degenerate outline, base or cup): qhull crashes
+    the process on those."""
+    points = np.asarray(points, dtype=float)
+    if not np.all(np.isfinite(points)):
+        raise MissingField(what, "has non-finite vertices")
+    spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False) if len(points) >= 4 else np.zeros(1)
+    if len(spread) < 3 or spread[-1] <= FLAT_SOLID_RATIO * max(float(spread[0]), 1.0):
+        raise MissingField(what, "is degenerate: its vertices span no volume (fewer than three points not on one "
+                                 "line, or no thickness)")
     v = coal.StdVec_Vec3s()
     for p in points:
         v.append(np.asarray(p, dtype=float))
     return coal.Convex.convexHull(v, False, "")
 
 
-def _prism(outline: np.ndarray, z0: float, z1: float) -> coal.ConvexBase:
+def prism(outline: np.ndarray, z0: float, z1: float, what: str = "a solid") -> coal.ConvexBase:
+    """The prism over a convex outline (n, 2) from z0 to z1 [mm] (see :func:`convex`)."""
     pts = [np.array([x, y, z]) for x, y in outline for z in (z0, z1)]
-    return _convex(np.array(pts))
+    return convex(np.array(pts), what)
 
 
 def _cross2(a: np.ndarray, b: np.ndarray) -> float:
@@ -436,7 +451,7 @@ def _sheet_obstacles(plan: PlanFile) -> list[_Obstacle]:
     bottom = top - sh.thickness_mm
     I = coal.Transform3s()
     if _is_convex(outline):
-        return [_Obstacle("sheet", _prism(outline, bottom, top), I, top, poly=outline, group="sheet")]
+        return [_Obstacle("sheet", prism(outline, bottom, top, "sheet.outline"), I, top, poly=outline, group="sheet")]
     # Ear clipping into triangles, each a convex prism.
     idx = list(range(len(outline)))
     area = 0.5 * sum(_cross2(outline[i], outline[(i + 1) % len(outline)]) for i in range(len(outline)))
@@ -453,10 +468,10 @@ def _sheet_obstacles(plan: PlanFile) -> list[_Obstacle]:
             tri = np.array([p0, p1, p2])
             if any(_in_triangle(outline[j], tri) for j in idx if j not in (i0, i1, i2)):
                 continue
-            out.append(_Obstacle("sheet", _prism(tri, bottom, top), I, top, poly=tri, group="sheet"))
+            out.append(_Obstacle("sheet", prism(tri, bottom, top, "sheet.outline"), I, top, poly=tri, group="sheet"))
             idx.pop(k)
             break
-    out.append(_Obstacle("sheet", _prism(outline[idx], bottom, top), I, top, poly=outline[idx], group="sheet"))
+    out.append(_Obstacle("sheet", prism(outline[idx], bottom, top, "sheet.outline"), I, top, poly=outline[idx], group="sheet"))
     return out
 
 
@@ -498,12 +513,15 @@ def agent_solids(plan: PlanFile, base_pins: Sequence[Sequence[int]], head: np.nd
     bench = plan.bench
     xy = {(p.row, p.col): np.asarray(p.xy) for p in bench.pins}
     pin_z = require(bench.pin_z_mm, "bench.pin_z_mm")
+    off = [list(p) for p in base_pins if (p[0], p[1]) not in xy]
+    if off:
+        raise MissingField(f"base of {label}", f"pin {off[0]} is not a pin of the bench")
     tri = np.array([xy[(p[0], p[1])] for p in base_pins])
     top = pin_z + fx.base_height_mm
     I = coal.Transform3s()
     c_tri = tri.mean(axis=0)
     r_tri = float(np.linalg.norm(tri - c_tri, axis=1).max())
-    out = [_Obstacle(f"agent-base {label}", _prism(tri, pin_z, top), I, top, xy=(float(c_tri[0]), float(c_tri[1]), r_tri),
+    out = [_Obstacle(f"agent-base {label}", prism(tri, pin_z, top, f"base of {label}"), I, top, xy=(float(c_tri[0]), float(c_tri[1]), r_tri),
                      poly=tri, group="agent bases")]
     if head is not None:
         hz = float(head[2])
@@ -530,7 +548,7 @@ def agent_solids(plan: PlanFile, base_pins: Sequence[Sequence[int]], head: np.nd
         pts = [np.array([x, y, hz + dz]) for (x, y), dz in zip(cup, rise)]
         pts += [p - n_top for p in pts]
         top = float(max(p[2] for p in pts))
-        out.append(_Obstacle(f"agent-head {label}", _convex(np.array(pts)), I, top,
+        out.append(_Obstacle(f"agent-head {label}", convex(np.array(pts), f"head of {label}"), I, top,
                              xy=(float(head[0]), float(head[1]), rc + float(np.linalg.norm(n_top[:2]))),
                              poly=cup if abs(float(n[2]) - 1.0) < 1e-12 else None, group=f"agent {label}"))
     return out

@@ -32,7 +32,7 @@ import numpy as np
 
 from coordplan.plan.model import BaseMove, BaseStep, FixtureAction, FixtureActions, PlanFile, Support
 from coordplan.plan.validate import ANGLE_SLACK_RAD, LENGTH_SLACK_MM, TIME_SLACK_S, as_plan_file, missing_field
-from coordplan.plan.validate_collision import MissingField, cup_corners, require, surface_height
+from coordplan.plan.validate_collision import MissingField, cup_corners, prism, require, surface_height
 from coordplan.violation import Violation
 
 #: The rules, by the name every message starts with, and what each checks.
@@ -693,17 +693,6 @@ def _check_agents(plan: PlanFile) -> list[Violation]:
 
 # --- agents' bodies ------------------------------------------------------------------------------
 
-def _convex(points: np.ndarray) -> coal.ConvexBase:
-    v = coal.StdVec_Vec3s()
-    for p in points:
-        v.append(np.asarray(p, dtype=float))
-    return coal.Convex.convexHull(v, False, "")
-
-
-def _prism(tri: np.ndarray, z0: float, z1: float) -> coal.ConvexBase:
-    return _convex(np.array([[x, y, z] for x, y in tri for z in (z0, z1)]))
-
-
 def _capsule(a: np.ndarray, b: np.ndarray, r: float) -> tuple[coal.ShapeBase, coal.Transform3s]:
     z = b - a
     L = float(np.linalg.norm(z))
@@ -722,14 +711,14 @@ class _Solids:
         z0 = require(plan.bench.pin_z_mm, "bench.pin_z_mm")
         top = z0 + fx.base_height_mm
         I = coal.Transform3s()
-        self.items: list[tuple[str, coal.ShapeBase, coal.Transform3s]] = [("base", _prism(base_xy, z0, top), I)]
+        self.items: list[tuple[str, coal.ShapeBase, coal.Transform3s]] = [("base", prism(base_xy, z0, top, "an agent's base"), I)]
         if head is not None:
             hz, hh, r = float(head[2]), fx.head_height_mm, fx.pkm_radius_mm
             c = base_xy.mean(axis=0)
             shape, tf = _capsule(np.array([c[0], c[1], top]), np.array([head[0], head[1], hz - hh - r]), r)
             self.items.append(("PKM", shape, tf))
             cup = cup_triangle(head, fx.head_side_mm, yaw)
-            self.items.append(("head", _prism(cup, hz - hh, hz), I))
+            self.items.append(("head", prism(cup, hz - hh, hz, "an agent's head"), I))
 
 
 def _timeline(plan: PlanFile, rp: _Replay, ag: int) -> list[tuple[float, float, str, list[_Solids]]]:
