@@ -122,3 +122,74 @@ def test_the_planner_builds_the_typed_model_with_every_key_declared(stem: str, t
     write_plan(tmp_path / "b", back)  # the model read back writes the same files, byte for byte
     for name in ("plan.json", "trajectory.npz"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+
+
+def _nan(p: dict) -> None:
+    p["robot"]["joint_limits"][1][1] = float("nan")
+
+
+def _turn_tool(p: dict, deg: float = 2.0, stretch: float = 1.05) -> None:
+    import numpy as np
+
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    T = np.asarray(p["robot"]["tool"])
+    T[:3, :3] = T[:3, :3] @ np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    T[:3, 2] *= stretch  # a turned axis lengthened so that its dot product with the normal looks right
+    p["robot"]["tool"] = T.tolist()
+
+
+@pytest.mark.parametrize("edit, field, reason", [
+    (_nan, "robot.joint_limits.1.1", "finite"),
+    (lambda p: p["process"].update(tool_feed_mm_s=float("inf")), "process.tool_feed_mm_s", "finite"),
+    (lambda p: p["bench"].update(pitch_mm="340"), "bench.pitch_mm", "valid number"),
+    (lambda p: p["robot"].update(bodies=[]), "robot.bodies", "at least 1"),
+    (lambda p: p["robot"]["bodies"][0].update(frame=9), "robot.bodies.0.frame", "less than or equal to 7"),
+    (lambda p: p["sheet"]["surface"].update(coefficients_mm=[0.0, 1.0]), "sheet.surface", "monomials"),
+    (lambda p: p["sheet"].update(outline=[[0.0, 0.0], [100.0, 0.0]]), "sheet.outline", "at least 3"),
+    (lambda p: p["fixture"].update(agents=100000), "fixture.agents", "less than or equal"),
+    (_turn_tool, "robot.tool", "not a rigid transform"),
+    (lambda p: p["supports"][0]["holes"].append("ZZZ"), "support 1", "holds hole ZZZ"),
+    (lambda p: p["problem"].update(holes=p["problem"]["holes"] + 1), "problem.holes", "the plan drills"),
+    (lambda p: p["sheet"].update(outline=[[0.0, 0.0], [100.0, 0.0], [200.0, 0.0]]), "sheet.outline", "degenerate"),
+    (lambda p: p["supports"][0].update(base_pins=[[99, 99], [99, 98], [98, 99]]), "base of", "not a pin of the bench"),
+])
+def test_a_broken_plan_dict_is_one_named_violation(written: Path, edit, field: str, reason: str) -> None:
+    """Edits a hand or another writer could make (break-test cases): each is refused as a named
+    violation by coordplan.validate, never passed, never a traceback (a flat outline used to crash
+    the process inside qhull)."""
+    import coordplan
+
+    d = coordplan.load_plan(written).to_dict()
+    edit(d)
+    msgs = [str(v) for v in coordplan.validate(d)]
+    assert any(field in m and reason in m for m in msgs), msgs
+
+
+def test_a_table_hole_never_drilled_is_named(written: Path) -> None:
+    import coordplan
+
+    d = coordplan.load_plan(written).to_dict()
+    gone = d["holes"][-1]["id"]
+    d["problem"]["hole_table"].append({"id": "X99", "x_mm": 1.0, "y_mm": 2.0})
+    msgs = [str(v) for v in coordplan.validate(d)]
+    assert any("hole X99: is in the problem's hole table but never drilled" in m for m in msgs), msgs
+    assert gone  # the plan's own holes stay drilled
+
+
+@pytest.mark.parametrize("edit", ["nan_sample", "short_rows", "qd_shape"])
+def test_broken_samples_in_a_dict_are_one_violation(written: Path, edit: str) -> None:
+    import numpy as np
+
+    import coordplan
+
+    d = coordplan.load_plan(written).to_dict()
+    tr = d["robot"]["trajectory"]
+    if edit == "nan_sample":
+        tr["q"] = tr["q"].copy()
+        tr["q"][5, 2] = np.nan
+    elif edit == "short_rows":
+        tr["q"] = tr["q"][:, :5]
+    else:
+        tr["qd"] = tr["qd"][:-1]
+    msgs = [str(v) for v in coordplan.validate(d)]
+    assert len(msgs) == 1 and "robot.trajectory" in msgs[0], msgs

@@ -251,6 +251,8 @@ def check_schema(plan: Any, source: str = "plan") -> None:
         if "file" not in tr:
             t, q = tr["t"], tr["q"]
             try:
+                if any(np.asarray(x).dtype.kind not in "fiu" for x in (t, q)):  # "0.5" converts: refuse it
+                    raise TypeError("not numbers")
                 tq = np.asarray(t, dtype=float)
                 qq = np.asarray(q, dtype=float)
             except (TypeError, ValueError):

@@ -45,14 +45,14 @@ Pos = Annotated[float, Field(gt=0)]
 class _Block(BaseModel):
     # Every number of the plan itself is finite: NaN compares false with everything and would
     # pass any check (a NaN joint limit is no limit), so the model refuses it by name.
-    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class _Evidence(_Block):
     """A block of solver evidence: its figures may be NaN or infinite (an objective that diverged,
     a clearance never measured), which says something; nothing is checked against them."""
 
-    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=True)
+    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=True, strict=False)
 
 
 class Mode(str, enum.Enum):
@@ -317,7 +317,7 @@ class FixtureInfo(_Block):
 
 
 class Segment(_Block):
-    kind: SegmentKind
+    kind: Annotated[SegmentKind, Field(strict=False)]
     hole: str
     start_s: float
     end_s: float
@@ -545,7 +545,7 @@ class PlanFile(_Block):
     format_version: Literal[3]
     coordplan_version: str | None = None
     units: Units
-    mode: Mode
+    mode: Annotated[Mode, Field(strict=False)]
     makespan_s: NonNeg
     drilling_span_s: NonNeg | None = None
     robot_idle_s: NonNeg | None = None
