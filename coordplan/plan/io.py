@@ -20,10 +20,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from coordplan.atomic import temporary_beside, write_atomic
 from coordplan.errors import PlanFileError
-from coordplan.plan.model import PlanFile, TrajectoryRef
+from coordplan.plan.model import PlanFile, TrajectoryRef, first_error
 from coordplan.plan.trajectory_file import COLUMNS, TRAJECTORY_FILE, pack_trajectory, read_trajectory
 
 SCHEMA_PATH = Path(__file__).with_name("plan.schema.json")
@@ -166,10 +167,6 @@ def load_plan(path: Path) -> PlanFile:
     tr = plan.get("robot", {}).get("trajectory") if isinstance(plan, dict) and isinstance(plan.get("robot"), dict) else None
     if isinstance(tr, dict) and "file" in tr:
         # The reference first (the samples' file is read by it), then the plan once, with the samples.
-        from pydantic import ValidationError
-
-        from coordplan.plan.model import first_error
-
         try:
             TrajectoryRef.model_validate(tr)
         except ValidationError as exc:
@@ -177,8 +174,10 @@ def load_plan(path: Path) -> PlanFile:
         arrays = read_trajectory(Path(path), tr)
         _check_samples(arrays, str(path))
     else:
-        check_schema(plan, str(path))  # inline samples: shape-checked whole, model-checked on their first rows
-        arrays = {k: np.asarray(v, dtype=float) for k, v in plan["robot"]["trajectory"].items() if k in COLUMNS}
+        inline = inline_samples(plan, str(path))  # checked whole, then the plan once with the arrays
+        if inline is None:
+            return as_model(plan, str(path))  # no robot block or trajectory: the model names it
+        arrays = inline
     plan["robot"]["trajectory"] = arrays
     return as_model(plan, str(path))
 
@@ -189,10 +188,6 @@ def as_model(plan: Any, source: str = "plan") -> PlanFile:
     Raises:
         PlanFileError: naming the first field that does not fit.
     """
-    from pydantic import ValidationError
-
-    from coordplan.plan.model import first_error
-
     if isinstance(plan, PlanFile):
         return plan
     try:
@@ -241,42 +236,58 @@ def check_schema(plan: Any, source: str = "plan") -> None:
     Inline trajectory arrays (hand-made plans, or a plan in memory) are model-checked on their first
     rows and shape-checked whole.
     """
-    from pydantic import ValidationError
-
-    from coordplan.plan.model import PlanFile, first_error
-
     probe = plan
-    try:
+    arrays = inline_samples(plan, source)
+    if arrays is not None:
         tr = plan["robot"]["trajectory"]
-        if "file" not in tr:
-            t, q = tr["t"], tr["q"]
-            try:
-                if any(np.asarray(x).dtype.kind not in "fiu" for x in (t, q)):  # "0.5" converts: refuse it
-                    raise TypeError("not numbers")
-                tq = np.asarray(t, dtype=float)
-                qq = np.asarray(q, dtype=float)
-            except (TypeError, ValueError):
-                raise PlanFileError(f"{source}: robot.trajectory: t and q must be numbers, q rows of 6") from None
-            if tq.ndim != 1 or qq.ndim != 2 or qq.shape[1:] != (6,) or len(tq) != len(qq):
-                raise PlanFileError(f"{source}: robot.trajectory: t must be a list of numbers and q one row of 6 "
-                                    f"angles per sample (got {len(t)} times and {len(q)} rows)")
-            for k in ("qd", "qdd"):
-                if k in tr:
-                    try:
-                        a = np.asarray(tr[k], dtype=float)
-                    except (TypeError, ValueError):
-                        raise PlanFileError(f"{source}: robot.trajectory.{k}: must be rows of 6 numbers") from None
-                    if a.shape != qq.shape:
-                        raise PlanFileError(f"{source}: robot.trajectory.{k}: one row of 6 per sample expected "
-                                            f"(got shape {a.shape} for {len(tq)} samples)")
-            if not (np.all(np.isfinite(tq)) and np.all(np.isfinite(qq))):
-                raise PlanFileError(f"{source}: robot.trajectory: not finite")
-            n = SCHEMA_SAMPLE_ROWS
-            head = {k: np.asarray(v, dtype=float)[:n].tolist() for k, v in tr.items() if k in COLUMNS}
-            probe = {**plan, "robot": {**plan["robot"], "trajectory": {**tr, **head}}}
-    except (KeyError, TypeError, AttributeError):
-        pass
+        head = {k: v[:SCHEMA_SAMPLE_ROWS].tolist() for k, v in arrays.items()}
+        probe = {**plan, "robot": {**plan["robot"], "trajectory": {**tr, **head}}}
     try:
         PlanFile.model_validate(probe)
     except ValidationError as exc:
         raise PlanFileError(f"{source}: {first_error(exc)}") from None
+
+
+def inline_samples(plan: Any, source: str = "plan") -> dict[str, np.ndarray] | None:
+    """A plan's inline samples (lists t, q and optionally qd, qdd) as float arrays, checked whole:
+    numbers (a string such as "0.5" is refused, though numpy would convert it), one time and one
+    row of 6 per sample, at least 2, finite, no other keys. None when the plan has no inline
+    trajectory (a file reference, or no robot block: the model then names what is missing).
+
+    Raises:
+        PlanFileError: naming the column and what is wrong with it.
+    """
+    try:
+        tr = plan["robot"]["trajectory"]
+        if "file" in tr:
+            return None
+        t, q = tr["t"], tr["q"]
+    except (KeyError, TypeError, AttributeError):
+        return None
+    where = f"{source}: robot.trajectory"
+    odd = [k for k in tr if k not in COLUMNS]
+    if odd:
+        raise PlanFileError(f"{where}.{odd[0]}: not a column (t, q, qd, qdd)")
+    try:
+        if any(np.asarray(x).dtype.kind not in "fiu" for x in (t, q)):
+            raise TypeError("not numbers")
+        tq = np.asarray(t, dtype=float)
+        qq = np.asarray(q, dtype=float)
+    except (TypeError, ValueError):
+        raise PlanFileError(f"{where}: t and q must be numbers, q rows of 6") from None
+    if tq.ndim != 1 or qq.ndim != 2 or qq.shape[1:] != (6,) or len(tq) != len(qq) or len(tq) < 2:
+        raise PlanFileError(f"{where}: t must be a list of numbers and q one row of 6 angles per sample, at least "
+                            f"2 (got {len(t)} times and {len(q)} rows)")
+    arrays = {"t": tq, "q": qq}
+    for k in ("qd", "qdd"):
+        if k in tr:
+            try:
+                arrays[k] = np.asarray(tr[k], dtype=float)
+            except (TypeError, ValueError):
+                raise PlanFileError(f"{where}.{k}: must be rows of 6 numbers") from None
+            if arrays[k].shape != qq.shape:
+                raise PlanFileError(f"{where}.{k}: one row of 6 per sample expected (got shape {arrays[k].shape} "
+                                    f"for {len(tq)} samples)")
+    if not all(np.all(np.isfinite(a)) for a in arrays.values()):
+        raise PlanFileError(f"{where}: not finite")
+    return arrays
