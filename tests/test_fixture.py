@@ -381,3 +381,28 @@ def test_placement_only_keeps_heads_whose_cup_clears_their_holes() -> None:
     for s in pl.supports:
         for head in (s.head, *s.alternatives):
             assert cup_yaw(np.asarray(head[:2]), pr.workcell.fixture.head_side, H[list(s.holes)], H, need) is not None
+
+
+def test_cup_evidence_refuses_exactly_the_heads_cup_yaw_refuses() -> None:
+    """The placement's lazy cup check answers every block that keeps a head from one check of the
+    head against the holes near it (fixture/placement.py ``_CupEvidence``). On a tight cluster of
+    holes (where cups fail), every (block, head) it refuses is one that ``cup_yaw`` refuses for the
+    block's own holes, and every one it keeps, ``cup_yaw`` keeps (seeded random blocks and heads)."""
+    from coordplan.fixture.cup import cup_yaw
+    from coordplan.fixture.placement import _CupEvidence
+
+    rng = np.random.default_rng(11)
+    side, need = 120.0, 6.0
+    H = rng.uniform(0.0, 160.0, size=(40, 2))
+    cands = rng.uniform(-20.0, 180.0, size=(60, 2))
+    blocks = [(i, j) for i in range(len(H)) for j in range(i, min(i + 8, len(H)))]
+    best = [sorted(rng.choice(len(cands), size=5, replace=False).tolist()) for _ in blocks]
+    cups = _CupEvidence(H, cands, blocks, best, side, need)
+    assert cups.check(np.arange(len(blocks))) == bool((cups.alive > 0).all())
+    kept = refused = 0
+    for b, (i, j) in enumerate(blocks):
+        want = [c for c in best[b] if cup_yaw(cands[c], side, H[i:j + 1], H[i:j + 1], need) is not None]
+        assert cups.clear(b) == want, (i, j)
+        kept, refused = kept + len(want), refused + len(best[b]) - len(want)
+        assert (b in set(cups.refused().tolist())) == (not want)
+    assert kept > 0 and refused > 0  # both answers occur on this cluster

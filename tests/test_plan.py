@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import copy
+import io
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -236,7 +238,7 @@ def test_assignment_milp(name: str, bundles) -> None:
 def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, bundles) -> None:
     """plan.json names trajectory.npz; reading it back gives every sample exactly as planned (the
     plan's 1e-9 resolution), and an edited, swapped or missing file is refused by name."""
-    from coordplan.plan.trajectory_file import QUANTUM, decode_column, encode_column
+    from coordplan.plan.trajectory_file import DEFLATE_LEVEL, QUANTUM, decode_column, encode_column, trajectory_bytes
 
     _, b = bundles[("paper_close_even", Mode.FAST)]
     write_plan(tmp_path, b.plan)
@@ -249,6 +251,19 @@ def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, bundles) -> Non
         assert np.abs(tr[k] - want).max() <= QUANTUM * 1e-3, k  # integers in 1e-9 units: exact
     x = np.random.default_rng(7).normal(scale=3.0, size=(250_001, 6)).round(9)  # 3 encoding chunks
     assert np.abs(decode_column(encode_column(x)) - x).max() < 1e-12
+    # Members are streamed into the zip a chunk at a time: the same bytes as whole arrays written
+    # with numpy's own npy writer (int32 for smooth motion, int64 for the noise's steps, too large for it).
+    t = np.arange(len(x)) * 0.004
+    cols = {"t": t, "q": np.round(np.sin(np.outer(t, np.arange(1, 7)) * 0.1), 9), "qd": x}
+    whole = io.BytesIO()
+    with zipfile.ZipFile(whole, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=DEFLATE_LEVEL) as zf:
+        for name, col in cols.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, encode_column(col), allow_pickle=False)
+            zf.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)), member.getvalue(),
+                        compress_type=zipfile.ZIP_DEFLATED, compresslevel=DEFLATE_LEVEL)
+    assert encode_column(cols["q"]).dtype == np.int32 and encode_column(x).dtype == np.int64
+    assert trajectory_bytes(cols) == whole.getvalue()
     npz = tmp_path / "trajectory.npz"
     data = bytearray(npz.read_bytes())
     data[len(data) // 2] ^= 0xFF

@@ -15,10 +15,9 @@ from __future__ import annotations
 
 import hashlib
 import io
-import os
 import zipfile
 import zlib
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,21 +44,32 @@ ENCODE_CHUNK_ROWS = 100_000
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
-def encode_column(x: np.ndarray) -> np.ndarray:
-    """Integers in 1e-9 units, second differences along axis 0 (row 0: n0, row 1: n1 - 2 n0), in
-    the narrowest of int32 and int64 that holds them (half the bytes to deflate where it fits).
-    Computed in chunks of rows, so the temporaries stay small on long trajectories."""
-    x = np.asarray(x, dtype=float)
-    out = np.empty(x.shape, dtype=np.int64)
+def _second_differences(x: np.ndarray) -> Iterator[np.ndarray]:
+    """Integers in 1e-9 units, second differences along axis 0 (row 0: n0, row 1: n1 - 2 n0), as
+    int64 chunks of ENCODE_CHUNK_ROWS rows (the temporaries stay small on long trajectories)."""
     prev = np.zeros((2, *x.shape[1:]), dtype=np.int64)  # n[i-2], n[i-1] (zero before the start)
     for a in range(0, len(x), ENCODE_CHUNK_ROWS):
         n = np.rint(x[a:a + ENCODE_CHUNK_ROWS] * (1.0 / QUANTUM)).astype(np.int64)
         ext = np.concatenate([prev, n])
-        out[a:a + len(n)] = ext[2:] - 2 * ext[1:-1] + ext[:-2]
+        yield ext[2:] - 2 * ext[1:-1] + ext[:-2]
         prev = ext[-2:]
+
+
+def _stored_dtype(x: np.ndarray) -> np.dtype[Any]:
+    """The narrowest of int32 and int64 that holds the column's second differences (half the bytes
+    to deflate where int32 fits)."""
     i32 = np.iinfo(np.int32)
-    if out.size and i32.min <= out.min() and out.max() <= i32.max:
-        return out.astype(np.int32)
+    fits = len(x) > 0 and all(i32.min <= int(c.min()) and int(c.max()) <= i32.max for c in _second_differences(x))
+    return np.dtype(np.int32 if fits else np.int64)
+
+
+def encode_column(x: np.ndarray) -> np.ndarray:
+    """Integers in 1e-9 units, second differences along axis 0 (row 0: n0, row 1: n1 - 2 n0), in
+    the narrowest of int32 and int64 that holds them."""
+    x = np.asarray(x, dtype=float)
+    out = np.empty(x.shape, dtype=_stored_dtype(x))
+    for a, chunk in zip(range(0, len(x), ENCODE_CHUNK_ROWS), _second_differences(x), strict=True):
+        out[a:a + len(chunk)] = chunk
     return out
 
 
@@ -71,22 +81,30 @@ def decode_column(e: np.ndarray) -> np.ndarray:
     return e * QUANTUM
 
 
+def _write_member(zf: zipfile.ZipFile, name: str, x: np.ndarray) -> None:
+    """``x`` encoded (``encode_column``) as the ``.npy`` member ``name``, streamed into the zip a
+    chunk at a time: the same bytes as writing the whole encoded array, without holding it (on
+    the 1000-hole paper plan, whole arrays and their npy copies added ~400 MB to the peak)."""
+    dtype = _stored_dtype(x)
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, {"descr": np.lib.format.dtype_to_descr(dtype),
+                                                  "fortran_order": False, "shape": x.shape})
+    info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info._compresslevel = DEFLATE_LEVEL  # type: ignore[attr-defined]  # what ZipFile.writestr sets
+    info.file_size = header.tell() + x.size * dtype.itemsize
+    with zf.open(info, mode="w") as dest:
+        dest.write(header.getvalue())
+        for chunk in _second_differences(x):
+            dest.write(memoryview(np.ascontiguousarray(chunk.astype(dtype))))
+
+
 def trajectory_bytes(columns: dict[str, np.ndarray]) -> bytes:
     """The npz file's bytes for ``columns`` (t, q and, when present, qd, qdd)."""
-    def npy(name: str) -> memoryview:
-        member = io.BytesIO()
-        np.lib.format.write_array(member, np.ascontiguousarray(encode_column(columns[name])), allow_pickle=False)
-        return member.getbuffer()  # no copy of the member's bytes
-
-    names = [k for k in COLUMNS if k in columns]
-    with ThreadPoolExecutor(max_workers=min(len(names), os.cpu_count() or 1)) as pool:  # numpy frees the GIL
-        members = list(pool.map(npy, names))
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=DEFLATE_LEVEL) as zf:
-        for name, data in zip(names, members):
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zf.writestr(info, data, compresslevel=DEFLATE_LEVEL)
+        for name in (k for k in COLUMNS if k in columns):
+            _write_member(zf, name, np.asarray(columns[name], dtype=float))
     return buf.getvalue()
 
 
