@@ -87,7 +87,7 @@ class Plan:
         from coordplan.plan.io import write_plan
 
         return write_plan(Path(out_dir), self.model, {"total_s": self.wall_time_s} if self.wall_time_s else None,
-                          csv=csv)
+                          csv=csv, packed=self.bundle.packed if self.bundle is not None and self.bundle.plan is self.model else None)
 
     def validate(self) -> list[Violation]:
         """Re-check the plan independently (the validator of ``coordplan validate``)."""

@@ -205,14 +205,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
         write_diagnostics(out, details)
         raise
     status.done()
-    plan, stage_times = bundle.plan, bundle.stage_times
+    plan, stage_times, packed = bundle.plan, bundle.stage_times, bundle.packed
     samples = len(bundle.trajectory.t)
     del bundle  # the stage results (NLP, timing pieces, fixture) are not written: free them first
     if samples >= GC_BEFORE_WRITE_SAMPLES:  # their reference cycles too, before the write's buffers
         import gc
 
         gc.collect()
-    written = write_plan(out, plan, {"total_s": _time.perf_counter() - t0}, csv=args.csv)
+    written = write_plan(out, plan, {"total_s": _time.perf_counter() - t0}, csv=args.csv, packed=packed)
     if not args.quiet:
         for line in _summary_lines(plan, stage_times):
             print(line)

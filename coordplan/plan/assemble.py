@@ -12,6 +12,7 @@ import dataclasses
 import logging
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -29,6 +30,7 @@ from coordplan.plan import model as M
 from coordplan.plan.model import FORMAT_VERSION
 from coordplan.plan.order import Ordering, in_order, order_problem, tour_bound
 from coordplan.plan.settings import PlanSettings
+from coordplan.plan.trajectory_file import TrajectoryFile, pack_trajectory
 from coordplan.problem.job import Order, Problem
 from coordplan.schedule import RobotSeg, Schedule, plan_time
 from coordplan.sequence import OPTIMAL_RTOL
@@ -48,6 +50,10 @@ DIGITS = 9
 LP_ROUND_OFF_S = 1e-6
 #: Robot idle time below this is LP round-off, written as 0 [s].
 IDLE_FLOOR_S = LP_ROUND_OFF_S
+#: Plans with fewer samples have their trajectory file packed while the validator runs [-]
+#: (assumption: paper_close_even's 200 000 samples save ~0.1 s; the 1000-hole paper plan's 1.9
+#: million would add the packing's buffers to the validator's peak memory).
+PACK_DURING_VALIDATION_SAMPLES = 500_000
 
 
 def _r(x: float) -> float:
@@ -64,7 +70,8 @@ def _rl(a: Any) -> list[Any]:
 @dataclass
 class PlanBundle:
     """Everything one run produced: the plan (the typed model of plan.json), the sampled trajectory
-    and each stage's result."""
+    and each stage's result; ``packed``, the trajectory file's bytes when they were packed while
+    the validator ran (None: packed when written)."""
 
     plan: M.PlanFile
     trajectory: Trajectory
@@ -73,6 +80,7 @@ class PlanBundle:
     fixture: FixturePlan
     schedule: Schedule
     stage_times: dict[str, float] = field(default_factory=dict)
+    packed: TrajectoryFile | None = None
 
 
 def _sheet_block(problem: Problem) -> M.SheetInfo:
@@ -393,7 +401,13 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     say("validation")
     from coordplan.plan.validate import validate_plan_report
 
-    violations, report = validate_plan_report(plan)
+    # The trajectory file's bytes do not depend on the validator's verdict: a small plan's are
+    # packed on a second thread while it runs (numpy and zlib free the GIL), and written only
+    # if it passes. A large plan's wait, so their buffers and the validator's do not add up.
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        packing = pool.submit(pack_trajectory, plan.samples()) if len(traj.t) < PACK_DURING_VALIDATION_SAMPLES else None
+        violations, report = validate_plan_report(plan)
+        packed = None if packing is None else packing.result()
     times["validation_s"] = time.perf_counter() - t5
     stage_times = {k: _r(v) for k, v in times.items()}
     if violations:
@@ -413,7 +427,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
                                          "pairs_within_mm": summary["pairs_within_mm"]}
     # The validator's measurements join the checked plan (copies: the model is frozen).
     plan = plan.model_copy(update={**update, "diagnostics": plan.diagnostics.model_copy(update=diag_update)})
-    return PlanBundle(plan, traj, path, timing, fixture, sched, times)
+    return PlanBundle(plan, traj, path, timing, fixture, sched, times, packed)
 
 
 def _base_step(a: Action, start: float) -> M.BaseStep:

@@ -25,7 +25,7 @@ from pydantic import ValidationError
 from coordplan.atomic import temporary_beside, write_atomic
 from coordplan.errors import PlanFileError
 from coordplan.plan.model import PlanFile, TrajectoryRef, first_error
-from coordplan.plan.trajectory_file import COLUMNS, TRAJECTORY_FILE, pack_trajectory, read_trajectory
+from coordplan.plan.trajectory_file import COLUMNS, TRAJECTORY_FILE, TrajectoryFile, pack_trajectory, read_trajectory
 
 SCHEMA_PATH = Path(__file__).with_name("plan.schema.json")
 #: Keys holding wall-clock measurements: kept out of plan.json (they differ run to run).
@@ -91,26 +91,28 @@ def trajectory_csv(plan: PlanFile) -> str:
     return buf.getvalue()
 
 
-def plan_json(plan: PlanFile) -> tuple[dict[str, Any], bytes | None]:
+def plan_json(plan: PlanFile, packed: TrajectoryFile | None = None) -> tuple[dict[str, Any], bytes | None]:
     """(plan.json's content, trajectory.npz's bytes): the samples go to the file beside plan.json
-    and plan.json names it; a plan whose trajectory is already a reference keeps it."""
+    and plan.json names it; a plan whose trajectory is already a reference keeps it. ``packed``:
+    the plan's samples already packed (``PlanBundle.packed``)."""
     content = plan.file_dict()
     tr = plan.robot.trajectory
     if isinstance(tr, TrajectoryRef):
         content["robot"]["trajectory"] = tr.model_dump(mode="json", exclude_unset=True)
         return content, None
-    packed = pack_trajectory(plan.samples())
+    packed = packed or pack_trajectory(plan.samples())
     content["robot"]["trajectory"] = packed.reference
     return content, packed.data
 
 
 def write_plan(out_dir: Path, plan: PlanFile, extra_timings: dict[str, Any] | None = None,
-               csv: bool = False) -> list[Path]:
+               csv: bool = False, packed: TrajectoryFile | None = None) -> list[Path]:
     """Write plan.json, trajectory.npz and timings.json (and trajectory.csv with ``csv``) into
     ``out_dir``, atomically: all files appear together or none does. Without ``csv`` an earlier
-    run's trajectory.csv there is removed (it would not match the new plan)."""
+    run's trajectory.csv there is removed (it would not match the new plan). ``packed``: the
+    plan's samples already packed (``PlanBundle.packed``; None: packed here)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    content, data = plan_json(plan)
+    content, data = plan_json(plan, packed)
     clean, timings = split_timings(content)
     timings.update(extra_timings or {})
     files: dict[str, str | bytes] = {"plan.json": dumps(clean),

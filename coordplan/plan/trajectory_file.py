@@ -96,7 +96,7 @@ def _write_member(zf: zipfile.ZipFile, name: str, x: np.ndarray) -> None:
     with zf.open(info, mode="w") as dest:
         dest.write(header.getvalue())
         for chunk in _second_differences(x):
-            dest.write(memoryview(np.ascontiguousarray(chunk.astype(dtype))))
+            dest.write(np.ascontiguousarray(chunk.astype(dtype)).data)
 
 
 def trajectory_bytes(columns: dict[str, np.ndarray]) -> bytes:
