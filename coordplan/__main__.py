@@ -1,5 +1,3 @@
-import sys
+from coordplan.cli import run
 
-from coordplan.cli import main
-
-sys.exit(main())
+run()

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -23,6 +25,12 @@ EXIT_VIOLATIONS = 1
 #: writing (assumption: the 1000-hole paper plan's 1.9 million samples keep ~0.3 GB of NLP and
 #: timing objects alive; a collection costs ~0.07 s, not worth it for a small plan).
 GC_BEFORE_WRITE_SAMPLES = 500_000
+#: Commands that end the process without the interpreter's teardown (``os._exit`` once stdout,
+#: stderr and the log are flushed, as mypy's ``util.hard_exit`` does): they start no process or
+#: server of their own and close every file they write. Measured: the teardown took 0.31-0.43 s
+#: after ``coordplan plan paper_close_even``, 0.25 s after ``coordplan check`` (CasADi's functions,
+#: the imported libraries and the plan's arrays freed one by one).
+FAST_EXIT_COMMANDS = frozenset({"check", "plan", "validate", "report", "export", "export-urdf"})
 
 
 class _Status:
@@ -422,5 +430,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def run() -> None:
+    """The console entry point: :func:`main`, then the exit (without the interpreter's teardown
+    for the commands in FAST_EXIT_COMMANDS)."""
+    argv = sys.argv[1:]
+    code = main(argv)
+    if argv and argv[0] in FAST_EXIT_COMMANDS:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except OSError:  # a closed pipe (coordplan check ... | head): nothing left to say
+            pass
+        logging.shutdown()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    run()
