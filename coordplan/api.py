@@ -103,12 +103,15 @@ class Plan:
             The text (also written atomically to ``path`` when given).
 
         Raises:
-            ExportError: unknown format, or the resampled motion breaks a joint limit (named).
+            ExportError: unknown format, a plan not planned here breaks a rule (the validator's
+                first violation), or the resampled motion breaks a joint limit (named).
         """
         from coordplan.atomic import write_atomic
         from coordplan.export.from_plan import export_plan
 
-        text, _ = export_plan(self.model, format, rate_hz, "rate_hz", str(self.source) if self.source else None)
+        planned_here = self.bundle is not None and self.bundle.plan is self.model  # validated by make_plan
+        text, _ = export_plan(self.model, format, rate_hz, "rate_hz", str(self.source) if self.source else None,
+                              validate=not planned_here)
         if path is not None:
             write_atomic(Path(path), text)
         return text

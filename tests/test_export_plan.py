@@ -132,3 +132,24 @@ def test_export_refuses_a_plan_without_velocities(planned: Path, tmp_path: Path)
     (tmp_path / "plan.json").write_text(dumps(plan))
     r = _cli("export", str(tmp_path / "plan.json"), "--format", "ros2", "--out", str(tmp_path / "x.yaml"))
     assert r.returncode == 2 and "robot.trajectory.qd" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_export_refuses_a_plan_the_validator_refuses(planned: Path, tmp_path: Path) -> None:
+    """A plan file edited by hand (the tool feed raised tenfold: every stroke now runs at a tenth
+    of it) is re-checked before it is exported: refused in one line naming the first violation,
+    and no controller file is written. The unedited plan exports."""
+    plan = json.loads(planned.read_text())
+    plan["process"]["tool_feed_mm_s"] *= 10.0
+    d = tmp_path / "edited"
+    d.mkdir()
+    (d / "plan.json").write_text(json.dumps(plan))
+    (d / "trajectory.npz").write_bytes(planned.with_name("trajectory.npz").read_bytes())
+    for fmt in ("ros2", "pdl2"):
+        out = tmp_path / f"x.{fmt}"
+        r = _cli("export", str(d / "plan.json"), "--format", fmt, "--out", str(out))
+        assert r.returncode == 2 and "Traceback" not in r.stderr
+        line = r.stderr.strip()
+        assert "\n" not in line and "plan: not valid, not exported" in line and "during the stroke" in line, line
+        assert not out.exists()
+    ok = _cli("export", str(planned), "--format", "ros2", "--out", str(tmp_path / "ok.yaml"))
+    assert ok.returncode == 0 and (tmp_path / "ok.yaml").exists()

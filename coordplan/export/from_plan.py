@@ -12,7 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from coordplan.export.model import URDF_JOINT_NAMES, ExportError, ExportSegment, ExportTrajectory
+from coordplan.export.model import NO_VALUE, URDF_JOINT_NAMES, ExportError, ExportSegment, ExportTrajectory
 from coordplan.plan.model import PlanFile
 from coordplan.violation import Violation
 
@@ -109,13 +109,16 @@ def check_against_limits(traj: ExportTrajectory, plan: PlanFile) -> list[Violati
 
 
 def export_plan(plan: PlanFile, format: str, rate_hz: float | None = None, rate_field: str = "rate_hz",
-                source: str | None = None) -> tuple[str, ExportTrajectory]:
+                source: str | None = None, validate: bool = True) -> tuple[str, ExportTrajectory]:
     """The plan's motion as ``format`` text (and the trajectory written), resampled at ``rate_hz``
-    [Hz] and checked against the plan's limits when given.
+    [Hz] and checked against the plan's limits when given. With ``validate`` (the default; off
+    only for a plan make_plan has just validated) the plan is first re-checked by the independent
+    validator: a plan file edited by hand never reaches a controller unchecked.
 
     Raises:
-        ExportError: unknown format, or the resampled motion breaks a limit (named; the field
-            given as ``rate_field``).
+        ExportError: unknown format, the plan breaks a rule (its first violation named, the count
+            of the rest), or the resampled motion breaks a limit (named; the field given as
+            ``rate_field``).
     """
     from coordplan.export.csv import to_csv
     from coordplan.export.pdl2 import to_pdl2
@@ -125,6 +128,13 @@ def export_plan(plan: PlanFile, format: str, rate_hz: float | None = None, rate_
     writers: dict[str, Callable[..., str]] = {"ros2": to_ros2_yaml, "pdl2": to_pdl2, "csv": to_csv}
     if format not in writers:
         raise ExportError("format", format, f"must be one of {', '.join(FORMATS)}")
+    if validate:
+        from coordplan.plan.validate import validate_plan
+
+        bad = validate_plan(plan)
+        if bad:
+            more = f" (and {len(bad) - 1} more; coordplan validate lists them)" if len(bad) > 1 else ""
+            raise ExportError("plan", NO_VALUE, f"not valid, not exported: {bad[0]}{more}", source=source)
     traj = trajectory_from_plan(plan)
     if rate_hz is not None:
         traj = resample_trajectory(traj, rate_hz)
