@@ -193,3 +193,24 @@ def test_broken_samples_in_a_dict_are_one_violation(written: Path, edit: str) ->
         tr["qd"] = tr["qd"][:-1]
     msgs = [str(v) for v in coordplan.validate(d)]
     assert len(msgs) == 1 and "robot.trajectory" in msgs[0], msgs
+
+
+@pytest.mark.parametrize("column, row, value", [("q", 3, False), ("t", 2, True), ("qd", 1, "0.5"), ("qdd", 0, None)])
+def test_a_non_number_in_inline_samples_is_refused(written: Path, tmp_path: Path, column: str, row: int, value) -> None:
+    """Inline samples (format 1 and hand-made plans) hold numbers only: numpy alone would read a
+    ``false`` beside numbers as 0.0 and "0.5" as 0.5; each is refused in one line naming the column."""
+    import numpy as np
+
+    raw = json.loads(written.read_text())
+    tr = load_plan(written).samples()
+    inline = {k: np.round(v[:50], 9).tolist() for k, v in tr.items()}
+    if column == "t":
+        inline["t"][row] = value
+    else:
+        inline[column][row][2] = value
+    raw["robot"]["trajectory"] = inline
+    (tmp_path / "plan.json").write_text(json.dumps(raw))
+    with pytest.raises(PlanFileError) as exc:
+        load_plan(tmp_path / "plan.json")
+    msg = str(exc.value)
+    assert "\n" not in msg and "robot.trajectory" in msg and (column in msg or "t and q" in msg), msg
