@@ -99,6 +99,21 @@ def test_report_of_a_failed_run(tmp_path: Path) -> None:
     assert "could not be planned" in html and "FAR" in html and "out of reach" in html
 
 
+def test_report_of_a_hand_broken_plan_lists_its_violations(reports, tmp_path: Path) -> None:
+    """A plan file whose segment table was deleted by hand: the report still renders (the Gantt
+    chart without the robot's segments) and lists the validator's violation instead of crashing."""
+    import json
+
+    src = reports["paper_close_even"]
+    plan = json.loads((src / "plan.json").read_text())
+    del plan["segments"]
+    (tmp_path / "plan.json").write_text(json.dumps(plan))
+    shutil.copy(src / "trajectory.npz", tmp_path / "trajectory.npz")
+    page = write_report(tmp_path / "plan.json", quiet=True, animation=False)
+    html = page.read_text()
+    assert "segments: missing or empty" in html and "Validation: passed" not in html
+
+
 def test_cli_report_help_and_quiet_library(capfd) -> None:
     r = subprocess.run([sys.executable, "-m", "coordplan", "report", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "diagnostics.json" in r.stdout

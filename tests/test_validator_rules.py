@@ -86,3 +86,23 @@ def test_segment_table_and_bound_are_checked() -> None:
     what = [v.what for v in validate_plan(p)]
     assert f"stroke segment of hole {stroke['hole']}" in what
     assert "segments" in what and "diagnostics.lower_bound_s" in what
+
+
+def test_a_missing_or_relabelled_segment_table_is_refused() -> None:
+    """The exports build their controller programs from the segment table (PDL2: a stroke is a
+    linear move at the feed): an empty or missing table, and a stroke relabelled to another hole
+    (one hole stroked twice, one never), are each named."""
+    for edit in ("empty", "removed"):
+        p = _plan()
+        if edit == "empty":
+            p["segments"] = []
+        else:
+            del p["segments"]
+        msgs = [str(v) for v in validate_plan(p)]
+        assert any("segments: missing or empty" in m for m in msgs), (edit, msgs)
+    p = _plan()
+    strokes = [s for s in p["segments"] if s["kind"] == "stroke"]
+    lost = strokes[1]["hole"]
+    strokes[1]["hole"] = strokes[0]["hole"]
+    msgs = [str(v) for v in validate_plan(p) if v.what == "segments"]
+    assert any(f"twice: {strokes[0]['hole']}" in m and f"none for: {lost}" in m for m in msgs), msgs

@@ -137,7 +137,8 @@ def _check_segments(plan: PlanFile, makespan: float) -> list[Violation]:
     out: list[Violation] = []
     segs = plan.segments
     if not segs:
-        return out
+        return [Violation(None, "segments", "missing or empty: the table of home moves, transfers and strokes that "
+                          "the exports build their controller programs from")]
     prev = 0.0
     for k, sg in enumerate(segs):
         a, b = sg.start_s, sg.end_s
@@ -154,8 +155,13 @@ def _check_segments(plan: PlanFile, makespan: float) -> list[Violation]:
         if d is None or abs(d[0] - sg.start_s) > TIME_SLACK_S or abs(d[1] - sg.end_s) > TIME_SLACK_S:
             out.append(Violation(sg.start_s, f"stroke segment of hole {sg.hole}",
                                  f"runs {sg.start_s:.6f}-{sg.end_s:.6f} s, not at the hole's drill times {d}"))
-    if len(strokes) != len(drill):
-        out.append(Violation(None, "segments", f"{len(strokes)} stroke segments for {len(drill)} holes"))
+    stroked = [sg.hole for sg in strokes]
+    if len(strokes) != len(drill) or set(stroked) != set(drill):
+        twice = sorted({h for h in stroked if stroked.count(h) > 1})
+        none = sorted(set(drill) - set(stroked))
+        out.append(Violation(None, "segments", f"{len(strokes)} stroke segments for {len(drill)} holes"
+                             + (f"; twice: {', '.join(twice)}" if twice else "")
+                             + (f"; none for: {', '.join(none)}" if none else "")))
     return out
 
 

@@ -128,9 +128,8 @@ def gantt(plan: PlanFile, out: Path) -> Path:
     """Robot segments (and waits) and every agent's actions and supports over time."""
     fig, ax = plt.subplots(figsize=FIG_SIZE_IN)
     colours = {"home-move": "0.6", "transfer": "tab:cyan", "stroke": "tab:red"}
-    assert plan.segments is not None  # the planner writes them
     prev_end = 0.0
-    for seg in plan.segments:
+    for seg in plan.segments or []:  # a hand-broken plan may have none (the report lists the violation)
         ax.barh(0, seg.end_s - seg.start_s, left=seg.start_s, color=colours.get(seg.kind.value, "0.5"), height=0.6)
         if seg.start_s > prev_end + 1e-6:
             ax.barh(0, seg.start_s - prev_end, left=prev_end, color="white", ec="k", hatch="///", height=0.6)
@@ -210,10 +209,9 @@ def solver_evidence(plan: PlanFile, out: Path) -> Path:
     ax = axes[1, 2]
     waits = d.time_plan.waits or []
     segs = plan.segments
-    if waits:
-        assert segs is not None  # the planner writes them
-        ts = [segs[w.before_segment].start_s for w in waits]
-        ax.bar(ts, [w.wait_s for w in waits], width=max(1.0, plan.makespan_s / 100), align="edge")
+    shown = [(segs[w.before_segment].start_s, w.wait_s) for w in waits if segs and 0 <= w.before_segment < len(segs)]
+    if shown:  # waits before segments a hand-broken plan no longer has are left out (the report lists them)
+        ax.bar([a for a, _ in shown], [b for _, b in shown], width=max(1.0, plan.makespan_s / 100), align="edge")
     ax.set_xlim(0.0, plan.makespan_s)
     ax.set_title(f"robot waits for the fixture: {plan.robot_idle_s:.1f} s in all", fontsize=9)
     ax.set_xlabel("t [s]")
