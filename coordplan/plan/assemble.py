@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -385,9 +386,6 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     problem = ordering.problem
     t4 = time.perf_counter()
     traj = sample_trajectory(timing, settings.timing.period, sched.robot_starts)
-    tchecks = check_trajectory(problem, path, timing, traj, settings.timing)
-    if not tchecks.ok:
-        raise ValidationError(tchecks.violations)
     times["trajectory_s"] = time.perf_counter() - t4
     order = _order_block(ordering, timing, path, settings, problem.workcell.robot, asked)
     if refused:
@@ -396,19 +394,26 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
         order["compared"] = compared
     if search_info is not None:
         order["fixture_search"] = search_info
-    plan = _assemble(problem, settings, path, timing, fixture, sched, traj, tchecks, order, joint_info)
+    plan = _assemble(problem, settings, path, timing, fixture, sched, traj, None, order, joint_info)
     t5 = time.perf_counter()
     say("validation")
     from coordplan.plan.validate import validate_plan_report
 
-    # The trajectory file's bytes do not depend on the validator's verdict: a small plan's are
-    # packed on a second thread while it runs (numpy and zlib free the GIL), and written only
-    # if it passes. A large plan's wait, so their buffers and the validator's do not add up.
-    with ThreadPoolExecutor(max_workers=1) as pool:
+    # The planner's own checks of the samples and the independent validator run side by side
+    # (the validator reads nothing of the planner's checks; their results join the plan as
+    # evidence after both pass); so does packing a small plan's trajectory file (numpy, CasADi
+    # and zlib free the GIL): its bytes do not depend on the verdicts, and are written only when
+    # both pass. A large plan packs after, so its buffers and the validator's do not add up.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        checking = pool.submit(_timed, check_trajectory, problem, path, timing, traj, settings.timing)
         packing = pool.submit(pack_trajectory, plan.samples()) if len(traj.t) < PACK_DURING_VALIDATION_SAMPLES else None
         violations, report = validate_plan_report(plan)
+        tchecks, check_s = checking.result()
         packed = None if packing is None else packing.result()
+    times["trajectory_s"] += check_s
     times["validation_s"] = time.perf_counter() - t5
+    if not tchecks.ok:
+        raise ValidationError(tchecks.violations)
     stage_times = {k: _r(v) for k, v in times.items()}
     if violations:
         raise ValidationError(violations)
@@ -425,7 +430,9 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
             by_obstacle={k: closest(v) for k, v in sorted(summary["by_obstacle"].items())})
         diag_update["collision_pass"] = {"coal_calls": summary["coal_calls"], "samples": summary["samples"],
                                          "pairs_within_mm": summary["pairs_within_mm"]}
-    # The validator's measurements join the checked plan (copies: the model is frozen).
+    diag_update["timing"] = plan.diagnostics.timing.model_copy(update={"checks": _timing_checks(tchecks)})
+    # The validator's and the planner's checks' measurements join the checked plan (copies: the
+    # model is frozen).
     plan = plan.model_copy(update={**update, "diagnostics": plan.diagnostics.model_copy(update=diag_update)})
     return PlanBundle(plan, traj, path, timing, fixture, sched, times, packed)
 
@@ -438,8 +445,28 @@ def _base_step(a: Action, start: float) -> M.BaseStep:
                       start_s=_r(start), end_s=_r(start + a.duration))
 
 
+def _timed(fn: Callable[..., Any], *args: Any) -> tuple[Any, float]:
+    """``fn(*args)`` and its wall time [s]."""
+    t0 = time.perf_counter()
+    return fn(*args), time.perf_counter() - t0
+
+
+def _timing_checks(tchecks: TrajectoryChecks | None) -> M.TimingChecks:
+    """The planner's checks of the samples as the plan gives them; None: not yet known (NaN
+    ratios while the validator checks the plan beside them; replaced before the plan leaves)."""
+    if tchecks is None:
+        nan = math.nan
+        return M.TimingChecks(max_velocity_ratio=nan, max_acceleration_ratio=nan, max_jerk_ratio=nan, max_feed_error=nan)
+    return M.TimingChecks(
+        max_velocity_ratio=tchecks.max_velocity_ratio, max_acceleration_ratio=tchecks.max_acceleration_ratio,
+        max_jerk_ratio=tchecks.max_jerk_ratio, max_feed_error=tchecks.max_feed_error,
+        max_waypoint_error_mm=tchecks.max_waypoint_error,
+        min_clearance_mm=_r(tchecks.min_clearance), min_clearance_time_s=_r(tchecks.min_clearance_time),
+        min_clearance_body=tchecks.min_clearance_body, min_bit_height_mm=_r(tchecks.min_bit_height))
+
+
 def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing: RobotTiming,
-              fixture: FixturePlan, sched: Schedule, traj: Trajectory, tchecks: TrajectoryChecks,
+              fixture: FixturePlan, sched: Schedule, traj: Trajectory, tchecks: TrajectoryChecks | None,
               order: dict[str, Any], joint_info: dict[str, Any] | None) -> M.PlanFile:
     """The plan as the typed model, every block built from the stages' results (validated by the
     model as it is built: a misfit is a planner bug, named by field)."""
@@ -502,12 +529,7 @@ def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing
         if fb is not None and lb < fb <= makespan + LP_ROUND_OFF_S:
             lb = fb
             method = f"{joint_info['bound_method']} ({joint_info['bound_scope']}), above the {method}"
-    timing_diag = {**timing.summary(), "checks": {
-        "max_velocity_ratio": tchecks.max_velocity_ratio, "max_acceleration_ratio": tchecks.max_acceleration_ratio,
-        "max_jerk_ratio": tchecks.max_jerk_ratio, "max_feed_error": tchecks.max_feed_error,
-        "max_waypoint_error_mm": tchecks.max_waypoint_error,
-        "min_clearance_mm": _r(tchecks.min_clearance), "min_clearance_time_s": _r(tchecks.min_clearance_time),
-        "min_clearance_body": tchecks.min_clearance_body, "min_bit_height_mm": _r(tchecks.min_bit_height)}}
+    timing_diag = {**timing.summary(), "checks": _timing_checks(tchecks)}
     return M.PlanFile(
         format="coordplan-plan", format_version=FORMAT_VERSION, coordplan_version=__version__,
         units=M.Units(length="mm", time="s", angle="rad", frame="world: origin at the bench's front-right corner, z up"),

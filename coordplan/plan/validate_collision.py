@@ -645,12 +645,20 @@ def _segment_polygon_xy(poly: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     inside the polygon (its end a inside) is at 0.
     """
     poly = np.asarray(poly, dtype=float)
+    area = _cross2(poly[1] - poly[0], poly[2] - poly[0])
+    edges = [(poly[i], poly[(i + 1) % len(poly)]) for i in range(len(poly))]
+    inside = np.ones(len(a), dtype=bool)
+    for p, q in edges:
+        e = q - p
+        inside &= np.sign(e[0] * (a[:, 1] - p[1]) - e[1] * (a[:, 0] - p[0])) == np.sign(area)
+    out = np.zeros(len(a))
+    rest = np.where(~inside)[0]  # the distances of the segments whose end a is inside are 0: not computed
+    if not len(rest):
+        return out
+    a, b = a[rest], b[rest]
     d = np.full(len(a), np.inf)
     ab = b - a
-    inside = np.ones(len(a), dtype=bool)
-    area = _cross2(poly[1] - poly[0], poly[2] - poly[0])
-    for i in range(len(poly)):
-        p, q = poly[i], poly[(i + 1) % len(poly)]
+    for p, q in edges:
         e = q - p
         d = np.minimum(d, _points_segment_xy(a, p, q))
         d = np.minimum(d, _points_segment_xy(b, p, q))
@@ -662,8 +670,8 @@ def _segment_polygon_xy(poly: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
         sp = ab[:, 0] * (p[1] - a[:, 1]) - ab[:, 1] * (p[0] - a[:, 0])
         sq = ab[:, 0] * (q[1] - a[:, 1]) - ab[:, 1] * (q[0] - a[:, 0])
         d = np.where((sa * sb < 0) & (sp * sq < 0), 0.0, d)
-        inside &= np.sign(sa) == np.sign(area)
-    return np.where(inside, 0.0, d)
+    out[rest] = d
+    return out
 
 
 def stroke_mask(plan: PlanFile, t: np.ndarray) -> np.ndarray:
