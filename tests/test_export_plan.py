@@ -104,8 +104,13 @@ def test_csv_export_and_resampling_keep_the_limits(planned: Path, tmp_path: Path
 
 
 def test_a_resampling_over_the_limits_is_refused_by_name(planned: Path, tmp_path: Path) -> None:
-    """The limit check is real: with J2's acceleration limit below what the plan uses, the resampled
-    motion is refused in one line naming the joint, and no file is written."""
+    """The limit check is real: with J2's acceleration limit below what the plan uses, the plan file
+    is refused by the validator before anything is resampled (one line, the joint named, no file);
+    the resampled motion's own check, reached with the validator skipped, names the joint and the
+    --rate-hz field."""
+    from coordplan.export.from_plan import export_plan
+    from coordplan.export.model import ExportError
+
     plan = json.loads(planned.read_text())
     plan["robot"]["acceleration_limits"][1] = 0.01
     d = tmp_path / "edited"
@@ -116,9 +121,11 @@ def test_a_resampling_over_the_limits_is_refused_by_name(planned: Path, tmp_path
     r = _cli("export", str(d / "plan.json"), "--format", "ros2", "--rate-hz", "100", "--out", str(out))
     assert r.returncode == 2 and "Traceback" not in r.stderr
     line = r.stderr.strip()
-    assert "\n" not in line and "joint2 acceleration" in line and "--rate-hz" in line
+    assert "\n" not in line and "not valid" in line and "joint J2" in line and "acceleration limit" in line, line
     assert not out.exists()
     loaded = load_plan(d / "plan.json")
+    with pytest.raises(ExportError, match=r"--rate-hz = 100.*joint2 acceleration"):
+        export_plan(loaded, "ros2", 100.0, "--rate-hz", validate=False)
     over = check_against_limits(trajectory_from_plan(loaded), loaded)
     assert over and over[0].what == "joint2 acceleration"
 

@@ -106,3 +106,42 @@ def test_a_missing_or_relabelled_segment_table_is_refused() -> None:
     strokes[1]["hole"] = strokes[0]["hole"]
     msgs = [str(v) for v in validate_plan(p) if v.what == "segments"]
     assert any(f"twice: {strokes[0]['hole']}" in m and f"none for: {lost}" in m for m in msgs), msgs
+
+
+def _own_robot(p: dict) -> dict:
+    """The plan's robot block, copied so that it can be edited (clone shares it)."""
+    import copy
+
+    p["robot"] = copy.deepcopy(p["robot"])
+    return p["robot"]
+
+
+def test_accelerations_are_checked_from_the_samples() -> None:
+    """The validator's acceleration rule works on the samples alone: the unedited plan passes; a
+    1 mrad-scale kink in J2 at one sample of a transfer (a velocity step far beyond what the limit
+    covers in 8 ms, yet within eta and the speed limit) is named; so is a sustained excess, the
+    plan's acceleration limits cut by 30 % (its fast transfers use them in full)."""
+    import numpy as np
+
+    from coordplan.plan.validate import VELOCITY_STEP_ALLOWANCE_S
+
+    p = _plan()
+    assert not [v for v in validate_plan(p) if "acceleration limit" in v.reason]
+    robot = _own_robot(p)
+    tr = robot["trajectory"]
+    t, q = np.asarray(tr["t"]), np.asarray(tr["q"], dtype=float).copy()
+    seg = next(s for s in p["segments"] if s["kind"] == "transfer" and s["end_s"] - s["start_s"] > 0.1)
+    k = int(np.searchsorted(t, 0.5 * (seg["start_s"] + seg["end_s"])))
+    dt = float(t[k + 1] - t[k])
+    amax = float(robot["acceleration_limits"][1])
+    bump = 2.0 * amax * (dt + VELOCITY_STEP_ALLOWANCE_S) * dt  # twice the velocity step the rule allows
+    assert bump / dt < robot["velocity_limits"][1] and bump < robot["eta"]
+    q[k, 1] += bump
+    tr["q"] = q
+    hits = [str(v) for v in validate_plan(p) if "acceleration limit" in v.reason]
+    assert len(hits) == 1 and "joint J2" in hits[0], hits
+    p = _plan()
+    robot = _own_robot(p)
+    robot["acceleration_limits"] = [0.7 * a for a in robot["acceleration_limits"]]
+    hits = [str(v) for v in validate_plan(p) if "acceleration limit" in v.reason]
+    assert len(hits) == 1, hits

@@ -48,6 +48,14 @@ LENGTH_SLACK_MM = 1e-6
 #: Shortest sample interval used for chord speeds [s]: joints are written to 1e-9 rad, so over
 #: shorter intervals the chord speed is round-off (1e-9 rad x 1 m / 1e-6 s = 1 mm/s).
 MIN_CHORD_DT_S = 1e-3
+#: Velocity step the joints' acceleration limits must cover beyond their continuous motion [s]
+#: (assumption, docs/timing.md: the paper's constant speed starts from rest instantly, a step a
+#: controller takes up over two 4 ms periods; the planner's own checks allow the same).
+VELOCITY_STEP_ALLOWANCE_S = 0.008
+#: Chord-speed windows of the acceleration rule [samples]: over m intervals the speed may change by
+#: at most the limit times the time between the chords plus the step allowance; short windows catch
+#: steps, long ones a sustained excess (64 x 4 ms: one 12 % over the limit for 0.26 s).
+ACCELERATION_WINDOWS = (1, 4, 16, 64)
 #: The feed tolerance of a plan whose process block gives none [-].
 DEFAULT_FEED_TOLERANCE = 0.01
 #: The rule of a violation that says the plan cannot be checked: a field the model refuses or that
@@ -129,6 +137,45 @@ def tool_positions(model: pin.Model, fid: int, Q: np.ndarray) -> tuple[np.ndarra
         P[i] = M.translation
         Z[i] = M.rotation[:, 2]
     return P, Z
+
+
+def _check_accelerations(robot: RobotInfo, t: np.ndarray, Q: np.ndarray) -> list[Violation]:
+    """Joint accelerations from the samples alone: between chord speeds m intervals apart (m in
+    ACCELERATION_WINDOWS; samples closer than MIN_CHORD_DT_S to the next are left out, their chord
+    speed is round-off) the speed changes by at most the acceleration limit times the time between
+    the chords' midpoints (SPEED_SLACK on it) plus the limit times VELOCITY_STEP_ALLOWANCE_S. The
+    worst joint is named. A plan without acceleration limits is not checked here."""
+    if robot.acceleration_limits is None:
+        return []
+    amax = np.asarray(robot.acceleration_limits, dtype=float)
+    keep = np.append(np.diff(t) >= MIN_CHORD_DT_S, True)
+    tk, Qk = t[keep], Q[keep]
+    worst, at = 0.0, (0, 1)  # the largest speed change beyond the limit's continuous motion [s of the limit]
+    reach = max(ACCELERATION_WINDOWS)
+    for a in range(0, max(len(tk) - 2, 0), VALIDATE_CHUNK_SAMPLES):
+        b = min(len(tk), a + VALIDATE_CHUNK_SAMPLES + reach + 1)
+        # Chord speeds over the limits [s], one row per joint (reductions over the joints run along rows).
+        w = np.ascontiguousarray((np.diff(Qk[a:b], axis=0) / (np.diff(tk[a:b])[:, None] * amax)).T)
+        mid = 0.5 * (tk[a + 1:b] + tk[a:b - 1])
+        n_own = min(VALIDATE_CHUNK_SAMPLES, w.shape[1])  # chords starting in this chunk
+        for m in ACCELERATION_WINDOWS:
+            if m >= w.shape[1]:
+                break
+            k = min(n_own, w.shape[1] - m)
+            excess = np.abs(w[:, m:m + k] - w[:, :k]).max(axis=0) - (mid[m:m + k] - mid[:k]) * (1.0 + SPEED_SLACK)
+            i = int(np.argmax(excess))
+            if excess[i] > worst:
+                worst, at = float(excess[i]), (a + i, m)
+    if worst <= VELOCITY_STEP_ALLOWANCE_S:
+        return []
+    i, m = at
+    dv = (Qk[i + m + 1] - Qk[i + m]) / (tk[i + m + 1] - tk[i + m]) - (Qk[i + 1] - Qk[i]) / (tk[i + 1] - tk[i])
+    j = int(np.argmax(np.abs(dv) / amax))
+    t0, t1 = float(tk[i]), float(tk[i + m + 1])
+    span = 0.5 * (tk[i + m + 1] + tk[i + m]) - 0.5 * (tk[i + 1] + tk[i])
+    return [Violation(t0, f"joint J{j + 1}", f"changes speed by {abs(dv[j]):.4f} rad/s between {t0:.3f} and "
+                      f"{t1:.3f} s, more than its {amax[j]:.4f} rad/s^2 acceleration limit allows over {span:.4f} s "
+                      f"with a {VELOCITY_STEP_ALLOWANCE_S * 1e3:g} ms velocity step")]
 
 
 def _check_segments(plan: PlanFile, makespan: float) -> list[Violation]:
@@ -243,6 +290,7 @@ def _validate(plan: PlanFile) -> tuple[list[Violation], CollisionReport | None]:
         i, j = ratio_at
         out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"moves at {speed_at:.4f} rad/s, above its "
                              f"{vmax[j]:.4f} rad/s limit"))
+    out += _check_accelerations(robot, t, Q)
     makespan = plan.makespan_s
     if abs(makespan - float(t[-1])) > TIME_SLACK_S:
         out.append(Violation(makespan, "makespan_s", f"differs from the trajectory's end {t[-1]:.6f} s"))
