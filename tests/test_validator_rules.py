@@ -145,3 +145,33 @@ def test_accelerations_are_checked_from_the_samples() -> None:
     robot["acceleration_limits"] = [0.7 * a for a in robot["acceleration_limits"]]
     hits = [str(v) for v in validate_plan(p) if "acceleration limit" in v.reason]
     assert len(hits) == 1, hits
+
+
+def test_the_velocity_and_acceleration_columns_are_checked() -> None:
+    """The ROS 2 export sends the plan's qd and qdd to the controller, so the validator checks them:
+    qd zeroed over a transfer, or scaled by 1.1, no longer matches the positions (named); qdd over
+    the acceleration limit is named; the unedited columns pass."""
+    import numpy as np
+
+    p = _plan()
+    assert not [v for v in validate_plan(p) if v.what.startswith("robot.trajectory.q")]
+    tr0 = p["robot"]["trajectory"]
+    t = np.asarray(tr0["t"])
+    seg = max((s for s in p["segments"] if s["kind"] == "transfer"), key=lambda s: s["end_s"] - s["start_s"])
+    inside = (t > seg["start_s"]) & (t < seg["end_s"])
+    for edit in ("zero", "scale", "qdd"):
+        p = _plan()
+        robot = _own_robot(p)
+        tr = robot["trajectory"]
+        qd, qdd = np.asarray(tr["qd"], dtype=float).copy(), np.asarray(tr["qdd"], dtype=float).copy()
+        if edit == "zero":
+            qd[inside] = 0.0
+        elif edit == "scale":
+            qd[inside] *= 1.1
+        else:
+            k = int(np.flatnonzero(inside)[len(np.flatnonzero(inside)) // 2])
+            qdd[k, 0] = 1.5 * robot["acceleration_limits"][0]
+        tr["qd"], tr["qdd"] = qd, qdd
+        hits = [str(v) for v in validate_plan(p) if v.what.startswith("robot.trajectory.q")]
+        want = "above its" if edit == "qdd" else "does not match the positions"
+        assert len(hits) == 1 and want in hits[0], (edit, hits)

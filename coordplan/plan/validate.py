@@ -56,6 +56,9 @@ VELOCITY_STEP_ALLOWANCE_S = 0.008
 #: at most the limit times the time between the chords plus the step allowance; short windows catch
 #: steps, long ones a sustained excess (64 x 4 ms: one 12 % over the limit for 0.26 s).
 ACCELERATION_WINDOWS = (1, 4, 16, 64)
+#: The file's rounding of a position change against the trapezoid of its velocities [rad]
+#: (positions and velocities are written to 1e-9; two positions, and dt x 1e-9 rad/s).
+RATE_ROUNDING_RAD = 1e-8
 #: The feed tolerance of a plan whose process block gives none [-].
 DEFAULT_FEED_TOLERANCE = 0.01
 #: The rule of a violation that says the plan cannot be checked: a field the model refuses or that
@@ -178,6 +181,45 @@ def _check_accelerations(robot: RobotInfo, t: np.ndarray, Q: np.ndarray) -> list
                       f"with a {VELOCITY_STEP_ALLOWANCE_S * 1e3:g} ms velocity step")]
 
 
+def _check_rates(robot: RobotInfo, t: np.ndarray, Q: np.ndarray, qd: np.ndarray | None = None,
+                 qdd: np.ndarray | None = None) -> list[Violation]:
+    """The velocity and acceleration columns a controller is sent (the ROS 2 export's velocities and
+    accelerations) against the limits (SPEED_SLACK), and the velocities against the positions:
+    over each interval the positions move by the trapezoid of the velocities at its ends, within
+    the acceleration limit's reach (a quarter of it times the interval squared, for piecewise
+    constant accelerations; plus half the VELOCITY_STEP_ALLOWANCE_S step times the interval, for a
+    velocity step at the interval's end) and 1e-8 rad of the file's rounding. The first joint off
+    is named per column."""
+    out: list[Violation] = []
+    vmax = np.asarray(robot.velocity_limits, dtype=float)
+    amax = None if robot.acceleration_limits is None else np.asarray(robot.acceleration_limits, dtype=float)
+    for name, x, lim, unit in (("qd", qd, vmax, "rad/s"), ("qdd", qdd, amax, "rad/s^2")):
+        if x is None or lim is None:
+            continue
+        over = np.abs(x) > lim * (1.0 + SPEED_SLACK)
+        if over.any():
+            i, j = (int(v) for v in np.argwhere(over)[0])
+            out.append(Violation(float(t[i]), f"robot.trajectory.{name}", f"J{j + 1} at {x[i, j]:.6f} {unit}, above its "
+                                 f"{lim[j]:.4f} {unit} limit"))
+    if qd is None or amax is None:
+        return out
+    for a in range(0, len(Q) - 1, VALIDATE_CHUNK_SAMPLES):
+        b = min(len(Q), a + VALIDATE_CHUNK_SAMPLES + 1)
+        dt = np.diff(t[a:b])[:, None]
+        moved = np.diff(Q[a:b], axis=0)
+        off = np.abs(moved - dt * 0.5 * (qd[a:b - 1] + qd[a + 1:b]))
+        tol = amax * (0.25 * dt * dt + 0.5 * VELOCITY_STEP_ALLOWANCE_S * dt) * (1.0 + SPEED_SLACK) + RATE_ROUNDING_RAD
+        bad = off > tol
+        if bad.any():
+            i, j = (int(v) for v in np.argwhere(bad)[0])
+            k = a + i
+            out.append(Violation(float(t[k]), "robot.trajectory.qd", f"J{j + 1} at {qd[k, j]:.6f} and {qd[k + 1, j]:.6f} "
+                                 f"rad/s does not match the positions, which move {moved[i, j] / dt[i, 0]:.6f} rad/s "
+                                 f"on average over the next {dt[i, 0]:.4f} s (the controller is sent these velocities)"))
+            break
+    return out
+
+
 def _check_segments(plan: PlanFile, makespan: float) -> list[Violation]:
     """The segment table: in order from t = 0 to the makespan (waits allowed between segments, never
     overlaps), and each stroke segment at its hole's drill times."""
@@ -291,6 +333,7 @@ def _validate(plan: PlanFile) -> tuple[list[Violation], CollisionReport | None]:
         out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"moves at {speed_at:.4f} rad/s, above its "
                              f"{vmax[j]:.4f} rad/s limit"))
     out += _check_accelerations(robot, t, Q)
+    out += _check_rates(robot, t, Q, *(None if x is None else np.asarray(x, dtype=float) for x in (tr.qd, tr.qdd)))
     makespan = plan.makespan_s
     if abs(makespan - float(t[-1])) > TIME_SLACK_S:
         out.append(Violation(makespan, "makespan_s", f"differs from the trajectory's end {t[-1]:.6f} s"))
