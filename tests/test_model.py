@@ -46,6 +46,8 @@ def test_a_written_plan_fits_the_model_and_the_schema(written: Path) -> None:
     (lambda p: p.update(mode="slow"), r"mode: Input should be 'paper' or 'fast'"),
     (lambda p: p["segments"][0].update(kind="hover"), r"segments\.0\.kind: Input should be 'home-move', 'transfer' or 'stroke'"),
     (lambda p: p["robot"]["velocity_limits"].__setitem__(2, -1.0), r"robot\.velocity_limits\.2: Input should be greater than 0"),
+    (lambda p: p["robot"]["velocity_limits"].__setitem__(0, 1e308), r"robot\.velocity_limits\.0: Input should be less than or equal to 50"),
+    (lambda p: p["robot"]["acceleration_limits"].__setitem__(1, 1e300), r"robot\.acceleration_limits\.1: Input should be less than or equal to 1000"),
     (lambda p: p.update(format_version=1), r"format_version: Input should be 3"),
 ])
 def test_a_broken_field_is_refused_by_name(written: Path, tmp_path: Path, edit, message: str) -> None:
@@ -214,3 +216,19 @@ def test_a_non_number_in_inline_samples_is_refused(written: Path, tmp_path: Path
         load_plan(tmp_path / "plan.json")
     msg = str(exc.value)
     assert "\n" not in msg and "robot.trajectory" in msg and (column in msg or "t and q" in msg), msg
+
+
+def test_strings_and_booleans_in_a_dicts_inline_samples_are_one_violation(written: Path) -> None:
+    """coordplan.validate on a dict whose inline sample lists hold a "0.02" or a true: one violation
+    naming the column (numpy alone would have read them as numbers)."""
+    import coordplan
+
+    for column, edit in (("t", lambda tr: tr["t"].__setitem__(5, str(tr["t"][5]))),
+                         ("qd", lambda tr: tr["qd"][100].__setitem__(0, True))):
+        d = coordplan.load_plan(written).to_dict()
+        tr = d["robot"]["trajectory"]
+        for k in ("t", "q", "qd", "qdd"):
+            tr[k] = tr[k].tolist()
+        edit(tr)
+        msgs = [str(v) for v in coordplan.validate(d)]
+        assert len(msgs) == 1 and f"robot.trajectory.{column}" in msgs[0], msgs

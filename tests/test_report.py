@@ -112,6 +112,10 @@ def test_report_of_a_hand_broken_plan_lists_its_violations(reports, tmp_path: Pa
     page = write_report(tmp_path / "plan.json", quiet=True, animation=False)
     html = page.read_text()
     assert "segments: missing or empty" in html and "Validation: passed" not in html
+    plan["holes"] = []  # a figure cannot be drawn: left out, and the page says why
+    (tmp_path / "plan.json").write_text(json.dumps(plan))
+    html = write_report(tmp_path / "plan.json", quiet=True, animation=False).read_text()
+    assert "not drawn for this invalid plan" in html and "Validation: passed" not in html
 
 
 def test_cli_report_help_and_quiet_library(capfd) -> None:

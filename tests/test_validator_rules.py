@@ -175,3 +175,63 @@ def test_the_velocity_and_acceleration_columns_are_checked() -> None:
         hits = [str(v) for v in validate_plan(p) if v.what.startswith("robot.trajectory.q")]
         want = "above its" if edit == "qdd" else "does not match the positions"
         assert len(hits) == 1 and want in hits[0], (edit, hits)
+
+
+def test_a_vibration_inside_a_move_and_missing_acceleration_limits_are_refused() -> None:
+    """The 8 ms velocity step is allowed at segment boundaries only: a 125 Hz vibration inside the
+    first home move (every other sample lifted, each step within that allowance) is named; a plan
+    without acceleration limits cannot be checked and says so."""
+    import numpy as np
+
+    p = _plan()
+    robot = _own_robot(p)
+    tr = robot["trajectory"]
+    t, q = np.asarray(tr["t"]), np.asarray(tr["q"], dtype=float).copy()
+    first = p["segments"][0]
+    i = np.flatnonzero((t > first["start_s"] + 0.2) & (t < first["end_s"] - 0.2))[::2]
+    q[i] += 0.6 * np.asarray(robot["acceleration_limits"]) * 0.012 * 0.004 / 2
+    tr["q"] = q
+    hits = [str(v) for v in validate_plan(p) if "acceleration limit" in v.reason]
+    assert len(hits) == 1, hits
+    p = _plan()
+    del _own_robot(p)["acceleration_limits"]
+    assert any("robot.acceleration_limits: is missing" in str(v) for v in validate_plan(p))
+
+
+def test_dense_samples_keep_the_feed_and_acceleration_rules() -> None:
+    """A plan the planner samples every 0.8 ms (every interval under the 1 ms the chord speeds once
+    needed, which left its strokes' feed and its accelerations unchecked) is valid; its first
+    stroke driven three times too fast is named, as on the 4 ms grid."""
+    import numpy as np
+
+    p = fm.clone(fm._generated("paper_sparse", "fast", 0.0008))
+    assert validate_plan(p) == []
+    robot = _own_robot(p)
+    tr = robot["trajectory"]
+    g = np.asarray(tr["t"])
+    assert np.diff(g).max() < 1e-3
+    h = p["holes"][0]
+    m = (g >= h["drill_start_s"]) & (g <= h["drill_end_s"])
+    q0 = np.asarray(tr["q"], dtype=float)
+    fast = np.clip(h["drill_start_s"] + (g[m] - h["drill_start_s"]) * 3.0, h["drill_start_s"], h["drill_end_s"])
+    q = q0.copy()
+    for j in range(6):
+        q[m, j] = np.interp(fast, g[m], q0[m, j])
+    tr["q"] = q
+    msgs = [str(v) for v in validate_plan(p)]
+    assert any(f"hole {h['id']}" in x and "TCP speed" in x for x in msgs), msgs
+
+
+def test_a_segment_table_with_holes_in_it_is_refused() -> None:
+    """Deleting a transfer leaves a wait in which the robot moves; deleting the first home move
+    starts the table after the first sample; a segment of no duration: each named."""
+    p = _plan()
+    k = next(i for i, s in enumerate(p["segments"]) if s["kind"] == "transfer" and i > 0)
+    del p["segments"][k]
+    assert any("which no segment covers" in str(v) for v in validate_plan(p))
+    p = _plan()
+    del p["segments"][0]
+    assert any("not at the first sample" in str(v) for v in validate_plan(p))
+    p = _plan()
+    p["segments"][3]["end_s"] = p["segments"][3]["start_s"]
+    assert any("of no duration" in str(v) for v in validate_plan(p))

@@ -24,7 +24,7 @@ from pydantic import ValidationError
 
 from coordplan.atomic import temporary_beside, write_atomic
 from coordplan.errors import PlanFileError
-from coordplan.plan.model import PlanFile, TrajectoryRef, first_error
+from coordplan.plan.model import PlanFile, TrajectoryRef, first_error, plain_numbers
 from coordplan.plan.trajectory_file import COLUMNS, TRAJECTORY_FILE, TrajectoryFile, pack_trajectory, read_trajectory
 
 SCHEMA_PATH = Path(__file__).with_name("plan.schema.json")
@@ -250,18 +250,6 @@ def check_schema(plan: Any, source: str = "plan") -> None:
         raise PlanFileError(f"{source}: {first_error(exc)}") from None
 
 
-def _numbers(x: Any) -> bool:
-    """True when ``x`` (a list of numbers or of rows of numbers, or a numeric array) holds plain
-    numbers only: numpy would read ``false`` as 0.0 and "0.5" as 0.5 beside other numbers."""
-    if isinstance(x, np.ndarray):
-        return x.dtype.kind in "fiu" or (x.dtype.kind == "O" and _numbers(x.tolist()))
-    if not isinstance(x, (list, tuple)):
-        return False
-    return all(_numbers(v) if isinstance(v, (list, tuple, np.ndarray))
-               else isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
-               for v in x)
-
-
 def inline_samples(plan: Any, source: str = "plan") -> dict[str, np.ndarray] | None:
     """A plan's inline samples (lists t, q and optionally qd, qdd) as float arrays, checked whole:
     numbers (a string such as "0.5" is refused, though numpy would convert it), one time and one
@@ -283,7 +271,7 @@ def inline_samples(plan: Any, source: str = "plan") -> dict[str, np.ndarray] | N
     if odd:
         raise PlanFileError(f"{where}.{odd[0]}: not a column (t, q, qd, qdd)")
     try:
-        if not (_numbers(t) and _numbers(q)):
+        if not (plain_numbers(t) and plain_numbers(q)):
             raise TypeError("not numbers")
         tq = np.asarray(t, dtype=float)
         qq = np.asarray(q, dtype=float)
@@ -296,7 +284,7 @@ def inline_samples(plan: Any, source: str = "plan") -> dict[str, np.ndarray] | N
     for k in ("qd", "qdd"):
         if k in tr:
             try:
-                if not _numbers(tr[k]):
+                if not plain_numbers(tr[k]):
                     raise TypeError("not numbers")
                 arrays[k] = np.asarray(tr[k], dtype=float)
             except (TypeError, ValueError):

@@ -40,6 +40,16 @@ Pin = Annotated[list[int], Len(2, 2)]
 Pins3 = Annotated[list[Pin], Len(3, 3)]
 NonNeg = Annotated[float, Field(ge=0)]
 Pos = Annotated[float, Field(gt=0)]
+#: Plausibility bounds of a joint's limits in a plan file [rad/s, rad/s^2, rad/s^3] (assumption: far
+#: above any six-axis arm's; the NS16's are at most 9.6 rad/s, 10.5 rad/s^2 and 105 rad/s^3,
+#: problems/workcell_default.toml): a file claiming more was edited or damaged, and a limit of
+#: 1e308 would let any motion pass the validator.
+MAX_JOINT_SPEED_RAD_S = 50.0
+MAX_JOINT_ACCELERATION_RAD_S2 = 1000.0
+MAX_JOINT_JERK_RAD_S3 = 1e5
+Speed = Annotated[float, Field(gt=0, le=MAX_JOINT_SPEED_RAD_S)]
+Acceleration = Annotated[float, Field(gt=0, le=MAX_JOINT_ACCELERATION_RAD_S2)]
+Jerk = Annotated[float, Field(gt=0, le=MAX_JOINT_JERK_RAD_S3)]
 
 
 class _Block(BaseModel):
@@ -194,9 +204,9 @@ class RobotInfo(_Block):
     tool: Mat4
     base_in_world: Mat4
     joint_limits: Annotated[list[Range], Len(6, 6)]
-    velocity_limits: Annotated[list[Pos], Len(6, 6)]
-    acceleration_limits: Annotated[list[Pos], Len(6, 6)] | None = None
-    jerk_limits: Annotated[list[Pos], Len(6, 6)] | None = None
+    velocity_limits: Annotated[list[Speed], Len(6, 6)]
+    acceleration_limits: Annotated[list[Acceleration], Len(6, 6)] | None = None
+    jerk_limits: Annotated[list[Jerk], Len(6, 6)] | None = None
     eta: Pos
     home: Joint6
     trajectory: Annotated[SkipJsonSchema[SampledTrajectory] | TrajectoryRef | InlineTrajectory,
@@ -589,6 +599,19 @@ class PlanFile(_Block):
                 if v is not None}
 
 
+def plain_numbers(x: Any) -> bool:
+    """True when ``x`` (a list of numbers or of rows of numbers, or a numeric array) holds plain
+    numbers only: numpy would read ``false`` as 0.0 and "0.5" as 0.5 beside other numbers (the
+    file reader and the validator both ask this of inline samples)."""
+    if isinstance(x, np.ndarray):
+        return x.dtype.kind in "fiu" or (x.dtype.kind == "O" and plain_numbers(x.tolist()))
+    if not isinstance(x, (list, tuple)):
+        return False
+    return all(plain_numbers(v) if isinstance(v, (list, tuple, np.ndarray))
+               else isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+               for v in x)
+
+
 def json_schema() -> dict[str, Any]:
     """The JSON Schema of plan.json (draft 2020-12), generated from PlanFile."""
     schema = PlanFile.model_json_schema()
@@ -631,4 +654,4 @@ if __name__ == "__main__":  # pragma: no cover - regenerates plan.schema.json
     sys.stdout.write(schema_text())
 
 
-__all__ = ["FORMAT_VERSION", "PlanFile", "first_error", "json_schema", "schema_text"]
+__all__ = ["FORMAT_VERSION", "PlanFile", "first_error", "json_schema", "plain_numbers", "schema_text"]

@@ -23,7 +23,15 @@ import numpy as np
 import pinocchio as pin
 from pydantic import ValidationError
 
-from coordplan.plan.model import PlanFile, RobotInfo, SampledTrajectory, SegmentKind, TrajectoryRef, first_error
+from coordplan.plan.model import (
+    PlanFile,
+    RobotInfo,
+    SampledTrajectory,
+    SegmentKind,
+    TrajectoryRef,
+    first_error,
+    plain_numbers,
+)
 from coordplan.plan.validate_collision import (
     CollisionReport,
     MissingField,
@@ -53,9 +61,23 @@ MIN_CHORD_DT_S = 1e-3
 #: controller takes up over two 4 ms periods; the planner's own checks allow the same).
 VELOCITY_STEP_ALLOWANCE_S = 0.008
 #: Chord-speed windows of the acceleration rule [samples]: over m intervals the speed may change by
-#: at most the limit times the time between the chords plus the step allowance; short windows catch
-#: steps, long ones a sustained excess (64 x 4 ms: one 12 % over the limit for 0.26 s).
+#: at most the limit times the time between the chords, plus the step allowance where the window
+#: holds a segment boundary; short windows catch steps, long ones a sustained excess (beside a
+#: boundary, 64 x 4 ms: one 12 % over the limit for 0.26 s; inside a move, any over SPEED_SLACK).
 ACCELERATION_WINDOWS = (1, 4, 16, 64)
+#: Shortest sample interval used for the acceleration rule's chord speeds [s] (assumption: joints
+#: are written to 1e-9 rad, so a chord speed over 50 us errs by at most 2e-5 rad/s, a thousandth
+#: of what a 5 rad/s^2 limit allows over the 4 ms controller period; a plan sampled at 0.8 ms is
+#: checked in full, and shorter intervals occur only beside segment boundaries).
+MIN_ACCEL_CHORD_DT_S = 5e-5
+#: A TCP position's error from the joints' rounding to 1e-9 rad, at two ends of a chord [mm]
+#: (assumption: 6 joints x 5e-10 rad x 2 m levers, twice): the stroke-feed rule uses the chords
+#: over which this is at most half the feed tolerance.
+FEED_CHORD_ROUNDING_MM = 1.2e-5
+#: Chords this close to a declared ramp are not held to the feed [s] (assumption: the bottom's ramp
+#: is centred on the sample nearest the bottom, up to half a sample interval from the true turn;
+#: measured on a 0.8 ms plan of mrroc_m3: chords 0.4-1 ms past the window ran 5 % slow).
+RAMP_PAD_S = 1e-3
 #: The file's rounding of a position change against the trapezoid of its velocities [rad]
 #: (positions and velocities are written to 1e-9; two positions, and dt x 1e-9 rad/s).
 RATE_ROUNDING_RAD = 1e-8
@@ -89,7 +111,7 @@ def _samples_as_arrays(plan: Any) -> Any:
         if "file" in tr:
             return plan
         cols = {k: np.asarray(v, dtype=float) for k, v in tr.items() if k in SampledTrajectory.model_fields
-                and v is not None}
+                and v is not None and plain_numbers(v)}  # others (a "0.5", a true) left for the model to refuse
         return {**plan, "robot": {**plan["robot"], "trajectory": {**tr, **cols}}}
     except (KeyError, TypeError, ValueError, AttributeError):
         return plan
@@ -142,18 +164,37 @@ def tool_positions(model: pin.Model, fid: int, Q: np.ndarray) -> tuple[np.ndarra
     return P, Z
 
 
-def _check_accelerations(robot: RobotInfo, t: np.ndarray, Q: np.ndarray) -> list[Violation]:
+def _boundary_windows(plan: PlanFile, tk: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """For each sample time in ``tk``: how many segment boundaries lie before it (less TIME_SLACK_S)
+    and at or before it (plus TIME_SLACK_S); a window of samples i..j holds a boundary when the
+    second count at j exceeds the first at i. None when the plan has no segment table (then every
+    window may hold one: that table's absence is a violation of its own)."""
+    if not plan.segments:
+        return None
+    bounds = np.unique([x for sg in plan.segments for x in (sg.start_s, sg.end_s)])
+    return (np.searchsorted(bounds, tk - TIME_SLACK_S, side="left"),
+            np.searchsorted(bounds, tk + TIME_SLACK_S, side="right"))
+
+
+def _check_accelerations(plan: PlanFile, t: np.ndarray, Q: np.ndarray) -> list[Violation]:
     """Joint accelerations from the samples alone: between chord speeds m intervals apart (m in
-    ACCELERATION_WINDOWS; samples closer than MIN_CHORD_DT_S to the next are left out, their chord
-    speed is round-off) the speed changes by at most the acceleration limit times the time between
-    the chords' midpoints (SPEED_SLACK on it) plus the limit times VELOCITY_STEP_ALLOWANCE_S. The
-    worst joint is named. A plan without acceleration limits is not checked here."""
+    ACCELERATION_WINDOWS; a sample closer than MIN_ACCEL_CHORD_DT_S to the next is left out, its
+    chord speed is round-off) the speed changes by at most the acceleration limit times the time
+    between the chords' midpoints (SPEED_SLACK on it), plus the limit times
+    VELOCITY_STEP_ALLOWANCE_S where the window holds a segment boundary (the paper's instant
+    starts and reversals happen there, nowhere else). The worst joint is named.
+
+    Raises:
+        MissingField: the plan gives no acceleration limits.
+    """
+    robot = plan.robot
     if robot.acceleration_limits is None:
-        return []
+        raise MissingField("robot.acceleration_limits", "is missing: the joints' accelerations cannot be checked")
     amax = np.asarray(robot.acceleration_limits, dtype=float)
-    keep = np.append(np.diff(t) >= MIN_CHORD_DT_S, True)
+    keep = np.append(np.diff(t) >= MIN_ACCEL_CHORD_DT_S, True)
     tk, Qk = t[keep], Q[keep]
-    worst, at = 0.0, (0, 1)  # the largest speed change beyond the limit's continuous motion [s of the limit]
+    counts = _boundary_windows(plan, tk)
+    worst, at = 0.0, (0, 1)  # the largest speed change beyond what is allowed [s of the limit]
     reach = max(ACCELERATION_WINDOWS)
     for a in range(0, max(len(tk) - 2, 0), VALIDATE_CHUNK_SAMPLES):
         b = min(len(tk), a + VALIDATE_CHUNK_SAMPLES + reach + 1)
@@ -165,20 +206,26 @@ def _check_accelerations(robot: RobotInfo, t: np.ndarray, Q: np.ndarray) -> list
             if m >= w.shape[1]:
                 break
             k = min(n_own, w.shape[1] - m)
-            excess = np.abs(w[:, m:m + k] - w[:, :k]).max(axis=0) - (mid[m:m + k] - mid[:k]) * (1.0 + SPEED_SLACK)
+            allowed = (mid[m:m + k] - mid[:k]) * (1.0 + SPEED_SLACK)
+            if counts is None:
+                allowed = allowed + VELOCITY_STEP_ALLOWANCE_S
+            else:  # chords a+i .. a+i+m span samples a+i .. a+i+m+1
+                lo, hi = counts[0][a:a + k], counts[1][a + m + 1:a + m + 1 + k]
+                allowed = allowed + np.where(hi > lo, VELOCITY_STEP_ALLOWANCE_S, 0.0)
+            excess = np.abs(w[:, m:m + k] - w[:, :k]).max(axis=0) - allowed
             i = int(np.argmax(excess))
             if excess[i] > worst:
                 worst, at = float(excess[i]), (a + i, m)
-    if worst <= VELOCITY_STEP_ALLOWANCE_S:
+    if worst <= 0.0:
         return []
     i, m = at
     dv = (Qk[i + m + 1] - Qk[i + m]) / (tk[i + m + 1] - tk[i + m]) - (Qk[i + 1] - Qk[i]) / (tk[i + 1] - tk[i])
     j = int(np.argmax(np.abs(dv) / amax))
     t0, t1 = float(tk[i]), float(tk[i + m + 1])
     span = 0.5 * (tk[i + m + 1] + tk[i + m]) - 0.5 * (tk[i + 1] + tk[i])
-    return [Violation(t0, f"joint J{j + 1}", f"changes speed by {abs(dv[j]):.4f} rad/s between {t0:.3f} and "
-                      f"{t1:.3f} s, more than its {amax[j]:.4f} rad/s^2 acceleration limit allows over {span:.4f} s "
-                      f"with a {VELOCITY_STEP_ALLOWANCE_S * 1e3:g} ms velocity step")]
+    return [Violation(t0, f"joint J{j + 1}", f"changes speed by {abs(dv[j]):.4f} rad/s between {t0:.4f} and "
+                      f"{t1:.4f} s, more than its {amax[j]:.4f} rad/s^2 acceleration limit allows over {span:.4f} s "
+                      f"(a velocity step of {VELOCITY_STEP_ALLOWANCE_S * 1e3:g} ms of the limit is allowed at segment boundaries only)")]
 
 
 def _check_rates(robot: RobotInfo, t: np.ndarray, Q: np.ndarray, qd: np.ndarray | None = None,
@@ -220,20 +267,31 @@ def _check_rates(robot: RobotInfo, t: np.ndarray, Q: np.ndarray, qd: np.ndarray 
     return out
 
 
-def _check_segments(plan: PlanFile, makespan: float) -> list[Violation]:
-    """The segment table: in order from t = 0 to the makespan (waits allowed between segments, never
-    overlaps), and each stroke segment at its hole's drill times."""
+def _check_segments(plan: PlanFile, makespan: float, t: np.ndarray, Q: np.ndarray) -> list[Violation]:
+    """The segment table: in order from the first sample to the makespan, every segment of some
+    duration, never overlapping, the robot standing still in the waits between them (the exports
+    turn a gap into a wait), and each stroke segment at its hole's drill times."""
     out: list[Violation] = []
     segs = plan.segments
     if not segs:
         return [Violation(None, "segments", "missing or empty: the table of home moves, transfers and strokes that "
                           "the exports build their controller programs from")]
-    prev = 0.0
+    if abs(segs[0].start_s - float(t[0])) > TIME_SLACK_S:
+        out.append(Violation(segs[0].start_s, f"segments[0] ({segs[0].kind.value})", f"starts at {segs[0].start_s:.6f} "
+                             f"s, not at the first sample {float(t[0]):.6f} s"))
+    prev = float(t[0])
     for k, sg in enumerate(segs):
         a, b = sg.start_s, sg.end_s
-        if a < prev - TIME_SLACK_S or b < a - TIME_SLACK_S:
+        if a < prev - TIME_SLACK_S or b < a + TIME_SLACK_S:
             out.append(Violation(a, f"segments[{k}] ({sg.kind.value})", f"runs {a:.6f}-{b:.6f} s, overlapping the one "
-                                 f"before (ends {prev:.6f} s) or backwards"))
+                                 f"before (ends {prev:.6f} s), backwards or of no duration"))
+        elif a > prev + TIME_SLACK_S:  # a wait: the robot stands still from the end before to this start
+            i0 = int(np.searchsorted(t, prev - TIME_SLACK_S, side="left"))
+            i1 = int(np.searchsorted(t, a + TIME_SLACK_S, side="right"))
+            moved = float(np.abs(Q[i0:i1] - Q[i0]).max()) if i1 > i0 else 0.0
+            if moved > ANGLE_SLACK_RAD:
+                out.append(Violation(prev, f"segments[{k}] ({sg.kind.value})", f"the robot moves {moved:.6f} rad in the "
+                                     f"wait from {prev:.6f} to {a:.6f} s, which no segment covers"))
         prev = max(prev, b)
     if abs(prev - makespan) > TIME_SLACK_S:
         out.append(Violation(prev, "segments", f"end at {prev:.6f} s, not at the makespan {makespan:.6f} s"))
@@ -332,12 +390,12 @@ def _validate(plan: PlanFile) -> tuple[list[Violation], CollisionReport | None]:
         i, j = ratio_at
         out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"moves at {speed_at:.4f} rad/s, above its "
                              f"{vmax[j]:.4f} rad/s limit"))
-    out += _check_accelerations(robot, t, Q)
+    out += _check_accelerations(plan, t, Q)
     out += _check_rates(robot, t, Q, *(None if x is None else np.asarray(x, dtype=float) for x in (tr.qd, tr.qdd)))
     makespan = plan.makespan_s
     if abs(makespan - float(t[-1])) > TIME_SLACK_S:
         out.append(Violation(makespan, "makespan_s", f"differs from the trajectory's end {t[-1]:.6f} s"))
-    out.extend(_check_segments(plan, makespan))
+    out.extend(_check_segments(plan, makespan, t, Q))
     lb = plan.diagnostics.lower_bound_s
     if lb is not None and lb > makespan + TIME_SLACK_S:
         out.append(Violation(None, "diagnostics.lower_bound_s", f"{lb:.6f} s is above the makespan "
@@ -480,14 +538,15 @@ def _check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Mode
         lo_t, hi_t = t[m][:-1], t[m][1:]
         in_ramp = np.zeros(len(lo_t), dtype=bool)
         for w0, w1, on in ((t0, t0 + r0, r0 > 0), (t_bottom - rb, t_bottom + rb, rb > 0), (t1 - r1, t1, r1 > 0)):
-            if on:  # a chord pair that overlaps the ramp is not at the constant feed
-                in_ramp |= (hi_t > w0 - TIME_SLACK_S) & (lo_t < w1 + TIME_SLACK_S)
-        fast = moving & (dts >= MIN_CHORD_DT_S) & (spd > v * (1 + ftol))
+            if on:  # a chord that overlaps the ramp, or ends within RAMP_PAD_S of it, is not at the constant feed
+                in_ramp |= (hi_t > w0 - RAMP_PAD_S) & (lo_t < w1 + RAMP_PAD_S)
+        dt_min = min(MIN_CHORD_DT_S, FEED_CHORD_ROUNDING_MM / (0.5 * ftol * v))  # chords longer than round-off
+        fast = moving & (dts >= dt_min) & (spd > v * (1 + ftol))
         if fast.any():
             i = int(np.where(fast)[0][0])
             out.append(Violation(float(t[m[i]]), f"hole {hid}", f"TCP speed {spd[i]:.3f} mm/s during the stroke, faster "
                                  f"than the tool feed {v:g} mm/s by more than {100 * ftol:g} %"))
-        use = moving & same_dir & (dts >= MIN_CHORD_DT_S) & ~in_ramp
+        use = moving & same_dir & (dts >= dt_min) & ~in_ramp
         if use.any():
             err = np.abs(spd[use] - v) / v
             if err.max() > ftol:

@@ -66,24 +66,46 @@ def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path
             timings = {}
     from coordplan.report import clearance as C
 
+    # A plan the validator refuses (edited by hand, damaged) may lack what a figure draws: that figure
+    # is left out and the page says why, beside the violations. On a valid plan a figure that
+    # cannot be drawn is a bug and raises.
+    notes: list[str] = []
+
+    def attempt(what: str, make: Callable[[], Any]) -> Any:
+        try:
+            return make()
+        except Exception as exc:
+            if not violations:
+                raise
+            notes.append(f"report: {what} not drawn for this invalid plan ({type(exc).__name__}: {exc})")
+            return None
+
     # The clearance curve (every sample, vectorised) is computed once for both figures and the text.
-    curve = C.clearance_curve(plan) if F.has_bodies(plan) else None
+    curve = attempt("the clearance curve", lambda: C.clearance_curve(plan) if F.has_bodies(plan) else None)
     makers: tuple[Callable[..., Any], ...] = (F.bench_view, F.joints_and_tcp, F.coordination, F.gantt, F.solver_evidence,
               partial(F.clearance_pose, curve=curve), partial(F.clearance_time, curve=curve))
     figs = []
     for (name, alt), make in zip(FIGURES, makers):
-        with writing(out / name) as tmp:
-            make(plan, tmp)
-        figs.append((out / name, alt))
+        def draw(make: Callable[..., Any] = make, name: str = name) -> bool:
+            with writing(out / name) as tmp:
+                make(plan, tmp)
+            return True
+
+        if attempt(name, draw):
+            figs.append((out / name, alt))
     anim = None
     if animation:
         from coordplan.report.animation import animate
 
-        with writing(out / "animation.gif") as tmp:
-            animate(plan, tmp)
-        anim = out / "animation.gif"
+        def gif() -> Path:
+            with writing(out / "animation.gif") as tmp:
+                animate(plan, tmp)
+            return out / "animation.gif"
+
+        anim = attempt("animation.gif", gif)
     report = out / "report.html"
-    clear = C.summary(plan, curve)
+    clear = attempt("the clearance summary", lambda: C.summary(plan, curve))
+    violations += notes
     write_atomic(report, H.page(plan, figs, anim, violations, timings, clear))
     write_atomic(out / "report.md", H.markdown(plan, violations, [n for n, _ in FIGURES] + (["animation.gif"] if anim else []),
                                           clear))
