@@ -51,9 +51,9 @@ DIGITS = 9
 LP_ROUND_OFF_S = 1e-6
 #: Robot idle time below this is LP round-off, written as 0 [s].
 IDLE_FLOOR_S = LP_ROUND_OFF_S
-#: Plans with fewer samples have their trajectory file packed while the validator runs [-]
-#: (assumption: paper_close_even's 200 000 samples save ~0.1 s; the 1000-hole paper plan's 1.9
-#: million would add the packing's buffers to the validator's peak memory).
+#: Plans with fewer samples have their trajectory checked and packed while the validator runs [-]
+#: (assumption: paper_close_even's 200 000 samples save ~0.1 s; for the 1000-hole paper plan's 2
+#: million, the checks' and the packing's buffers would add to the validator's peak memory).
 PACK_DURING_VALIDATION_SAMPLES = 500_000
 
 
@@ -404,11 +404,15 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     # evidence after both pass); so does packing a small plan's trajectory file (numpy, CasADi
     # and zlib free the GIL): its bytes do not depend on the verdicts, and are written only when
     # both pass. A large plan packs after, so its buffers and the validator's do not add up.
+    beside = len(traj.t) < PACK_DURING_VALIDATION_SAMPLES
     with ThreadPoolExecutor(max_workers=2) as pool:
-        checking = pool.submit(_timed, check_trajectory, problem, path, timing, traj, settings.timing)
-        packing = pool.submit(pack_trajectory, plan.samples()) if len(traj.t) < PACK_DURING_VALIDATION_SAMPLES else None
+        checking = pool.submit(_timed, check_trajectory, problem, path, timing, traj, settings.timing) if beside else None
+        packing = pool.submit(pack_trajectory, plan.samples()) if beside else None
+        if checking is None:  # a large plan: one pass over the samples at a time (peak memory)
+            tchecks, check_s = _timed(check_trajectory, problem, path, timing, traj, settings.timing)
         violations, report = validate_plan_report(plan)
-        tchecks, check_s = checking.result()
+        if checking is not None:
+            tchecks, check_s = checking.result()
         packed = None if packing is None else packing.result()
     times["trajectory_s"] += check_s
     times["validation_s"] = time.perf_counter() - t5

@@ -191,15 +191,15 @@ def _check_accelerations(plan: PlanFile, t: np.ndarray, Q: np.ndarray) -> list[V
     if robot.acceleration_limits is None:
         raise MissingField("robot.acceleration_limits", "is missing: the joints' accelerations cannot be checked")
     amax = np.asarray(robot.acceleration_limits, dtype=float)
-    keep = np.append(np.diff(t) >= MIN_ACCEL_CHORD_DT_S, True)
-    tk, Qk = t[keep], Q[keep]
+    keep = np.flatnonzero(np.append(np.diff(t) >= MIN_ACCEL_CHORD_DT_S, True))  # indices: Q is copied by chunk
+    tk = t[keep]
     counts = _boundary_windows(plan, tk)
     worst, at = 0.0, (0, 1)  # the largest speed change beyond what is allowed [s of the limit]
     reach = max(ACCELERATION_WINDOWS)
     for a in range(0, max(len(tk) - 2, 0), VALIDATE_CHUNK_SAMPLES):
         b = min(len(tk), a + VALIDATE_CHUNK_SAMPLES + reach + 1)
         # Chord speeds over the limits [s], one row per joint (reductions over the joints run along rows).
-        w = np.ascontiguousarray((np.diff(Qk[a:b], axis=0) / (np.diff(tk[a:b])[:, None] * amax)).T)
+        w = np.ascontiguousarray((np.diff(Q[keep[a:b]], axis=0) / (np.diff(tk[a:b])[:, None] * amax)).T)
         mid = 0.5 * (tk[a + 1:b] + tk[a:b - 1])
         n_own = min(VALIDATE_CHUNK_SAMPLES, w.shape[1])  # chords starting in this chunk
         for m in ACCELERATION_WINDOWS:
@@ -219,7 +219,8 @@ def _check_accelerations(plan: PlanFile, t: np.ndarray, Q: np.ndarray) -> list[V
     if worst <= 0.0:
         return []
     i, m = at
-    dv = (Qk[i + m + 1] - Qk[i + m]) / (tk[i + m + 1] - tk[i + m]) - (Qk[i + 1] - Qk[i]) / (tk[i + 1] - tk[i])
+    q0, q1, q2, q3 = (Q[keep[x]] for x in (i, i + 1, i + m, i + m + 1))
+    dv = (q3 - q2) / (tk[i + m + 1] - tk[i + m]) - (q1 - q0) / (tk[i + 1] - tk[i])
     j = int(np.argmax(np.abs(dv) / amax))
     t0, t1 = float(tk[i]), float(tk[i + m + 1])
     span = 0.5 * (tk[i + m + 1] + tk[i + m]) - 0.5 * (tk[i + 1] + tk[i])
@@ -243,11 +244,14 @@ def _check_rates(robot: RobotInfo, t: np.ndarray, Q: np.ndarray, qd: np.ndarray 
     for name, x, lim, unit in (("qd", qd, vmax, "rad/s"), ("qdd", qdd, amax, "rad/s^2")):
         if x is None or lim is None:
             continue
-        over = np.abs(x) > lim * (1.0 + SPEED_SLACK)
-        if over.any():
-            i, j = (int(v) for v in np.argwhere(over)[0])
-            out.append(Violation(float(t[i]), f"robot.trajectory.{name}", f"J{j + 1} at {x[i, j]:.6f} {unit}, above its "
-                                 f"{lim[j]:.4f} {unit} limit"))
+        for a in range(0, len(x), VALIDATE_CHUNK_SAMPLES):  # in chunks: no whole-column temporaries
+            over = np.abs(x[a:a + VALIDATE_CHUNK_SAMPLES]) > lim * (1.0 + SPEED_SLACK)
+            if over.any():
+                i, j = (int(v) for v in np.argwhere(over)[0])
+                i += a
+                out.append(Violation(float(t[i]), f"robot.trajectory.{name}", f"J{j + 1} at {x[i, j]:.6f} {unit}, "
+                                     f"above its {lim[j]:.4f} {unit} limit"))
+                break
     if qd is None or amax is None:
         return out
     for a in range(0, len(Q) - 1, VALIDATE_CHUNK_SAMPLES):
