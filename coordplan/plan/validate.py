@@ -76,7 +76,8 @@ MIN_ACCEL_CHORD_DT_S = 5e-5
 FEED_CHORD_ROUNDING_MM = 1.2e-5
 #: Chords this close to a declared ramp are not held to the feed [s] (assumption: the bottom's ramp
 #: is centred on the sample nearest the bottom, up to half a sample interval from the true turn;
-#: measured on a 0.8 ms plan of mrroc_m3: chords 0.4-1 ms past the window ran 5 % slow).
+#: measured: a 0.8 ms plan of mrroc_m3 had chords beside its bottom ramps' windows at 4.72-4.78 mm/s
+#: for a 5 mm/s feed; with this pad it is valid).
 RAMP_PAD_S = 1e-3
 #: The file's rounding of a position change against the trapezoid of its velocities [rad]
 #: (positions and velocities are written to 1e-9; two positions, and dt x 1e-9 rad/s).
