@@ -100,7 +100,8 @@ def plan_json(plan: PlanFile, packed: TrajectoryFile | None = None) -> tuple[dic
     if isinstance(tr, TrajectoryRef):
         content["robot"]["trajectory"] = tr.model_dump(mode="json", exclude_unset=True)
         return content, None
-    packed = packed or pack_trajectory(plan.samples())
+    if packed is None:
+        packed = pack_trajectory(plan.samples())
     content["robot"]["trajectory"] = packed.reference
     return content, packed.data
 

@@ -345,7 +345,8 @@ def _validate(plan: PlanFile) -> tuple[list[Violation], CollisionReport | None]:
     try:
         t = np.asarray(tr.t, dtype=float)
         Q = np.asarray(tr.q, dtype=float)
-        rates = [np.asarray(x, dtype=float) for x in (tr.qd, tr.qdd) if x is not None]
+        qd, qdd = (None if x is None else np.asarray(x, dtype=float) for x in (tr.qd, tr.qdd))
+        rates = [x for x in (qd, qdd) if x is not None]
     except (TypeError, ValueError):
         return [Violation(None, "robot.trajectory", "t, q, qd and qdd must be numbers")], None
     if t.ndim != 1 or Q.ndim != 2 or Q.shape[1:] != (6,) or len(t) != len(Q) or len(t) < 2:
@@ -396,7 +397,7 @@ def _validate(plan: PlanFile) -> tuple[list[Violation], CollisionReport | None]:
         out.append(Violation(float(t[i + 1]), f"joint J{j + 1}", f"moves at {speed_at:.4f} rad/s, above its "
                              f"{vmax[j]:.4f} rad/s limit"))
     out += _check_accelerations(plan, t, Q)
-    out += _check_rates(robot, t, Q, *(None if x is None else np.asarray(x, dtype=float) for x in (tr.qd, tr.qdd)))
+    out += _check_rates(robot, t, Q, qd, qdd)
     makespan = plan.makespan_s
     if abs(makespan - float(t[-1])) > TIME_SLACK_S:
         out.append(Violation(makespan, "makespan_s", f"differs from the trajectory's end {t[-1]:.6f} s"))
