@@ -160,3 +160,80 @@ def test_export_refuses_a_plan_the_validator_refuses(planned: Path, tmp_path: Pa
         assert not out.exists()
     ok = _cli("export", str(planned), "--format", "ros2", "--out", str(tmp_path / "ok.yaml"))
     assert ok.returncode == 0 and (tmp_path / "ok.yaml").exists()
+
+
+def _edited(planned: Path, tmp_path: Path, edit) -> Path:
+    plan = json.loads(planned.read_text())
+    edit(plan)
+    d = tmp_path / "edited"
+    d.mkdir(exist_ok=True)
+    (d / "plan.json").write_text(json.dumps(plan))
+    (d / "trajectory.npz").write_bytes(planned.with_name("trajectory.npz").read_bytes())
+    return d / "plan.json"
+
+
+def test_resampling_evaluates_the_segments_laws(planned: Path, tmp_path: Path) -> None:
+    """--rate-hz computes the motion again from plan.json's segment laws (Ruckig, TOPP-RA, constant
+    feed; docs/plan_format.md), which reproduce every stored sample first: the exported samples at
+    250 Hz (between the plan's 4 ms samples) are the laws' own."""
+    from coordplan.export.from_plan import motion_of
+    from coordplan.timing.motion import REPRODUCE_TOL, motion_sampler, reproduction_error
+
+    plan = load_plan(planned)
+    segs = plan.segments or []
+    assert segs and all(s.motion is not None for s in segs)
+    laws = motion_sampler([(s.start_s, s.end_s, s.motion.model_dump()) for s in segs])  # type: ignore[union-attr]
+    tr = plan.samples()
+    err, _ = reproduction_error(laws, tr["t"], tr["q"], tr["qd"], tr["qdd"])
+    assert all(e <= tol for e, tol in zip(err, REPRODUCE_TOL)), err
+    out = tmp_path / "250.csv"
+    r = _cli("export", str(planned), "--format", "csv", "--rate-hz", "250", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    back = read_csv(out.read_text())
+    assert motion_of(plan, trajectory_from_plan(plan)) is not None
+    inside = np.ones(len(back.t), dtype=bool)  # boundary instants hold the later state (either side's value)
+    for s in segs:
+        inside &= (np.abs(back.t - s.start_s) > TIME_S) & (np.abs(back.t - s.end_s) > TIME_S)
+    q, qd, qdd = laws(back.t[inside])
+    assert np.abs(back.q[inside] - q).max() <= CSV_RAD
+    assert np.abs(back.qd[inside] - qd).max() <= CSV_RAD
+    assert np.abs(back.qdd[inside] - qdd).max() <= CSV_RAD
+
+
+def test_an_edited_motion_law_is_refused_when_resampling(planned: Path, tmp_path: Path) -> None:
+    """The laws are checked against the samples before they are used: a stroke's feed edited in one
+    segment's law is refused in one line naming that segment; the samples themselves are untouched,
+    so the plan's own samples still export."""
+    plan = json.loads(planned.read_text())
+    k = next(i for i, s in enumerate(plan["segments"]) if s["motion"]["law"] == "chain")
+
+    def edit(p: dict) -> None:
+        p["segments"][k]["motion"]["parts"][0]["feed_mm_s"] *= 1.01
+
+    path = _edited(planned, tmp_path, edit)
+    out = tmp_path / "x.yaml"
+    r = _cli("export", str(path), "--format", "ros2", "--rate-hz", "125", "--out", str(out))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    line = r.stderr.strip()
+    assert "\n" not in line and f"segments[{k}].motion" in line and "does not reproduce the plan's samples" in line, line
+    assert not out.exists()
+    r = _cli("export", str(path), "--format", "ros2", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+
+
+def test_a_plan_without_laws_resamples_its_samples(planned: Path, tmp_path: Path) -> None:
+    """A format-3 plan (no motion laws) still exports at any rate, from its samples, within the
+    limits."""
+    def edit(p: dict) -> None:
+        p["format_version"] = 3
+        for s in p["segments"]:
+            del s["motion"]
+
+    path = _edited(planned, tmp_path, edit)
+    out = tmp_path / "125.csv"
+    r = _cli("export", str(path), "--format", "csv", "--rate-hz", "125", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    plan = load_plan(path)
+    assert all(s.motion is None for s in plan.segments or [])
+    back = read_csv(out.read_text())
+    assert (np.abs(back.qdd) <= np.asarray(plan.robot.acceleration_limits) * (1 + LIMIT_SLACK)).all()

@@ -48,7 +48,7 @@ def test_a_written_plan_fits_the_model_and_the_schema(written: Path) -> None:
     (lambda p: p["robot"]["velocity_limits"].__setitem__(2, -1.0), r"robot\.velocity_limits\.2: Input should be greater than 0"),
     (lambda p: p["robot"]["velocity_limits"].__setitem__(0, 1e308), r"robot\.velocity_limits\.0: Input should be less than or equal to 50"),
     (lambda p: p["robot"]["acceleration_limits"].__setitem__(1, 1e300), r"robot\.acceleration_limits\.1: Input should be less than or equal to 1000"),
-    (lambda p: p.update(format_version=1), r"format_version: Input should be 3"),
+    (lambda p: p.update(format_version=1), r"format_version: Input should be 4"),
 ])
 def test_a_broken_field_is_refused_by_name(written: Path, tmp_path: Path, edit, message: str) -> None:
     raw = json.loads(written.read_text())
@@ -70,8 +70,9 @@ def test_typed_access_from_the_api(written: Path) -> None:
     assert {s.kind.value for s in m.segments} <= {"home-move", "transfer", "stroke"}
 
 
-def test_a_format_2_file_is_read_as_format_3(written: Path, tmp_path: Path) -> None:
-    # Format 3 renamed process.tool_v_mm_s to tool_feed_mm_s; a format-2 file still loads and validates.
+def test_format_2_and_3_files_are_read_as_format_4(written: Path, tmp_path: Path) -> None:
+    # Format 4 added the segments' motion laws, format 3 renamed process.tool_v_mm_s to tool_feed_mm_s;
+    # files of both older formats still load and validate.
     import shutil
 
     from coordplan.plan import validate_plan
@@ -79,17 +80,24 @@ def test_a_format_2_file_is_read_as_format_3(written: Path, tmp_path: Path) -> N
     raw = json.loads(written.read_text())
     feed = raw["process"]["tool_feed_mm_s"]
     old = copy.deepcopy(raw)
-    old["format_version"] = 2
-    old["process"]["tool_v_mm_s"] = old["process"].pop("tool_feed_mm_s")
+    for seg in old["segments"]:  # formats 2 and 3 have no motion laws
+        del seg["motion"]
+    old["format_version"] = 3
     shutil.copy(written.parent / "trajectory.npz", tmp_path / "trajectory.npz")
     (tmp_path / "plan.json").write_text(json.dumps(old))
     plan = load_plan(tmp_path / "plan.json")
-    assert plan.format_version == 3 and plan.process.tool_feed_mm_s == feed
+    assert plan.format_version == 4 and all(s.motion is None for s in plan.segments or [])
+    assert validate_plan(plan) == []
+    old["format_version"] = 2
+    old["process"]["tool_v_mm_s"] = old["process"].pop("tool_feed_mm_s")
+    (tmp_path / "plan.json").write_text(json.dumps(old))
+    plan = load_plan(tmp_path / "plan.json")
+    assert plan.format_version == 4 and plan.process.tool_feed_mm_s == feed
     assert "tool_v_mm_s" not in plan.process.model_dump()
     assert validate_plan(plan) == []
     old["format_version"] = 1
     (tmp_path / "plan.json").write_text(json.dumps(old))
-    with pytest.raises(PlanFileError, match=r"format_version: Input should be 3"):
+    with pytest.raises(PlanFileError, match=r"format_version: Input should be 4"):
         load_plan(tmp_path / "plan.json")
 
 

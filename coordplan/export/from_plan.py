@@ -2,7 +2,8 @@
 check of a resampled trajectory against the plan's joint limits.
 
 ``coordplan export`` runs: load_plan -> ``trajectory_from_plan`` -> (``resample_trajectory`` at
-``--rate-hz``, then ``check_against_limits``) -> to_ros2_yaml / to_pdl2 / to_csv.
+``--rate-hz`` from the segments' motion laws, ``motion_of``, then ``check_against_limits``) ->
+to_ros2_yaml / to_pdl2 / to_csv.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import replace
 import numpy as np
 
 from coordplan.export.model import NO_VALUE, URDF_JOINT_NAMES, ExportError, ExportSegment, ExportTrajectory
+from coordplan.export.resample import Sampler
 from coordplan.plan.model import PlanFile
 from coordplan.violation import Violation
 
@@ -69,6 +71,42 @@ def trajectory_from_plan(plan: PlanFile) -> ExportTrajectory:
                             tuple(_shift(s, float(t[0])) for s in segs),
                             plan.process.tool_feed_mm_s, program_name=plan.problem.name,
                             source_problem=plan.problem.path, coordplan_version=plan.coordplan_version or "")
+
+
+def motion_of(plan: PlanFile, traj: ExportTrajectory) -> Sampler | None:
+    """The plan's own motion at ``traj``'s times, rebuilt from its segments' motion laws
+    (coordplan/timing/motion.py), once it is shown to reproduce every one of ``traj``'s samples;
+    None for a plan whose segments hold no laws (format 3 and hand-made plans: the exports then
+    interpolate the samples, ``bounded_sampler``).
+
+    Raises:
+        ExportError: a law that cannot be rebuilt, or motion that departs from the stored samples
+            by more than REPRODUCE_TOL (the segment, the quantity and the time named).
+    """
+    from coordplan.timing.motion import REPRODUCE_TOL, MotionError, motion_sampler, reproduction_error
+
+    segs = plan.segments or []
+    if not segs or any(s.motion is None for s in segs) or len(segs) != len(traj.segments):
+        return None
+    t0 = float(plan.samples()["t"][0])
+    try:
+        ms = motion_sampler([(e.start_s + t0, e.end_s + t0, s.motion.model_dump())  # type: ignore[union-attr]
+                             for s, e in zip(segs, traj.segments)])
+    except MotionError as exc:
+        raise ExportError("segments", NO_VALUE, str(exc)) from None
+    err, idx = reproduction_error(ms, traj.t + t0, traj.q, traj.qd, traj.qdd)
+    for what, e, i, tol, unit in zip(("q", "qd", "qdd"), err, idx, REPRODUCE_TOL, ("rad", "rad/s", "rad/s^2")):
+        if e > tol:
+            k = int(np.clip(np.searchsorted([x.start_s for x in traj.segments], traj.t[i], side="right") - 1,
+                            0, len(segs) - 1))
+            raise ExportError(f"segments[{k}].motion", NO_VALUE,
+                              f"does not reproduce the plan's samples: {what} off by {e:.3g} {unit} at "
+                              f"t = {traj.t[i] + t0:.6f} s (more than {tol:g})")
+
+    def sample(tt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return ms(np.asarray(tt, dtype=float) + t0)
+
+    return sample
 
 
 def _xyz(p: list[float]) -> tuple[float, float, float]:
@@ -137,7 +175,7 @@ def export_plan(plan: PlanFile, format: str, rate_hz: float | None = None, rate_
             raise ExportError("plan", NO_VALUE, f"not valid, not exported: {bad[0]}{more}", source=source)
     traj = trajectory_from_plan(plan)
     if rate_hz is not None:
-        traj = resample_trajectory(traj, rate_hz)
+        traj = resample_trajectory(traj, rate_hz, motion_of(plan, traj))
         over = check_against_limits(traj, plan)
         if over:
             more = f" (and {len(over) - 1} more)" if len(over) > 1 else ""
@@ -146,4 +184,4 @@ def export_plan(plan: PlanFile, format: str, rate_hz: float | None = None, rate_
     return writers[format](traj), traj
 
 
-__all__ = ["FORMATS", "LIMIT_SLACK", "check_against_limits", "export_plan", "trajectory_from_plan"]
+__all__ = ["FORMATS", "LIMIT_SLACK", "check_against_limits", "export_plan", "motion_of", "trajectory_from_plan"]

@@ -565,7 +565,8 @@ def _assemble(problem: Problem, settings: PlanSettings, path: PathResult, timing
                                   bit_clearance_mm=_r(wc.collision.bit_clearance),
                                   self_clearance_mm=_r(wc.collision.self_clearance)),
         segments=[M.Segment(kind=M.SegmentKind(r.kind), hole=r.hole_id, start_s=_r(r.start), end_s=_r(r.end),
-                            method=r.method) for r in seg_rows],
+                            method=r.method, motion=r.motion)  # type: ignore[arg-type]  # the model reads the dict
+                  for r in seg_rows],
         supports=supports,
         base_moves=base_moves,
         fixture_actions=actions_out,

@@ -202,14 +202,17 @@ def as_model(plan: Any, source: str = "plan") -> PlanFile:
 #: Keys renamed between plan format versions: {old version: [(block, old key, new key)]}.
 RENAMED_KEYS: dict[int, list[tuple[str, str, str]]] = {
     2: [("process", "tool_v_mm_s", "tool_feed_mm_s")],  # format 3: one name for the tool feed (issue 18)
+    3: [],  # format 4: each segment may hold its motion law (segments[k].motion); nothing renamed
 }
 
 
 def upgrade(plan: Any) -> Any:
     """A plan file of an older format version read as the current one (keys renamed, nothing else).
 
-    Format 2 differs from 3 only in the name of the tool feed (``process.tool_v_mm_s``); anything
-    that is not such a file is returned unchanged for the schema check to name.
+    Format 2 differs from 3 only in the name of the tool feed (``process.tool_v_mm_s``), 3 from 4
+    only in the segments' optional motion laws (a format-3 file has none: its exports resample the
+    stored samples); anything that is not such a file is returned unchanged for the schema check to
+    name.
     """
     from coordplan.plan.model import FORMAT_VERSION
 

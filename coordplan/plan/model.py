@@ -28,7 +28,7 @@ from pydantic.json_schema import SkipJsonSchema
 #: the validator's pairwise agent checks short on a hand-edited count).
 MAX_AGENTS = 100
 #: plan.json's format_version written and read by this coordplan.
-FORMAT_VERSION: Final = 3
+FORMAT_VERSION: Final = 4
 
 Vec3 = Annotated[list[float], Len(3, 3)]
 Vec2 = Annotated[list[float], Len(2, 2)]
@@ -326,12 +326,87 @@ class FixtureInfo(_Block):
     head_height_mm: NonNeg
 
 
+class JointPathLaw(_Block):
+    """A joint path q(s): the cubic spline through configurations ``q`` at arc lengths ``s`` (TCP
+    arc length [mm] along a stroke or transfer; joint-space arc length [rad] along a home move)."""
+
+    s: Annotated[list[float], Len(2)]
+    q: Annotated[list[Joint6], Len(2)]
+    spline: Literal["not-a-knot", "natural"]
+
+
+class FeedLaw(_Block):
+    """The TCP at ``feed_mm_s`` along ``path``; from or to rest through a ramp of constant path
+    acceleration ``ramp_mm_s2`` where ``ramp_in`` / ``ramp_out`` (None: no ramps)."""
+
+    law: Literal["feed"]
+    path: JointPathLaw
+    feed_mm_s: Pos
+    ramp_mm_s2: Pos | None
+    ramp_in: bool
+    ramp_out: bool
+
+
+class HoldLaw(_Block):
+    """Standing at ``q`` for ``duration_s``."""
+
+    law: Literal["hold"]
+    q: Joint6
+    duration_s: NonNeg
+
+
+class ToppraLaw(_Block):
+    """TOPP-RA's output along ``path`` over u = s / length: path speeds du/dt ``velocities`` [1/s] at
+    ``gridpoints`` u, constant path acceleration between them."""
+
+    law: Literal["toppra"]
+    path: JointPathLaw
+    gridpoints: Annotated[list[float], Len(2)]
+    velocities: Annotated[list[NonNeg], Len(2)]
+    duration_s: NonNeg
+
+
+class RuckigLaw(_Block):
+    """Ruckig's rest-to-rest move of these inputs, computed again by Ruckig."""
+
+    law: Literal["ruckig"]
+    q_start: Joint6
+    q_end: Joint6
+    max_velocity_rad_s: Annotated[list[Speed], Len(6, 6)]
+    max_acceleration_rad_s2: Annotated[list[Acceleration], Len(6, 6)]
+    max_jerk_rad_s3: Annotated[list[Jerk], Len(6, 6)]
+    synchronization: Literal["time", "phase"]
+    minimum_duration_s: NonNeg | None
+    duration_s: NonNeg
+
+
+class StretchedLaw(_Block):
+    """``inner`` slowed down uniformly to ``duration_s``."""
+
+    law: Literal["stretched"]
+    inner: Annotated[ToppraLaw | RuckigLaw, Field(discriminator="law")]
+    duration_s: NonNeg
+
+
+class ChainLaw(_Block):
+    """``parts`` one after the other (a stroke: down, dwell, up)."""
+
+    law: Literal["chain"]
+    parts: Annotated[list[Annotated[FeedLaw | HoldLaw, Field(discriminator="law")]], Len(1)]
+
+
+#: A segment's motion law (coordplan/timing/motion.py rebuilds it).
+MotionLaw = Annotated[FeedLaw | HoldLaw | ChainLaw | ToppraLaw | RuckigLaw | StretchedLaw, Field(discriminator="law")]
+
+
 class Segment(_Block):
     kind: Annotated[SegmentKind, Field(strict=False)]
     hole: str
     start_s: float
     end_s: float
     method: str
+    motion: Annotated[MotionLaw | None, Field(description="what timed it, enough to compute every sample again "
+                                                          "(format 4; docs/plan_format.md)")] = None
 
 
 class Support(_Block):
@@ -549,10 +624,10 @@ class Diagnostics(_Block):
 
 
 class PlanFile(_Block):
-    """plan.json, format version 3 (docs/plan_format.md)."""
+    """plan.json, format version 4 (docs/plan_format.md)."""
 
     format: Literal["coordplan-plan"]
-    format_version: Literal[3]
+    format_version: Literal[4]
     coordplan_version: str | None = None
     units: Units
     mode: Annotated[Mode, Field(strict=False)]

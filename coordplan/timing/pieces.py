@@ -161,10 +161,23 @@ class Chain:
 
 @dataclass
 class ToppraPath:
-    """Time-optimal, rest-to-rest motion along a joint path under velocity and acceleration limits."""
+    """Time-optimal, rest-to-rest motion along a joint path under velocity and acceleration limits.
+
+    Attributes:
+        traj: TOPP-RA's output trajectory (callable: ``traj(t, order)``).
+        duration: [s].
+        path: The joint path it follows (over u = s / length in [0, 1]).
+        gridpoints: TOPP-RA's grid over u [-].
+        velocities: The path speed du/dt at each grid point [1/s]; between grid points the path
+            acceleration is constant (TOPP-RA's ``ParametrizeConstAccel``). With ``path`` they
+            reproduce ``traj`` (timing/motion.py).
+    """
 
     traj: object
     duration: float
+    path: JointPath | None = None
+    gridpoints: np.ndarray | None = None
+    velocities: np.ndarray | None = None
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.clip(np.atleast_1d(t), 0.0, self.duration)
@@ -174,10 +187,17 @@ class ToppraPath:
 
 @dataclass
 class RuckigMove:
-    """A jerk-limited joint-space move computed by Ruckig."""
+    """A jerk-limited, rest-to-rest joint-space move computed by Ruckig.
+
+    Attributes:
+        traj: Ruckig's trajectory.
+        duration: [s].
+        inputs: What Ruckig was given (``RuckigInputs``), enough to compute it again.
+    """
 
     traj: ruckig.Trajectory
     duration: float
+    inputs: RuckigInputs | None = None
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
@@ -260,7 +280,9 @@ def toppra_move(robot: Robot, path: JointPath, gridpoints_per_waypoint: int, fra
         traj = inst.compute_trajectory(0.0, 0.0)
         if traj is None:
             raise SolverError("TOPP-RA", f"no time parametrisation along a {path.length:.1f} mm path")
-        out = ToppraPath(traj, float(traj.duration))
+        data = inst.problem_data
+        out = ToppraPath(traj, float(traj.duration), path, np.array(data.gridpoints, dtype=float),
+                         np.array(data.sd_vec, dtype=float))
         # Its spline between grid points can overshoot the limits planned against (seen: 3 % at
         # 0.98 of them on a steep skin): checked densely, and planned again against limits cut
         # by the overshoot until the whole piece is within the robot's own.
@@ -307,6 +329,22 @@ class Stretched:
         return q, qd * k, qdd * k * k
 
 
+@dataclass(frozen=True)
+class RuckigInputs:
+    """A rest-to-rest Ruckig move's input: from ``q_start`` to ``q_end`` [rad] under per-joint
+    ``max_velocity`` [rad/s], ``max_acceleration`` [rad/s^2], ``max_jerk`` [rad/s^3]; ``straight``:
+    phase-synchronised (the joints on the straight line between the ends), else time-synchronised;
+    ``minimum_duration`` [s] or None."""
+
+    q_start: tuple[float, ...]
+    q_end: tuple[float, ...]
+    max_velocity: tuple[float, ...]
+    max_acceleration: tuple[float, ...]
+    max_jerk: tuple[float, ...]
+    straight: bool = False
+    minimum_duration: float | None = None
+
+
 def ruckig_move(robot: Robot, q0: np.ndarray, q1: np.ndarray, minimum_duration: float | None = None,
                 straight: bool = False) -> RuckigMove:
     """Time-optimal (or at least ``minimum_duration`` long) rest-to-rest jerk-limited move;
@@ -315,31 +353,43 @@ def ruckig_move(robot: Robot, q0: np.ndarray, q1: np.ndarray, minimum_duration: 
     Raises:
         SolverError: with Ruckig's result when it fails.
     """
-    otg = ruckig.Ruckig(6)
-    inp = ruckig.InputParameter(6)
-    if straight:
+    return ruckig_solve(RuckigInputs(tuple(map(float, q0)), tuple(map(float, q1)), tuple(map(float, robot.velocity)),
+                                     tuple(map(float, robot.acceleration)), tuple(map(float, robot.jerk)), straight,
+                                     None if minimum_duration is None else float(minimum_duration)))
+
+
+def ruckig_solve(inputs: RuckigInputs) -> RuckigMove:
+    """The Ruckig move of ``inputs``.
+
+    Raises:
+        SolverError: with Ruckig's result when it fails.
+    """
+    n = len(inputs.q_start)
+    otg = ruckig.Ruckig(n)
+    inp = ruckig.InputParameter(n)
+    if inputs.straight:
         inp.synchronization = ruckig.Synchronization.Phase
-    inp.current_position = list(map(float, q0))
-    inp.current_velocity = [0.0] * 6
-    inp.current_acceleration = [0.0] * 6
-    inp.target_position = list(map(float, q1))
-    inp.target_velocity = [0.0] * 6
-    inp.target_acceleration = [0.0] * 6
-    inp.max_velocity = list(robot.velocity)
-    inp.max_acceleration = list(robot.acceleration)
-    inp.max_jerk = list(robot.jerk)
-    if minimum_duration is not None:
-        inp.minimum_duration = float(minimum_duration)
-    traj = ruckig.Trajectory(6)
+    inp.current_position = list(inputs.q_start)
+    inp.current_velocity = [0.0] * n
+    inp.current_acceleration = [0.0] * n
+    inp.target_position = list(inputs.q_end)
+    inp.target_velocity = [0.0] * n
+    inp.target_acceleration = [0.0] * n
+    inp.max_velocity = list(inputs.max_velocity)
+    inp.max_acceleration = list(inputs.max_acceleration)
+    inp.max_jerk = list(inputs.max_jerk)
+    if inputs.minimum_duration is not None:
+        inp.minimum_duration = inputs.minimum_duration
+    traj = ruckig.Trajectory(n)
     try:
         res = otg.calculate(inp, traj)
     except RuntimeError as exc:  # ruckig raises on invalid input in some builds
         raise SolverError("Ruckig", str(exc)) from None
     if res in RUCKIG_ERRORS:
         raise SolverError("Ruckig", RUCKIG_ERRORS[res])
-    return RuckigMove(traj, float(traj.duration))
+    return RuckigMove(traj, float(traj.duration), inputs)
 
 
-__all__ = ["Chain", "ConstantFeed", "Hold", "RampedFeed", "RuckigMove", "Sampler", "Stretched", "ToppraPath",
-           "ruckig_move",
+__all__ = ["Chain", "ConstantFeed", "Hold", "RampedFeed", "RuckigInputs", "RuckigMove", "Sampler", "Stretched",
+           "ToppraPath", "ruckig_move", "ruckig_solve",
            "toppra_instance", "toppra_move"]

@@ -4,21 +4,25 @@ period; the robot stands still between segments (waits the time plan inserts).""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from coordplan.timing.motion import describe
 from coordplan.timing.robot import RobotTiming
 
 
 @dataclass(frozen=True)
 class SegmentRow:
-    """One row of the segment table (times in s, absolute)."""
+    """One row of the segment table (times in s, absolute); ``motion``: the law that reproduces its
+    samples (timing/motion.py)."""
 
     kind: str
     hole_id: str
     start: float
     end: float
     method: str
+    motion: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -78,7 +82,7 @@ def sample_trajectory(timing: RobotTiming, period: float, starts: list[float] | 
             q[sl], qd[sl], qdd[sl] = s.piece.sample(np.clip(times[sl] - starts[k], 0.0, s.duration))  # type: ignore[attr-defined]
             owner[sl] = k
         q[moving_hi:hi] = s.q_end
-    rows = tuple(SegmentRow(s.kind, s.hole_id, float(st), float(en), s.method)
+    rows = tuple(SegmentRow(s.kind, s.hole_id, float(st), float(en), s.method, describe(s.piece))
                  for s, st, en in zip(segs, starts, ends))
     for a in (q, qd, qdd):  # the plan file's resolution, in place (the plan shares these arrays)
         np.round(a, SAMPLE_DIGITS, out=a)

@@ -1,0 +1,302 @@
+"""A timed piece's motion law as plain data, and the piece again from it.
+
+plan.json keeps, per robot segment, what timed it (``segments[k].motion``, docs/plan_format.md):
+enough to compute every sample again at any time, which ``coordplan export --rate-hz`` does
+instead of interpolating the stored samples. The laws, by ``law``:
+
+- ``feed``: the TCP at ``feed_mm_s`` along a joint path q(s) (s the TCP arc length [mm]; the
+  cubic spline through the path's waypoints), from or to rest through a ramp of constant path
+  acceleration ``ramp_mm_s2`` where ``ramp_in`` / ``ramp_out`` (the paper's instant start where
+  neither).
+- ``hold``: standing at ``q`` for ``duration_s`` (a stroke's dwell).
+- ``chain``: its ``parts`` one after the other (a stroke: down, dwell, up).
+- ``toppra``: TOPP-RA's output along a joint path over u = s / length in [0, 1]: the path speed
+  du/dt ``velocities`` at the ``gridpoints``, constant path acceleration between them
+  (TOPP-RA's ``ParametrizeConstAccel``).
+- ``ruckig``: Ruckig's rest-to-rest move of its inputs (ends, limits, synchronisation, minimum
+  duration), computed again by Ruckig.
+- ``stretched``: ``inner`` slowed uniformly to ``duration_s``.
+
+A path is ``{"s": [...], "q": [[...] x 6], "spline": "not-a-knot" | "natural"}``. Every number is
+rounded to the plan file's 1e-9, so a rebuilt piece reproduces the stored samples to that
+rounding's effect (``REPRODUCE_TOL``, tested on every reference job).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import toppra as ta
+
+from coordplan.errors import CoordplanError
+from coordplan.timing.paths import JointPath
+from coordplan.timing.pieces import (
+    Chain,
+    ConstantFeed,
+    Hold,
+    RampedFeed,
+    RuckigInputs,
+    RuckigMove,
+    Stretched,
+    ToppraPath,
+    ruckig_solve,
+)
+
+#: Decimal places of every number of a law (the plan file's resolution, timing/trajectory.py).
+LAW_DIGITS = 9
+#: A rebuilt motion must reproduce the stored samples within these (q [rad], qd [rad/s], qdd
+#: [rad/s^2]) (assumption: 1000x the file's 1e-9 rounding, which the laws' numbers share;
+#: measured on the reference jobs: below 1e-8 rad, 1e-7 rad/s; see REPRODUCE_SWITCH_S for qdd).
+REPRODUCE_TOL = (1e-6, 1e-6, 1e-4)
+#: A sample within this of a time where the law's velocity jumps (a segment boundary) or its
+#: acceleration does (also TOPP-RA's grid points, a ramp's ends) may hold either side's value: that
+#: quantity is not compared there [s] (assumption: 10x the file's 1e-9 s rounding of times).
+REPRODUCE_SWITCH_S = 1e-8
+#: A time this close below a segment's end is its end [s] (round-off of the file's times).
+END_EPS_S = 1e-12
+
+
+class MotionError(CoordplanError):
+    """A segment's motion law that cannot be read or does not reproduce the plan's samples."""
+
+
+def _r(a: Any) -> Any:
+    """Rounded to LAW_DIGITS (-0.0 as 0.0), as plain floats / nested lists."""
+    return (np.round(np.asarray(a, dtype=float), LAW_DIGITS) + 0.0).tolist()
+
+
+def _path(p: JointPath) -> dict[str, Any]:
+    return {"s": _r(p.s), "q": _r(p.q), "spline": "not-a-knot" if len(p.s) > 3 else "natural"}
+
+
+def describe(piece: object) -> dict[str, Any]:
+    """The motion law of a timed piece (plain data, numbers rounded to 1e-9).
+
+    Raises:
+        MotionError: a piece of an unknown kind, or a TOPP-RA or Ruckig piece made without its
+            inputs recorded.
+    """
+    if isinstance(piece, ConstantFeed):
+        return {"law": "feed", "path": _path(piece.path), "feed_mm_s": _r(piece.v), "ramp_mm_s2": None,
+                "ramp_in": False, "ramp_out": False}
+    if isinstance(piece, RampedFeed):
+        return {"law": "feed", "path": _path(piece.path), "feed_mm_s": _r(piece.v), "ramp_mm_s2": _r(piece.a),
+                "ramp_in": bool(piece.ramp_in), "ramp_out": bool(piece.ramp_out)}
+    if isinstance(piece, Hold):
+        return {"law": "hold", "q": _r(piece.q), "duration_s": _r(piece.duration)}
+    if isinstance(piece, Chain):
+        return {"law": "chain", "parts": [describe(p) for p in piece.parts]}
+    if isinstance(piece, ToppraPath):
+        if piece.path is None or piece.gridpoints is None or piece.velocities is None:
+            raise MotionError("a TOPP-RA piece without its path and grid")
+        return {"law": "toppra", "path": _path(piece.path), "gridpoints": _r(piece.gridpoints),
+                "velocities": _r(piece.velocities), "duration_s": _r(piece.duration)}
+    if isinstance(piece, RuckigMove):
+        i = piece.inputs
+        if i is None:
+            raise MotionError("a Ruckig piece without its inputs")
+        return {"law": "ruckig", "q_start": _r(i.q_start), "q_end": _r(i.q_end),
+                "max_velocity_rad_s": _r(i.max_velocity), "max_acceleration_rad_s2": _r(i.max_acceleration),
+                "max_jerk_rad_s3": _r(i.max_jerk), "synchronization": "phase" if i.straight else "time",
+                "minimum_duration_s": None if i.minimum_duration is None else _r(i.minimum_duration),
+                "duration_s": _r(piece.duration)}
+    if isinstance(piece, Stretched):
+        return {"law": "stretched", "inner": describe(piece.inner), "duration_s": _r(piece.duration)}
+    raise MotionError(f"a piece of kind {type(piece).__name__} has no motion law")
+
+
+@dataclass(frozen=True)
+class ConstAccelPath:
+    """TOPP-RA's ``ParametrizeConstAccel`` evaluated with numpy: q(u(t)) with u'' constant between
+    grid points (same formulas; TOPP-RA's evaluates one time at a time in Python).
+
+    Attributes:
+        path: q(u), u in [0, 1].
+        u: Grid points [-].
+        ud: Path speed at each [1/s].
+    """
+
+    path: ta.SplineInterpolator
+    u: np.ndarray
+    ud: np.ndarray
+
+    @property
+    def times(self) -> np.ndarray:
+        """Time of each grid point [s]."""
+        return np.concatenate([[0.0], np.cumsum(2 * np.diff(self.u) / (self.ud[:-1] + self.ud[1:]))])
+
+    def __call__(self, t: np.ndarray, order: int = 0) -> np.ndarray:
+        ts = self.times
+        udd = 0.5 * np.diff(self.ud**2) / np.diff(self.u)
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        k = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(udd) - 1)
+        dt = t - ts[k]
+        u = self.u[k] + dt * self.ud[k] + 0.5 * dt**2 * udd[k]
+        if order == 0:
+            return np.asarray(self.path(u))
+        ud = self.ud[k] + dt * udd[k]
+        if order == 1:
+            return np.asarray(self.path(u, 1)) * ud[:, None]
+        return np.asarray(self.path(u, 2)) * (ud**2)[:, None] + np.asarray(self.path(u, 1)) * udd[k][:, None]
+
+
+def _joint_path(d: Mapping[str, Any]) -> JointPath:
+    s = np.asarray(d["s"], dtype=float)
+    q = np.asarray(d["q"], dtype=float)
+    if s.ndim != 1 or len(s) < 2 or q.shape != (len(s), 6) or np.any(np.diff(s) <= 0):
+        raise MotionError(f"path: s ({len(s)} values) must increase, q must be ({len(s)}, 6)")
+    return JointPath(s, q, ta.SplineInterpolator(s, q, bc_type=str(d["spline"])), ())
+
+
+def rebuild(law: Mapping[str, Any]) -> Any:
+    """The piece of a motion law (a ``Sampler``: ``duration`` [s], ``sample(t)``).
+
+    Raises:
+        MotionError: an unknown law or inconsistent numbers; Ruckig's failure on its inputs.
+    """
+    kind = law.get("law")
+    if kind == "feed":
+        path = _joint_path(law["path"])
+        if law["ramp_mm_s2"] is None:
+            return ConstantFeed(path, float(law["feed_mm_s"]))
+        return RampedFeed(path, float(law["feed_mm_s"]), float(law["ramp_mm_s2"]), bool(law["ramp_in"]),
+                          bool(law["ramp_out"]))
+    if kind == "hold":
+        return Hold(np.asarray(law["q"], dtype=float), float(law["duration_s"]))
+    if kind == "chain":
+        return Chain([rebuild(p) for p in law["parts"]])
+    if kind == "toppra":
+        jp = _joint_path(law["path"])
+        spline = ta.SplineInterpolator(jp.s / jp.length, jp.q, bc_type=str(law["path"]["spline"]))
+        u, ud = np.asarray(law["gridpoints"], dtype=float), np.asarray(law["velocities"], dtype=float)
+        if u.shape != ud.shape or len(u) < 2 or np.any(np.diff(u) <= 0) or np.any(ud < 0) \
+                or np.any(ud[:-1] + ud[1:] <= 0):
+            raise MotionError("toppra: gridpoints must increase and velocities be >= 0, never two zeros in a row")
+        traj = ConstAccelPath(spline, u, ud)
+        return ToppraPath(traj, float(traj.times[-1]), jp, u, ud)
+    if kind == "ruckig":
+        def vec(key: str) -> tuple[float, ...]:
+            return tuple(float(x) for x in law[key])
+
+        inputs = RuckigInputs(vec("q_start"), vec("q_end"), vec("max_velocity_rad_s"), vec("max_acceleration_rad_s2"),
+                              vec("max_jerk_rad_s3"), straight=law["synchronization"] == "phase",
+                              minimum_duration=None if law["minimum_duration_s"] is None
+                              else float(law["minimum_duration_s"]))
+        try:
+            return ruckig_solve(inputs)
+        except CoordplanError as exc:
+            raise MotionError(f"ruckig: {exc}") from None
+    if kind == "stretched":
+        return Stretched(rebuild(law["inner"]), float(law["duration_s"]))
+    raise MotionError(f"law = {kind!r}: unknown (feed, hold, chain, toppra, ruckig, stretched)")
+
+
+def switch_times(piece: Any) -> list[float]:
+    """Local times [s] where ``piece``'s acceleration may jump (its parts' joins, TOPP-RA's grid
+    points, a ramp's ends)."""
+    if isinstance(piece, Chain):
+        out, t0 = [], 0.0
+        for p in piece.parts:
+            out += [t0 + x for x in switch_times(p)] + [t0, t0 + p.duration]
+            t0 += p.duration
+        return out
+    if isinstance(piece, RampedFeed):
+        return [piece.ramp_time, piece.duration - piece.ramp_time]
+    if isinstance(piece, ToppraPath) and piece.gridpoints is not None and piece.velocities is not None:
+        u, ud = piece.gridpoints, piece.velocities
+        return np.concatenate([[0.0], np.cumsum(2 * np.diff(u) / (ud[:-1] + ud[1:]))]).tolist()
+    if isinstance(piece, Stretched):
+        k = piece.duration / piece.inner.duration
+        return [k * x for x in switch_times(piece.inner)]
+    return []
+
+
+@dataclass(frozen=True)
+class TimedLaw:
+    """A segment's piece placed at ``start_s`` [s] (absolute) and lasting to ``end_s``."""
+
+    start_s: float
+    end_s: float
+    piece: Any
+
+
+class MotionSampler:
+    """The robot's motion at absolute times from its segments' laws: a segment's piece from its
+    start; from its end until the next segment starts, standing at its end (a wait). At a shared
+    instant, the later segment's state (as the planner samples); at an end followed by a wait, the
+    wait's (at rest)."""
+
+    def __init__(self, laws: list[TimedLaw]):
+        if not laws:
+            raise MotionError("no segments")
+        self.laws = laws
+        self.starts = np.array([x.start_s for x in laws])
+
+    def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        owner = np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.laws) - 1)
+        q, qd, qdd = (np.zeros((len(t), 6)) for _ in range(3))
+        for k in np.unique(owner):
+            law = self.laws[int(k)]
+            idx = np.flatnonzero(owner == k)
+            local = np.clip(t[idx] - law.start_s, 0.0, law.piece.duration)
+            # From its end on (the end itself included) the robot stands: the later state, a wait's.
+            moving = t[idx] < law.end_s - END_EPS_S
+            a, b, c = law.piece.sample(local)
+            q[idx], qd[idx], qdd[idx] = a, np.where(moving[:, None], b, 0.0), np.where(moving[:, None], c, 0.0)
+        return q, qd, qdd
+
+    def boundaries(self) -> np.ndarray:
+        """Every segment's start and end [s] (where the velocity may jump: the paper's instant
+        starts and stops)."""
+        return np.unique(np.asarray([x for law in self.laws for x in (law.start_s, law.end_s)], dtype=float))
+
+    def switches(self) -> np.ndarray:
+        """Absolute times where the acceleration may jump (segment ends and every law's own) [s]."""
+        out = [x for law in self.laws for x in [law.start_s, law.end_s]
+               + [law.start_s + s for s in switch_times(law.piece)]]
+        return np.unique(np.asarray(out, dtype=float))
+
+
+def motion_sampler(segments: list[tuple[float, float, Mapping[str, Any]]]) -> MotionSampler:
+    """The sampler of segments given as (start [s], end [s], motion law).
+
+    Raises:
+        MotionError: a law that cannot be rebuilt, naming its segment.
+    """
+    laws = []
+    for k, (start, end, law) in enumerate(segments):
+        try:
+            laws.append(TimedLaw(float(start), float(end), rebuild(law)))
+        except (MotionError, KeyError, TypeError, ValueError) as exc:
+            raise MotionError(f"segments[{k}].motion: {exc}") from None
+    return MotionSampler(laws)
+
+
+def _near(t: np.ndarray, times: np.ndarray, tol: float) -> np.ndarray:
+    if len(times) == 0:
+        return np.zeros(len(t), dtype=bool)
+    k = np.clip(np.searchsorted(times, t), 1, max(len(times) - 1, 1))
+    return np.minimum(np.abs(t - times[k - 1]), np.abs(times[np.minimum(k, len(times) - 1)] - t)) <= tol
+
+
+def reproduction_error(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+                       ) -> tuple[tuple[float, float, float], tuple[int, int, int]]:
+    """Largest |difference| between the sampler and stored samples, for q, qd and qdd, and the
+    sample index of each. At an instant where a quantity may jump the stored sample may hold
+    either side's value (times are rounded to 1e-9 s): qd is not compared within
+    REPRODUCE_SWITCH_S of a segment boundary, qdd not within it of any switch time."""
+    q2, qd2, qdd2 = sampler(t)
+    at_boundary = _near(t, sampler.boundaries(), REPRODUCE_SWITCH_S)
+    at_switch = _near(t, sampler.switches(), REPRODUCE_SWITCH_S)
+    errs = [np.abs(q2 - q).max(axis=1), np.where(at_boundary, 0.0, np.abs(qd2 - qd).max(axis=1)),
+            np.where(at_switch, 0.0, np.abs(qdd2 - qdd).max(axis=1))]
+    idx = tuple(int(np.argmax(e)) for e in errs)
+    return (float(errs[0][idx[0]]), float(errs[1][idx[1]]), float(errs[2][idx[2]])), idx  # type: ignore[return-value]
+
+
+__all__ = ["ConstAccelPath", "LAW_DIGITS", "MotionError", "MotionSampler", "REPRODUCE_SWITCH_S", "REPRODUCE_TOL",
+           "TimedLaw", "describe", "motion_sampler", "rebuild", "reproduction_error", "switch_times"]

@@ -1,0 +1,164 @@
+"""Segments' motion laws (coordplan/timing/motion.py): every piece kind written as plain data and
+rebuilt, TOPP-RA's output evaluated in numpy, the derivatives against finite differences, the
+segment ownership at shared instants and waits, and a planned job's samples reproduced from its
+plan.json alone."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import PROBLEMS
+
+from coordplan.timing.motion import (
+    REPRODUCE_TOL,
+    ConstAccelPath,
+    MotionError,
+    describe,
+    motion_sampler,
+    rebuild,
+    reproduction_error,
+)
+from coordplan.timing.paths import JointPath, configuration_path
+from coordplan.timing.pieces import (
+    Chain,
+    ConstantFeed,
+    Hold,
+    RampedFeed,
+    Stretched,
+    ruckig_move,
+    toppra_instance,
+    toppra_move,
+)
+
+#: A rebuilt piece against the original at the same times [rad, rad/s, rad/s^2]: the law's numbers
+#: are rounded to 1e-9, which TOPP-RA's grid times amplify (measured here: up to 2.1e-9 rad,
+#: 2.7e-8 rad/s, 8.4e-7 rad/s^2, all on the TOPP-RA piece).
+REBUILT = (1e-8, 1e-6, 1e-5)
+#: ConstAccelPath against TOPP-RA's own evaluation (same formulas, numpy against Python floats).
+SAME_FORMULAS = 1e-10
+#: Central differences with h = 1e-5 s on motions with jerks below ~1e3 rad/s^3: truncation
+#: ~ h^2 * 1e3 / 6, round-off ~ 1e-16 / h [rad/s] (measured: 4.2e-9 rad/s).
+FD = 1e-6
+#: qdd from differences of qd [rad/s^2]: across one of Ruckig's jerk switches (the acceleration has
+#: a kink there) the difference is off by up to h * |jerk step| / 4 = 1e-5 * 2 * 105 / 4 = 5e-4
+#: (measured: 1.2e-4 next to one; 4.6e-8 elsewhere).
+FD_QDD = 1e-3
+
+
+def _path(seed: int, n: int = 7) -> JointPath:
+    rng = np.random.default_rng(seed)
+    q = np.cumsum(rng.uniform(-0.15, 0.15, size=(n, 6)), axis=0) + np.array([3.1, 0.1, -1.4, 0.0, 0.3, 0.0])
+    return configuration_path(q)
+
+
+def _pieces(robot) -> dict[str, object]:
+    down, up = _path(1), _path(2)
+    tp = toppra_move(robot, _path(3), 20, 1.0)
+    return {
+        "constant feed": ConstantFeed(down, 0.05),
+        "ramped feed": RampedFeed(down, 0.05, 0.5, True, False),
+        "hold": Hold(down.q[-1], 0.5),
+        "chain": Chain([RampedFeed(down, 0.05, 0.5, True, True), Hold(down.q[-1], 0.25), ConstantFeed(up, 0.05)]),
+        "toppra": tp,
+        "stretched toppra": Stretched(tp, tp.duration * 1.7),
+        "ruckig": ruckig_move(robot, down.q[0], up.q[-1]),
+        "ruckig, phase, minimum duration": ruckig_move(robot, down.q[0], up.q[-1], minimum_duration=4.0,
+                                                       straight=True),
+    }
+
+
+def test_every_piece_kind_is_written_and_rebuilt(workcell) -> None:
+    """describe -> JSON -> rebuild gives the same motion at random times, every piece kind."""
+    rng = np.random.default_rng(7)
+    for name, piece in _pieces(workcell.robot).items():
+        law = json.loads(json.dumps(describe(piece)))
+        again = rebuild(law)
+        assert abs(again.duration - piece.duration) <= 1e-8, name  # type: ignore[attr-defined]
+        t = np.sort(rng.uniform(0.0, piece.duration, 200))  # type: ignore[attr-defined]
+        for k, (a, b) in enumerate(zip(piece.sample(t), again.sample(t))):  # type: ignore[attr-defined]
+            assert np.abs(a - b).max() <= REBUILT[k], (name, k, np.abs(a - b).max())
+
+
+def test_const_accel_path_is_toppras_parametrisation(workcell) -> None:
+    inst = toppra_instance(workcell.robot, _path(4), 20)
+    traj = inst.compute_trajectory(0.0, 0.0)
+    mine = ConstAccelPath(inst.path, np.asarray(inst.problem_data.gridpoints), np.asarray(inst.problem_data.sd_vec))
+    t = np.linspace(0.0, traj.duration, 777)
+    assert abs(mine.times[-1] - traj.duration) <= SAME_FORMULAS
+    for order in (0, 1, 2):
+        assert np.abs(mine(t, order) - traj(t, order)).max() <= SAME_FORMULAS * 10 ** order, order
+
+
+def test_rebuilt_derivatives_match_finite_differences(workcell) -> None:
+    """qd and qdd of every rebuilt piece against central differences of q and qd, away from the
+    instants where the law's acceleration jumps (TOPP-RA's grid points, ramp ends, part joins)."""
+    from coordplan.timing.motion import switch_times
+
+    h = 1e-5
+    rng = np.random.default_rng(11)
+    for name, piece in _pieces(workcell.robot).items():
+        p = rebuild(describe(piece))
+        sw = np.asarray(switch_times(p) + [0.0, p.duration])
+        t = rng.uniform(2 * h, p.duration - 2 * h, 400)
+        t = t[np.min(np.abs(t[:, None] - sw[None, :]), axis=1) > 2 * h]
+        q_plus, qd_plus, _ = p.sample(t + h)
+        q_minus, qd_minus, _ = p.sample(t - h)
+        _, qd, qdd = p.sample(t)
+        assert np.abs((q_plus - q_minus) / (2 * h) - qd).max() <= FD, name
+        assert np.abs((qd_plus - qd_minus) / (2 * h) - qdd).max() <= FD_QDD, name
+
+
+def test_shared_instants_and_waits(workcell) -> None:
+    """At a shared instant the later segment's state; from a segment's end to the next start the
+    robot stands at the end, at rest (the end instant included)."""
+    a = ConstantFeed(_path(5), 0.05)  # ends at the feed: an instant stop
+    b = ConstantFeed(configuration_path(a.path.q[::-1]), 0.05)  # back along the same configurations
+    da = a.duration
+    ms = motion_sampler([(0.0, da, describe(a)), (da, 2 * da, describe(b)), (2 * da + 1.0, 3 * da + 1.0, describe(a))])
+    q, qd, _ = ms(np.array([da, 2 * da, 2 * da + 0.5, 2 * da + 1.0]))
+    assert np.abs(q[0] - b.sample(np.array([0.0]))[0][0]).max() <= 1e-9
+    assert np.abs(qd[0] - b.sample(np.array([0.0]))[1][0]).max() <= 1e-9  # b's start, moving
+    assert np.abs(qd[1]).max() == 0.0 and np.abs(qd[2]).max() == 0.0  # b's end and the wait: at rest
+    assert np.abs(q[2] - b.path.q[-1]).max() <= 1e-9
+    assert np.abs(qd[3]).max() > 0  # the third segment starts at the feed
+
+
+@pytest.mark.parametrize("law, message", [
+    ({"law": "spline"}, r"segments\[0\]\.motion: law = 'spline': unknown"),
+    ({"law": "feed", "path": {"s": [0.0, 1.0, 0.5], "q": [[0.0] * 6] * 3, "spline": "natural"},
+      "feed_mm_s": 5.0, "ramp_mm_s2": None, "ramp_in": False, "ramp_out": False},
+     r"segments\[0\]\.motion: path: s \(3 values\) must increase"),
+    ({"law": "toppra", "path": {"s": [0.0, 1.0], "q": [[0.0] * 6, [0.1] * 6], "spline": "natural"},
+      "gridpoints": [0.0, 0.5, 1.0], "velocities": [0.0, 0.0, 0.0], "duration_s": 1.0},
+     r"segments\[0\]\.motion: toppra: .*never two zeros in a row"),
+    ({"law": "hold", "duration_s": 1.0}, r"segments\[0\]\.motion: 'q'"),
+])
+def test_a_broken_law_is_refused_by_segment(law: dict, message: str) -> None:
+    with pytest.raises(MotionError, match=message):
+        motion_sampler([(0.0, 1.0, law)])
+
+
+def test_a_fast_plan_is_reproduced_from_its_plan_file(tmp_path) -> None:
+    """mrroc_m3 in fast mode (TOPP-RA transfers and home moves, constant-feed strokes): every
+    stored sample computed again from plan.json's segment laws alone, within REPRODUCE_TOL."""
+    import coordplan.api
+
+    coordplan.api.plan(PROBLEMS / "mrroc_m3.toml", mode="fast").write(tmp_path)
+    plan = coordplan.api.load_plan(tmp_path / "plan.json").model
+    segs = plan.segments or []
+    assert segs and all(s.motion is not None for s in segs)
+    assert {s.motion.law for s in segs if s.motion is not None} >= {"chain", "toppra"}
+    ms = motion_sampler([(s.start_s, s.end_s, s.motion.model_dump()) for s in segs if s.motion is not None])
+    tr = plan.samples()
+    err, _ = reproduction_error(ms, tr["t"], tr["q"], tr["qd"], tr["qdd"])
+    assert all(e <= tol for e, tol in zip(err, REPRODUCE_TOL)), err
+    # Not a check that cannot fail: a feed 0.1 % off is seen.
+    k0 = next(k for k, s in enumerate(segs) if s.motion is not None and s.motion.law == "chain")
+    law = segs[k0].motion.model_dump()  # type: ignore[union-attr]
+    law["parts"][0]["feed_mm_s"] *= 1.001
+    broken = motion_sampler([(s.start_s, s.end_s, law if k == k0 else s.motion.model_dump())  # type: ignore[union-attr]
+                             for k, s in enumerate(segs)])
+    err2, _ = reproduction_error(broken, tr["t"], tr["q"], tr["qd"], tr["qdd"])
+    assert err2[0] > REPRODUCE_TOL[0]
