@@ -73,7 +73,7 @@ def trajectory_from_plan(plan: PlanFile) -> ExportTrajectory:
                             source_problem=plan.problem.path, coordplan_version=plan.coordplan_version or "")
 
 
-def motion_of(plan: PlanFile, traj: ExportTrajectory) -> Sampler | None:
+def motion_of(plan: PlanFile, traj: ExportTrajectory, source: str | None = None) -> Sampler | None:
     """The plan's own motion at ``traj``'s times, rebuilt from its segments' motion laws
     (coordplan/timing/motion.py), once it is shown to reproduce every one of ``traj``'s samples;
     None for a plan whose segments hold no laws (format 3 and hand-made plans: the exports then
@@ -93,7 +93,8 @@ def motion_of(plan: PlanFile, traj: ExportTrajectory) -> Sampler | None:
         ms = motion_sampler([(e.start_s + t0, e.end_s + t0, s.motion.model_dump())  # type: ignore[union-attr]
                              for s, e in zip(segs, traj.segments)])
     except MotionError as exc:
-        raise ExportError("segments", NO_VALUE, str(exc)) from None
+        field, _, reason = str(exc).partition(": ")  # "segments[k].motion: why"
+        raise ExportError(field, NO_VALUE, reason, source=source) from None
     err, idx = reproduction_error(ms, traj.t + t0, traj.q, traj.qd, traj.qdd)
     for what, e, i, tol, unit in zip(("q", "qd", "qdd"), err, idx, REPRODUCE_TOL, ("rad", "rad/s", "rad/s^2")):
         if e > tol:
@@ -101,7 +102,7 @@ def motion_of(plan: PlanFile, traj: ExportTrajectory) -> Sampler | None:
                             0, len(segs) - 1))
             raise ExportError(f"segments[{k}].motion", NO_VALUE,
                               f"does not reproduce the plan's samples: {what} off by {e:.3g} {unit} at "
-                              f"t = {traj.t[i] + t0:.6f} s (more than {tol:g})")
+                              f"t = {traj.t[i] + t0:.6f} s (more than {tol:g})", source=source)
 
     def sample(tt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return ms(np.asarray(tt, dtype=float) + t0)
@@ -175,7 +176,7 @@ def export_plan(plan: PlanFile, format: str, rate_hz: float | None = None, rate_
             raise ExportError("plan", NO_VALUE, f"not valid, not exported: {bad[0]}{more}", source=source)
     traj = trajectory_from_plan(plan)
     if rate_hz is not None:
-        traj = resample_trajectory(traj, rate_hz, motion_of(plan, traj))
+        traj = resample_trajectory(traj, rate_hz, motion_of(plan, traj, source))
         over = check_against_limits(traj, plan)
         if over:
             more = f" (and {len(over) - 1} more)" if len(over) > 1 else ""
