@@ -239,9 +239,11 @@ class MotionSampler:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         owner = np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.laws) - 1)
         q, qd, qdd = (np.zeros((len(t), 6)) for _ in range(3))
-        for k in np.unique(owner):
+        order = np.argsort(owner, kind="stable")
+        ks, first = np.unique(owner[order], return_index=True)
+        for k, lo, hi in zip(ks, first, np.append(first[1:], len(order))):
             law = self.laws[int(k)]
-            idx = np.flatnonzero(owner == k)
+            idx = order[lo:hi]
             local = np.clip(t[idx] - law.start_s, 0.0, law.piece.duration)
             # From its end on (the end itself included) the robot stands: the later state, a wait's.
             moving = t[idx] < law.end_s - END_EPS_S
