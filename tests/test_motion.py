@@ -140,12 +140,19 @@ def test_a_broken_law_is_refused_by_segment(law: dict, message: str) -> None:
         motion_sampler([(0.0, 1.0, law)])
 
 
-def test_a_fast_plan_is_reproduced_from_its_plan_file(tmp_path) -> None:
+@pytest.fixture(scope="module")
+def m3_fast():
+    import coordplan.api
+
+    return coordplan.api.plan(PROBLEMS / "mrroc_m3.toml", mode="fast")
+
+
+def test_a_fast_plan_is_reproduced_from_its_plan_file(m3_fast, tmp_path) -> None:
     """mrroc_m3 in fast mode (TOPP-RA transfers and home moves, constant-feed strokes): every
     stored sample computed again from plan.json's segment laws alone, within REPRODUCE_TOL."""
     import coordplan.api
 
-    coordplan.api.plan(PROBLEMS / "mrroc_m3.toml", mode="fast").write(tmp_path)
+    m3_fast.write(tmp_path)
     plan = coordplan.api.load_plan(tmp_path / "plan.json").model
     segs = plan.segments or []
     assert segs and all(s.motion is not None for s in segs)
@@ -162,3 +169,20 @@ def test_a_fast_plan_is_reproduced_from_its_plan_file(tmp_path) -> None:
                              for k, s in enumerate(segs)])
     err2, _ = reproduction_error(broken, tr["t"], tr["q"], tr["qd"], tr["qdd"])
     assert err2[0] > REPRODUCE_TOL[0]
+
+
+def test_the_planners_checks_hold_its_laws_to_its_samples(m3_fast) -> None:
+    """The planner checks its own laws before a plan leaves (timing/checks.py: laws_reproduce):
+    its plan passes; a TOPP-RA law with one path speed 1 % off is named by segment."""
+    import dataclasses
+
+    from coordplan.timing.checks import laws_reproduce
+
+    traj = m3_fast.bundle.trajectory
+    assert laws_reproduce(traj) == []
+    k0 = next(k for k, r in enumerate(traj.segments) if r.motion is not None and r.motion["law"] == "toppra")
+    law = json.loads(json.dumps(traj.segments[k0].motion))
+    law["velocities"][len(law["velocities"]) // 2] *= 1.01
+    rows = tuple(dataclasses.replace(r, motion=law) if k == k0 else r for k, r in enumerate(traj.segments))
+    bad = laws_reproduce(dataclasses.replace(traj, segments=rows))
+    assert bad and bad[0].what == f"segments[{k0}].motion", bad

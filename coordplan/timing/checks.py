@@ -12,9 +12,10 @@ from coordplan.manipulator.result import PathResult
 from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.problem.job import Problem
 from coordplan.timing.clearance import CHUNK_SAMPLES, ClearanceCheck, thinned
+from coordplan.timing.motion import REPRODUCE_TOL, MotionError, motion_sampler, reproduction_error
 from coordplan.timing.robot import RobotTiming
 from coordplan.timing.settings import Mode, TimingSettings
-from coordplan.timing.trajectory import Trajectory
+from coordplan.timing.trajectory import SAMPLE_DIGITS, Trajectory
 from coordplan.violation import Violation
 
 if TYPE_CHECKING:
@@ -180,4 +181,27 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
     res.max_waypoint_error = worst
     if worst > problem.workcell.process.position_tolerance:
         res.violations.append(Violation(None, "the TCP", f"misses an NLP waypoint by {worst:.3g} mm"))
+    res.violations += laws_reproduce(traj)
     return res
+
+
+def laws_reproduce(traj: Trajectory) -> list[Violation]:
+    """The segments' motion laws, as plan.json will hold them (times rounded to the file's 1e-9 s),
+    against the samples: the laws must compute every sample again (within REPRODUCE_TOL), or the
+    export's resampling would refuse the plan. One violation per quantity off, naming the segment."""
+    rows = traj.segments
+    if not rows or any(r.motion is None for r in rows):
+        return [Violation(None, "segments", "a segment without its motion law")]
+    try:
+        ms = motion_sampler([(round(r.start, SAMPLE_DIGITS), round(r.end, SAMPLE_DIGITS), r.motion or {})
+                             for r in rows])
+    except MotionError as exc:
+        return [Violation(None, "segments", str(exc))]
+    err, idx = reproduction_error(ms, traj.t, traj.q, traj.qd, traj.qdd)
+    out = []
+    for what, e, i, tol, unit in zip(("q", "qd", "qdd"), err, idx, REPRODUCE_TOL, ("rad", "rad/s", "rad/s^2")):
+        if e > tol:
+            k = int(traj.segment_of[i]) if traj.segment_of[i] >= 0 else int(np.searchsorted(ms.starts, traj.t[i]) - 1)
+            out.append(Violation(float(traj.t[i]), f"segments[{k}].motion",
+                                 f"{what} off the samples by {e:.3g} {unit} (more than {tol:g})"))
+    return out
