@@ -55,6 +55,8 @@ REPRODUCE_TOL = (1e-6, 1e-6, 1e-4)
 #: acceleration does (also TOPP-RA's grid points, a ramp's ends) may hold either side's value: that
 #: quantity is not compared there [s] (assumption: 10x the file's 1e-9 s rounding of times).
 REPRODUCE_SWITCH_S = 1e-8
+#: Samples compared at a time (assumption: ~60 MB of temporaries, as the clearance checks' chunks).
+REPRODUCE_CHUNK_SAMPLES = 200_000
 #: A time this close below a segment's end is its end [s] (round-off of the file's times).
 END_EPS_S = 1e-12
 
@@ -285,19 +287,28 @@ def _near(t: np.ndarray, times: np.ndarray, tol: float) -> np.ndarray:
     return np.minimum(np.abs(t - times[k - 1]), np.abs(times[np.minimum(k, len(times) - 1)] - t)) <= tol
 
 
-def reproduction_error(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
-                       ) -> tuple[tuple[float, float, float], tuple[int, int, int]]:
+def reproduction_error(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
+                       chunk: int = REPRODUCE_CHUNK_SAMPLES) -> tuple[tuple[float, float, float], tuple[int, int, int]]:
     """Largest |difference| between the sampler and stored samples, for q, qd and qdd, and the
     sample index of each. At an instant where a quantity may jump the stored sample may hold
     either side's value (times are rounded to 1e-9 s): qd is not compared within
-    REPRODUCE_SWITCH_S of a segment boundary, qdd not within it of any switch time."""
-    q2, qd2, qdd2 = sampler(t)
-    at_boundary = _near(t, sampler.boundaries(), REPRODUCE_SWITCH_S)
-    at_switch = _near(t, sampler.switches(), REPRODUCE_SWITCH_S)
-    errs = [np.abs(q2 - q).max(axis=1), np.where(at_boundary, 0.0, np.abs(qd2 - qd).max(axis=1)),
-            np.where(at_switch, 0.0, np.abs(qdd2 - qdd).max(axis=1))]
-    idx = tuple(int(np.argmax(e)) for e in errs)
-    return (float(errs[0][idx[0]]), float(errs[1][idx[1]]), float(errs[2][idx[2]])), idx  # type: ignore[return-value]
+    REPRODUCE_SWITCH_S of a segment boundary, qdd not within it of any switch time. ``chunk``
+    samples at a time (memory)."""
+    boundaries, switches = sampler.boundaries(), sampler.switches()
+    worst = [0.0, 0.0, 0.0]
+    where = [0, 0, 0]
+    for lo in range(0, len(t), chunk):
+        sl = slice(lo, lo + chunk)
+        tt = t[sl]
+        got = sampler(tt)
+        keep = (np.ones(len(tt), dtype=bool), ~_near(tt, boundaries, REPRODUCE_SWITCH_S),
+                ~_near(tt, switches, REPRODUCE_SWITCH_S))
+        for k, (a, b) in enumerate(zip(got, (q[sl], qd[sl], qdd[sl]))):
+            e = np.where(keep[k], np.abs(a - b).max(axis=1), 0.0)
+            i = int(np.argmax(e))
+            if e[i] > worst[k]:
+                worst[k], where[k] = float(e[i]), lo + i
+    return (worst[0], worst[1], worst[2]), (where[0], where[1], where[2])
 
 
 __all__ = ["ConstAccelPath", "LAW_DIGITS", "MotionError", "MotionSampler", "REPRODUCE_SWITCH_S", "REPRODUCE_TOL",
