@@ -134,6 +134,9 @@ def test_shared_instants_and_waits(workcell) -> None:
       "gridpoints": [0.0, 0.5, 1.0], "velocities": [0.0, 0.0, 0.0], "duration_s": 1.0},
      r"segments\[0\]\.motion: toppra: .*never two zeros in a row"),
     ({"law": "hold", "duration_s": 1.0}, r"segments\[0\]\.motion: 'q'"),
+    ({"law": "feed", "path": {"s": [0.0, 1.0], "q": [[0.0] * 6, [0.1] * 6], "spline": "natural"},
+      "feed_mm_s": 5.0, "ramp_mm_s2": 1.0, "ramp_in": True, "ramp_out": False},
+     r"segments\[0\]\.motion: feed: its ramps need 12.5 mm, longer than the path's 1 mm"),
 ])
 def test_a_broken_law_is_refused_by_segment(law: dict, message: str) -> None:
     with pytest.raises(MotionError, match=message):

@@ -367,7 +367,8 @@ class ToppraLaw(_Block):
 
 
 class RuckigLaw(_Block):
-    """Ruckig's rest-to-rest move of these inputs, computed again by Ruckig."""
+    """Ruckig's rest-to-rest move of these inputs (at rest at both ends; Ruckig's defaults
+    otherwise), computed again by Ruckig; ``ruckig_version``: the Ruckig that computed it."""
 
     law: Literal["ruckig"]
     q_start: Joint6
@@ -378,6 +379,7 @@ class RuckigLaw(_Block):
     synchronization: Literal["time", "phase"]
     minimum_duration_s: NonNeg | None
     duration_s: NonNeg
+    ruckig_version: str | None = None
 
 
 class StretchedLaw(_Block):

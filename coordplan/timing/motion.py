@@ -24,6 +24,7 @@ rounding's effect (``REPRODUCE_TOL``, tested on every reference job).
 
 from __future__ import annotations
 
+import importlib.metadata
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -51,14 +52,24 @@ LAW_DIGITS = 9
 #: [rad/s^2]) (assumption: 1000x the file's 1e-9 rounding, which the laws' numbers share;
 #: measured on the reference jobs: below 1e-8 rad, 1e-7 rad/s; see REPRODUCE_SWITCH_S for qdd).
 REPRODUCE_TOL = (1e-6, 1e-6, 1e-4)
-#: A sample within this of a time where the law's velocity jumps (a segment boundary) or its
-#: acceleration does (also TOPP-RA's grid points, a ramp's ends) may hold either side's value: that
-#: quantity is not compared there [s] (assumption: 10x the file's 1e-9 s rounding of times).
+#: A sample within this of a segment boundary, where the velocity may jump, may hold either side's
+#: velocity: qd is not compared there [s] (assumption: 10x the file's 1e-9 s rounding of times).
 REPRODUCE_SWITCH_S = 1e-8
+#: A sample within this of an instant where the law's acceleration may jump (a boundary, TOPP-RA's
+#: grid points, a ramp's ends, a chain's joins) may hold either side's acceleration: qdd is not
+#: compared there [s] (assumption: TOPP-RA's grid times add up the 1e-9 rounding of the grid and
+#: its path speeds; an independent review measured drifts of 3e-8 s; 1e-6 s leaves room and
+#: skips 0.1 s of an 8000 s plan with 1e5 grid points).
+REPRODUCE_ACCEL_SWITCH_S = 1e-6
 #: Samples compared at a time (assumption: ~60 MB of temporaries, as the clearance checks' chunks).
 REPRODUCE_CHUNK_SAMPLES = 200_000
 #: A time this close below a segment's end is its end [s] (round-off of the file's times).
 END_EPS_S = 1e-12
+
+
+#: The Ruckig that computes a Ruckig law (written with it: another version may compute a move that
+#: differs in the last digits; the export's check against the samples says whether it matters).
+RUCKIG_VERSION = importlib.metadata.version("ruckig")
 
 
 class MotionError(CoordplanError):
@@ -104,7 +115,7 @@ def describe(piece: object) -> dict[str, Any]:
                 "max_velocity_rad_s": _r(i.max_velocity), "max_acceleration_rad_s2": _r(i.max_acceleration),
                 "max_jerk_rad_s3": _r(i.max_jerk), "synchronization": "phase" if i.straight else "time",
                 "minimum_duration_s": None if i.minimum_duration is None else _r(i.minimum_duration),
-                "duration_s": _r(piece.duration)}
+                "duration_s": _r(piece.duration), "ruckig_version": RUCKIG_VERSION}
     if isinstance(piece, Stretched):
         return {"law": "stretched", "inner": describe(piece.inner), "duration_s": _r(piece.duration)}
     raise MotionError(f"a piece of kind {type(piece).__name__} has no motion law")
@@ -164,8 +175,12 @@ def rebuild(law: Mapping[str, Any]) -> Any:
         path = _joint_path(law["path"])
         if law["ramp_mm_s2"] is None:
             return ConstantFeed(path, float(law["feed_mm_s"]))
-        return RampedFeed(path, float(law["feed_mm_s"]), float(law["ramp_mm_s2"]), bool(law["ramp_in"]),
-                          bool(law["ramp_out"]))
+        piece = RampedFeed(path, float(law["feed_mm_s"]), float(law["ramp_mm_s2"]), bool(law["ramp_in"]),
+                           bool(law["ramp_out"]))
+        ramps = (int(piece.ramp_in) + int(piece.ramp_out)) * 0.5 * piece.v * piece.ramp_time
+        if ramps > path.length:
+            raise MotionError(f"feed: its ramps need {ramps:.6g} mm, longer than the path's {path.length:.6g} mm")
+        return piece
     if kind == "hold":
         return Hold(np.asarray(law["q"], dtype=float), float(law["duration_s"]))
     if kind == "chain":
@@ -292,8 +307,8 @@ def reproduction_error(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd:
     """Largest |difference| between the sampler and stored samples, for q, qd and qdd, and the
     sample index of each. At an instant where a quantity may jump the stored sample may hold
     either side's value (times are rounded to 1e-9 s): qd is not compared within
-    REPRODUCE_SWITCH_S of a segment boundary, qdd not within it of any switch time. ``chunk``
-    samples at a time (memory)."""
+    REPRODUCE_SWITCH_S of a segment boundary, qdd not within REPRODUCE_ACCEL_SWITCH_S of any
+    switch time. ``chunk`` samples at a time (memory)."""
     boundaries, switches = sampler.boundaries(), sampler.switches()
     worst = [0.0, 0.0, 0.0]
     where = [0, 0, 0]
@@ -302,7 +317,7 @@ def reproduction_error(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd:
         tt = t[sl]
         got = sampler(tt)
         keep = (np.ones(len(tt), dtype=bool), ~_near(tt, boundaries, REPRODUCE_SWITCH_S),
-                ~_near(tt, switches, REPRODUCE_SWITCH_S))
+                ~_near(tt, switches, REPRODUCE_ACCEL_SWITCH_S))
         for k, (a, b) in enumerate(zip(got, (q[sl], qd[sl], qdd[sl]))):
             e = np.where(keep[k], np.abs(a - b).max(axis=1), 0.0)
             i = int(np.argmax(e))
@@ -311,5 +326,6 @@ def reproduction_error(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd:
     return (worst[0], worst[1], worst[2]), (where[0], where[1], where[2])
 
 
-__all__ = ["ConstAccelPath", "LAW_DIGITS", "MotionError", "MotionSampler", "REPRODUCE_SWITCH_S", "REPRODUCE_TOL",
+__all__ = ["ConstAccelPath", "LAW_DIGITS", "MotionError", "MotionSampler", "REPRODUCE_ACCEL_SWITCH_S",
+           "REPRODUCE_SWITCH_S", "REPRODUCE_TOL", "RUCKIG_VERSION",
            "TimedLaw", "describe", "motion_sampler", "rebuild", "reproduction_error", "switch_times"]
