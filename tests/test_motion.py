@@ -134,6 +134,10 @@ def test_shared_instants_and_waits(workcell) -> None:
       "gridpoints": [0.0, 0.5, 1.0], "velocities": [0.0, 0.0, 0.0], "duration_s": 1.0},
      r"segments\[0\]\.motion: toppra: .*never two zeros in a row"),
     ({"law": "hold", "duration_s": 1.0}, r"segments\[0\]\.motion: 'q'"),
+    ({"law": "stretched", "duration_s": 0.0, "inner": {
+        "law": "toppra", "path": {"s": [0.0, 1.0], "q": [[0.0] * 6, [0.1] * 6], "spline": "natural"},
+        "gridpoints": [0.0, 1.0], "velocities": [0.0, 1.0], "duration_s": 2.0}},
+     r"segments\[0\]\.motion: stretched: duration_s = 0.0 .* must be > 0"),
     ({"law": "feed", "path": {"s": [0.0, 1.0], "q": [[0.0] * 6, [0.1] * 6], "spline": "natural"},
       "feed_mm_s": 5.0, "ramp_mm_s2": 1.0, "ramp_in": True, "ramp_out": False},
      r"segments\[0\]\.motion: feed: its ramps need 12.5 mm, longer than the path's 1 mm"),
@@ -189,3 +193,29 @@ def test_the_planners_checks_hold_its_laws_to_its_samples(m3_fast) -> None:
     rows = tuple(dataclasses.replace(r, motion=law) if k == k0 else r for k, r in enumerate(traj.segments))
     bad = laws_reproduce(dataclasses.replace(traj, segments=rows))
     assert bad and bad[0].what == f"segments[{k0}].motion", bad
+
+
+def test_a_ruckig_law_ruckig_cannot_compute_is_refused_in_one_line() -> None:
+    """A minimum duration beyond Ruckig's numerical limits: Ruckig returns a result code its Python
+    enum does not list; the refusal names the segment and says what the code means."""
+    law = {"law": "ruckig", "q_start": [0.0] * 6, "q_end": [0.1] * 6, "max_velocity_rad_s": [1.0] * 6,
+           "max_acceleration_rad_s2": [1.0] * 6, "max_jerk_rad_s3": [10.0] * 6, "synchronization": "time",
+           "minimum_duration_s": 1e12, "duration_s": 1.0}
+    with pytest.raises(MotionError, match=r"segments\[0\]\.motion: Ruckig: the trajectory's duration exceeds"):
+        motion_sampler([(0.0, 1.0, law)])
+
+
+def test_a_law_that_computes_nan_is_as_far_off_as_can_be() -> None:
+    """NaN compares false with every tolerance: a law computing NaN must not pass for one that
+    reproduces the samples."""
+    from coordplan.timing.motion import MotionSampler, TimedLaw
+
+    class NanPiece:
+        duration = 1.0
+
+        def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            return tuple(np.full((len(t), 6), np.nan) for _ in range(3))  # type: ignore[return-value]
+
+    t = np.linspace(0.0, 1.0, 11)
+    err, _ = reproduction_error(MotionSampler([TimedLaw(0.0, 1.0, NanPiece())]), t, *(np.zeros((11, 6)),) * 3)
+    assert err[0] == np.inf

@@ -387,7 +387,7 @@ class StretchedLaw(_Block):
 
     law: Literal["stretched"]
     inner: Annotated[ToppraLaw | RuckigLaw, Field(discriminator="law")]
-    duration_s: NonNeg
+    duration_s: Pos
 
 
 class ChainLaw(_Block):

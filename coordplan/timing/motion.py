@@ -205,9 +205,13 @@ def rebuild(law: Mapping[str, Any]) -> Any:
         try:
             return ruckig_solve(inputs)
         except CoordplanError as exc:
-            raise MotionError(f"ruckig: {exc}") from None
+            raise MotionError(str(exc)) from None  # "Ruckig: why"
     if kind == "stretched":
-        return Stretched(rebuild(law["inner"]), float(law["duration_s"]))
+        inner, duration = rebuild(law["inner"]), float(law["duration_s"])
+        if not (duration > 0 and inner.duration > 0):
+            raise MotionError(f"stretched: duration_s = {duration!r} and its inner motion's {inner.duration!r} s "
+                              "must be > 0")
+        return Stretched(inner, duration)
     raise MotionError(f"law = {kind!r}: unknown (feed, hold, chain, toppra, ruckig, stretched)")
 
 
@@ -319,7 +323,8 @@ def reproduction_error(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd:
         keep = (np.ones(len(tt), dtype=bool), ~_near(tt, boundaries, REPRODUCE_SWITCH_S),
                 ~_near(tt, switches, REPRODUCE_ACCEL_SWITCH_S))
         for k, (a, b) in enumerate(zip(got, (q[sl], qd[sl], qdd[sl]))):
-            e = np.where(keep[k], np.abs(a - b).max(axis=1), 0.0)
+            d = np.abs(a - b).max(axis=1)
+            e = np.where(keep[k], np.where(np.isnan(d), np.inf, d), 0.0)  # NaN: as far off as can be
             i = int(np.argmax(e))
             if e[i] > worst[k]:
                 worst[k], where[k] = float(e[i]), lo + i

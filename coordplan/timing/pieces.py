@@ -314,6 +314,8 @@ RUCKIG_ERRORS = {
     ruckig.Result.ErrorSynchronizationCalculation: "synchronisation failed",
     ruckig.Result.ErrorPositionalLimits: "positional limits violated",
 }
+#: Ruckig's result codes that its Python enum does not list (ruckig's result.hpp).
+RUCKIG_UNLISTED = {"-101": "the trajectory's duration exceeds Ruckig's numerical limits (result -101)"}
 
 
 @dataclass
@@ -385,6 +387,9 @@ def ruckig_solve(inputs: RuckigInputs) -> RuckigMove:
         res = otg.calculate(inp, traj)
     except RuntimeError as exc:  # ruckig raises on invalid input in some builds
         raise SolverError("Ruckig", str(exc)) from None
+    except ValueError as exc:  # a result code its Python enum lacks ("-101 is not a valid Result")
+        code = str(exc).split(" ", 1)[0]
+        raise SolverError("Ruckig", RUCKIG_UNLISTED.get(code, f"result {code}")) from None
     if res in RUCKIG_ERRORS:
         raise SolverError("Ruckig", RUCKIG_ERRORS[res])
     return RuckigMove(traj, float(traj.duration), inputs)
