@@ -237,3 +237,56 @@ def test_a_plan_without_laws_resamples_its_samples(planned: Path, tmp_path: Path
     assert all(s.motion is None for s in plan.segments or [])
     back = read_csv(out.read_text())
     assert (np.abs(back.qdd) <= np.asarray(plan.robot.acceleration_limits) * (1 + LIMIT_SLACK)).all()
+
+
+def test_a_law_that_wanders_between_samples_is_refused(planned: Path) -> None:
+    """A law may reproduce every 4 ms sample and still wander between two of them; the resampled
+    motion is held to the samples' cubic interpolant there (BETWEEN_SAMPLES_RAD): a 1e-4 rad
+    detour at one instant between two samples is named by segment and time."""
+    from dataclasses import replace
+
+    from coordplan.export.from_plan import BETWEEN_SAMPLES_RAD, check_between_samples, motion_of
+    from coordplan.export.model import ExportError
+    from coordplan.export.resample import resample_trajectory
+
+    plan = load_plan(planned)
+    old = trajectory_from_plan(plan)
+    laws = motion_of(plan, old)
+    assert laws is not None
+    new = resample_trajectory(old, 1000.0, laws)
+    check_between_samples(new, old, laws.velocity_jumps)  # the plan's own laws pass
+    stroke = next(s for s in old.segments if s.kind == "stroke")
+    i = int(np.searchsorted(new.t, stroke.start_s + 0.5 * (stroke.end_s - stroke.start_s)))
+    assert not np.any(np.abs(old.t - new.t[i]) < 1e-6)  # between two stored samples
+    q = new.q.copy()
+    q[i, 3] += 2 * BETWEEN_SAMPLES_RAD
+    bad = replace(new, q=q)
+    k = old.segments.index(stroke)
+    with pytest.raises(ExportError, match=rf"segments\[{k}\]\.motion: between the plan's samples: q .* at t = "):
+        check_between_samples(bad, old, laws.velocity_jumps)
+
+
+def test_a_plan_with_one_law_missing_is_refused_when_resampling(planned: Path, tmp_path: Path) -> None:
+    def edit(p: dict) -> None:
+        del p["segments"][3]["motion"]
+
+    path = _edited(planned, tmp_path, edit)
+    r = _cli("export", str(path), "--format", "csv", "--rate-hz", "125", "--out", str(tmp_path / "x.csv"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    line = r.stderr.strip()
+    assert "\n" not in line and "segments[3].motion: missing, while" in line, line
+
+
+def test_an_absurd_law_number_is_refused_by_the_model(planned: Path, tmp_path: Path) -> None:
+    """1e300 overflowed the law's evaluation (a traceback); the model bounds every law number."""
+    plan = json.loads(planned.read_text())
+    k = next(i for i, s in enumerate(plan["segments"]) if s["motion"]["law"] == "chain")
+
+    def edit(p: dict) -> None:
+        p["segments"][k]["motion"]["parts"][0]["feed_mm_s"] = 1e300
+
+    path = _edited(planned, tmp_path, edit)
+    r = _cli("export", str(path), "--format", "csv", "--rate-hz", "125", "--out", str(tmp_path / "x.csv"))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    line = r.stderr.strip()
+    assert "\n" not in line and f"segments.{k}.motion.chain.parts.0.feed.feed_mm_s" in line, line

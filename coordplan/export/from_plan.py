@@ -14,7 +14,6 @@ from dataclasses import replace
 import numpy as np
 
 from coordplan.export.model import NO_VALUE, URDF_JOINT_NAMES, ExportError, ExportSegment, ExportTrajectory
-from coordplan.export.resample import Sampler
 from coordplan.plan.model import PlanFile
 from coordplan.violation import Violation
 
@@ -73,21 +72,53 @@ def trajectory_from_plan(plan: PlanFile) -> ExportTrajectory:
                             source_problem=plan.problem.path, coordplan_version=plan.coordplan_version or "")
 
 
-def motion_of(plan: PlanFile, traj: ExportTrajectory, source: str | None = None) -> Sampler | None:
+#: A resampled motion against the cubic interpolant of the stored samples (positions from (q, qd)
+#: at the two samples around each new instant) [rad]: a law that reproduces every sample but
+#: wanders between two of them is refused (assumption: a motion within the acceleration limit a
+#: lies within a h^2 / 8 of the interpolant, 10.5 rad/s^2 x (4 ms)^2 / 8 = 2.1e-5 rad for the NS16;
+#: measured on four reference jobs at 1000 Hz: up to 8.2e-6 rad).
+BETWEEN_SAMPLES_RAD = 5e-5
+#: The same for velocities [rad/s], outside the 4 ms intervals holding a velocity jump (a segment
+#: boundary, a stroke's bottom), where the interpolant cannot follow (assumption; measured up to
+#: 2.4e-3 rad/s, across TOPP-RA's acceleration switches).
+BETWEEN_SAMPLES_RAD_S = 1e-2
+
+
+class PlanMotion:
+    """The plan's own motion at the export's times (``sample``), from its segments' motion laws,
+    and the export-time instants where its velocity may jump (``velocity_jumps`` [s])."""
+
+    def __init__(self, sampler: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]], t0: float,
+                 velocity_jumps: np.ndarray):
+        self._sampler, self._t0 = sampler, t0
+        self.velocity_jumps = velocity_jumps - t0
+
+    def __call__(self, tt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self._sampler(np.asarray(tt, dtype=float) + self._t0)
+
+
+def motion_of(plan: PlanFile, traj: ExportTrajectory, source: str | None = None) -> PlanMotion | None:
     """The plan's own motion at ``traj``'s times, rebuilt from its segments' motion laws
     (coordplan/timing/motion.py), once it is shown to reproduce every one of ``traj``'s samples;
     None for a plan whose segments hold no laws (format 3 and hand-made plans: the exports then
     interpolate the samples, ``bounded_sampler``).
 
     Raises:
-        ExportError: a law that cannot be rebuilt, or motion that departs from the stored samples
-            by more than REPRODUCE_TOL (the segment, the quantity and the time named).
+        ExportError: a law missing where the other segments have theirs, a law that cannot be
+            rebuilt, or motion that departs from the stored samples by more than REPRODUCE_TOL (the
+            segment, the quantity and the time named).
     """
     from coordplan.timing.motion import REPRODUCE_TOL, MotionError, motion_sampler, reproduction_error
 
     segs = plan.segments or []
-    if not segs or any(s.motion is None for s in segs) or len(segs) != len(traj.segments):
+    missing = [k for k, s in enumerate(segs) if s.motion is None]
+    if not segs or len(missing) == len(segs):
         return None
+    if missing:
+        raise ExportError(f"segments[{missing[0]}].motion", NO_VALUE,
+                          f"missing, while {len(segs) - len(missing)} other segments have theirs", source=source)
+    if len(segs) != len(traj.segments):  # pragma: no cover - trajectory_from_plan keeps one per segment
+        raise ExportError("segments", NO_VALUE, "do not match the trajectory's", source=source)
     t0 = float(plan.samples()["t"][0])
     try:
         ms = motion_sampler([(e.start_s + t0, e.end_s + t0, s.motion.model_dump())  # type: ignore[union-attr]
@@ -98,16 +129,43 @@ def motion_of(plan: PlanFile, traj: ExportTrajectory, source: str | None = None)
     err, idx = reproduction_error(ms, traj.t + t0, traj.q, traj.qd, traj.qdd)
     for what, e, i, tol, unit in zip(("q", "qd", "qdd"), err, idx, REPRODUCE_TOL, ("rad", "rad/s", "rad/s^2")):
         if e > tol:
-            k = int(np.clip(np.searchsorted([x.start_s for x in traj.segments], traj.t[i], side="right") - 1,
-                            0, len(segs) - 1))
-            raise ExportError(f"segments[{k}].motion", NO_VALUE,
+            raise ExportError(_segment_at(traj, float(traj.t[i])), NO_VALUE,
                               f"does not reproduce the plan's samples: {what} off by {e:.3g} {unit} at "
                               f"t = {traj.t[i] + t0:.6f} s (more than {tol:g})", source=source)
+    return PlanMotion(ms, t0, ms.velocity_jumps())
 
-    def sample(tt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return ms(np.asarray(tt, dtype=float) + t0)
 
-    return sample
+def _segment_at(traj: ExportTrajectory, t: float) -> str:
+    starts = [x.start_s for x in traj.segments]
+    k = int(np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(starts) - 1))
+    return f"segments[{k}].motion"
+
+
+def check_between_samples(new: ExportTrajectory, old: ExportTrajectory, jumps: np.ndarray,
+                          source: str | None = None) -> None:
+    """``new`` (resampled from the laws) against the cubic interpolant of ``old``'s samples at
+    ``new``'s times: positions within BETWEEN_SAMPLES_RAD everywhere, velocities within
+    BETWEEN_SAMPLES_RAD_S outside the sample intervals holding a velocity jump (``jumps`` [s]).
+
+    Raises:
+        ExportError: the first instant off, naming its segment.
+    """
+    from coordplan.export.resample import bounded_sampler
+
+    interp = bounded_sampler(old.t, old.q, old.qd, old.qdd,
+                             breaks=[x for s in old.segments for x in (s.start_s, s.end_s)])
+    q, qd, _ = interp(new.t)
+    i = np.clip(np.searchsorted(old.t, new.t, side="right") - 1, 0, len(old.t) - 2)
+    k = np.clip(np.searchsorted(jumps, old.t[i] - SNAP_S), 0, max(len(jumps) - 1, 0))
+    near_jump = (jumps[k] <= old.t[i + 1] + SNAP_S) if len(jumps) else np.zeros(len(new.t), dtype=bool)
+    dq = np.abs(new.q - q).max(axis=1)
+    dqd = np.where(near_jump, 0.0, np.abs(new.qd - qd).max(axis=1))
+    for what, d, tol, unit in (("q", dq, BETWEEN_SAMPLES_RAD, "rad"), ("qd", dqd, BETWEEN_SAMPLES_RAD_S, "rad/s")):
+        j = int(np.argmax(d))
+        if d[j] > tol:
+            raise ExportError(_segment_at(old, float(new.t[j])), NO_VALUE,
+                              f"between the plan's samples: {what} {d[j]:.3g} {unit} off them at "
+                              f"t = {new.t[j]:.6f} s (more than {tol:g})", source=source)
 
 
 def _xyz(p: list[float]) -> tuple[float, float, float]:
@@ -176,7 +234,11 @@ def export_plan(plan: PlanFile, format: str, rate_hz: float | None = None, rate_
             raise ExportError("plan", NO_VALUE, f"not valid, not exported: {bad[0]}{more}", source=source)
     traj = trajectory_from_plan(plan)
     if rate_hz is not None:
-        traj = resample_trajectory(traj, rate_hz, motion_of(plan, traj, source))
+        laws = motion_of(plan, traj, source)
+        new = resample_trajectory(traj, rate_hz, laws)
+        if laws is not None:
+            check_between_samples(new, traj, laws.velocity_jumps, source)
+        traj = new
         over = check_against_limits(traj, plan)
         if over:
             more = f" (and {len(over) - 1} more)" if len(over) > 1 else ""
@@ -185,4 +247,5 @@ def export_plan(plan: PlanFile, format: str, rate_hz: float | None = None, rate_
     return writers[format](traj), traj
 
 
-__all__ = ["FORMATS", "LIMIT_SLACK", "check_against_limits", "export_plan", "motion_of", "trajectory_from_plan"]
+__all__ = ["FORMATS", "LIMIT_SLACK", "PlanMotion", "check_against_limits", "check_between_samples", "export_plan",
+           "motion_of", "trajectory_from_plan"]

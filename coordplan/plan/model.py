@@ -326,12 +326,27 @@ class FixtureInfo(_Block):
     head_height_mm: NonNeg
 
 
+#: Plausibility bounds of a motion law's numbers (assumption: far beyond any drilling cell's; a
+#: law claiming more was edited or damaged, and 1e300 overflows its evaluation): a feed [mm/s], a
+#: ramp's path acceleration [mm/s^2], TOPP-RA's path speed du/dt [1/s], a joint angle [rad], a
+#: duration [s] (above a year), the shortest stretched duration [s].
+MAX_LAW_FEED_MM_S = 1e4
+MAX_LAW_RAMP_MM_S2 = 1e6
+MAX_LAW_PATH_SPEED_PER_S = 1e6
+MAX_LAW_ANGLE_RAD = 100.0
+MAX_LAW_DURATION_S = 1e8
+MIN_LAW_STRETCHED_S = 1e-6
+LawAngle = Annotated[float, Field(ge=-MAX_LAW_ANGLE_RAD, le=MAX_LAW_ANGLE_RAD)]
+LawJoints = Annotated[list[LawAngle], Len(6, 6)]
+LawDuration = Annotated[float, Field(ge=0, le=MAX_LAW_DURATION_S)]
+
+
 class JointPathLaw(_Block):
     """A joint path q(s): the cubic spline through configurations ``q`` at arc lengths ``s`` (TCP
     arc length [mm] along a stroke or transfer; joint-space arc length [rad] along a home move)."""
 
-    s: Annotated[list[float], Len(2)]
-    q: Annotated[list[Joint6], Len(2)]
+    s: Annotated[list[Annotated[float, Field(ge=-1e9, le=1e9)]], Len(2)]
+    q: Annotated[list[LawJoints], Len(2)]
     spline: Literal["not-a-knot", "natural"]
 
 
@@ -341,18 +356,24 @@ class FeedLaw(_Block):
 
     law: Literal["feed"]
     path: JointPathLaw
-    feed_mm_s: Pos
-    ramp_mm_s2: Pos | None
+    feed_mm_s: Annotated[float, Field(gt=0, le=MAX_LAW_FEED_MM_S)]
+    ramp_mm_s2: Annotated[float, Field(gt=0, le=MAX_LAW_RAMP_MM_S2)] | None
     ramp_in: bool
     ramp_out: bool
+
+    @model_validator(mode="after")
+    def _ramps_named(self) -> FeedLaw:
+        if self.ramp_mm_s2 is None and (self.ramp_in or self.ramp_out):
+            raise ValueError("ramp_in or ramp_out is true but ramp_mm_s2 is null (no ramp acceleration)")
+        return self
 
 
 class HoldLaw(_Block):
     """Standing at ``q`` for ``duration_s``."""
 
     law: Literal["hold"]
-    q: Joint6
-    duration_s: NonNeg
+    q: LawJoints
+    duration_s: LawDuration
 
 
 class ToppraLaw(_Block):
@@ -361,9 +382,9 @@ class ToppraLaw(_Block):
 
     law: Literal["toppra"]
     path: JointPathLaw
-    gridpoints: Annotated[list[float], Len(2)]
-    velocities: Annotated[list[NonNeg], Len(2)]
-    duration_s: NonNeg
+    gridpoints: Annotated[list[Annotated[float, Field(ge=0, le=1)]], Len(2)]
+    velocities: Annotated[list[Annotated[float, Field(ge=0, le=MAX_LAW_PATH_SPEED_PER_S)]], Len(2)]
+    duration_s: LawDuration
 
 
 class RuckigLaw(_Block):
@@ -371,14 +392,14 @@ class RuckigLaw(_Block):
     otherwise), computed again by Ruckig; ``ruckig_version``: the Ruckig that computed it."""
 
     law: Literal["ruckig"]
-    q_start: Joint6
-    q_end: Joint6
+    q_start: LawJoints
+    q_end: LawJoints
     max_velocity_rad_s: Annotated[list[Speed], Len(6, 6)]
     max_acceleration_rad_s2: Annotated[list[Acceleration], Len(6, 6)]
     max_jerk_rad_s3: Annotated[list[Jerk], Len(6, 6)]
     synchronization: Literal["time", "phase"]
-    minimum_duration_s: NonNeg | None
-    duration_s: NonNeg
+    minimum_duration_s: LawDuration | None
+    duration_s: LawDuration
     ruckig_version: str | None = None
 
 
@@ -387,7 +408,7 @@ class StretchedLaw(_Block):
 
     law: Literal["stretched"]
     inner: Annotated[ToppraLaw | RuckigLaw, Field(discriminator="law")]
-    duration_s: Pos
+    duration_s: Annotated[float, Field(ge=MIN_LAW_STRETCHED_S, le=MAX_LAW_DURATION_S)]
 
 
 class ChainLaw(_Block):

@@ -277,6 +277,18 @@ class MotionSampler:
         starts and stops)."""
         return np.unique(np.asarray([x for law in self.laws for x in (law.start_s, law.end_s)], dtype=float))
 
+    def velocity_jumps(self) -> np.ndarray:
+        """Absolute times where the velocity may jump [s]: segment boundaries and a chain's joins
+        (a stroke's bottom, the paper's instant stop and reversal)."""
+        out = list(self.boundaries())
+        for law in self.laws:
+            if isinstance(law.piece, Chain):
+                t0 = law.start_s
+                for part in law.piece.parts[:-1]:
+                    t0 += part.duration
+                    out.append(t0)
+        return np.unique(np.asarray(out, dtype=float))
+
     def switches(self) -> np.ndarray:
         """Absolute times where the acceleration may jump (segment ends and every law's own) [s]."""
         out = [x for law in self.laws for x in [law.start_s, law.end_s]
@@ -294,7 +306,7 @@ def motion_sampler(segments: list[tuple[float, float, Mapping[str, Any]]]) -> Mo
     for k, (start, end, law) in enumerate(segments):
         try:
             laws.append(TimedLaw(float(start), float(end), rebuild(law)))
-        except (MotionError, KeyError, TypeError, ValueError) as exc:
+        except (MotionError, KeyError, TypeError, ValueError, ArithmeticError) as exc:
             raise MotionError(f"segments[{k}].motion: {exc}") from None
     return MotionSampler(laws)
 
@@ -319,7 +331,8 @@ def reproduction_error(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd:
     for lo in range(0, len(t), chunk):
         sl = slice(lo, lo + chunk)
         tt = t[sl]
-        got = sampler(tt)
+        with np.errstate(all="ignore"):  # a law's overflow shows as a non-finite difference
+            got = sampler(tt)
         keep = (np.ones(len(tt), dtype=bool), ~_near(tt, boundaries, REPRODUCE_SWITCH_S),
                 ~_near(tt, switches, REPRODUCE_ACCEL_SWITCH_S))
         for k, (a, b) in enumerate(zip(got, (q[sl], qd[sl], qdd[sl]))):

@@ -385,8 +385,8 @@ def ruckig_solve(inputs: RuckigInputs) -> RuckigMove:
     traj = ruckig.Trajectory(n)
     try:
         res = otg.calculate(inp, traj)
-    except RuntimeError as exc:  # ruckig raises on invalid input in some builds
-        raise SolverError("Ruckig", str(exc)) from None
+    except (RuntimeError, getattr(ruckig, "RuckigError", RuntimeError)) as exc:  # invalid input, in some builds
+        raise SolverError("Ruckig", " ".join(str(exc).split(" input:")[0].split())) from None  # not its input dump
     except ValueError as exc:  # a result code its Python enum lacks ("-101 is not a valid Result")
         code = str(exc).split(" ", 1)[0]
         raise SolverError("Ruckig", RUCKIG_UNLISTED.get(code, f"result {code}")) from None
