@@ -75,8 +75,8 @@ def trajectory_from_plan(plan: PlanFile) -> ExportTrajectory:
 #: A resampled motion against the cubic interpolant of the stored samples (positions from (q, qd)
 #: at the two samples around each new instant) [rad]: a law that reproduces every sample but
 #: wanders between two of them is refused (assumption: a motion within the acceleration limit a
-#: lies within a h^2 / 8 of the interpolant, 10.5 rad/s^2 x (4 ms)^2 / 8 = 2.1e-5 rad for the NS16;
-#: measured on four reference jobs at 1000 Hz: up to 8.2e-6 rad).
+#: departs from the interpolant by about a h^2 / 8, 10.5 rad/s^2 x (4 ms)^2 / 8 = 2.1e-5 rad for the
+#: NS16, a rough bound; measured on four reference jobs at 1000 Hz: up to 8.2e-6 rad).
 BETWEEN_SAMPLES_RAD = 5e-5
 #: The same for velocities [rad/s], outside the 4 ms intervals holding a velocity jump (a segment
 #: boundary, a stroke's bottom), where the interpolant cannot follow (assumption; measured up to
