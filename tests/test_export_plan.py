@@ -254,7 +254,7 @@ def test_a_law_that_wanders_between_samples_is_refused(planned: Path) -> None:
     laws = motion_of(plan, old)
     assert laws is not None
     new = resample_trajectory(old, 1000.0, laws)
-    check_between_samples(new, old, laws.velocity_jumps)  # the plan's own laws pass
+    check_between_samples(new, old, laws)  # the plan's own laws pass
     stroke = next(s for s in old.segments if s.kind == "stroke")
     i = int(np.searchsorted(new.t, stroke.start_s + 0.5 * (stroke.end_s - stroke.start_s)))
     assert not np.any(np.abs(old.t - new.t[i]) < 1e-6)  # between two stored samples
@@ -263,7 +263,7 @@ def test_a_law_that_wanders_between_samples_is_refused(planned: Path) -> None:
     bad = replace(new, q=q)
     k = old.segments.index(stroke)
     with pytest.raises(ExportError, match=rf"segments\[{k}\]\.motion: between the plan's samples: q .* at t = "):
-        check_between_samples(bad, old, laws.velocity_jumps)
+        check_between_samples(bad, old, laws)
 
 
 def test_a_plan_with_one_law_missing_is_refused_when_resampling(planned: Path, tmp_path: Path) -> None:

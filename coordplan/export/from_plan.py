@@ -10,12 +10,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from coordplan.export.model import NO_VALUE, URDF_JOINT_NAMES, ExportError, ExportSegment, ExportTrajectory
 from coordplan.plan.model import PlanFile
 from coordplan.violation import Violation
+
+if TYPE_CHECKING:
+    from coordplan.timing.motion import MotionSampler
 
 #: Slack on the joint limits for a resampled trajectory [fraction of the limit] (assumption: the
 #: same 1e-3 the validator allows on joint speeds, plan/validate.py).
@@ -88,13 +92,16 @@ class PlanMotion:
     """The plan's own motion at the export's times (``sample``), from its segments' motion laws,
     and the export-time instants where its velocity may jump (``velocity_jumps`` [s])."""
 
-    def __init__(self, sampler: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]], t0: float,
-                 velocity_jumps: np.ndarray):
+    def __init__(self, sampler: MotionSampler, t0: float):
         self._sampler, self._t0 = sampler, t0
-        self.velocity_jumps = velocity_jumps - t0
+        self.velocity_jumps = sampler.velocity_jumps() - t0
 
     def __call__(self, tt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self._sampler(np.asarray(tt, dtype=float) + self._t0)
+
+    def segment_at(self, t: float) -> str:
+        """The field of the segment owning export time ``t`` [s]: ``segments[k].motion``."""
+        return f"segments[{int(self._sampler.segment_at(np.array([t + self._t0]))[0])}].motion"
 
 
 def motion_of(plan: PlanFile, traj: ExportTrajectory, source: str | None = None) -> PlanMotion | None:
@@ -108,7 +115,7 @@ def motion_of(plan: PlanFile, traj: ExportTrajectory, source: str | None = None)
             rebuilt, or motion that departs from the stored samples by more than REPRODUCE_TOL (the
             segment, the quantity and the time named).
     """
-    from coordplan.timing.motion import REPRODUCE_TOL, MotionError, motion_sampler, reproduction_error
+    from coordplan.timing.motion import MotionError, departures, motion_sampler
 
     segs = plan.segments or []
     missing = [k for k, s in enumerate(segs) if s.motion is None]
@@ -117,8 +124,6 @@ def motion_of(plan: PlanFile, traj: ExportTrajectory, source: str | None = None)
     if missing:
         raise ExportError(f"segments[{missing[0]}].motion", NO_VALUE,
                           f"missing, while {len(segs) - len(missing)} other segments have theirs", source=source)
-    if len(segs) != len(traj.segments):  # pragma: no cover - trajectory_from_plan keeps one per segment
-        raise ExportError("segments", NO_VALUE, "do not match the trajectory's", source=source)
     t0 = float(plan.samples()["t"][0])
     try:
         ms = motion_sampler([(e.start_s + t0, e.end_s + t0, s.motion.model_dump())  # type: ignore[union-attr]
@@ -126,26 +131,18 @@ def motion_of(plan: PlanFile, traj: ExportTrajectory, source: str | None = None)
     except MotionError as exc:
         field, _, reason = str(exc).partition(": ")  # "segments[k].motion: why"
         raise ExportError(field, NO_VALUE, reason, source=source) from None
-    err, idx = reproduction_error(ms, traj.t + t0, traj.q, traj.qd, traj.qdd)
-    for what, e, i, tol, unit in zip(("q", "qd", "qdd"), err, idx, REPRODUCE_TOL, ("rad", "rad/s", "rad/s^2")):
-        if e > tol:
-            raise ExportError(_segment_at(traj, float(traj.t[i])), NO_VALUE,
-                              f"does not reproduce the plan's samples: {what} off by {e:.3g} {unit} at "
-                              f"t = {traj.t[i] + t0:.6f} s (more than {tol:g})", source=source)
-    return PlanMotion(ms, t0, ms.velocity_jumps())
+    for d in departures(ms, traj.t + t0, traj.q, traj.qd, traj.qdd)[:1]:
+        raise ExportError(f"segments[{d.segment}].motion", NO_VALUE,
+                          f"does not reproduce the plan's samples: {d.quantity} off by {d.error:.3g} {d.unit} at "
+                          f"t = {d.time_s:.6f} s (more than {d.tolerance:g})", source=source)
+    return PlanMotion(ms, t0)
 
 
-def _segment_at(traj: ExportTrajectory, t: float) -> str:
-    starts = [x.start_s for x in traj.segments]
-    k = int(np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(starts) - 1))
-    return f"segments[{k}].motion"
-
-
-def check_between_samples(new: ExportTrajectory, old: ExportTrajectory, jumps: np.ndarray,
+def check_between_samples(new: ExportTrajectory, old: ExportTrajectory, laws: PlanMotion,
                           source: str | None = None) -> None:
-    """``new`` (resampled from the laws) against the cubic interpolant of ``old``'s samples at
+    """``new`` (resampled from ``laws``) against the cubic interpolant of ``old``'s samples at
     ``new``'s times: positions within BETWEEN_SAMPLES_RAD everywhere, velocities within
-    BETWEEN_SAMPLES_RAD_S outside the sample intervals holding a velocity jump (``jumps`` [s]).
+    BETWEEN_SAMPLES_RAD_S outside the sample intervals holding one of the laws' velocity jumps.
 
     Raises:
         ExportError: the first instant off, naming its segment.
@@ -155,6 +152,7 @@ def check_between_samples(new: ExportTrajectory, old: ExportTrajectory, jumps: n
     interp = bounded_sampler(old.t, old.q, old.qd, old.qdd,
                              breaks=[x for s in old.segments for x in (s.start_s, s.end_s)])
     q, qd, _ = interp(new.t)
+    jumps = laws.velocity_jumps
     i = np.clip(np.searchsorted(old.t, new.t, side="right") - 1, 0, len(old.t) - 2)
     k = np.clip(np.searchsorted(jumps, old.t[i] - SNAP_S), 0, max(len(jumps) - 1, 0))
     near_jump = (jumps[k] <= old.t[i + 1] + SNAP_S) if len(jumps) else np.zeros(len(new.t), dtype=bool)
@@ -163,7 +161,7 @@ def check_between_samples(new: ExportTrajectory, old: ExportTrajectory, jumps: n
     for what, d, tol, unit in (("q", dq, BETWEEN_SAMPLES_RAD, "rad"), ("qd", dqd, BETWEEN_SAMPLES_RAD_S, "rad/s")):
         j = int(np.argmax(d))
         if d[j] > tol:
-            raise ExportError(_segment_at(old, float(new.t[j])), NO_VALUE,
+            raise ExportError(laws.segment_at(float(new.t[j])), NO_VALUE,
                               f"between the plan's samples: {what} {d[j]:.3g} {unit} off them at "
                               f"t = {new.t[j]:.6f} s (more than {tol:g})", source=source)
 
@@ -237,7 +235,7 @@ def export_plan(plan: PlanFile, format: str, rate_hz: float | None = None, rate_
         laws = motion_of(plan, traj, source)
         new = resample_trajectory(traj, rate_hz, laws)
         if laws is not None:
-            check_between_samples(new, traj, laws.velocity_jumps, source)
+            check_between_samples(new, traj, laws, source)
         traj = new
         over = check_against_limits(traj, plan)
         if over:

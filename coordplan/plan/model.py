@@ -329,13 +329,14 @@ class FixtureInfo(_Block):
 #: Plausibility bounds of a motion law's numbers (assumption: far beyond any drilling cell's; a
 #: law claiming more was edited or damaged, and 1e300 overflows its evaluation): a feed [mm/s], a
 #: ramp's path acceleration [mm/s^2], TOPP-RA's path speed du/dt [1/s], a joint angle [rad], a
-#: duration [s] (above a year), the shortest stretched duration [s].
+#: duration [s] (above a year), the shortest stretched duration [s], a path's arc length [mm or rad].
 MAX_LAW_FEED_MM_S = 1e4
 MAX_LAW_RAMP_MM_S2 = 1e6
 MAX_LAW_PATH_SPEED_PER_S = 1e6
 MAX_LAW_ANGLE_RAD = 100.0
 MAX_LAW_DURATION_S = 1e8
 MIN_LAW_STRETCHED_S = 1e-6
+MAX_LAW_ARC_LENGTH = 1e9
 LawAngle = Annotated[float, Field(ge=-MAX_LAW_ANGLE_RAD, le=MAX_LAW_ANGLE_RAD)]
 LawJoints = Annotated[list[LawAngle], Len(6, 6)]
 LawDuration = Annotated[float, Field(ge=0, le=MAX_LAW_DURATION_S)]
@@ -345,7 +346,7 @@ class JointPathLaw(_Block):
     """A joint path q(s): the cubic spline through configurations ``q`` at arc lengths ``s`` (TCP
     arc length [mm] along a stroke or transfer; joint-space arc length [rad] along a home move)."""
 
-    s: Annotated[list[Annotated[float, Field(ge=-1e9, le=1e9)]], Len(2)]
+    s: Annotated[list[Annotated[float, Field(ge=-MAX_LAW_ARC_LENGTH, le=MAX_LAW_ARC_LENGTH)]], Len(2)]
     q: Annotated[list[LawJoints], Len(2)]
     spline: Literal["not-a-knot", "natural"]
 

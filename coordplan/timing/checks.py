@@ -12,7 +12,7 @@ from coordplan.manipulator.result import PathResult
 from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.problem.job import Problem
 from coordplan.timing.clearance import CHUNK_SAMPLES, ClearanceCheck, thinned
-from coordplan.timing.motion import REPRODUCE_TOL, MotionError, motion_sampler, reproduction_error
+from coordplan.timing.motion import MotionError, departures, motion_sampler
 from coordplan.timing.robot import RobotTiming
 from coordplan.timing.settings import Mode, TimingSettings
 from coordplan.timing.trajectory import SAMPLE_DIGITS, Trajectory
@@ -197,11 +197,6 @@ def laws_reproduce(traj: Trajectory) -> list[Violation]:
                              for r in rows])
     except MotionError as exc:
         return [Violation(None, "segments", str(exc))]
-    err, idx = reproduction_error(ms, traj.t, traj.q, traj.qd, traj.qdd)
-    out = []
-    for what, e, i, tol, unit in zip(("q", "qd", "qdd"), err, idx, REPRODUCE_TOL, ("rad", "rad/s", "rad/s^2")):
-        if e > tol:
-            k = int(traj.segment_of[i]) if traj.segment_of[i] >= 0 else int(np.searchsorted(ms.starts, traj.t[i]) - 1)
-            out.append(Violation(float(traj.t[i]), f"segments[{k}].motion",
-                                 f"{what} off the samples by {e:.3g} {unit} (more than {tol:g})"))
-    return out
+    return [Violation(d.time_s, f"segments[{d.segment}].motion",
+                      f"{d.quantity} off the samples by {d.error:.3g} {d.unit} (more than {d.tolerance:g})")
+            for d in departures(ms, traj.t, traj.q, traj.qd, traj.qdd)]

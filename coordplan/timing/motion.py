@@ -33,7 +33,7 @@ import numpy as np
 import toppra as ta
 
 from coordplan.errors import CoordplanError
-from coordplan.timing.paths import JointPath
+from coordplan.timing.paths import JointPath, spline_end_condition
 from coordplan.timing.pieces import (
     Chain,
     ConstantFeed,
@@ -43,6 +43,7 @@ from coordplan.timing.pieces import (
     RuckigMove,
     Stretched,
     ToppraPath,
+    grid_times,
     ruckig_solve,
 )
 
@@ -82,7 +83,7 @@ def _r(a: Any) -> Any:
 
 
 def _path(p: JointPath) -> dict[str, Any]:
-    return {"s": _r(p.s), "q": _r(p.q), "spline": "not-a-knot" if len(p.s) > 3 else "natural"}
+    return {"s": _r(p.s), "q": _r(p.q), "spline": spline_end_condition(len(p.s))}
 
 
 def describe(piece: object) -> dict[str, Any]:
@@ -121,7 +122,6 @@ def describe(piece: object) -> dict[str, Any]:
     raise MotionError(f"a piece of kind {type(piece).__name__} has no motion law")
 
 
-@dataclass(frozen=True)
 class ConstAccelPath:
     """TOPP-RA's ``ParametrizeConstAccel`` evaluated with numpy: q(u(t)) with u'' constant between
     grid points (same formulas; TOPP-RA's evaluates one time at a time in Python).
@@ -130,23 +130,19 @@ class ConstAccelPath:
         path: q(u), u in [0, 1].
         u: Grid points [-].
         ud: Path speed at each [1/s].
+        times: When each grid point is reached [s].
     """
 
-    path: ta.SplineInterpolator
-    u: np.ndarray
-    ud: np.ndarray
-
-    @property
-    def times(self) -> np.ndarray:
-        """Time of each grid point [s]."""
-        return np.concatenate([[0.0], np.cumsum(2 * np.diff(self.u) / (self.ud[:-1] + self.ud[1:]))])
+    def __init__(self, path: ta.SplineInterpolator, u: np.ndarray, ud: np.ndarray):
+        self.path, self.u, self.ud = path, u, ud
+        self.times = grid_times(u, ud)
+        self._udd = 0.5 * np.diff(ud**2) / np.diff(u)
 
     def __call__(self, t: np.ndarray, order: int = 0) -> np.ndarray:
-        ts = self.times
-        udd = 0.5 * np.diff(self.ud**2) / np.diff(self.u)
+        udd = self._udd
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        k = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(udd) - 1)
-        dt = t - ts[k]
+        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(udd) - 1)
+        dt = t - self.times[k]
         u = self.u[k] + dt * self.ud[k] + 0.5 * dt**2 * udd[k]
         if order == 0:
             return np.asarray(self.path(u))
@@ -219,16 +215,12 @@ def switch_times(piece: Any) -> list[float]:
     """Local times [s] where ``piece``'s acceleration may jump (its parts' joins, TOPP-RA's grid
     points, a ramp's ends)."""
     if isinstance(piece, Chain):
-        out, t0 = [], 0.0
-        for p in piece.parts:
-            out += [t0 + x for x in switch_times(p)] + [t0, t0 + p.duration]
-            t0 += p.duration
-        return out
+        starts = piece.starts()
+        return starts + [t0 + x for t0, p in zip(starts, piece.parts) for x in switch_times(p)]
     if isinstance(piece, RampedFeed):
         return [piece.ramp_time, piece.duration - piece.ramp_time]
     if isinstance(piece, ToppraPath) and piece.gridpoints is not None and piece.velocities is not None:
-        u, ud = piece.gridpoints, piece.velocities
-        return np.concatenate([[0.0], np.cumsum(2 * np.diff(u) / (ud[:-1] + ud[1:]))]).tolist()
+        return grid_times(piece.gridpoints, piece.velocities).tolist()
     if isinstance(piece, Stretched):
         k = piece.duration / piece.inner.duration
         return [k * x for x in switch_times(piece.inner)]
@@ -256,9 +248,13 @@ class MotionSampler:
         self.laws = laws
         self.starts = np.array([x.start_s for x in laws])
 
+    def segment_at(self, t: np.ndarray) -> np.ndarray:
+        """The segment owning each time: the last one started at or before it."""
+        return np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.laws) - 1)
+
     def __call__(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        owner = np.clip(np.searchsorted(self.starts, t, side="right") - 1, 0, len(self.laws) - 1)
+        owner = self.segment_at(t)
         q, qd, qdd = (np.zeros((len(t), 6)) for _ in range(3))
         order = np.argsort(owner, kind="stable")
         ks, first = np.unique(owner[order], return_index=True)
@@ -280,14 +276,8 @@ class MotionSampler:
     def velocity_jumps(self) -> np.ndarray:
         """Absolute times where the velocity may jump [s]: segment boundaries and a chain's joins
         (a stroke's bottom, the paper's instant stop and reversal)."""
-        out = list(self.boundaries())
-        for law in self.laws:
-            if isinstance(law.piece, Chain):
-                t0 = law.start_s
-                for part in law.piece.parts[:-1]:
-                    t0 += part.duration
-                    out.append(t0)
-        return np.unique(np.asarray(out, dtype=float))
+        joins = [law.start_s + x for law in self.laws if isinstance(law.piece, Chain) for x in law.piece.starts()]
+        return np.unique(np.concatenate([self.boundaries(), np.asarray(joins, dtype=float)]))
 
     def switches(self) -> np.ndarray:
         """Absolute times where the acceleration may jump (segment ends and every law's own) [s]."""
@@ -344,6 +334,29 @@ def reproduction_error(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd:
     return (worst[0], worst[1], worst[2]), (where[0], where[1], where[2])
 
 
-__all__ = ["ConstAccelPath", "LAW_DIGITS", "MotionError", "MotionSampler", "REPRODUCE_ACCEL_SWITCH_S",
+@dataclass(frozen=True)
+class Departure:
+    """Where a sampler departs from stored samples beyond REPRODUCE_TOL: the segment, the quantity
+    (q, qd, qdd), by how much, its unit and tolerance, and when [s]."""
+
+    segment: int
+    quantity: str
+    error: float
+    unit: str
+    tolerance: float
+    time_s: float
+
+
+def departures(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+               ) -> list[Departure]:
+    """Each quantity whose largest difference from the stored samples (``reproduction_error``)
+    exceeds REPRODUCE_TOL."""
+    err, idx = reproduction_error(sampler, t, q, qd, qdd)
+    return [Departure(int(sampler.segment_at(np.array([t[i]]))[0]), what, e, unit, tol, float(t[i]))
+            for what, e, i, tol, unit in zip(("q", "qd", "qdd"), err, idx, REPRODUCE_TOL, ("rad", "rad/s", "rad/s^2"))
+            if e > tol]
+
+
+__all__ = ["Departure", "departures", "ConstAccelPath", "LAW_DIGITS", "MotionError", "MotionSampler", "REPRODUCE_ACCEL_SWITCH_S",
            "REPRODUCE_SWITCH_S", "REPRODUCE_TOL", "RUCKIG_VERSION",
            "TimedLaw", "describe", "motion_sampler", "rebuild", "reproduction_error", "switch_times"]

@@ -11,6 +11,12 @@ import toppra as ta
 from coordplan.manipulator.waypoints import Segment, Waypoints, segment_waypoints
 
 
+def spline_end_condition(points: int) -> str:
+    """scipy's end condition for a cubic spline through ``points`` points: not-a-knot needs 4; with
+    2 or 3 the natural spline is the line or parabola through them."""
+    return "not-a-knot" if points > 3 else "natural"
+
+
 @dataclass(frozen=True)
 class JointPath:
     """q(s) through waypoint configurations, s the TCP arc length from the segment start [mm] (or,
@@ -36,8 +42,7 @@ class JointPath:
     def unit_spline(self) -> ta.SplineInterpolator:
         """The same path over u = s / length in [0, 1]: TOPP-RA is numerically happy with path
         speeds of order one (its internal caps assume so), not with mm/s over 100 mm paths."""
-        bc = "not-a-knot" if len(self.s) > 3 else "natural"
-        return ta.SplineInterpolator(self.s / self.length, self.q, bc_type=bc)
+        return ta.SplineInterpolator(self.s / self.length, self.q, bc_type=spline_end_condition(len(self.s)))
 
 
 def joint_path(wps: Waypoints, Q: np.ndarray, seg: Segment, reverse: bool = False) -> JointPath:
@@ -48,9 +53,7 @@ def joint_path(wps: Waypoints, Q: np.ndarray, seg: Segment, reverse: bool = Fals
     pts = wps.positions[idx]
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     q = Q[idx]
-    # not-a-knot needs 4 points; with 2 or 3 the natural spline is the line or parabola through them.
-    bc = "not-a-knot" if len(idx) > 3 else "natural"
-    return JointPath(s, q, ta.SplineInterpolator(s, q, bc_type=bc), tuple(idx))
+    return JointPath(s, q, ta.SplineInterpolator(s, q, bc_type=spline_end_condition(len(idx))), tuple(idx))
 
 
 def configuration_path(Q: np.ndarray) -> JointPath:
@@ -58,5 +61,4 @@ def configuration_path(Q: np.ndarray) -> JointPath:
     (for the home moves, which have no TCP line)."""
     Q = np.asarray(Q, dtype=float)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(Q, axis=0), axis=1))])
-    bc = "not-a-knot" if len(Q) > 3 else "natural"
-    return JointPath(s, Q, ta.SplineInterpolator(s, Q, bc_type=bc), ())
+    return JointPath(s, Q, ta.SplineInterpolator(s, Q, bc_type=spline_end_condition(len(Q))), ())

@@ -133,15 +133,21 @@ class Chain:
     def duration(self) -> float:
         return float(sum(p.duration for p in self.parts))
 
+    def starts(self) -> list[float]:
+        """Each part's start, then the chain's end [s] (local time)."""
+        out = [0.0]
+        for p in self.parts:
+            out.append(out[-1] + p.duration)
+        return out
+
     def _split(self, t: np.ndarray) -> Iterator[tuple[Any, np.ndarray, np.ndarray]]:  # (part, mask, local times)
-        start = 0.0
+        starts = self.starts()
         for i, p in enumerate(self.parts):
-            end = start + p.duration
+            start, end = starts[i], starts[i + 1]
             last = i == len(self.parts) - 1
             m = (t >= start) & ((t <= end) if last else (t < end))
             if m.any():
                 yield p, m, t[m] - start
-            start = end
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -157,6 +163,12 @@ class Chain:
         for p, m, tl in self._split(t):
             out[m] = p.cruising(tl)
         return out
+
+
+def grid_times(u: np.ndarray, ud: np.ndarray) -> np.ndarray:
+    """When TOPP-RA's constant-acceleration parametrisation reaches each grid point u [s], from the
+    path speeds ud [1/s] there (its ``ParametrizeConstAccel``)."""
+    return np.concatenate([[0.0], np.cumsum(2 * np.diff(u) / (ud[:-1] + ud[1:]))])
 
 
 @dataclass
@@ -395,6 +407,6 @@ def ruckig_solve(inputs: RuckigInputs) -> RuckigMove:
     return RuckigMove(traj, float(traj.duration), inputs)
 
 
-__all__ = ["Chain", "ConstantFeed", "Hold", "RampedFeed", "RuckigInputs", "RuckigMove", "Sampler", "Stretched",
+__all__ = ["Chain", "ConstantFeed", "grid_times", "Hold", "RampedFeed", "RuckigInputs", "RuckigMove", "Sampler", "Stretched",
            "ToppraPath", "ruckig_move", "ruckig_solve",
            "toppra_instance", "toppra_move"]
