@@ -34,6 +34,7 @@ chromium:
 test: $(STAMP) chromium
 	$(BIN)/ruff check coordplan tests benchmarks problems examples
 	$(BIN)/mypy
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 clean:

@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from coordplan.errors import CoordplanError  # noqa: E402
-from coordplan.plan import PlanSettings, make_plan  # noqa: E402
+from coordplan.pipeline import PlanSettings, make_plan  # noqa: E402
 from coordplan.problem import load_problem  # noqa: E402
 from coordplan.report.tables import markdown_table  # noqa: E402
 from coordplan.timing import Mode, TimingSettings  # noqa: E402

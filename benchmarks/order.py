@@ -23,8 +23,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from coordplan.errors import CoordplanError  # noqa: E402
-from coordplan.plan import PlanSettings, make_plan  # noqa: E402
-from coordplan.plan.order import OrderSettings  # noqa: E402
+from coordplan.pipeline import PlanSettings, make_plan  # noqa: E402
+from coordplan.pipeline.order import OrderSettings  # noqa: E402
 from coordplan.problem import Order, Problem, load_problem  # noqa: E402
 from coordplan.sequence import SequenceMethod, SequenceSettings  # noqa: E402
 from coordplan.timing import Mode, TimingSettings  # noqa: E402

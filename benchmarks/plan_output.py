@@ -22,8 +22,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from coordplan.plan import PlanSettings, make_plan, write_plan  # noqa: E402
-from coordplan.plan.io import dumps, split_timings, trajectory_csv  # noqa: E402
+from coordplan.pipeline import PlanSettings, make_plan  # noqa: E402
+from coordplan.planfile import write_plan  # noqa: E402
+from coordplan.planfile.io import dumps, split_timings, trajectory_csv  # noqa: E402
 from coordplan.problem import load_problem  # noqa: E402
 from coordplan.timing import Mode, TimingSettings  # noqa: E402
 

@@ -24,8 +24,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from coordplan.manipulator import solve_path  # noqa: E402
-from coordplan.plan import PlanSettings, make_plan  # noqa: E402
-from coordplan.plan.order import order_problem  # noqa: E402
+from coordplan.pipeline import PlanSettings, make_plan  # noqa: E402
+from coordplan.pipeline.order import order_problem  # noqa: E402
 from coordplan.problem import Hole, Job, Problem, load_problem  # noqa: E402
 from coordplan.report.tables import markdown_table  # noqa: E402
 from coordplan.timing import Mode, TimingSettings  # noqa: E402

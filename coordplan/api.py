@@ -8,10 +8,10 @@
     assert coordplan.validate("out/plan.json") == []
     yaml_text = p.export("ros2", rate_hz=125.0)
 
-``coordplan.plan`` is the ``coordplan.plan`` package made callable (coordplan/plan/__init__.py);
-type checkers see a module there, so type-checked code calls ``coordplan.api.plan`` (the same
-function). Everything here is a thin layer over the stages (coordplan.plan.make_plan, write_plan,
-load_plan, validate_plan, coordplan.export); the command line does the same.
+``coordplan.plan`` is this module's plain function, re-exported by the package. Everything here is
+a thin layer over the stages (coordplan.pipeline.make_plan, coordplan.planfile.write_plan and
+load_plan, coordplan.validator.validate_plan, coordplan.export); the command line does the same.
+The module itself imports nothing heavy: each call imports the stages it needs.
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from coordplan.plan.assemble import PlanBundle
-    from coordplan.plan.model import PlanFile
+    from coordplan.pipeline.assemble import PlanBundle
+    from coordplan.planfile.model import PlanFile
     from coordplan.problem import Problem
     from coordplan.violation import Violation
 
@@ -36,7 +36,7 @@ class Plan:
     this process.
 
     Attributes:
-        model: The plan (coordplan.plan.model.PlanFile, docs/plan_format.md): ``plan.model.robot.home``,
+        model: The plan (coordplan.planfile.model.PlanFile, docs/plan_format.md): ``plan.model.robot.home``,
             ``plan.model.supports[0].head_position``; its samples as numpy arrays in
             ``plan.model.robot.trajectory`` (t, q, qd, qdd).
         bundle: Every stage's result (path, timing, fixture, schedule) when planned here; None
@@ -84,14 +84,14 @@ class Plan:
 
     def write(self, out_dir: str | Path, csv: bool = False) -> list[Path]:
         """Write plan.json, trajectory.npz, timings.json (and trajectory.csv with ``csv``) into ``out_dir``."""
-        from coordplan.plan.io import write_plan
+        from coordplan.planfile.io import write_plan
 
         return write_plan(Path(out_dir), self.model, {"total_s": self.wall_time_s} if self.wall_time_s else None,
                           csv=csv, packed=self.bundle.packed if self.bundle is not None and self.bundle.plan is self.model else None)
 
     def validate(self) -> list[Violation]:
         """Re-check the plan independently (the validator of ``coordplan validate``)."""
-        from coordplan.plan.validate import validate_plan
+        from coordplan.validator import validate_plan
 
         return validate_plan(self.model)
 
@@ -138,7 +138,7 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
         InfeasibleError, SolverError: the job cannot be planned (naming the hole or constraint).
     """
     from coordplan.fixture.settings import FixtureSettings
-    from coordplan.plan import PlanSettings, make_plan
+    from coordplan.pipeline import PlanSettings, make_plan
     from coordplan.problem import Order, load_problem
     from coordplan.timing.settings import Mode, TimingSettings
 
@@ -162,7 +162,7 @@ def load_plan(path: str | Path) -> Plan:
     Raises:
         PlanFileError: missing, truncated, edited or not a plan file (naming the field).
     """
-    from coordplan.plan.io import load_plan as _load
+    from coordplan.planfile.io import load_plan as _load
 
     return Plan(_load(Path(path)), None, Path(path))
 
@@ -170,7 +170,7 @@ def load_plan(path: str | Path) -> Plan:
 def validate(plan: Plan | PlanFile | dict[str, Any] | str | Path) -> list[Violation]:
     """Every violation of a plan (a Plan, the typed model, a plan dict, or a plan.json path); empty
     when valid. A dict that does not fit the plan format gives one violation naming the field."""
-    from coordplan.plan.validate import validate_plan
+    from coordplan.validator import validate_plan
 
     if isinstance(plan, (str, Path)):
         plan = load_plan(plan)

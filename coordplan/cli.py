@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 from coordplan.errors import CoordplanError
 
 if TYPE_CHECKING:
-    from coordplan.plan.model import FixtureSchedule, PlanFile
+    from coordplan.planfile.model import FixtureSchedule, PlanFile
     from coordplan.problem.job import Problem
 
 EXIT_OK = 0
@@ -126,7 +126,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     else:
         problem = _load(args)
         if not args.no_screen:
-            from coordplan.plan.screen import screen
+            from coordplan.pipeline.screen import screen
 
             screen(problem)
         print(summary(problem))
@@ -161,6 +161,8 @@ def _schedule_note(fs: FixtureSchedule | None) -> str:
 
 
 def _summary_lines(plan: PlanFile, timings: dict[str, float]) -> list[str]:
+    from coordplan.planfile.bounds import bounds_line
+
     diag = plan.diagnostics
     fx = diag.fixture
     nlp = diag.nlp
@@ -175,8 +177,8 @@ def _summary_lines(plan: PlanFile, timings: dict[str, float]) -> list[str]:
         f"nlp       {nlp.status} in {nlp.iterations} iterations, {nlp.waypoints} waypoints, "
         f"residual {nlp.max_position_residual_mm or 0.0:.1e} mm",
         f"time plan {tp.solved} {tp.status}" + _schedule_note(tp.fixture_schedule),
-        f"bound     makespan >= {diag.lower_bound_s or 0.0:.2f} s (gap {100 * (diag.lower_bound_gap or 0.0):.1f} %; "
-        + (f"order: {diag.order.order}, {diag.order.method})" if diag.order is not None else "order unknown)"),
+        f"bound     {bounds_line(plan)}",
+        "order     " + (f"{diag.order.order}, {diag.order.method}" if diag.order is not None else "unknown"),
         f"solvers   {stage} (s)",
     ]
 
@@ -187,7 +189,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
     from coordplan.errors import CoordplanError as _CE
     from coordplan.fixture.settings import FixtureSettings
-    from coordplan.plan import PlanSettings, make_plan, write_diagnostics, write_plan
+    from coordplan.pipeline import PlanSettings, make_plan
+    from coordplan.planfile import write_diagnostics, write_plan
     from coordplan.problem import Order
     from coordplan.timing.settings import Mode, TimingSettings
 
@@ -234,7 +237,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     """Re-check a plan file independently; print every violation."""
-    from coordplan.plan import load_plan, validate_plan
+    from coordplan.planfile import load_plan
+    from coordplan.validator import validate_plan
 
     plan = load_plan(args.plan)
     violations = validate_plan(plan)
@@ -251,7 +255,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     """Write a plan's robot motion for a controller: ROS 2 JointTrajectory YAML, COMAU PDL2 or CSV."""
     from coordplan.atomic import write_atomic
     from coordplan.export.from_plan import export_plan
-    from coordplan.plan import load_plan
+    from coordplan.planfile import load_plan
 
     text, traj = export_plan(load_plan(args.plan), args.format, args.rate_hz, "--rate-hz", str(args.plan))
     write_atomic(args.out, text)
@@ -305,8 +309,14 @@ def cmd_bench(args: argparse.Namespace) -> int:
     (out / "machine.json").write_text(_json.dumps(info, indent=1) + "\n")
     text = summarise(rows, info, plot=out / "scaling.png")
     (out / "summary.md").write_text(text)
+    if args.page is not None:
+        from coordplan.atomic import write_atomic
+        from coordplan.bench.page import page_text
+
+        command = "coordplan bench " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "coordplan bench"
+        write_atomic(args.page, page_text(rows, info, command, plot=args.page.with_name("scaling.png")))
     if not args.quiet:
-        print(f"wrote {results} and {out / 'summary.md'}")
+        print(f"wrote {results} and {out / 'summary.md'}" + (f" and {args.page}" if args.page is not None else ""))
     return EXIT_OK
 
 
@@ -398,6 +408,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "fixture.agents, path.eta_deg (repeatable)")
     p.add_argument("--out", type=Path, default=Path("benchmarks/results"), help="output folder")
     p.add_argument("--force", action="store_true", help="measure again rows already in the CSV")
+    p.add_argument("--page", type=Path, default=None, metavar="FILE",
+                   help="also write the whole benchmark page (docs/benchmarks.md) from this run's rows")
     p.add_argument("--executor", choices=["local", "dask"], default="local")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (default: start a local cluster)")
     p.add_argument("--workers", type=int, default=2, help="workers of the local Dask cluster")

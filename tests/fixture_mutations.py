@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from coordplan.plan.model import SheetInfo
-from coordplan.plan.validate_collision import surface_height
+from coordplan.planfile.model import SheetInfo
+from coordplan.validator.surface import surface_height
 
 Plan = dict[str, Any]
 
@@ -47,8 +47,8 @@ BASE_PLANS = [("paper_sparse", "fast", 0.004), ("paper_sparse", "paper", 0.008),
 def _generated(name: str, mode: str, period: float) -> Plan:
     from conftest import PROBLEMS
 
-    from coordplan.plan import PlanSettings, make_plan
-    from coordplan.plan.io import split_timings
+    from coordplan.pipeline import PlanSettings, make_plan
+    from coordplan.planfile.io import split_timings
     from coordplan.problem import load_problem
     from coordplan.timing import Mode, TimingSettings
 

@@ -22,10 +22,11 @@ from coordplan.kinematics.pinocchio_model import body_placements, geometry_model
 from coordplan.kinematics.urdf import collision_model_from_urdf, model_from_urdf, to_urdf
 from coordplan.manipulator import PathSettings
 from coordplan.manipulator.nlp import POSE_ROWS, surface_key, waypoint_constraint
-from coordplan.plan import PlanSettings, make_plan, validate_plan
-from coordplan.plan.io import split_timings
+from coordplan.pipeline import PlanSettings, make_plan
+from coordplan.planfile.io import split_timings
 from coordplan.problem import Hole, Job, Problem, load_problem, load_workcell
 from coordplan.timing import Mode, TimingSettings
+from coordplan.validator import validate_plan
 
 
 @pytest.fixture(scope="module")
@@ -215,14 +216,16 @@ def test_validator_bounds_never_exceed_coal(m3_fast) -> None:
     """The validator skips coal where its vectorised lower bound is above the clearance: on
     random placements of every body near every kind of obstacle of a real plan, the bound is at
     most coal's exact distance."""
-    from coordplan.plan import validate_collision as vc
-    from coordplan.plan.model import PlanFile
+    from coordplan.planfile.model import PlanFile
+    from coordplan.validator import collision as vc
+    from coordplan.validator import geometry as vg
+    from coordplan.validator import obstacles as vo
 
     _, plan = m3_fast
     typed = PlanFile.model_validate(plan)
     rng = np.random.default_rng(21)
     bodies = [b for b in vc._bodies(typed.robot) if b.frame >= 1]
-    obstacles = vc._sheet_obstacles(typed) + vc._bench_obstacles(typed) + vc._fixture_obstacles(typed)
+    obstacles = vo.sheet_obstacles(typed) + vo.bench_obstacles(typed) + vo.fixture_obstacles(typed)
     kinds: dict[str, Any] = {}
     for ob in obstacles:
         kinds.setdefault(ob.name.split(" ")[0], ob)
@@ -247,7 +250,7 @@ def test_validator_bounds_never_exceed_coal(m3_fast) -> None:
             shape = vc._shape(body)
             for k in range(n):
                 res.clear()
-                d = coal.distance(shape, vc._placement(a[k], b[k]), ob.shape, ob.placement, req, res)
+                d = coal.distance(shape, vg.segment_placement(a[k], b[k]), ob.shape, ob.placement, req, res)
                 if d > 0.0:  # coal reports penetration depth differently; only clear pairs matter
                     assert bound[k] <= d + tol.CLEARANCE_BOUND_MM, (body.name, ob.name, bound[k], d)
 
@@ -257,8 +260,11 @@ def test_validator_minimum_is_coal_minimum_over_every_sample(m3_fast, monkeypatc
     coal's distance from each arm body to the sheet computed at every sample: on the 500 samples
     around the plan's tightest spot, in chunks of 120 (so that the bound prunes across chunks; the
     brute force costs ~25 ms a sample)."""
-    from coordplan.plan import validate_collision as vc
-    from coordplan.plan.model import PlanFile
+    from coordplan.planfile.model import PlanFile
+    from coordplan.validator import chain as vch
+    from coordplan.validator import collision as vc
+    from coordplan.validator import geometry as vg
+    from coordplan.validator import obstacles as vo
 
     _, plan = m3_fast
     typed = PlanFile.model_validate(plan)
@@ -268,8 +274,8 @@ def test_validator_minimum_is_coal_minimum_over_every_sample(m3_fast, monkeypatc
     t, Q = t[k0:k0 + 500], Q[k0:k0 + 500]
     monkeypatch.setattr(vc, "CHUNK", 120)
     _, report = vc.check_collisions(typed, t, Q, lambda *a: a)
-    F = vc._frames(typed.robot, Q)
-    sheet = vc._sheet_obstacles(typed)
+    F = vch.dh_frames(typed.robot, Q)
+    sheet = vo.sheet_obstacles(typed)
     req, res = coal.DistanceRequest(), coal.DistanceResult()
     brute = math.inf
     for body in vc._bodies(typed.robot):
@@ -280,7 +286,7 @@ def test_validator_minimum_is_coal_minimum_over_every_sample(m3_fast, monkeypatc
         for k in range(len(t)):
             for ob in sheet:
                 res.clear()
-                brute = min(brute, coal.distance(shape, vc._placement(a[k], b[k]), ob.shape, ob.placement, req, res))
+                brute = min(brute, coal.distance(shape, vg.segment_placement(a[k], b[k]), ob.shape, ob.placement, req, res))
     assert report.minimum == pytest.approx(brute, abs=vc.REPORT_TOL_MM + vc.REPORT_TOL_MARGIN * (brute - plan["collision"]["clearance_mm"]))
 
 
@@ -333,7 +339,7 @@ def test_wrist_folded_into_the_upper_arm_is_rejected(m3_fast) -> None:
 
 def test_a_hole_no_pose_reaches_collision_free_is_refused_by_name(workcell) -> None:
     """A hole in the far corner of the default sheet: the refusal names the hole and the body."""
-    from coordplan.plan.screen import screen
+    from coordplan.pipeline.screen import screen
 
     pr = Problem(workcell, Job("corner", (Hole("C1", 660.0, 1690.0),)))
     with pytest.raises(InfeasibleError, match=r"^hole C1: (no collision-free pose: the \w[\w ]* would be|out of)"):

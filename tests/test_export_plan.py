@@ -12,7 +12,7 @@ from conftest import cli_plan, run_cli
 
 from coordplan.export import read_csv, read_pdl2, read_ros2_yaml
 from coordplan.export.from_plan import LIMIT_SLACK, check_against_limits, trajectory_from_plan
-from coordplan.plan import load_plan
+from coordplan.planfile import load_plan
 
 #: ROS 2 round trip [rad]: the issue's bar.
 ROS_RAD = 1e-6
@@ -133,7 +133,7 @@ def test_a_resampling_over_the_limits_is_refused_by_name(planned: Path, tmp_path
 def test_export_refuses_a_plan_without_velocities(planned: Path, tmp_path: Path) -> None:
     plan = load_plan(planned).to_dict()
     tr = plan["robot"]["trajectory"]
-    from coordplan.plan.io import dumps
+    from coordplan.planfile.io import dumps
 
     plan["robot"]["trajectory"] = {"t": tr["t"], "q": tr["q"]}
     (tmp_path / "plan.json").write_text(dumps(plan))

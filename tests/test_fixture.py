@@ -348,9 +348,10 @@ def test_pkm_rotation_stays_in_its_range() -> None:
 def test_the_plan_file_says_when_a_move_fell_back() -> None:
     """Through make_plan: the base move that fell back is marked ``planned_by: dijkstra
     (fallback)`` in the plan, counted and noted in its diagnostics, and the plan is valid."""
-    from coordplan.plan import PlanSettings, make_plan, validate_plan
-    from coordplan.plan.io import split_timings
+    from coordplan.pipeline import PlanSettings, make_plan
+    from coordplan.planfile.io import split_timings
     from coordplan.timing import Mode, TimingSettings
+    from coordplan.validator import validate_plan
 
     pr = load_problem(JOBS[0].parent / "mrroc_50x100.toml")
     b = make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST), schedule="turn",

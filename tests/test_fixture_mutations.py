@@ -13,7 +13,7 @@ import functools
 import fixture_mutations as fm
 import pytest
 
-from coordplan.plan.validate_fixture import RULES, check_fixture
+from coordplan.validator import RULES, check_fixture
 
 #: The issue asks for at least 40 single-rule breaks.
 MIN_MUTATIONS = 40

@@ -1,4 +1,4 @@
-"""The fixture-aware order search (issue 15, coordplan/plan/fixture_order.py): its neighbourhood,
+"""The fixture-aware order search (issue 15, coordplan/pipeline/fixture_order.py): its neighbourhood,
 its robot-time estimate, its determinism, and the target on paper_sparse's shuffled copy."""
 
 from __future__ import annotations
@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from coordplan.errors import ProblemError
-from coordplan.plan import PlanSettings, make_plan
-from coordplan.plan.fixture_order import neighbours, robot_segments, robot_times, search_order
-from coordplan.plan.io import write_plan
-from coordplan.plan.order import FixtureSearchSettings, order_problem
+from coordplan.pipeline import PlanSettings, make_plan
+from coordplan.pipeline.fixture_order import neighbours, robot_segments, robot_times, search_order
+from coordplan.pipeline.order import FixtureSearchSettings, order_problem
+from coordplan.planfile.io import write_plan
 from coordplan.problem import Order, Problem, load_problem
 from coordplan.timing import Mode, TimingSettings
 

@@ -146,7 +146,7 @@ def test_a_turn_by_turn_refusal_is_planned_globally(monkeypatch) -> None:  # noq
     """When turn by turn refuses the order (injected), the global schedule plans that same order
     alone; the plan is valid and records the refusal it replaced."""
     from coordplan.api import plan
-    from coordplan.plan import assemble
+    from coordplan.pipeline import assemble
 
     def refuse(problem, settings, **kw):  # noqa: ANN001, ANN003, ANN202
         raise InfeasibleError(f"support for hole {problem.job.holes[0].id}: injected", culprits=["P1"])
@@ -183,7 +183,7 @@ def test_more_agents_never_lengthen_the_global_plan() -> None:
 def test_no_global_schedule_when_the_robot_never_waits() -> None:
     # Turn by turn with no robot wait: the makespan is the robot's own motion, so the joint model
     # is not solved; that makespan is the bound for this order and path.
-    from coordplan.plan.global_schedule import global_schedule
+    from coordplan.pipeline.global_schedule import global_schedule
 
     pr = load_problem(PROBLEMS / "paper_close_even.toml")
     robot = [RobotSeg(SegmentKind.HOME_MOVE, -1, HOME_S)]

@@ -1,4 +1,4 @@
-"""The typed plan model (coordplan.plan.model): the schema is generated from it, every written plan
+"""The typed plan model (coordplan.planfile.model): the schema is generated from it, every written plan
 fits it and comes back unchanged through it, and a broken field is refused by name."""
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import pytest
 from conftest import PROBLEMS
 
 from coordplan.errors import PlanFileError
-from coordplan.plan import load_plan, write_plan
-from coordplan.plan.io import SCHEMA_PATH
-from coordplan.plan.model import PlanFile, TrajectoryRef, schema_text
+from coordplan.planfile import load_plan, write_plan
+from coordplan.planfile.io import SCHEMA_PATH
+from coordplan.planfile.model import PlanFile, TrajectoryRef, schema_text
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +27,7 @@ def written(tmp_path_factory) -> Path:
 
 
 def test_schema_file_is_generated_from_the_model() -> None:
-    assert SCHEMA_PATH.read_text() == schema_text(), "run: python -m coordplan.plan.model > coordplan/plan/plan.schema.json"
+    assert SCHEMA_PATH.read_text() == schema_text(), "run: python -m coordplan.planfile.model > coordplan/planfile/plan.schema.json"
 
 
 def test_a_written_plan_fits_the_model_and_the_schema(written: Path) -> None:
@@ -67,7 +67,7 @@ def test_typed_access_from_the_api(written: Path) -> None:
     p = coordplan.load_plan(written)
     m = p.model
     assert m.makespan_s == p.makespan_s and len(m.robot.joint_limits) == 6
-    assert {s.kind.value for s in m.segments} <= {"home-move", "transfer", "stroke"}
+    assert {s.kind.value for s in m.segments or []} <= {"home-move", "transfer", "stroke"}
 
 
 def test_format_2_and_3_files_are_read_as_format_4(written: Path, tmp_path: Path) -> None:
@@ -75,7 +75,7 @@ def test_format_2_and_3_files_are_read_as_format_4(written: Path, tmp_path: Path
     # files of both older formats still load and validate.
     import shutil
 
-    from coordplan.plan import validate_plan
+    from coordplan.validator import validate_plan
 
     raw = json.loads(written.read_text())
     feed = raw["process"]["tool_feed_mm_s"]

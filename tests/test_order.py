@@ -12,10 +12,13 @@ from pathlib import Path
 import pytest
 from conftest import PROBLEMS, WORKCELL
 
-from coordplan.plan import PlanSettings, make_plan
-from coordplan.plan.io import split_timings
+from coordplan.pipeline import PlanSettings, make_plan
+from coordplan.planfile.bounds import named_bounds
+from coordplan.planfile.io import split_timings
+from coordplan.planfile.model import PlanFile
 from coordplan.problem import Hole, Job, Order, Problem, load_problem, load_workcell
 from coordplan.timing import Mode, TimingSettings
+from coordplan.validator.common import as_plan_file
 
 #: A shuffled grid's optimized makespan within this of the serpentine's (issue target: 2 %) [-].
 SERPENTINE_REL = 0.02
@@ -57,6 +60,14 @@ def test_a_shuffled_grid_recovers_its_serpentine(mode: Mode) -> None:
     assert opt["makespan_s"] <= serp["makespan_s"] * (1 + SERPENTINE_REL), (opt["makespan_s"], serp["makespan_s"])
     for p in (opt, serp):
         assert p["diagnostics"]["lower_bound_s"] <= p["makespan_s"] + 1e-9
+        # Each named bound holds where it says: the problem-wide one below both orders' makespans,
+        # the scoped one (this order only) below its own plan's.
+        typed = as_plan_file(p)
+        assert isinstance(typed, PlanFile), typed
+        bounds = {b.scope: b for b in named_bounds(typed)}
+        assert bounds["problem-wide"].bound_s <= min(opt["makespan_s"], serp["makespan_s"]) + 1e-9
+        if "scoped" in bounds:
+            assert bounds["scoped"].bound_s <= p["makespan_s"] + 1e-9
     assert opt["diagnostics"]["order"]["order"] == "optimize"
     assert sorted(opt["diagnostics"]["order"]["drilled_order"]) == sorted(h.id for h in holes)
 
@@ -96,7 +107,8 @@ def test_a_refused_order_falls_back_to_the_next(monkeypatch) -> None:
     none plans, the first order's refusal is the one raised."""
     from coordplan.errors import InfeasibleError
     from coordplan.fixture import plan_fixture as real
-    from coordplan.plan import assemble, validate_plan
+    from coordplan.pipeline import assemble
+    from coordplan.validator import validate_plan
 
     pr = load_problem(PROBLEMS / "paper_sparse.toml")
     calls: list[tuple[str, ...]] = []

@@ -14,11 +14,13 @@ from conftest import JOBS, PROBLEMS, run_cli
 
 from coordplan.errors import PlanFileError
 from coordplan.kinematics import tool_pose
-from coordplan.plan import PlanSettings, load_plan, make_plan, validate_plan, write_plan
-from coordplan.plan.io import SCHEMA_PATH, TIMING_KEYS, check_schema, dumps, plan_json, split_timings
+from coordplan.pipeline import PlanSettings, make_plan
+from coordplan.planfile import load_plan, write_plan
+from coordplan.planfile.io import SCHEMA_PATH, TIMING_KEYS, check_schema, dumps, plan_json, split_timings
 from coordplan.problem import load_problem
 from coordplan.schedule import paper_engagement_times
 from coordplan.timing import Mode, TimingSettings
+from coordplan.validator import validate_plan
 
 #: Planned in both modes by make test: the paper's and the real system's jobs. The 100-hole job
 #: and the curved skins (which tests/test_surface.py plans on its own) only with --slow.
@@ -57,7 +59,7 @@ def test_every_problem_plans_and_validates(path: Path, mode: Mode, bundles) -> N
     pr, b = bundles[(path.stem, mode)]
     plan, _ = split_timings(b.plan)
     assert validate_plan(plan) == []
-    check_schema(plan)  # the typed model (coordplan/plan/model.py) on the whole plan, samples included
+    check_schema(plan)  # the typed model (coordplan/planfile/model.py) on the whole plan, samples included
     assert plan["mode"] == mode.value
     assert len(plan["holes"]) == len(pr.job.holes)
     assert plan["makespan_s"] == pytest.approx(plan["robot"]["trajectory"]["t"][-1])
@@ -226,7 +228,7 @@ def test_assignment_milp(name: str, bundles) -> None:
     assert plan["makespan_s"] <= turn + 1e-6  # never worse than turn by turn
     # The MILP itself: one agent per support, the first n supports on agents 0..n-1, and its
     # (optimistic, pin-free) makespan no longer than the exact turn-by-turn plan's.
-    from coordplan.plan.assemble import robot_segments
+    from coordplan.pipeline.assemble import robot_segments
 
     segs = robot_segments(rr.timing)
     choice = choose_assignment(pr, segs, rr.fixture)
@@ -238,7 +240,13 @@ def test_assignment_milp(name: str, bundles) -> None:
 def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, bundles) -> None:
     """plan.json names trajectory.npz; reading it back gives every sample exactly as planned (the
     plan's 1e-9 resolution), and an edited, swapped or missing file is refused by name."""
-    from coordplan.plan.trajectory_file import DEFLATE_LEVEL, QUANTUM, decode_column, encode_column, trajectory_bytes
+    from coordplan.planfile.trajectory_file import (
+        DEFLATE_LEVEL,
+        QUANTUM,
+        decode_column,
+        encode_column,
+        trajectory_bytes,
+    )
 
     _, b = bundles[("paper_close_even", Mode.FAST)]
     write_plan(tmp_path, b.plan)
@@ -278,7 +286,7 @@ def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, bundles) -> Non
 @pytest.mark.parametrize("k", [999, 1000, 1001])
 def test_validator_step_check_sees_across_its_chunks(k: int, bundles, monkeypatch) -> None:
     """The validator checks steps and speeds in chunks of samples; a jump at a chunk's edge is caught."""
-    import coordplan.plan.validate as V
+    import coordplan.validator.motion as V
 
     monkeypatch.setattr(V, "VALIDATE_CHUNK_SAMPLES", 1000)
     _, b = bundles[("paper_close_even", Mode.FAST)]

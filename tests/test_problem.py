@@ -195,17 +195,17 @@ def test_planner_outline_geometry_agrees_with_the_validators_own() -> None:
     # and edge distance (which share no code with it), on a non-convex outline, seeded points.
     import numpy as np
 
-    from coordplan.plan.validate_fixture import _edge_distance, _point_in_polygon
     from coordplan.problem.outline import inside_with_margin
     from coordplan.problem.workcell import Sheet
+    from coordplan.validator.geometry import edge_distance, point_in_polygon
 
     outline = ((0.0, 0.0), (1000.0, 0.0), (1000.0, 600.0), (500.0, 250.0), (0.0, 600.0))  # a notch from above
     sheet = Sheet(outline=outline, height=900.0, thickness=2.0)
     rng = np.random.default_rng(7)
     pts = rng.uniform([-100.0, -100.0], [1100.0, 700.0], size=(400, 2))
     poly = np.asarray(outline)
-    ref_in = np.array([_point_in_polygon(poly, x, y) for x, y in pts])
-    ref_d = np.array([_edge_distance(poly, x, y) for x, y in pts])
+    ref_in = np.array([point_in_polygon(poly, x, y) for x, y in pts])
+    ref_d = np.array([edge_distance(poly, x, y) for x, y in pts])
     assert ref_in.any() and not ref_in.all()
     for margin in (0.0, 60.0):
         got = inside_with_margin(poly, pts, margin)

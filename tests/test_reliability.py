@@ -17,10 +17,12 @@ from hypothesis import strategies as st
 
 from coordplan.cli import main
 from coordplan.errors import CoordplanError, InfeasibleError, SolverError
-from coordplan.plan import PlanSettings, make_plan, validate_plan, write_plan
-from coordplan.plan.io import split_timings
+from coordplan.pipeline import PlanSettings, make_plan
+from coordplan.planfile import write_plan
+from coordplan.planfile.io import split_timings
 from coordplan.problem import Hole, Job, Problem, load_workcell
 from coordplan.timing import Mode, TimingSettings
+from coordplan.validator import validate_plan
 
 _cli = run_cli
 
@@ -224,7 +226,7 @@ def _plan_in_process(tmp_path: Path, capsys, *extra: str) -> tuple[int, str, Pat
 def test_ipopt_iteration_limit_is_a_clean_refusal(tmp_path: Path, capsys, monkeypatch) -> None:
     import dataclasses
 
-    import coordplan.plan.assemble as asm
+    import coordplan.pipeline.assemble as asm
     from coordplan.manipulator import solve_path as real
 
     monkeypatch.setattr(asm, "solve_path", lambda pr, s: real(pr, dataclasses.replace(s, max_iter=1)))

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 from conftest import JOBS, PROBLEMS, Lazy, job_params
 
-from coordplan.plan import PlanSettings, make_plan, write_plan
-from coordplan.plan.model import PlanFile, RobotInfo, SheetInfo
+from coordplan.pipeline import PlanSettings, make_plan
+from coordplan.planfile import write_plan
+from coordplan.planfile.model import PlanFile, RobotInfo, SheetInfo
 from coordplan.problem import load_problem
 from coordplan.report import FIGURES, write_report
 from coordplan.timing import Mode, TimingSettings
@@ -154,7 +155,7 @@ RAY_SEEDS = 300
 
 
 def _m3(reports) -> tuple[Path, dict]:
-    from coordplan.plan import load_plan
+    from coordplan.planfile import load_plan
 
     d = reports["mrroc_m3"]
     return d, load_plan(d / "plan.json").to_dict()
@@ -191,9 +192,9 @@ def test_clearance_figures_for_m3(reports) -> None:
 
 def test_clearance_kinematics_match_pinocchio(reports) -> None:
     """The report's own numpy forward kinematics (no planner code) against the validator's Pinocchio model."""
-    from coordplan.plan.model import RobotInfo
-    from coordplan.plan.validate import model_from_plan, tool_positions
+    from coordplan.planfile.model import RobotInfo
     from coordplan.report import clearance as C
+    from coordplan.validator.chain import model_from_plan, tool_positions
 
     _, plan = _m3(reports)
     Q = np.asarray(plan["robot"]["trajectory"]["q"])[::97]

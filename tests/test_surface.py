@@ -15,11 +15,12 @@ from conftest import PROBLEMS, WORKCELL
 
 from coordplan.errors import ProblemError
 from coordplan.kinematics.pinocchio_model import tool_pose
-from coordplan.plan import PlanSettings, make_plan, validate_plan
-from coordplan.plan.io import split_timings
+from coordplan.pipeline import PlanSettings, make_plan
+from coordplan.planfile.io import split_timings
 from coordplan.problem import load_problem
 from coordplan.problem.mesh import MESH_FIT_TOLERANCE_MM, load_mesh, mesh_from_arrays
 from coordplan.timing import Mode, TimingSettings
+from coordplan.validator import validate_plan
 
 CYL_R, CYL_Y0, CROWN = 3500.0, 1200.0, 1591.6  # problems/make_problems.py, skin_cylinder
 
@@ -237,8 +238,9 @@ def test_heads_hold_the_sheet_in_its_tangent_plane(cylinder_fast) -> None:
     face's corners lie on the underside within the cylinder's sag over the cup (57.7 mm from the
     centre at R 3500 mm: 0.48 mm) and the head's contact tolerance, where a level head would stand
     up to 6 mm through the sheet."""
-    from coordplan.plan import validate_collision as vc
-    from coordplan.plan.model import PlanFile
+    from coordplan.planfile.model import PlanFile
+    from coordplan.validator import geometry as vg
+    from coordplan.validator import obstacles as vo
 
     pr, plan = cylinder_fast
     typed = PlanFile.model_validate(plan)
@@ -246,8 +248,8 @@ def test_heads_hold_the_sheet_in_its_tangent_plane(cylinder_fast) -> None:
     worst_level = 0.0
     for s in plan["supports"]:
         head = np.asarray(s["head_position"], dtype=float)
-        solid = vc.agent_solids(typed, s["base_pins"], head, "t", float(s.get("head_yaw_rad", 0.0)))[-1]
-        corners = vc.cup_corners(head, pr.workcell.fixture.head_side, float(s.get("head_yaw_rad", 0.0)))
+        solid = vo.agent_solids(typed, s["base_pins"], head, "t", float(s.get("head_yaw_rad", 0.0)))[-1]
+        corners = vg.cup_corners(head, pr.workcell.fixture.head_side, float(s.get("head_yaw_rad", 0.0)))
         for x, y in corners:
             under = _top(pr, x, y) - pr.sheet.thickness
             worst_level = max(worst_level, abs(head[2] - under))

@@ -15,8 +15,7 @@ import math
 import fixture_mutations as fm
 import pytest
 
-from coordplan.plan import validate_plan
-from coordplan.plan.validate_fixture import RULES, check_fixture
+from coordplan.validator import RULES, check_fixture, validate_plan
 
 #: Rules that cannot break alone in a real plan, with the rules that necessarily break with them:
 #: two bases on shared pins overlap (agent bodies); a head closer than safe_d to a hole being drilled

@@ -6,8 +6,7 @@ from __future__ import annotations
 
 import fixture_mutations as fm
 
-from coordplan.plan.validate import validate_plan
-from coordplan.plan.validate_fixture import check_fixture
+from coordplan.validator import check_fixture, validate_plan
 
 
 def _plan() -> dict:
@@ -123,7 +122,7 @@ def test_accelerations_are_checked_from_the_samples() -> None:
     plan's acceleration limits cut by 30 % (its fast transfers use them in full)."""
     import numpy as np
 
-    from coordplan.plan.validate import VELOCITY_STEP_ALLOWANCE_S
+    from coordplan.validator.common import VELOCITY_STEP_ALLOWANCE_S
 
     p = _plan()
     assert not [v for v in validate_plan(p) if "acceleration limit" in v.reason]

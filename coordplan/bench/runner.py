@@ -61,7 +61,8 @@ def machine() -> dict[str, Any]:
         versions["ipopt"] = "bundled with casadi " + getattr(casadi, "__version__", "?")
     except ImportError:  # pragma: no cover
         pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "versions": versions}
+    return {"cpu": cpu, "cores": os.cpu_count(), "memory_gib": round(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30),
+            "python": platform.python_version(), "versions": versions}
 
 
 def peak_memory_mb() -> float:
@@ -76,8 +77,8 @@ def run_task(task: Task) -> list[dict[str, Any]]:
     from coordplan.fixture.settings import GoalRule
     from coordplan.manipulator import PathSettings, solve_path, solve_per_waypoint
     from coordplan.manipulator.nlp import build_nlp
-    from coordplan.plan import PlanSettings, make_plan
-    from coordplan.plan.assemble import robot_segments
+    from coordplan.pipeline import PlanSettings, make_plan
+    from coordplan.pipeline.assemble import robot_segments
     from coordplan.schedule import plan_time
     from coordplan.timing import Mode, TimingSettings, time_robot
 

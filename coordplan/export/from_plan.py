@@ -15,14 +15,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from coordplan.export.model import NO_VALUE, URDF_JOINT_NAMES, ExportError, ExportSegment, ExportTrajectory
-from coordplan.plan.model import PlanFile
+from coordplan.planfile.model import PlanFile
 from coordplan.violation import Violation
 
 if TYPE_CHECKING:
     from coordplan.timing.motion import MotionSampler
 
 #: Slack on the joint limits for a resampled trajectory [fraction of the limit] (assumption: the
-#: same 1e-3 the validator allows on joint speeds, plan/validate.py).
+#: same 1e-3 the validator allows on joint speeds, validator/).
 LIMIT_SLACK = 1e-3
 #: Samples and segment boundaries this close are one instant [s] (plan.json rounds times to 1e-9 s
 #: each on its own, so one instant can be written as two times 1e-9 s apart).
@@ -224,7 +224,7 @@ def export_plan(plan: PlanFile, format: str, rate_hz: float | None = None, rate_
     if format not in writers:
         raise ExportError("format", format, f"must be one of {', '.join(FORMATS)}")
     if validate:
-        from coordplan.plan.validate import validate_plan
+        from coordplan.validator import validate_plan
 
         bad = validate_plan(plan)
         if bad:

@@ -52,8 +52,9 @@ def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path
         write_atomic(report, H.failure_page(diag))
         write_atomic(out / "report.md", f"# coordplan: refused\n\n{diag.get('error', '')}\n")
         return report
-    from coordplan.plan import load_plan, validate_plan
+    from coordplan.planfile import load_plan
     from coordplan.report import figures as F
+    from coordplan.validator import validate_plan
 
     plan = load_plan(path)
     violations = [str(v) for v in validate_plan(plan)]

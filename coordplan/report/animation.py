@@ -17,7 +17,7 @@ from matplotlib.patches import Polygon  # noqa: E402
 from coordplan.report.figures import AGENT_COLOURS, tcp_path  # noqa: E402
 
 if TYPE_CHECKING:
-    from coordplan.plan.model import PlanFile
+    from coordplan.planfile.model import PlanFile
 
 #: Frames of the animation and frames per second [-].
 FRAMES = 80

@@ -45,7 +45,7 @@ import numpy as np
 import shapely
 
 if TYPE_CHECKING:
-    from coordplan.plan.model import PlanFile, RobotInfo, SheetInfo, Surface
+    from coordplan.planfile.model import PlanFile, RobotInfo, SheetInfo, Surface
 
 #: Samples per chunk of the vectorised kinematics (memory: 8 frames x 16 doubles a sample) [-].
 CHUNK = 50_000
@@ -91,7 +91,7 @@ def samples(robot: RobotInfo) -> tuple[np.ndarray, np.ndarray]:
     Raises:
         ValueError: the trajectory is only a reference to its file (``load_plan`` reads the samples).
     """
-    from coordplan.plan.model import TrajectoryRef
+    from coordplan.planfile.model import TrajectoryRef
 
     tr = robot.trajectory
     if isinstance(tr, TrajectoryRef):

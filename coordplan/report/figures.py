@@ -13,11 +13,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Patch, Polygon  # noqa: E402
 
-from coordplan.plan.validate import model_from_plan, tool_positions  # noqa: E402
 from coordplan.report.clearance import samples  # noqa: E402
+from coordplan.validator.chain import model_from_plan, tool_positions  # noqa: E402
 
 if TYPE_CHECKING:
-    from coordplan.plan.model import PlanFile
+    from coordplan.planfile.model import PlanFile
 
 #: Figure size [in] and resolution [dpi] of every PNG: 1200 x 720 pixels.
 FIG_SIZE_IN = (10.0, 6.0)

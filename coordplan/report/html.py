@@ -14,8 +14,10 @@ from typing import TYPE_CHECKING, Any
 import jinja2
 from markupsafe import Markup
 
+from coordplan.planfile.bounds import named_bounds
+
 if TYPE_CHECKING:
-    from coordplan.plan.model import PlanFile
+    from coordplan.planfile.model import PlanFile
 
 
 @functools.cache
@@ -133,10 +135,9 @@ def page(plan: PlanFile, figures: list[tuple[Path, str]], animation: Path | None
         solvers.append(("global fixture schedule (CP-SAT)", f"{fs.method or '-'}: {fs.used} used ({fs.why or ''}); "
                         f"turn by turn {shown(fs.turn_by_turn_makespan_s)} s, global {shown(fs.global_makespan_s)} s, "
                         f"model bound {shown(fs.bound_s)} s"))
-    if d.lower_bound_s is not None:
-        assert d.lower_bound_gap is not None and d.lower_bound_method is not None  # written with lower_bound_s
-        solvers.append(("lower bound", f"makespan >= {d.lower_bound_s:.3f} s (gap {100 * d.lower_bound_gap:.2f} %): "
-                        f"{d.lower_bound_method}"))
+    for b in named_bounds(plan):  # each bound with what it holds for (planfile/bounds.py)
+        solvers.append((f"lower bound, {b.scope}", f"makespan >= {b.bound_s:.3f} s (gap {100 * b.gap:.2f} %): "
+                        f"{b.holds_for}"))
     times = [(k, f"{v:.3f} s") for k, v in sorted(t_of.items()) if isinstance(v, (int, float))]
     by_section: dict[str, list[dict[str, str]]] = {"planned": [], "clearance": [], "evidence": []}
     for path, alt in figures:

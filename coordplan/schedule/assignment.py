@@ -13,7 +13,7 @@ segments in order. Objective: the makespan.
 The MILP ignores the other agents' pins (pin conflicts depend on the times it chooses), so its
 assignment is then planned exactly: the fixture planner re-plans the moves for that assignment and
 the LP (``plan_time``) times them with every constraint;
-:func:`coordplan.plan.global_schedule.plan_with_assignment` keeps the better of that plan and the
+:func:`coordplan.pipeline.global_schedule.plan_with_assignment` keeps the better of that plan and the
 turn-by-turn one (orchestration lives in ``plan/``).
 """
 

@@ -2,7 +2,7 @@
 and the drill bit's tip above it by the bit clearance (a joint-space move between two approach
 points over a crowned skin can dip the tip into it).
 
-The validator repeats the check independently with coal (``coordplan.plan.validate``); this one
+The validator repeats the check independently with coal (``coordplan.validator``); this one
 decides, while timing, whether a Ruckig move may replace the NLP's path, and refuses a trajectory
 before it is written.
 """

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 from coordplan.fixture.settings import FixtureSettings
 from coordplan.manipulator.settings import PathSettings
-from coordplan.plan.order import OrderSettings
+from coordplan.pipeline.order import OrderSettings
 from coordplan.problem.job import Order
 from coordplan.timing.settings import Mode, TimingSettings
 

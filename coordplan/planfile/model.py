@@ -3,7 +3,7 @@
 ``PlanFile`` is the format: ``load_plan`` checks every plan file with it (one line naming the
 field when it does not fit), ``make_plan`` checks every plan it builds with it before writing,
 ``coordplan.Plan.model`` gives typed access (``plan.model.robot.joint_limits``), and
-``plan.schema.json`` is generated from it (``python -m coordplan.plan.model > plan.schema.json``;
+``plan.schema.json`` is generated from it (``python -m coordplan.planfile.model > plan.schema.json``;
 a test keeps the file in step). Units in the field names (mm, s, rad), as in the file.
 
 Blocks accept keys the model does not list (``extra="allow"``): diagnostics grow with the solvers,
@@ -15,7 +15,6 @@ surface's centre and scale), which the validator names when it needs them.
 
 from __future__ import annotations
 
-import enum
 import json
 from typing import Annotated, Any, Final, Literal
 
@@ -24,70 +23,79 @@ from annotated_types import Len
 from pydantic import BaseModel, ConfigDict, Field, InstanceOf, ValidationError, model_validator
 from pydantic.json_schema import SkipJsonSchema
 
+from coordplan.planfile.blocks import (
+    MAX_JOINT_ACCELERATION_RAD_S2,
+    MAX_JOINT_JERK_RAD_S3,
+    MAX_JOINT_SPEED_RAD_S,
+    Acceleration,
+    Block,
+    Evidence,
+    Jerk,
+    Joint6,
+    Mat4,
+    Mode,
+    NonNeg,
+    Pin,
+    Pins3,
+    Pos,
+    Range,
+    Row4,
+    SegmentKind,
+    Speed,
+    Vec2,
+    Vec3,
+)
+from coordplan.planfile.diagnostics import (
+    Diagnostics,
+    FixtureDiagnostics,
+    FixtureSchedule,
+    NlpDiagnostics,
+    OrderDiagnostics,
+    PlacementDiagnostics,
+    SarsaMove,
+    TimePlanDiagnostics,
+    TimingChecks,
+    TimingDiagnostics,
+    Wait,
+)
+from coordplan.planfile.laws import (
+    MAX_LAW_ANGLE_RAD,
+    MAX_LAW_ARC_LENGTH,
+    MAX_LAW_DURATION_S,
+    MAX_LAW_FEED_MM_S,
+    MAX_LAW_PATH_SPEED_PER_S,
+    MAX_LAW_RAMP_MM_S2,
+    MIN_LAW_STRETCHED_S,
+    ChainLaw,
+    FeedLaw,
+    HoldLaw,
+    JointPathLaw,
+    LawAngle,
+    LawDuration,
+    LawJoints,
+    MotionLaw,
+    RuckigLaw,
+    StretchedLaw,
+    ToppraLaw,
+)
+
 #: Most agents a plan may have (assumption: a bench holds a few dozen bases at most; the bound keeps
 #: the validator's pairwise agent checks short on a hand-edited count).
 MAX_AGENTS = 100
+
+
 #: plan.json's format_version written and read by this coordplan.
 FORMAT_VERSION: Final = 4
 
-Vec3 = Annotated[list[float], Len(3, 3)]
-Vec2 = Annotated[list[float], Len(2, 2)]
-Range = Annotated[list[float], Len(2, 2)]
-Row4 = Annotated[list[float], Len(4, 4)]
-Mat4 = Annotated[list[Row4], Len(4, 4)]
-Joint6 = Annotated[list[float], Len(6, 6)]
-Pin = Annotated[list[int], Len(2, 2)]
-Pins3 = Annotated[list[Pin], Len(3, 3)]
-NonNeg = Annotated[float, Field(ge=0)]
-Pos = Annotated[float, Field(gt=0)]
-#: Plausibility bounds of a joint's limits in a plan file [rad/s, rad/s^2, rad/s^3] (assumption: far
-#: above any six-axis arm's; the NS16's are at most 9.6 rad/s, 10.5 rad/s^2 and 105 rad/s^3,
-#: problems/workcell_default.toml): a file claiming more was edited or damaged, and a limit of
-#: 1e308 would let any motion pass the validator.
-MAX_JOINT_SPEED_RAD_S = 50.0
-MAX_JOINT_ACCELERATION_RAD_S2 = 1000.0
-MAX_JOINT_JERK_RAD_S3 = 1e5
-Speed = Annotated[float, Field(gt=0, le=MAX_JOINT_SPEED_RAD_S)]
-Acceleration = Annotated[float, Field(gt=0, le=MAX_JOINT_ACCELERATION_RAD_S2)]
-Jerk = Annotated[float, Field(gt=0, le=MAX_JOINT_JERK_RAD_S3)]
 
-
-class _Block(BaseModel):
-    # Every number of the plan itself is finite: NaN compares false with everything and would
-    # pass any check (a NaN joint limit is no limit), so the model refuses it by name.
-    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=False, strict=True)
-
-
-class _Evidence(_Block):
-    """A block of solver evidence: its figures may be NaN or infinite (an objective that diverged,
-    a clearance never measured), which says something; nothing is checked against them."""
-
-    model_config = ConfigDict(extra="allow", frozen=True, allow_inf_nan=True, strict=False)
-
-
-class Mode(str, enum.Enum):
-    """How the robot travels between holes (coordplan.timing.settings.Mode)."""
-
-    PAPER = "paper"
-    FAST = "fast"
-
-
-class SegmentKind(str, enum.Enum):
-    """Kinds of robot segments."""
-
-    HOME_MOVE = "home-move"
-    TRANSFER = "transfer"
-    STROKE = "stroke"
-
-
-class Units(_Block):
+class Units(Block):
     length: Literal["mm"]
     time: Literal["s"]
     angle: Literal["rad"]
     frame: str | None = None
 
 
-class HoleRow(_Block):
+class HoleRow(Block):
     """A hole as the user's table gave it (the validator checks the drilling against these)."""
 
     id: str
@@ -97,14 +105,14 @@ class HoleRow(_Block):
     normal: Vec3 | None = None
 
 
-class ProblemInfo(_Block):
+class ProblemInfo(Block):
     name: str
     path: str
     holes: int | None = None
     hole_table: list[HoleRow] | None = None
 
 
-class Surface(_Block):
+class Surface(Block):
     """The sheet's top surface z(x, y) [mm]: a polynomial in ((x, y) - centre_mm) / scale_mm."""
 
     kind: Literal["polynomial"]
@@ -124,14 +132,14 @@ class Surface(_Block):
         return self
 
 
-class Mesh(_Block):
+class Mesh(Block):
     vertices_mm: list[Vec3]
     faces: list[Annotated[list[int], Len(3, 3)]]
     source: str | None = None
     fit_max_residual_mm: float | None = None
 
 
-class SheetInfo(_Block):
+class SheetInfo(Block):
     outline: Annotated[list[Vec2], Len(3)]
     height_mm: float
     thickness_mm: float
@@ -139,14 +147,14 @@ class SheetInfo(_Block):
     mesh: Mesh | None = None
 
 
-class DHRow(_Block):
+class DHRow(Block):
     theta_offset_rad: float
     d_mm: float
     a_mm: float
     alpha_rad: float
 
 
-class Body(_Block):
+class Body(Block):
     """A collision body: a capsule or cylinder along a_mm -> b_mm in DH frame ``frame``."""
 
     name: str
@@ -158,7 +166,7 @@ class Body(_Block):
     cutting: bool = False
 
 
-class TrajectoryRef(_Block):
+class TrajectoryRef(Block):
     """plan.json's pointer to the samples (trajectory.npz, docs/plan_format.md)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -171,7 +179,7 @@ class TrajectoryRef(_Block):
     end_s: float | None = None
 
 
-class InlineTrajectory(_Block):
+class InlineTrajectory(Block):
     """Samples inline (hand-made or hand-edited plans): t [s], q [rad] (qd, qdd optional)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -192,14 +200,14 @@ class SampledTrajectory(BaseModel):
     qdd: InstanceOf[np.ndarray] | None = None
 
 
-class ToolPose(_Block):
+class ToolPose(Block):
     """The tool frame in the flange frame as the workcell gives it: xyz [mm], roll-pitch-yaw [rad]."""
 
     xyz_mm: Vec3
     rpy_rad: Vec3
 
 
-class RobotInfo(_Block):
+class RobotInfo(Block):
     dh: Annotated[list[DHRow], Len(6, 6)]
     tool: Mat4
     base_in_world: Mat4
@@ -216,13 +224,13 @@ class RobotInfo(_Block):
     tool_pose: ToolPose | None = None
 
 
-class Ramps(_Block):
+class Ramps(Block):
     start: NonNeg
     bottom: NonNeg
     end: NonNeg
 
 
-class HoleResult(_Block):
+class HoleResult(Block):
     id: str
     position: Vec3
     normal: Vec3
@@ -231,7 +239,7 @@ class HoleResult(_Block):
     ramps_s: Ramps | None = None
 
 
-class ProcessInfo(_Block):
+class ProcessInfo(Block):
     tool_feed_mm_s: Pos
     safe_d_mm: Pos
     max_support_d_mm: Pos
@@ -245,13 +253,13 @@ class ProcessInfo(_Block):
     feed_tolerance: NonNeg | None = None
 
 
-class BenchPin(_Block):
+class BenchPin(Block):
     row: int
     col: int
     xy: Vec2
 
 
-class BenchInfo(_Block):
+class BenchInfo(Block):
     pitch_mm: Pos
     pins: list[BenchPin]
     rows: Annotated[int, Field(ge=1)] | None = None
@@ -264,7 +272,7 @@ class BenchInfo(_Block):
     pin_height_mm: Annotated[NonNeg | None, Field(description="a pin's height above pin_z_mm [mm]")] = None
 
 
-class CollisionInfo(_Block):
+class CollisionInfo(Block):
     """The clearances the collision pass checks [mm]."""
 
     clearance_mm: Annotated[NonNeg, Field(description="of every robot body from the sheet, the bench and the agents")]
@@ -273,7 +281,7 @@ class CollisionInfo(_Block):
     self_clearance_mm: Annotated[NonNeg, Field(description="of two robot bodies from each other")]
 
 
-class Clearance(_Block):
+class Clearance(Block):
     """The closest approach the validator's collision pass measured (one obstacle, or overall)."""
 
     min_mm: float
@@ -287,7 +295,7 @@ class ClearanceSummary(Clearance):
     by_obstacle: dict[str, Clearance]
 
 
-class FixtureAction(_Block):
+class FixtureAction(Block):
     """One action of an agent's move: release, park, sad-step, pkm-rotation, approach or engage."""
 
     name: str
@@ -295,7 +303,7 @@ class FixtureAction(_Block):
     end_s: float
 
 
-class FixtureActions(_Block):
+class FixtureActions(Block):
     """One agent's actions between two supports (release, park, SAD steps, approach, engage...)."""
 
     agent: Annotated[int, Field(ge=0)]
@@ -305,7 +313,7 @@ class FixtureActions(_Block):
     actions: list[FixtureAction]
 
 
-class FixtureInfo(_Block):
+class FixtureInfo(Block):
     agents: Annotated[int, Field(ge=1, le=MAX_AGENTS)]
     head_side_mm: Pos
     reach_mm: Range
@@ -326,104 +334,7 @@ class FixtureInfo(_Block):
     head_height_mm: NonNeg
 
 
-#: Plausibility bounds of a motion law's numbers (assumption: far beyond any drilling cell's; a
-#: law claiming more was edited or damaged, and 1e300 overflows its evaluation): a feed [mm/s], a
-#: ramp's path acceleration [mm/s^2], TOPP-RA's path speed du/dt [1/s], a joint angle [rad], a
-#: duration [s] (above a year), the shortest stretched duration [s], a path's arc length [mm or rad].
-MAX_LAW_FEED_MM_S = 1e4
-MAX_LAW_RAMP_MM_S2 = 1e6
-MAX_LAW_PATH_SPEED_PER_S = 1e6
-MAX_LAW_ANGLE_RAD = 100.0
-MAX_LAW_DURATION_S = 1e8
-MIN_LAW_STRETCHED_S = 1e-6
-MAX_LAW_ARC_LENGTH = 1e9
-LawAngle = Annotated[float, Field(ge=-MAX_LAW_ANGLE_RAD, le=MAX_LAW_ANGLE_RAD)]
-LawJoints = Annotated[list[LawAngle], Len(6, 6)]
-LawDuration = Annotated[float, Field(ge=0, le=MAX_LAW_DURATION_S)]
-
-
-class JointPathLaw(_Block):
-    """A joint path q(s): the cubic spline through configurations ``q`` at arc lengths ``s`` (TCP
-    arc length [mm] along a stroke or transfer; joint-space arc length [rad] along a home move)."""
-
-    s: Annotated[list[Annotated[float, Field(ge=-MAX_LAW_ARC_LENGTH, le=MAX_LAW_ARC_LENGTH)]], Len(2)]
-    q: Annotated[list[LawJoints], Len(2)]
-    spline: Literal["not-a-knot", "natural"]
-
-
-class FeedLaw(_Block):
-    """The TCP at ``feed_mm_s`` along ``path``; from or to rest through a ramp of constant path
-    acceleration ``ramp_mm_s2`` where ``ramp_in`` / ``ramp_out`` (None: no ramps)."""
-
-    law: Literal["feed"]
-    path: JointPathLaw
-    feed_mm_s: Annotated[float, Field(gt=0, le=MAX_LAW_FEED_MM_S)]
-    ramp_mm_s2: Annotated[float, Field(gt=0, le=MAX_LAW_RAMP_MM_S2)] | None
-    ramp_in: bool
-    ramp_out: bool
-
-    @model_validator(mode="after")
-    def _ramps_named(self) -> FeedLaw:
-        if self.ramp_mm_s2 is None and (self.ramp_in or self.ramp_out):
-            raise ValueError("ramp_in or ramp_out is true but ramp_mm_s2 is null (no ramp acceleration)")
-        return self
-
-
-class HoldLaw(_Block):
-    """Standing at ``q`` for ``duration_s``."""
-
-    law: Literal["hold"]
-    q: LawJoints
-    duration_s: LawDuration
-
-
-class ToppraLaw(_Block):
-    """TOPP-RA's output along ``path`` over u = s / length: path speeds du/dt ``velocities`` [1/s] at
-    ``gridpoints`` u, constant path acceleration between them."""
-
-    law: Literal["toppra"]
-    path: JointPathLaw
-    gridpoints: Annotated[list[Annotated[float, Field(ge=0, le=1)]], Len(2)]
-    velocities: Annotated[list[Annotated[float, Field(ge=0, le=MAX_LAW_PATH_SPEED_PER_S)]], Len(2)]
-    duration_s: LawDuration
-
-
-class RuckigLaw(_Block):
-    """Ruckig's rest-to-rest move of these inputs (at rest at both ends; Ruckig's defaults
-    otherwise), computed again by Ruckig; ``ruckig_version``: the Ruckig that computed it."""
-
-    law: Literal["ruckig"]
-    q_start: LawJoints
-    q_end: LawJoints
-    max_velocity_rad_s: Annotated[list[Speed], Len(6, 6)]
-    max_acceleration_rad_s2: Annotated[list[Acceleration], Len(6, 6)]
-    max_jerk_rad_s3: Annotated[list[Jerk], Len(6, 6)]
-    synchronization: Literal["time", "phase"]
-    minimum_duration_s: LawDuration | None
-    duration_s: LawDuration
-    ruckig_version: str | None = None
-
-
-class StretchedLaw(_Block):
-    """``inner`` slowed down uniformly to ``duration_s``."""
-
-    law: Literal["stretched"]
-    inner: Annotated[ToppraLaw | RuckigLaw, Field(discriminator="law")]
-    duration_s: Annotated[float, Field(ge=MIN_LAW_STRETCHED_S, le=MAX_LAW_DURATION_S)]
-
-
-class ChainLaw(_Block):
-    """``parts`` one after the other (a stroke: down, dwell, up)."""
-
-    law: Literal["chain"]
-    parts: Annotated[list[Annotated[FeedLaw | HoldLaw, Field(discriminator="law")]], Len(1)]
-
-
-#: A segment's motion law (coordplan/timing/motion.py rebuilds it).
-MotionLaw = Annotated[FeedLaw | HoldLaw | ChainLaw | ToppraLaw | RuckigLaw | StretchedLaw, Field(discriminator="law")]
-
-
-class Segment(_Block):
+class Segment(Block):
     kind: Annotated[SegmentKind, Field(strict=False)]
     hole: str
     start_s: float
@@ -433,7 +344,7 @@ class Segment(_Block):
                                                           "(format 4; docs/plan_format.md)")] = None
 
 
-class Support(_Block):
+class Support(Block):
     index: Annotated[int, Field(ge=0)]
     agent: Annotated[int, Field(ge=0)]
     head_position: Vec3
@@ -446,7 +357,7 @@ class Support(_Block):
     holes: list[str]
 
 
-class BaseStep(_Block):
+class BaseStep(Block):
     pivot: Pin
     k: int
     start_s: float
@@ -456,7 +367,7 @@ class BaseStep(_Block):
     angle_deg: Annotated[int | None, Field(description="the swing angle, 60 k")] = None
 
 
-class BaseMove(_Block):
+class BaseMove(Block):
     agent: int
     start_s: float
     end_s: float
@@ -467,187 +378,7 @@ class BaseMove(_Block):
     planned_by: Annotated[str | None, Field(description="sarsa, or dijkstra when SARSA's path was not used")] = None
 
 
-class NlpDiagnostics(_Evidence):
-    """The whole-path NLP's evidence (coordplan.manipulator.PathResult.summary)."""
-
-    status: str
-    solver_status: str
-    iterations: int
-    waypoints: int
-    method: str | None = None
-    seed_method: str | None = None
-    objective: float | None = None
-    max_position_residual_mm: float | None = None
-    max_axis_error_rad: float | None = None
-    max_step_rad: float | None = None
-    max_step_over_eta: float | None = None
-    joint_travel_rad: float | None = None
-    min_limit_margin_rad: list[float] | None = None
-    clearance_offset_mm: float | None = None
-    min_clearance_over_offset_mm: float | None = None
-    worst_clearance_body: str | None = None
-    messages: list[str] | None = None
-    history: Annotated[dict[str, list[float]] | None, Field(description="IPOPT's inf_pr, inf_du, obj per iteration")] = None
-    per_waypoint: Annotated[dict[str, list[float]] | None,
-                            Field(description="residual_mm, axis_error_rad, limit_margin_rad, eta_usage, "
-                                              "clearance_over_offset_mm per waypoint")] = None
-    build_time_s: float | None = None
-    seed_time_s: float | None = None
-    solve_time_s: float | None = None
-
-
-class TimingChecks(_Evidence):
-    """The planner's own checks of the sampled trajectory (ratios of the limits; the validator
-    re-checks every sample)."""
-
-    max_velocity_ratio: float
-    max_acceleration_ratio: float
-    max_jerk_ratio: float
-    max_feed_error: float
-    max_waypoint_error_mm: float | None = None
-    min_clearance_mm: float | None = None
-    min_clearance_time_s: float | None = None
-    min_clearance_body: str | None = None
-    min_bit_height_mm: float | None = None
-
-
-class TimingDiagnostics(_Evidence):
-    """The robot's timing (coordplan.timing.RobotTiming.summary) and its checks."""
-
-    mode: str
-    segments: int
-    methods: Annotated[dict[str, int], Field(description="segments timed by each method")]
-    robot_motion_s: float
-    checks: TimingChecks
-    notes: list[str] | None = None
-    toppra_time_s: float | None = None
-    ruckig_time_s: float | None = None
-    feed_check_time_s: float | None = None
-
-
-class PlacementDiagnostics(_Evidence):
-    method: str
-    status: str
-    objective: float | None = None
-    candidates: int | None = None
-    blocks: int | None = None
-
-
-class FixtureDiagnostics(_Evidence):
-    """The fixture's plan (coordplan.fixture.FixturePlan.summary)."""
-
-    status: str
-    placement: PlacementDiagnostics
-    supports: int
-    base_steps: int
-    locomotion_time_s: float
-    sarsa_moves: int
-    sarsa_nonzero_gaps: int
-    sarsa_max_gap_s: float | None = None
-    sarsa_fallbacks: int | None = None
-    body_conflicts: list[list[int]] | None = None
-    notes: list[str] | None = None
-    timings_s: dict[str, float] | None = None
-
-
-class SarsaMove(_Evidence):
-    """SARSA against the exact optimum (Dijkstra) for one base move."""
-
-    agent: int
-    to_support: int
-    sarsa_s: float
-    optimum_s: float
-    gap_s: float
-    episodes: int
-    used: Annotated[str, Field(description="sarsa, or the Dijkstra fallback")]
-    note: str = ""
-    curve: Annotated[list[float], Field(description="SARSA's return per episode [s]")]
-    learning_time_s: float | None = None
-
-
-class Wait(_Evidence):
-    before_segment: Annotated[int, Field(ge=0)]
-    wait_s: NonNeg
-
-
-class FixtureSchedule(_Evidence):
-    """The global fixture schedule (joint CP-SAT model) against turn by turn (docs/fixture.md)."""
-
-    used: Annotated[str, Field(description="global or turn by turn")]
-    why: str | None = None
-    method: str | None = None
-    status: str | None = None
-    seed: int | None = None
-    deterministic_time: float | None = None
-    agents_in_turn: int | None = None
-    models_solved: int | None = None
-    model_makespan_s: float | None = None
-    bound_s: float | None = None
-    bound_method: str | None = None
-    bound_scope: str | None = None
-    global_makespan_s: float | None = None
-    turn_by_turn_makespan_s: float | None = None
-    turn_by_turn_refusal: str | None = None
-    candidates_per_support: list[int] | None = None
-    tried: list[dict[str, Any]] | None = None
-    schedule_time_s: float | None = None
-    build_time_s: float | None = None
-    solve_time_s: float | None = None
-
-
-class TimePlanDiagnostics(_Evidence):
-    """The time plan (LP): status, makespan, the robot's waits, the binding constraints."""
-
-    solved: str
-    status: str
-    makespan_s: float
-    robot_idle_s: float
-    critical: list[str] | None = None
-    waits: list[Wait] | None = None
-    fixture_schedule: FixtureSchedule | None = None
-    solve_time_s: float | None = None
-
-
-class OrderDiagnostics(_Evidence):
-    """The hole order's evidence and the robot-alone bound (docs/benchmarks.md, issue 15)."""
-
-    order: Literal["keep", "optimize"]
-    method: str
-    drilled_order: list[str]
-    cost_kind: str | None = None
-    costs: str | None = None
-    tour_s: float | None = None
-    file_order_tour_s: float | None = None
-    transfer_bound_s: float | None = None
-    sequencer_bound_s: float | None = None
-    sequencer_gap: float | None = None
-    strokes_s: float | None = None
-    robot_alone_bound_s: float | None = None
-    bound_method: str | None = None
-    clusters: int | None = None
-    clusters_contiguous: bool | None = None
-    refused_orders: list[str] | None = None
-    compared: list[dict[str, Any]] | None = None
-    fixture_search: dict[str, Any] | None = None
-    sequencing_time_s: float | None = None
-
-
-class Diagnostics(_Block):
-    nlp: NlpDiagnostics
-    timing: TimingDiagnostics
-    fixture: FixtureDiagnostics
-    sarsa: list[SarsaMove]
-    time_plan: TimePlanDiagnostics
-    lower_bound_s: float | None = None
-    lower_bound_method: str | None = None
-    lower_bound_gap: float | None = None
-    order: OrderDiagnostics | None = None
-    collision_pass: dict[str, Any] | None = None
-    home_tcp_mm: Vec3 | None = None
-    stage_times_s: dict[str, float] | None = None
-
-
-class PlanFile(_Block):
+class PlanFile(Block):
     """plan.json, format version 4 (docs/plan_format.md)."""
 
     format: Literal["coordplan-plan"]
@@ -718,7 +449,7 @@ def json_schema() -> dict[str, Any]:
             "$id": "https://coordplan.example/plan.schema.json",
             "title": f"coordplan plan file (format version {FORMAT_VERSION})",
             "description": "A validated drilling plan: mm, rad and s, world frame (origin at the bench's front-right "
-                           "corner, z up). Generated from coordplan.plan.model.PlanFile; see docs/plan_format.md.",
+                           "corner, z up). Generated from coordplan.planfile.model.PlanFile; see docs/plan_format.md.",
             **{k: v for k, v in schema.items() if k != "title" and k != "description"}}
 
 
@@ -753,4 +484,5 @@ if __name__ == "__main__":  # pragma: no cover - regenerates plan.schema.json
     sys.stdout.write(schema_text())
 
 
-__all__ = ["FORMAT_VERSION", "PlanFile", "first_error", "json_schema", "plain_numbers", "schema_text"]
+#: The whole model: this module's blocks and those of blocks.py, laws.py and diagnostics.py.
+__all__ = ["Acceleration", "BaseMove", "BaseStep", "BenchInfo", "BenchPin", "Block", "Body", "ChainLaw", "Clearance", "ClearanceSummary", "CollisionInfo", "DHRow", "Diagnostics", "Evidence", "FORMAT_VERSION", "FeedLaw", "FixtureAction", "FixtureActions", "FixtureDiagnostics", "FixtureInfo", "FixtureSchedule", "HoldLaw", "HoleResult", "HoleRow", "InlineTrajectory", "Jerk", "Joint6", "JointPathLaw", "LawAngle", "LawDuration", "LawJoints", "MAX_AGENTS", "MAX_JOINT_ACCELERATION_RAD_S2", "MAX_JOINT_JERK_RAD_S3", "MAX_JOINT_SPEED_RAD_S", "MAX_LAW_ANGLE_RAD", "MAX_LAW_ARC_LENGTH", "MAX_LAW_DURATION_S", "MAX_LAW_FEED_MM_S", "MAX_LAW_PATH_SPEED_PER_S", "MAX_LAW_RAMP_MM_S2", "MIN_LAW_STRETCHED_S", "Mat4", "Mesh", "Mode", "MotionLaw", "NlpDiagnostics", "NonNeg", "OrderDiagnostics", "Pin", "Pins3", "PlacementDiagnostics", "PlanFile", "Pos", "ProblemInfo", "ProcessInfo", "Ramps", "Range", "RobotInfo", "Row4", "RuckigLaw", "SampledTrajectory", "SarsaMove", "Segment", "SegmentKind", "SheetInfo", "Speed", "StretchedLaw", "Support", "Surface", "TimePlanDiagnostics", "TimingChecks", "TimingDiagnostics", "ToolPose", "ToppraLaw", "TrajectoryRef", "Units", "Vec2", "Vec3", "Wait", "first_error", "json_schema", "plain_numbers", "schema_text"]

@@ -4,10 +4,10 @@ request), diagnostics.json.
 Everything is written to a temporary name in the output folder and renamed at the end, so a
 failed run never leaves a half-written file. plan.json holds no wall-clock times (they go to
 timings.json), so the same problem, mode and seed give a byte-identical plan.json and
-trajectory.npz. In memory a plan is the typed model (coordplan.plan.model.PlanFile): make_plan
+trajectory.npz. In memory a plan is the typed model (coordplan.planfile.model.PlanFile): make_plan
 builds it, ``load_plan`` reads it, ``write_plan`` writes it; its ``robot.trajectory`` holds the
 samples as numpy arrays ``t``, ``q``, ``qd``, ``qdd``; on disk plan.json names the file that
-holds them (plan/trajectory_file.py). A plan.json with the samples inline (lists ``t``, ``q``)
+holds them (planfile/trajectory_file.py). A plan.json with the samples inline (lists ``t``, ``q``)
 is read as well (hand-made or hand-edited plans).
 """
 
@@ -24,8 +24,14 @@ from pydantic import ValidationError
 
 from coordplan.atomic import temporary_beside, write_atomic
 from coordplan.errors import PlanFileError
-from coordplan.plan.model import PlanFile, TrajectoryRef, first_error, plain_numbers
-from coordplan.plan.trajectory_file import COLUMNS, TRAJECTORY_FILE, TrajectoryFile, pack_trajectory, read_trajectory
+from coordplan.planfile.model import PlanFile, TrajectoryRef, first_error, plain_numbers
+from coordplan.planfile.trajectory_file import (
+    COLUMNS,
+    TRAJECTORY_FILE,
+    TrajectoryFile,
+    pack_trajectory,
+    read_trajectory,
+)
 
 SCHEMA_PATH = Path(__file__).with_name("plan.schema.json")
 #: Keys holding wall-clock measurements: kept out of plan.json (they differ run to run).
@@ -214,7 +220,7 @@ def upgrade(plan: Any) -> Any:
     stored samples); anything that is not such a file is returned unchanged for the schema check to
     name.
     """
-    from coordplan.plan.model import FORMAT_VERSION
+    from coordplan.planfile.model import FORMAT_VERSION
 
     if not isinstance(plan, dict) or plan.get("format_version") not in RENAMED_KEYS:
         return plan
@@ -237,7 +243,7 @@ SCHEMA_SAMPLE_ROWS = 3
 
 def check_schema(plan: Any, source: str = "plan") -> None:
     """Raise PlanFileError naming the first field that does not fit the typed model (PlanFile,
-    coordplan/plan/model.py, from which plan.schema.json is generated).
+    coordplan/planfile/model.py, from which plan.schema.json is generated).
 
     Inline trajectory arrays (hand-made plans, or a plan in memory) are model-checked on their first
     rows and shape-checked whole.

@@ -1,7 +1,7 @@
 """The fixture-aware order search (issue 15): a bounded local search over hole orders scored by an
 estimate of the makespan that includes the fixture.
 
-The sequencer (plan/order.py) minimises the robot's own transfers. Where the fixture sets the cycle
+The sequencer (pipeline/order.py) minimises the robot's own transfers. Where the fixture sets the cycle
 (few holes far apart, a support each, the robot waiting for the agents) that tour can be seconds
 longer than an order that suits the agents. This search starts from the planned tour and scores
 orders by the global fixture schedule's model (schedule/joint.py):
@@ -20,7 +20,7 @@ search over 2-opt reversals and Or-opt moves (a run of 1 to ``max_run`` holes mo
 tried in order of the robot's estimated tour time (cheapest first, ties by the move), an order
 taken when its estimate is at least ``min_gain_s`` shorter. It stops at a local optimum or after
 ``max_estimates`` estimates. CP-SAT runs on one worker with a fixed seed and a deterministic
-limit, so the same input gives the same order. plan/assemble.py then plans the best order exactly
+limit, so the same input gives the same order. pipeline/assemble.py then plans the best order exactly
 and keeps the shortest real plan.
 """
 
@@ -38,7 +38,7 @@ from coordplan.fixture import FixturePlan, lattice_for
 from coordplan.fixture.planner import place_supports
 from coordplan.fixture.settings import FixtureSettings
 from coordplan.manipulator.waypoints import SegmentKind
-from coordplan.plan.order import FixtureSearchSettings, in_order
+from coordplan.pipeline.order import FixtureSearchSettings, in_order
 from coordplan.problem.job import Problem
 from coordplan.schedule.joint import JointSettings, candidate_index, joint_data, solve_makespan
 from coordplan.schedule.timeplan import RobotSeg

@@ -1,6 +1,6 @@
 """Run every stage and assemble the plan: problem -> path -> timing; -> fixture; -> time plan -> plan.
 
-The plan is the typed model of the file format (coordplan.plan.model.PlanFile; docs/plan_format.md),
+The plan is the typed model of the file format (coordplan.planfile.model.PlanFile; docs/plan_format.md),
 mm, rad and s, world frame, each block built from the stages' results. :func:`make_plan` validates
 it with the same checks as ``coordplan validate`` before returning it; a plan that fails raises
 ValidationError.
@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from coordplan import __version__
 from coordplan.errors import InfeasibleError, ProblemError, ValidationError
 from coordplan.fixture import FixturePlan, plan_fixture
 from coordplan.fixture.pkm import PKM_RANGE_RAD
@@ -27,16 +26,17 @@ from coordplan.fixture.planner import place_supports
 from coordplan.fixture.result import Action, ActionKind
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.manipulator import PathResult, solve_path
-from coordplan.plan import model as M
-from coordplan.plan.model import FORMAT_VERSION
-from coordplan.plan.order import Ordering, in_order, order_problem, tour_bound
-from coordplan.plan.settings import PlanSettings
-from coordplan.plan.trajectory_file import TrajectoryFile, pack_trajectory
+from coordplan.pipeline.order import Ordering, in_order, order_problem, tour_bound
+from coordplan.pipeline.settings import PlanSettings
+from coordplan.planfile import model as M
+from coordplan.planfile.model import FORMAT_VERSION
+from coordplan.planfile.trajectory_file import TrajectoryFile, pack_trajectory
 from coordplan.problem.job import Order, Problem
 from coordplan.schedule import RobotSeg, Schedule, plan_time
 from coordplan.sequence import OPTIMAL_RTOL
 from coordplan.status import Status
 from coordplan.timing import RobotTiming, Trajectory, check_trajectory, sample_trajectory, time_robot
+from coordplan.version import __version__
 
 if TYPE_CHECKING:
     from coordplan.problem.workcell import Robot
@@ -226,7 +226,7 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
     t2 = time.perf_counter()
     segs = robot_segments(timing)
     if settings.assignment == "milp":
-        from coordplan.plan.global_schedule import plan_with_assignment
+        from coordplan.pipeline.global_schedule import plan_with_assignment
 
         say("fixture and time plan (assignment MILP)")
         fixture, sched, _choice = plan_with_assignment(problem, segs, settings.fixture, settings.fixture.head_separation)
@@ -253,7 +253,7 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
             sched_tt = plan_time(problem, segs, fixture_tt, settings.fixture.head_separation)
         times["time_plan_s"] = time.perf_counter() - t3
         if settings.schedule == "global":
-            from coordplan.plan.global_schedule import global_schedule
+            from coordplan.pipeline.global_schedule import global_schedule
 
             say("global fixture schedule (CP-SAT)")
             t4 = time.perf_counter()
@@ -273,7 +273,7 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
 def _fixture_search(problem: Problem, settings: PlanSettings, ordering: Ordering, timing: RobotTiming,
                     fixture: FixturePlan, sched: Schedule, say: Callable[[str], None], times: dict[str, float]
                     ) -> tuple[dict[str, Any] | None, Ordering | None]:
-    """The fixture-aware order search from the planned tour (plan/fixture_order.py): its
+    """The fixture-aware order search from the planned tour (pipeline/fixture_order.py): its
     diagnostics block (None when the job is outside its scope) and the order it found, as an
     Ordering to plan (None: nothing better than the tour)."""
     fs = settings.ordering.fixture_search
@@ -283,7 +283,7 @@ def _fixture_search(problem: Problem, settings: PlanSettings, ordering: Ordering
     if sched.robot_idle < fs.min_idle_share * sched.makespan:
         return {"skipped": (f"the robot waits {sched.robot_idle:.2f} s of the {sched.makespan:.2f} s makespan, under "
                             f"{fs.min_idle_share:.0%}: the robot's tour sets the cycle")}, None
-    from coordplan.plan.fixture_order import plan_goals, search_order
+    from coordplan.pipeline.fixture_order import plan_goals, search_order
     from coordplan.sequence import clusters_contiguous, gap
 
     say("fixture-aware order search")
@@ -397,7 +397,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     plan = _assemble(problem, settings, path, timing, fixture, sched, traj, None, order, joint_info)
     t5 = time.perf_counter()
     say("validation")
-    from coordplan.plan.validate import validate_plan_report
+    from coordplan.validator import validate_plan_report
 
     # The planner's own checks of the samples and the independent validator run side by side
     # (the validator reads nothing of the planner's checks; their results join the plan as

@@ -47,7 +47,7 @@ FAST_TCP_ACCEL_MM_S2 = 2700.0
 
 @dataclass(frozen=True)
 class FixtureSearchSettings:
-    """Bounds of the fixture-aware order search (plan/fixture_order.py, docs/sequence.md).
+    """Bounds of the fixture-aware order search (pipeline/fixture_order.py, docs/sequence.md).
 
     Attributes:
         max_holes: Jobs of up to this many holes are searched; larger ones keep the tour [-]
@@ -100,7 +100,7 @@ class OrderSettings:
             robot's own tour, and where the fixture sets the cycle the table's order can be
             shorter (measured: paper_sparse 51.5 s in its table's order, 58.1 s in the tour).
             Costs one more plan [-] (assumption: 200 keeps it to small and medium jobs).
-        fixture_search: The fixture-aware order search's bounds (plan/fixture_order.py): for
+        fixture_search: The fixture-aware order search's bounds (pipeline/fixture_order.py): for
             small jobs where the robot waits for the fixture, orders near the tour are scored by
             the joint fixture model and the best one is planned too.
     """

@@ -1,0 +1,344 @@
+"""The global fixture schedule's data (schedule/joint.py builds and solves the CP-SAT model on it):
+per support, the candidate heads and base poses with their durations, and a candidate choice
+evaluated forward in time (the warm start and the exact check of a choice).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.sparse.csgraph import dijkstra
+
+from coordplan.fixture.bodies import Pose, hold_pose, meets
+from coordplan.fixture.cup import corners, cup_yaw, distance_to_triangle
+from coordplan.fixture.goals import qualifying
+from coordplan.fixture.lattice import Lattice, lattice_for
+from coordplan.fixture.moves import Transitions, legal_table, step_graph, transitions
+from coordplan.fixture.pkm import turn_between
+from coordplan.fixture.settings import FixtureSettings
+from coordplan.manipulator.waypoints import SegmentKind
+from coordplan.problem.job import Problem
+from coordplan.schedule.timeplan import RobotSeg
+
+if TYPE_CHECKING:
+    from coordplan.fixture.placement import PlacementResult
+
+
+#: The model's time unit [s] (durations are rounded down to it, so the model stays a relaxation).
+TIME_UNIT_S = 1e-3
+
+
+@dataclass(frozen=True)
+class JointSettings:
+    """Settings of the global fixture schedule.
+
+    Attributes:
+        candidates: Most candidates (head position, base pose) kept per support, the placement's
+            best head's poses first, nearest the head first [-] (assumption: 80 on the reference
+            problems when all are kept; 40 keeps the tables small).
+        exact_supports: Up to this many supports, one model over all of them (with a bound) [-].
+        window: Supports per window above that [-].
+        overlap: Supports of a window re-decided by the next one [-].
+        deterministic_time: CP-SAT's deterministic time limit of the one model [CP-SAT's
+            deterministic seconds] (assumption: measured about 0.4 wall s each on this machine;
+            paper_sparse's 8 supports need ~6 to prove optimality).
+        window_deterministic_time: The same, per window [deterministic s] (measured on
+            scale_1000's 13 windows: 2 gives 3381.7 s, 5 gives 3275.5 s in 33 s of CP-SAT).
+        seed: CP-SAT's random seed.
+        presolve: CP-SAT's presolve (measured: off, a 12-support window of scale_100 solves to
+            optimality in 0.6 s; on, its presolve alone spends 2 deterministic seconds on the
+            tables).
+    """
+
+    candidates: int = 40
+    exact_supports: int = 40
+    window: int = 12
+    overlap: int = 4
+    deterministic_time: float = 30.0
+    window_deterministic_time: float = 5.0
+    seed: int = 0
+    presolve: bool = False
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One way to hold a support: head position [mm], base pose index, cup yaw [rad]."""
+
+    head: np.ndarray
+    pose: int
+    yaw: float
+
+
+@dataclass(frozen=True)
+class JointData:
+    """The model's data (durations in TIME_UNIT_S units, integers).
+
+    Attributes:
+        agents: Number of agents.
+        cands: cands[m]: support m's candidates.
+        strokes: strokes[m]: support m's strokes in order, as (lead, duration): lead the robot's
+            time from the end of the stroke before (the previous support's last, or the start) to
+            this one's start.
+        tail: From the last stroke's end to the end of the robot's motion.
+        move: move[m]: (K_pred, K_m) full relocation times from support m - n (m >= n).
+        steps: steps[m]: (K_pred, K_m) base-step times of that move (0 on the same pose).
+        pins: pins[(s, t)]: boolean (K_s, K_t), True where the two poses share a pin (t - s < n).
+        meet: meet[(s, t)]: boolean (K_s, K_t), True where the heads are too close or the bodies meet.
+        under_before: under_before[m][k]: for candidate k, the strokes (support s < m, stroke i)
+            that must end before m's approach.
+        under_after: under_after[m][k]: the strokes (support t > m, stroke i) that start only
+            after m's release and park.
+        first: Time of an agent's first support: approach and engage.
+        free: Release plus park; approach plus engage (for the one-at-a-time rule).
+    """
+
+    agents: int
+    cands: list[list[Candidate]]
+    strokes: list[list[tuple[int, int]]]
+    tail: int
+    move: dict[int, np.ndarray]
+    steps: dict[int, np.ndarray]
+    pins: dict[tuple[int, int], np.ndarray]
+    meet: dict[tuple[int, int], np.ndarray]
+    under_before: list[list[list[tuple[int, int]]]]
+    under_after: list[list[list[tuple[int, int]]]]
+    first: int
+    free: tuple[int, int]
+
+
+def _floor(x: float) -> int:
+    return int(math.floor(x / TIME_UNIT_S + 1e-9))
+
+
+def _pose_distances(tr: Transitions) -> np.ndarray:
+    """All-pairs shortest base-step time between poses on an empty bench [s] (inf: unreachable)."""
+    G, _ = step_graph(tr, legal_table(tr, frozenset()))
+    return np.asarray(dijkstra(G), dtype=float)
+
+
+def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResult, settings: FixtureSettings,
+               js: JointSettings = JointSettings(), agents: int | None = None) -> JointData:
+    """The model's data for ``placement``'s supports and the robot's segments; ``agents``: how
+    many agents take the supports in turn (default all of the fixture's; the others stay unused)."""
+    wc = problem.workcell
+    fx, tim = wc.fixture, wc.fixture.timing
+    lat: Lattice = lattice_for(wc.bench)
+    tr = transitions(lat, fx.max_steps, tim)
+    dist = _pose_distances(tr)
+    holes = problem.job.holes
+    hole_xy = np.array([[h.x, h.y] for h in holes])
+    cup_need = wc.cup_need
+    sups = placement.supports
+    n = fx.agents if agents is None else agents
+    cands: list[list[Candidate]] = []
+    for spec in sups:
+        cs: list[Candidate] = []
+        for head in (spec.head, *spec.alternatives):
+            if len(cs) >= js.candidates:
+                break
+            h = np.asarray(head, dtype=float)
+            cup = cup_yaw(h[:2], fx.head_side, hole_xy[list(spec.holes)], hole_xy, cup_need)
+            if cup is None:
+                continue
+            for q in qualifying(lat, fx, h[:2], [], settings.base_clearance):
+                cs.append(Candidate(h, q, cup[0]))
+        cands.append(cs[:js.candidates])
+    # The robot: strokes in order; support m's strokes are consecutive.
+    starts = np.concatenate([[0.0], np.cumsum([s.duration for s in robot])])
+    stroke_k = {s.hole: k for k, s in enumerate(robot) if s.kind == SegmentKind.STROKE}
+    strokes: list[list[tuple[int, int]]] = []
+    where: dict[int, tuple[int, int]] = {}  # hole -> (support, stroke)
+    prev_end = 0.0
+    for m, spec in enumerate(sups):
+        row = []
+        for i, hole in enumerate(spec.holes):
+            k = stroke_k[hole]
+            row.append((_floor(starts[k] - prev_end), _floor(robot[k].duration)))
+            prev_end = float(starts[k + 1])
+            where[hole] = (m, i)
+        strokes.append(row)
+    tail = _floor(starts[-1] - prev_end)
+    fixed = tim.release + tim.to_park + tim.to_approach + tim.engage
+    move: dict[int, np.ndarray] = {}
+    steps: dict[int, np.ndarray] = {}
+    for m in range(n, len(sups)):
+        a, b = cands[m - n], cands[m]
+        M = np.zeros((len(a), len(b)), dtype=np.int64)
+        S = np.zeros((len(a), len(b)), dtype=np.int64)
+        for i, ca in enumerate(a):
+            for j, cb in enumerate(b):
+                if ca.pose == cb.pose:
+                    d = turn_between(lat, lat.triangles[ca.pose], ca.head, cb.head)
+                    M[i, j] = _floor(fixed + (tim.pkm_rotation(d) if d > 1e-9 else 0.0))
+                else:
+                    dd = dist[ca.pose, cb.pose]
+                    if not np.isfinite(dd):
+                        M[i, j] = -1
+                        continue
+                    S[i, j] = _floor(dd)
+                    M[i, j] = _floor(fixed + dd)
+        move[m], steps[m] = M, S
+    sep = fx.head_separation(settings.head_separation)
+    bodies: list[list[Pose]] = [[hold_pose(fx, wc.bench, np.array([lat.xy[p] for p in lat.triangles[c.pose]]),
+                                           c.head, c.yaw) for c in cs] for cs in cands]
+    pins: dict[tuple[int, int], np.ndarray] = {}
+    meet: dict[tuple[int, int], np.ndarray] = {}
+    pin_of = {p: i for i, p in enumerate(lat.pins)}
+    inc = np.zeros((len(lat.triangles), len(lat.pins)), dtype=np.int32)  # pose x pin incidence
+    for i, tri in enumerate(lat.triangles):
+        inc[i, [pin_of[p] for p in tri]] = 1
+    pose_of = [np.array([c.pose for c in cs], dtype=int) for cs in cands]
+    heads = [np.array([c.head[:2] for c in cs]).reshape(-1, 2) for cs in cands]
+    boxes = [np.array([b.box for b in bs]).reshape(-1, 4) for bs in bodies]
+    for s in range(len(sups)):
+        for t in range(s + 1, min(len(sups), s + n)):
+            P = (inc[pose_of[s]] @ inc[pose_of[t]].T) > 0
+            if settings.base_clearance > 0:
+                dc = np.linalg.norm(lat.centres[pose_of[s]][:, None] - lat.centres[pose_of[t]][None], axis=2)
+                P |= dc < settings.base_clearance - 1e-9
+            F = np.linalg.norm(heads[s][:, None] - heads[t][None], axis=2) < sep
+            ba, bb = boxes[s][:, None, :], boxes[t][None, :, :]
+            box_gap = np.maximum.reduce([ba[..., 0] - bb[..., 2], bb[..., 0] - ba[..., 2], ba[..., 1] - bb[..., 3],
+                                         bb[..., 1] - ba[..., 3]])
+            for i, j in zip(*np.nonzero(~P & ~F & (box_gap < settings.body_clearance))):
+                F[i, j] = meets(bodies[s][i], bodies[t][j], settings.body_clearance)
+            pins[(s, t)], meet[(s, t)] = P, F & ~P
+    # A head never under a hole being drilled (as the LP: within safe_d, or under the cup).
+    under_before: list[list[list[tuple[int, int]]]] = []
+    under_after: list[list[list[tuple[int, int]]]] = []
+    for m, spec in enumerate(sups):
+        ub, ua = [], []
+        for c in cands[m]:
+            d = np.linalg.norm(hole_xy - c.head[:2], axis=1)
+            under = distance_to_triangle(hole_xy, corners(c.head[:2], fx.head_side, c.yaw)) < cup_need
+            near = [where[int(h)] for h in np.where((d < wc.process.safe_d) | under)[0] if int(h) not in spec.holes]
+            ub.append([w for w in near if w[0] < m])
+            ua.append([w for w in near if w[0] > m])
+        under_before.append(ub)
+        under_after.append(ua)
+    return JointData(n, cands, strokes, tail, move, steps, pins, meet, under_before, under_after,
+                     _floor(tim.to_approach + tim.engage),
+                     (_floor(tim.release + tim.to_park), _floor(tim.to_approach + tim.engage)))
+
+
+@dataclass
+class _State:
+    """Earliest times after the first ``upto`` supports of a choice (a forward pass): releases R,
+    stroke ends, the robot's last stroke end, the base steps' chain; per support its engage E,
+    stroke starts S, step start ss and chain after it (CP-SAT's complete hint)."""
+
+    R: list[int]
+    end: dict[tuple[int, int], int]
+    robot_end: int
+    chain: int
+    E: list[int] = field(default_factory=list)
+    S: list[list[int]] = field(default_factory=list)
+    ss: list[int] = field(default_factory=list)
+    chains: list[int] = field(default_factory=list)
+
+
+def forward_state(data: JointData, choice: list[int], upto: int) -> _State:
+    n = data.agents
+    rp, ae = data.free
+    gate: dict[tuple[int, int], list[int]] = {}
+    for s in range(upto):
+        for w in data.under_after[s][choice[s]]:
+            gate.setdefault(w, []).append(s)
+    out = _State([0] * upto, {}, 0, 0)
+    R, end = out.R, out.end
+    robot_end = 0
+    chain = 0  # end of the base steps so far (support order)
+    for m in range(upto):
+        k = choice[m]
+        e = data.first
+        ss = 0
+        if m >= n:
+            p = choice[m - n]
+            e = R[m - n] + int(data.move[m][p, k])
+            st = int(data.steps[m][p, k])
+            ss = R[m - n] + rp
+            if st > 0:
+                ss = max(ss, chain)
+                chain = ss + st
+                e = max(e, ss + st + ae)
+        for s in range(max(0, m - n + 1), m):
+            if data.meet[(s, m)][choice[s], k]:
+                e = max(e, R[s] + rp + ae)
+        for w in data.under_before[m][k]:
+            e = max(e, end[w] + ae)
+        t = robot_end
+        starts = []
+        for i, (lead, dur) in enumerate(data.strokes[m]):
+            start = t + lead
+            if i == 0:
+                start = max(start, e)
+            for s in gate.get((m, i), ()):
+                start = max(start, R[s] + rp)
+            starts.append(start)
+            t = end[(m, i)] = start + dur
+        R[m] = robot_end = t
+        out.E.append(e)
+        out.S.append(starts)
+        out.ss.append(ss)
+        out.chains.append(chain)
+    out.robot_end, out.chain = robot_end, chain
+    return out
+
+
+def choice_is_legal(data: JointData, choice: list[int], upto: int) -> bool:
+    """Whether the first ``upto`` supports of ``choice`` keep the pin rules and every move exists."""
+    for (s, t), P in data.pins.items():
+        if t < upto and P[choice[s], choice[t]]:
+            return False
+    return all(data.move[m][choice[m - data.agents], choice[m]] >= 0 for m in range(data.agents, upto))
+
+
+def evaluate(data: JointData, choice: list[int]) -> int | None:
+    """The model's makespan for one candidate per support (earliest times, a forward pass), or None
+    when the choice breaks a pin rule. Independent of the CP-SAT model (the tests compare them)."""
+    M = len(data.cands)
+    if not choice_is_legal(data, choice, M):
+        return None
+    return forward_state(data, choice, M).robot_end + data.tail
+
+
+#: A hinted head position is the candidate's when they agree within this [mm] (both come from the
+#: placement's candidate list, written to 1e-9 mm).
+HEAD_MATCH_MM = 1e-6
+
+
+def candidate_index(cands: Sequence[Candidate], head: Any, pose: int) -> int | None:
+    """The index of the candidate with base pose ``pose`` and head position ``head`` (x, y [mm]),
+    or None."""
+    xy = np.asarray(head, dtype=float)[:2]
+    return next((k for k, c in enumerate(cands) if c.pose == pose and np.allclose(c.head[:2], xy, atol=HEAD_MATCH_MM)),
+                None)
+
+
+def start_choice(data: JointData, prefer: list[int] | None, width: int) -> list[int] | None:
+    """A legal candidate per support (pins apart, every move possible), or None when the search
+    finds none: a beam search over the supports in order keeping the ``width`` prefixes whose
+    robot ends earliest (:func:`forward_state`), the ``prefer``'d candidate first among equals
+    (``prefer[m]`` -1: none for support m)."""
+    n = data.agents
+    nodes: list[list[int]] = [[]]
+    for m in range(len(data.cands)):
+        ext: list[tuple[int, int, int, list[int]]] = []
+        for pre in nodes:
+            for k in range(len(data.cands[m])):
+                if m >= n and data.move[m][pre[m - n], k] < 0:
+                    continue
+                if any(data.pins[(s, m)][pre[s], k] for s in range(max(0, m - n + 1), m)):
+                    continue
+                ch = [*pre, k]
+                st = forward_state(data, ch, m + 1)
+                ext.append((st.robot_end, int(prefer is None or prefer[m] != k), st.chain, ch))
+        if not ext:
+            return None
+        ext.sort()
+        nodes = [e[3] for e in ext[:width]]
+    return nodes[0]
