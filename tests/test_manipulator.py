@@ -205,7 +205,7 @@ def test_m3_plans_when_its_tool_frame_changes_in_the_last_bit(monkeypatch) -> No
     from scipy.spatial.transform import Rotation
 
     import coordplan.kinematics.chain as ch
-    import coordplan.problem.workcell as W
+    import coordplan.problem.robot as W
 
     def rpy(r: tuple[float, float, float]) -> np.ndarray:
         return Rotation.from_euler("xyz", r).as_matrix()
