@@ -116,6 +116,19 @@ class Plan:
             write_atomic(Path(path), text)
         return text
 
+    def view(self, path: str | Path) -> Path:
+        """Write the plan's offline 3D page (one HTML file, docs/view.md) to ``path``; returns it.
+
+        Raises:
+            PlanFileError: the plan lacks what the view draws (its robot bodies, sheet, bench plate),
+                naming the field.
+        """
+        from coordplan.atomic import write_atomic
+        from coordplan.view import view_html
+
+        text, _ = view_html(self.model)
+        return write_atomic(Path(path), text)
+
 
 def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = None, *,
          workcell: str | Path | None = None, seed: int = 0, period_s: float | None = None,

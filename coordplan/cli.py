@@ -30,7 +30,7 @@ GC_BEFORE_WRITE_SAMPLES = 500_000
 #: server of their own and close every file they write. Measured: the teardown took 0.31-0.43 s
 #: after ``coordplan plan paper_close_even``, 0.25 s after ``coordplan check`` (CasADi's functions,
 #: the imported libraries and the plan's arrays freed one by one).
-FAST_EXIT_COMMANDS = frozenset({"check", "plan", "validate", "report", "export", "export-urdf"})
+FAST_EXIT_COMMANDS = frozenset({"check", "plan", "validate", "report", "export", "export-urdf", "view"})
 
 
 class _Status:
@@ -314,7 +314,17 @@ def cmd_report(args: argparse.Namespace) -> int:
     """Write report.html, report.md and the figures next to a plan.json (or diagnostics.json)."""
     from coordplan.report import write_report
 
-    write_report(args.plan, quiet=args.quiet, animation=not args.no_animation)
+    write_report(args.plan, quiet=args.quiet, animation=not args.no_animation, view=not args.no_view)
+    return EXIT_OK
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """Write the plan's offline 3D page (default: view.html beside the plan)."""
+    from coordplan.view import write_view
+
+    out = write_view(args.plan, args.out)
+    if not args.quiet:
+        print(f"wrote     {out} ({out.stat().st_size / 1e6:.1f} MB)")
     return EXIT_OK
 
 
@@ -370,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "diagnostics.json, the page names the holes and constraints that made it infeasible.")
     p.add_argument("plan", type=Path, help="DIR/plan.json or DIR/diagnostics.json")
     p.add_argument("--no-animation", action="store_true", help="skip the animated GIF")
+    p.add_argument("--no-view", action="store_true", help="skip the 3D view (view.html)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_report)
     p = sub.add_parser("export", help="write a plan's motion for a controller: ROS 2 YAML, COMAU PDL2 or CSV",
@@ -403,6 +414,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="workers of the local Dask cluster")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_bench)
+    p = sub.add_parser("view", help="write the plan's offline, animated 3D view (one HTML page)",
+                       description="Write one self-contained HTML page (three.js inside, no network) that shows both "
+                       "robots moving through the plan in 3D: the arm's collision bodies posed from the plan's DH chain, "
+                       "the sheet and its holes, the bench, each agent's base, PKM and head, the least clearance. Open "
+                       "it at an instant with view.html#t=SECONDS. docs/view.md describes it.")
+    p.add_argument("plan", type=Path, help="DIR/plan.json")
+    p.add_argument("--out", type=Path, default=None, help="output file (default: view.html beside the plan)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_view)
     p = sub.add_parser("export-urdf", help="write the robot of a workcell as URDF (metres)",
                        description="Write the NS16 DH chain of a workcell as URDF (lengths in metres).")
     p.add_argument("workcell", type=Path, help="workcell TOML")

@@ -33,8 +33,11 @@ FIGURES = (
 )
 
 
-def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path:
+def write_report(path: Path, quiet: bool = True, animation: bool = True, view: bool = True) -> Path:
     """Write the report for a plan.json (or a failed run's diagnostics.json); returns report.html.
+
+    With ``view``, also the plan's 3D page (view.html beside it, coordplan.view), which the report
+    embeds above the GIF.
 
     Raises:
         PlanFileError: the file is missing, truncated or not a plan or diagnostics file.
@@ -103,14 +106,23 @@ def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path
             return out / "animation.gif"
 
         anim = attempt("animation.gif", gif)
+    view_page = None
+    if view:
+        from coordplan.view import VIEW_FILE, view_html
+
+        def page3d() -> str:
+            write_atomic(out / VIEW_FILE, view_html(plan)[0])
+            return VIEW_FILE
+
+        view_page = attempt(VIEW_FILE, page3d)
     report = out / "report.html"
     clear = attempt("the clearance summary", lambda: C.summary(plan, curve))
     violations += notes
-    write_atomic(report, H.page(plan, figs, anim, violations, timings, clear))
+    write_atomic(report, H.page(plan, figs, anim, violations, timings, clear, view=view_page))
     write_atomic(out / "report.md", H.markdown(plan, violations, [n for n, _ in FIGURES] + (["animation.gif"] if anim else []),
                                           clear))
     if not quiet:
-        print(f"wrote     {report} ({len(figs)} figures{', animation' if anim else ''})")
+        print(f"wrote     {report} ({len(figs)} figures{', animation' if anim else ''}{', 3D view' if view_page else ''})")
     return report
 
 

@@ -93,8 +93,8 @@ def clearance_lines(clear: dict[str, Any] | None) -> list[tuple[str, bool]]:
 
 
 def page(plan: PlanFile, figures: list[tuple[Path, str]], animation: Path | None, violations: list[str],
-         timings: dict[str, Any], clearance: dict[str, Any] | None = None) -> str:
-    """The HTML page of a valid (or invalid) plan."""
+         timings: dict[str, Any], clearance: dict[str, Any] | None = None, view: str | None = None) -> str:
+    """The HTML page of a valid (or invalid) plan; ``view``: the 3D page's file name beside it, embedded."""
     d = plan.diagnostics
     nlp, tp, fx, tim = d.nlp, d.time_plan, d.fixture, d.timing
     proc = plan.process
@@ -147,7 +147,7 @@ def page(plan: PlanFile, figures: list[tuple[Path, str]], animation: Path | None
         mode=plan.mode.value, makespan_s=plan.makespan_s, drilling_span_s=plan.drilling_span_s,
         robot_idle_s=plan.robot_idle_s, n_holes=len(plan.holes), n_supports=len(plan.supports),
         base_steps=fx.base_steps, violations=violations, planned=by_section["planned"],
-        animation=_figure(animation, "the plan from above: TCP, engaged heads, bases", "image/gif") if animation else None,
+        view=view, animation=_figure(animation, "the plan from above: TCP, engaged heads, bases", "image/gif") if animation else None,
         clearance_figures=by_section["clearance"],
         clearance_lines=clearance_lines(clearance) if (by_section["clearance"] or clearance) else [],
         evidence=by_section["evidence"], solvers=solvers, times=times, critical=(tp.critical or [])[:30],
