@@ -45,3 +45,14 @@ SCHEDULE_LP_S = 1e-6
 PLACEMENT_OBJECTIVE = 1e-6
 #: The assignment MILP's makespan against brute force [-, relative]: HiGHS's default MIP gap (1e-4).
 ASSIGNMENT_MILP_REL = 1e-4
+#: The 3D view's numpy FK (coordplan.view.kinematics) against the plan's holes [mm]: the planner
+#: puts the TCP on each hole's axis within ~1e-6 mm at every stroke sample (measured on mrroc_m3:
+#: at most 1.1e-6 mm), so 1e-4 mm would catch a wrong DH row, base or tool by far.
+VIEW_FK_MM = 1e-4
+#: The page's FK (viewer.js, from float32 joint angles) against numpy's from the float64 samples
+#: [mm]: float32 rounds an angle by <= 2.4e-7 rad (|q| < 4 rad); six joints on levers <= 2 m give
+#: <= 3e-3 mm.
+VIEW_PAGE_FK_MM = 1e-2
+#: The page's agent poses against the plan's supports [mm]: the scene's keys are rounded to 1e-3 mm
+#: (bases) and 1e-4 mm (heads).
+VIEW_KEY_MM = 1e-3

@@ -186,7 +186,7 @@ def base_keys(plan: PlanFile, agent: int, settings: ViewSettings) -> list[list[f
         else:  # not a rotation about the pivot (a hand-edited step): drawn sliding
             keys.append([st.end_s, *dst.ravel()])
             cur = dst
-    return [[round(float(v), 3) for v in key] for key in keys]
+    return [[round(float(key[0]), 9), *(round(float(v), 3) for v in key[1:])] for key in keys]
 
 
 def head_keys(plan: PlanFile, agent: int, settings: ViewSettings) -> list[list[float]]:
@@ -232,7 +232,7 @@ def head_keys(plan: PlanFile, agent: int, settings: ViewSettings) -> list[list[f
     keys += [[t, *at(last.index, False)], [t + fx.release_s, *at(last.index, True)],
              [t + fx.release_s + fx.to_park_s, *parked(last.index)]]
     keys.sort(key=lambda k: k[0])
-    return [[round(float(v), 4) for v in key] for key in keys]
+    return [[round(float(key[0]), 9), *(round(float(v), 4) for v in key[1:])] for key in keys]
 
 
 # --- the least clearance ----------------------------------------------------------------------

@@ -475,14 +475,17 @@
     if (CL) { ctx.fillStyle = '#d0001a'; ctx.fillRect(CL.time_s / T_END * w - 1, 0, 3, h); }
   })();
 
-  var last = null;
+  // Drawn on demand (a time, camera or size change; every frame while playing): a still page costs nothing.
+  var last = null, dirty = true;
+  controls.addEventListener('change', function () { dirty = true; });
   function tick(now) {
     if (playing && last !== null) {
       setTime(tNow + (now - last) / 1000 * speed);
       if (tNow >= T_END) setPlaying(false);
+      dirty = true;
     }
     last = now;
-    draw();
+    if (dirty) { dirty = false; draw(); }
     requestAnimationFrame(tick);
   }
   function fromHash() {
@@ -517,15 +520,19 @@
   setTime(t0 === null ? 0 : t0);
   draw();
   var gl = renderer.getContext();
+  status.ready_ms = Math.round(performance.now());
+  /** The page's state now: the time, the arm's TCP and drill axis by the page's own FK, the joint
+   * angles, the agents' heads and base pins, screen rectangles (read by the tests). */
+  function state() {
+    return { t: tNow, frames: NF, tcp: [tcpV.x, tcpV.y, tcpV.z], axis: [zTool.x, zTool.y, zTool.z],
+      q: Array.prototype.slice.call(qNow), screen: screenRects(), errors: status.errors.slice(),
+      agents: agents.map(function (ag) { return ag && { head: [ag.headP.x, ag.headP.y, ag.headP.z], pins: Array.prototype.slice.call(ag.pins) }; }) };
+  }
+  var s0 = state();
+  for (var key in s0) status[key] = s0[key];
   status.ok = status.errors.length === 0;
-  status.t = tNow;
-  status.frames = NF;
-  status.tcp = [tcpV.x, tcpV.y, tcpV.z];
-  status.axis = [zTool.x, zTool.y, zTool.z];
-  status.q = Array.prototype.slice.call(qNow);
-  status.screen = screenRects();
   status.renderer = gl.getParameter(gl.VERSION);
   report();
-  window.coordplanView = { setTime: function (t) { setTime(t); draw(); }, preset: preset, status: status, screenRects: screenRects };
+  window.coordplanView = { setTime: function (t) { setTime(t); draw(); }, preset: preset, status: status, state: state };
   requestAnimationFrame(tick);
 })();
