@@ -235,6 +235,37 @@ def head_keys(plan: PlanFile, agent: int, settings: ViewSettings) -> list[list[f
     return [[round(float(key[0]), 9), *(round(float(v), 4) for v in key[1:])] for key in keys]
 
 
+#: What an agent is doing during each of its actions (the page's status line).
+ACTIVITY = {"release": "releasing support {f}", "park": "parking its head", "pkm-rotation": "turning its PKM",
+            "approach": "approaching support {s}", "engage": "engaging support {s}"}
+
+
+def activities(plan: PlanFile, agent: int) -> list[list[Any]]:
+    """[start, end, text] of what the agent does, in time [s]: its actions, the waits under a
+    support between approach and engage, its holds (with their holes) and its base steps."""
+    out: list[list[Any]] = []
+    for m in plan.fixture_actions or []:
+        if m.agent != agent:
+            continue
+        f = "" if m.from_support is None else str(m.from_support + 1)
+        acts = sorted(m.actions, key=lambda a: a.start_s)
+        for a in acts:
+            if a.name in ACTIVITY:
+                out.append([a.start_s, a.end_s, ACTIVITY[a.name].format(f=f, s=m.to_support + 1)])
+        names = {a.name: a for a in acts}
+        if "approach" in names and "engage" in names:
+            out.append([names["approach"].end_s, names["engage"].start_s, f"waiting under support {m.to_support + 1}"])
+    for sup in plan.supports:
+        if sup.agent == agent:
+            holes = ", ".join(sup.holes) if len(sup.holes) <= 5 else f"{', '.join(sup.holes[:4])}, ... {len(sup.holes)} holes"
+            out.append([sup.engaged_s, sup.released_s, f"holding support {sup.index + 1} ({holes})"])
+    for mv in plan.base_moves:
+        if mv.agent == agent:
+            for st in mv.steps:
+                out.append([st.start_s, st.end_s, f"base stepping: {60 * st.k:+d} deg about pin {st.pivot[0]},{st.pivot[1]}"])
+    return sorted(out, key=lambda r: (r[0], r[1]))
+
+
 # --- the least clearance ----------------------------------------------------------------------
 
 _AGENT_PART = re.compile(r"^agent-(base|pkm|head) (\d+)")
@@ -312,7 +343,7 @@ def build_scene(plan: PlanFile, settings: ViewSettings) -> dict[str, Any]:
                     "head_height_mm": fx.head_height_mm, "head_side_mm": fx.head_side_mm},
         "agents": [{"colour": AGENT_COLOURS[a % len(AGENT_COLOURS)], "base": base_keys(plan, a, settings),
                     "head": head_keys(plan, a, settings),
-                    "steps": [[st.start_s, st.end_s] for mv in plan.base_moves if mv.agent == a for st in mv.steps]}
+                    "activity": activities(plan, a)}
                    for a in range(fx.agents)],
         "supports": [{"index": s.index, "agent": s.agent, "head": s.head_position, "engaged_s": s.engaged_s,
                       "released_s": s.released_s, "holes": s.holes} for s in plan.supports],

@@ -135,7 +135,7 @@
   sg.setIndex(sh.faces);
   sg.computeVertexNormals();
   var sheetMesh = new THREE.Mesh(sg, mat(0xc3cad3, { metalness: 0.35, roughness: 0.45, side: THREE.DoubleSide,
-    transparent: true, opacity: 0.82 }));
+    transparent: true, opacity: 0.72 }));
   sheetMesh.userData.baseColour = 0xc3cad3;
   scene.add(sheetMesh);
   if (sh.outline) {
@@ -336,11 +336,10 @@
   slider.max = String(T_END);
   var tcpV = new THREE.Vector3(), zTool = new THREE.Vector3();
   var KIND = ['home move', 'transfer', 'stroke'];
-  function agentText(i, t) {
-    var s = S.supports.filter(function (s) { return s.agent === i && s.engaged_s <= t && t <= s.released_s; })[0];
-    if (s) return 'agent ' + (i + 1) + ': holding support ' + (s.index + 1) + ' (' + s.holes.join(', ') + ')';
-    var st = (S.agents[i].steps || []).filter(function (x) { return x[0] <= t && t <= x[1]; })[0];
-    return 'agent ' + (i + 1) + ': ' + (st ? 'base stepping' : 'head free');
+  function agentText(i, t) {  // the last activity begun that has not ended; else parked
+    var rows = S.agents[i].activity, now = null;
+    for (var k = 0; k < rows.length && rows[k][0] <= t; k++) if (t <= rows[k][1]) now = rows[k];
+    return 'agent ' + (i + 1) + ': ' + (now ? now[2] : 'parked');
   }
   function setTime(t) {
     tNow = Math.min(Math.max(t, 0), T_END);
