@@ -48,6 +48,7 @@ def test_report_for_every_problem(path: Path, reports) -> None:
     html = (d / "report.html").read_text()
     assert "coordplan report" in html and "Validation: passed" in html
     assert "src=\"data:image/png;base64," in html and "http" not in html.split("<body>")[1].split("<script>")[0]
+    assert '<iframe src="view.html"' in html and (d / "view.html").stat().st_size > 500_000  # the 3D view, above the GIF
     for name, _ in FIGURES:
         png = d / name
         assert png.stat().st_size > 10_000

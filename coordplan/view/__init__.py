@@ -46,7 +46,7 @@ def view_html(plan: PlanFile, settings: ViewSettings | None = None) -> tuple[str
     about = (f"From {plan.problem.name}'s plan.json and trajectory.npz alone: the arm's collision bodies posed by the "
              f"plan's DH chain, base pose and tool; the sheet; the bench and its pins; each agent's base on its three "
              f"pins, PKM and head as its actions say. {kept}; joint angles interpolated linearly between frames. "
-             f"Drag to orbit, right-drag to pan, wheel to zoom; #t=SECONDS in the address opens an instant.")
+             f"Drag to orbit, right-drag to pan, wheel to zoom; space plays or pauses, the arrows step a frame (shift: a second); #t=SECONDS in the address opens an instant.")
     return page_html(scene, subtitle, about, __version__), frames
 
 

@@ -330,7 +330,7 @@
   }
 
   // --- the state at a time -------------------------------------------------------------------
-  var tNow = 0, playing = false, speed = 1, follow = null;
+  var tNow = 0, playing = false, speed = 1, follow = null, last = null, dirty = true;
   var slider = document.getElementById('time'), tLabel = document.getElementById('t-label');
   var segLabel = document.getElementById('seg-label'), agentLabel = document.getElementById('agent-label');
   slider.max = String(T_END);
@@ -441,6 +441,16 @@
   document.getElementById('speed').addEventListener('change', function (ev) { speed = parseFloat(ev.target.value); });
   slider.addEventListener('input', function () { setPlaying(false); setTime(parseFloat(slider.value)); draw(); writeHash(); });
   document.querySelectorAll('[data-view]').forEach(function (b) { b.addEventListener('click', function () { preset(b.dataset.view); draw(); }); });
+  // Keys: space plays or pauses; the arrows step one frame back or on (with shift: one second).
+  window.addEventListener('keydown', function (ev) {
+    if (ev.target && /INPUT|SELECT|BUTTON/.test(ev.target.tagName) && ev.key === ' ') return;
+    if (ev.key === ' ') { ev.preventDefault(); if (tNow >= T_END) setTime(0); setPlaying(!playing); dirty = true; }
+    else if (ev.key === 'ArrowRight' || ev.key === 'ArrowLeft') {
+      var i = frameAt(tNow), fwd = ev.key === 'ArrowRight';
+      var t = ev.shiftKey ? tNow + (fwd ? 1 : -1) : (fwd ? FT[Math.min(i + 1, NF - 1)] : (FT[i] < tNow ? FT[i] : FT[Math.max(i - 1, 0)]));
+      setPlaying(false); setTime(t); writeHash(); dirty = true;
+    }
+  });
   function jump(rec) { active = rec; setPlaying(false); setTime(rec.time_s); writeHash(); draw(); }
   var clBtn = document.getElementById('least');
   if (CL) {
@@ -475,7 +485,6 @@
   })();
 
   // Drawn on demand (a time, camera or size change; every frame while playing): a still page costs nothing.
-  var last = null, dirty = true;
   controls.addEventListener('change', function () { dirty = true; });
   function tick(now) {
     if (playing && last !== null) {
