@@ -260,3 +260,41 @@ def test_agents_stand_at_their_supports_and_swing_about_the_pivot(m3: Path, brow
         u, v = src[k] - pivot, pins[k] - pivot
         turned = math.degrees(math.atan2(u[0] * v[1] - u[1] * v[0], float(u @ v)))
         assert abs(abs(turned) - abs(60.0 * step.k) * j / n) <= 1e-3
+
+
+# --- the sheet's mesh ----------------------------------------------------------------------------
+
+def _edges_twice(faces: np.ndarray) -> bool:
+    from collections import Counter
+
+    c = Counter(tuple(sorted((int(f[i]), int(f[(i + 1) % 3])))) for f in faces for i in range(3))
+    return set(c.values()) == {2}
+
+
+@pytest.mark.parametrize("kind", ["polynomial", "mesh"])
+def test_the_sheet_is_a_closed_solid_of_its_thickness_over_its_outline(kind: str) -> None:
+    from coordplan.plan.model import SheetInfo
+    from coordplan.view.scene import sheet_mesh, surface_z
+
+    outline = [[100.0, 200.0], [900.0, 150.0], [1000.0, 700.0], [150.0, 800.0]]
+    surface = {"kind": "polynomial", "degree": 2, "coefficients_mm": [1500.0, 10.0, -5.0, 30.0, 2.0, -20.0],
+               "centre_mm": [500.0, 450.0], "scale_mm": 500.0}
+    d: dict = {"outline": outline, "height_mm": 1500.0, "thickness_mm": 2.0, "surface": surface}
+    if kind == "mesh":
+        V = [[0.0, 0.0, 1500.0], [1000.0, 0.0, 1510.0], [1000.0, 900.0, 1520.0], [0.0, 900.0, 1505.0], [500.0, 450.0, 1530.0]]
+        d["mesh"] = {"vertices_mm": V, "faces": [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]}
+    sheet = SheetInfo.model_validate(d)
+    m = sheet_mesh(sheet, 16)
+    V = np.asarray(m["vertices"]).reshape(-1, 3)
+    F = np.asarray(m["faces"]).reshape(-1, 3)
+    assert _edges_twice(F)  # watertight: top, underside and walls
+    top, bottom = V[: len(V) // 2], V[len(V) // 2:]
+    assert np.allclose(top[:, :2], bottom[:, :2]) and np.allclose(top[:, 2] - bottom[:, 2], 2.0)
+    if kind == "polynomial":
+        assert np.allclose(top[:, 2], surface_z(sheet.surface, top[:, 0], top[:, 1]), atol=0.01)  # rounded to 0.01 mm
+        from coordplan.view.scene import _inside, _nearest_on_outline
+
+        poly = np.asarray(outline)
+        off = ~_inside(poly, top[:, :2])
+        assert np.linalg.norm(top[off, :2] - _nearest_on_outline(poly, top[off, :2]), axis=1).max() <= 0.01  # on it
+        assert all(np.linalg.norm(top[:, :2] - c, axis=1).min() <= 0.01 for c in poly)  # its corners drawn

@@ -102,6 +102,10 @@ def _grid_top(sheet: SheetInfo, cells: int) -> tuple[np.ndarray, np.ndarray]:
     used = np.unique(F)
     out = ~_inside(poly, P)
     P[out] = _nearest_on_outline(poly, P[out])
+    moved = np.flatnonzero(out & np.isin(np.arange(len(P)), used))
+    if len(moved):  # each corner of the outline taken by the nearest vertex moved onto it
+        for c in poly:
+            P[moved[np.argmin(np.linalg.norm(P[moved] - c, axis=1))]] = c
     remap = -np.ones(len(P), dtype=int)
     remap[used] = np.arange(len(used))
     P = P[used]
@@ -255,6 +259,8 @@ def activities(plan: PlanFile, agent: int) -> list[list[Any]]:
         names = {a.name: a for a in acts}
         if "approach" in names and "engage" in names:
             out.append([names["approach"].end_s, names["engage"].start_s, f"waiting under support {m.to_support + 1}"])
+        if "release" in names and "park" in names:
+            out.append([names["release"].end_s, names["park"].start_s, f"waiting under support {f}, released"])
     for sup in plan.supports:
         if sup.agent == agent:
             holes = ", ".join(sup.holes) if len(sup.holes) <= 5 else f"{', '.join(sup.holes[:4])}, ... {len(sup.holes)} holes"
