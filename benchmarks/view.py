@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from cdp import CHROMIUM, Browser  # noqa: E402
 
-from coordplan.plan.io import load_plan  # noqa: E402
+from coordplan.planfile.io import load_plan  # noqa: E402
 from coordplan.report.tables import markdown_table  # noqa: E402
 from coordplan.view import VIEW_FILE, view_html  # noqa: E402
 

@@ -17,7 +17,8 @@ from conftest import PROBLEMS
 from tolerances import VIEW_FK_MM, VIEW_KEY_MM, VIEW_PAGE_FK_MM
 
 from coordplan.cli import EXIT_INVALID, main
-from coordplan.plan import PlanSettings, load_plan, make_plan, write_plan
+from coordplan.pipeline import PlanSettings, make_plan
+from coordplan.planfile import load_plan, write_plan
 from coordplan.problem import load_problem
 from coordplan.timing import Mode, TimingSettings
 from coordplan.view import VIEW_FILE, ViewSettings, view_html, write_view
@@ -118,9 +119,11 @@ def test_page_is_one_small_file_that_names_no_other(m3: Path) -> None:
     assert not re.search(r"<link\b", text, flags=re.I)
     assert hashlib.sha256((VENDOR / "three.min.js").read_bytes()).hexdigest() == THREE_SHA256
     assert "MIT License" in (VENDOR / "three.LICENSE").read_text()
-    scene = json.loads(re.search(r'<script type="application/json" id="scene-data">(.*?)</script>', text, re.S)
-                       .group(1).replace("<\\/", "</"))
+    found = re.search(r'<script type="application/json" id="scene-data">(.*?)</script>', text, re.S)
+    assert found is not None
+    scene = json.loads(found.group(1).replace("<\\/", "</"))
     plan = load_plan(m3)
+    assert plan.clearance is not None
     assert scene["holes"]["ids"] == [h.id for h in sorted(plan.holes, key=lambda h: h.drill_start_s)]
     assert len(scene["robot"]["bodies"]) == len(plan.robot.bodies or [])
     assert scene["clearance"]["min_mm"] == pytest.approx(plan.clearance.min_mm, abs=1e-3)
@@ -273,7 +276,7 @@ def _edges_twice(faces: np.ndarray) -> bool:
 
 @pytest.mark.parametrize("kind", ["polynomial", "mesh"])
 def test_the_sheet_is_a_closed_solid_of_its_thickness_over_its_outline(kind: str) -> None:
-    from coordplan.plan.model import SheetInfo
+    from coordplan.planfile.model import SheetInfo
     from coordplan.view.scene import sheet_mesh, surface_z
 
     outline = [[100.0, 200.0], [900.0, 150.0], [1000.0, 700.0], [150.0, 800.0]]
@@ -281,8 +284,8 @@ def test_the_sheet_is_a_closed_solid_of_its_thickness_over_its_outline(kind: str
                "centre_mm": [500.0, 450.0], "scale_mm": 500.0}
     d: dict = {"outline": outline, "height_mm": 1500.0, "thickness_mm": 2.0, "surface": surface}
     if kind == "mesh":
-        V = [[0.0, 0.0, 1500.0], [1000.0, 0.0, 1510.0], [1000.0, 900.0, 1520.0], [0.0, 900.0, 1505.0], [500.0, 450.0, 1530.0]]
-        d["mesh"] = {"vertices_mm": V, "faces": [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]}
+        vs = [[0.0, 0.0, 1500.0], [1000.0, 0.0, 1510.0], [1000.0, 900.0, 1520.0], [0.0, 900.0, 1505.0], [500.0, 450.0, 1530.0]]
+        d["mesh"] = {"vertices_mm": vs, "faces": [[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]]}
     sheet = SheetInfo.model_validate(d)
     m = sheet_mesh(sheet, 16)
     V = np.asarray(m["vertices"]).reshape(-1, 3)

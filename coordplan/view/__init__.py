@@ -2,7 +2,7 @@
 
 ``write_view(DIR/plan.json)`` writes DIR/view.html; ``view_html(plan)`` gives the page of a plan
 in memory. Everything drawn comes from the plan file and its samples (read through
-``coordplan.plan.io.load_plan``), never from the planner's stages: the arm is posed with the plan's
+``coordplan.planfile.io.load_plan``), never from the planner's stages: the arm is posed with the plan's
 own DH chain, base pose and tool (the page's forward kinematics; kinematics.py is the same in
 numpy). three.js is vendored (vendor/) and inlined, so the page makes no network request.
 docs/view.md describes the page.
@@ -13,8 +13,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from coordplan.atomic import write_atomic
-from coordplan.plan.io import load_plan
-from coordplan.plan.model import PlanFile
+from coordplan.planfile.io import load_plan
+from coordplan.planfile.model import PlanFile
+from coordplan.version import __version__
 from coordplan.view.frames import Frames, plan_frames
 from coordplan.view.page import page_html
 from coordplan.view.scene import build_scene
@@ -31,8 +32,6 @@ def view_html(plan: PlanFile, settings: ViewSettings | None = None) -> tuple[str
         PlanFileError: the plan lacks what the view draws (robot.bodies, sheet, bench.plate_mm,
             bench.pin_z_mm), or names a pin or support it does not have, naming the field.
     """
-    from coordplan import __version__
-
     settings = settings or ViewSettings()
     scene = build_scene(plan, settings)
     frames = plan_frames(plan, settings)

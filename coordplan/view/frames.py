@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coordplan.plan.model import PlanFile
+from coordplan.planfile.model import PlanFile
 from coordplan.view.settings import ViewSettings
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coordplan.plan.model import RobotInfo
+from coordplan.planfile.model import RobotInfo
 
 #: Frames posed: 0 the base, 1..6 after each joint, 7 the tool (the bodies' ``frame`` numbers).
 FRAMES = 8

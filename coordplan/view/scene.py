@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from coordplan.errors import PlanFileError
-from coordplan.plan.model import PlanFile, SheetInfo, Surface
+from coordplan.planfile.model import PlanFile, SheetInfo, Surface
 from coordplan.view.settings import ViewSettings
 
 #: Segment kinds in the page's segment table (0, 1, 2).
