@@ -106,7 +106,6 @@
     // the base (frame 0, the ceiling mount) translucent: from above it would hide the cell
     var opts = b.cutting ? { metalness: 0.6, roughness: 0.3 } : b.frame === 0 ? { transparent: true, opacity: 0.5, depthWrite: false } : {};
     var m = axisMesh(b.shape, b.a, b.b, Math.max(b.r, 0.5), mat(colour, opts));
-    m.userData.baseColour = colour;
     frameObjs[b.frame].add(m);
     bodyMeshes[b.name] = m;
   });
@@ -136,7 +135,6 @@
   sg.computeVertexNormals();
   var sheetMesh = new THREE.Mesh(sg, mat(0xc3cad3, { metalness: 0.35, roughness: 0.45, side: THREE.DoubleSide,
     transparent: true, opacity: 0.72 }));
-  sheetMesh.userData.baseColour = 0xc3cad3;
   scene.add(sheetMesh);
   if (sh.outline) {
     var ol = sh.outline.map(function (p) { return new THREE.Vector3(p[0], p[1], p[2] + 0.3); });
@@ -188,7 +186,6 @@
   var B = S.bench, pl = B.plate, pth = Math.max(B.thickness_mm, 5);
   var plate = new THREE.Mesh(new THREE.BoxGeometry(pl[2] - pl[0], pl[3] - pl[1], pth), mat(0x5b616a, { roughness: 0.8 }));
   plate.position.set((pl[0] + pl[2]) / 2, (pl[1] + pl[3]) / 2, B.z - pth / 2);
-  plate.userData.baseColour = 0x5b616a;
   scene.add(plate);
   var pinIndex = {};
   var pinMesh = new THREE.InstancedMesh(new THREE.CylinderGeometry(Math.max(B.pin_r, 1), Math.max(B.pin_r, 1), Math.max(B.pin_h, 1), 16),
@@ -231,7 +228,6 @@
     var R = FX.head_side_mm / Math.sqrt(3);
     var head = new THREE.Mesh(prismGeometry(R, FX.head_height_mm), mat(colour, { roughness: 0.4 }));
     [envelope, edges, top, pkm, head].forEach(function (m) { grp.add(m); });
-    [envelope, top, head, pkm].forEach(function (m) { m.material.userData.baseColour = m.material.color.getHex(); });
     return { keys: A, colour: A.colour, envelope: envelope, edges: edges, top: top, legs: legs, pkm: pkm, pkmEnds: pkmEnds,
       head: head, label: label('agent ' + (i + 1), A.colour), pins: new Float64Array(6), headP: new THREE.Vector3(), yaw: 0 };
   });
