@@ -27,6 +27,7 @@ from coordplan.fixture.planner import place_supports
 from coordplan.fixture.result import Action, ActionKind
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.manipulator import PathResult, solve_path
+from coordplan.physics.evaluate import with_physics
 from coordplan.plan import model as M
 from coordplan.plan.model import FORMAT_VERSION
 from coordplan.plan.order import Ordering, in_order, order_problem, tour_bound
@@ -438,6 +439,8 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     # The validator's and the planner's checks' measurements join the checked plan (copies: the
     # model is frozen).
     plan = plan.model_copy(update={**update, "diagnostics": plan.diagnostics.model_copy(update=diag_update)})
+    say("process physics")
+    plan = with_physics(problem, plan)  # every hole's thrust, the sheet's and the arm's give (issue 31)
     return PlanBundle(plan, traj, path, timing, fixture, sched, times, packed)
 
 

@@ -24,6 +24,8 @@ from annotated_types import Len
 from pydantic import BaseModel, ConfigDict, Field, InstanceOf, ValidationError, model_validator
 from pydantic.json_schema import SkipJsonSchema
 
+from coordplan.plan.model_physics import PhysicsBlock
+
 #: Most agents a plan may have (assumption: a bench holds a few dozen bases at most; the bound keeps
 #: the validator's pairwise agent checks short on a hand-edited count).
 MAX_AGENTS = 100
@@ -673,6 +675,8 @@ class PlanFile(_Block):
     fixture_actions: Annotated[list[FixtureActions] | None, Field(description="every agent's moves with their "
                                                                               "actions' times")] = None
     clearance: Annotated[ClearanceSummary | None, Field(description="the closest approach the validator measured")] = None
+    physics: Annotated[PhysicsBlock | None, Field(description="process physics at every hole (docs/physics.md); "
+                                                              "absent in plans written before it")] = None
 
     def to_dict(self) -> dict[str, Any]:
         """The plan as a plain dict in plan.json's shape (a deep copy to edit; the samples stay numpy

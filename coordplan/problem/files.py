@@ -20,9 +20,11 @@ from annotated_types import Len
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from coordplan.errors import MISSING, ProblemError
+from coordplan.physics.settings import PhysicsSettings
 from coordplan.problem.job import Order
 from coordplan.problem.workcell import Bench, Collision, Fixture, LocomotionTiming, Process
 
+_PS = PhysicsSettings()  # the physics table's defaults
 Num = float  # strict mode: an int or a float, never a bool or a string; finite (allow_inf_nan=False)
 Vec2 = Annotated[list[Num], Len(2, 2)]
 Vec3 = Annotated[list[Num], Len(3, 3)]
@@ -143,6 +145,51 @@ class CollisionT(_Table):
     self_clearance_mm: Num = Collision.self_clearance
 
 
+class MaterialT(_Table):
+    name: str = _PS.material.name
+    youngs_modulus_mpa: Num = _PS.material.youngs_modulus
+    poisson: Num = _PS.material.poisson
+    density_kg_m3: Num = _PS.material.density * 1e12
+    kc1_mpa: Num = _PS.material.kc1
+    mc: Num = _PS.material.mc
+
+
+class DrillT(_Table):
+    point_angle_deg: Num = math.degrees(_PS.drill.point_angle)
+    spindle_speed_rpm: Num = _PS.drill.spindle_speed * 60.0
+    diameter_mm: Num | None = None
+
+
+class CupT(_Table):
+    vacuum_kpa: Num = _PS.cup.vacuum * 1e3
+    safety_factor: Num = _PS.cup.safety_factor
+    friction: Num = _PS.cup.friction
+
+
+class ArmT(_Table):
+    joint_stiffness_nm_rad: Vec6 = Field(default_factory=lambda: [k * 1e-3 for k in _PS.arm.joint_stiffness])
+
+
+class PhysicsTolerancesT(_Table):
+    sheet_deflection_mm: Num = _PS.tolerances.sheet_deflection
+    normality_deg: Num | None = None if _PS.tolerances.normality is None else math.degrees(_PS.tolerances.normality)
+    arm_lateral_mm: Num | None = _PS.tolerances.arm_lateral
+
+
+class PhysicsT(_Table):
+    """``[physics]``: the process physics at every hole (docs/physics.md); every key optional."""
+
+    enabled: bool = _PS.enabled
+    edge: Literal["free", "simply_supported", "clamped"] = _PS.edge.value
+    thrust_n: Num | None = None
+    mesh_size_mm: Num = _PS.mesh_size
+    material: MaterialT = Field(default_factory=MaterialT)
+    drill: DrillT = Field(default_factory=DrillT)
+    cup: CupT = Field(default_factory=CupT)
+    arm: ArmT = Field(default_factory=ArmT)
+    tolerances: PhysicsTolerancesT = Field(default_factory=PhysicsTolerancesT)
+
+
 class WorkcellFile(_Table):
     """A workcell TOML file (problems/workcell_default.toml)."""
 
@@ -153,6 +200,7 @@ class WorkcellFile(_Table):
     fixture: FixtureT
     process: ProcessT = Field(default_factory=ProcessT)
     collision: CollisionT = Field(default_factory=CollisionT)
+    physics: PhysicsT = Field(default_factory=PhysicsT)
 
 
 class HoleT(_Table):

@@ -22,12 +22,14 @@ from pydantic import ValidationError as PydanticValidationError
 
 from coordplan.errors import MISSING, ProblemError
 from coordplan.kinematics.chain import Body, DHRow, Shape
+from coordplan.physics.settings import Arm, Cup, Drill, EdgeSupport, Material, PhysicsSettings, Tolerances
 from coordplan.problem import checks
 from coordplan.problem.files import (
     BenchT,
     CollisionT,
     FixtureT,
     JobFile,
+    PhysicsT,
     ProcessT,
     RobotT,
     SheetT,
@@ -176,6 +178,22 @@ def _collision(c: CollisionT) -> Collision:
     return Collision(clearance=c.clearance_mm, bit_clearance=c.bit_clearance_mm, self_clearance=c.self_clearance_mm)
 
 
+def _physics(t: PhysicsT) -> PhysicsSettings:
+    """``[physics]`` as the settings (degrees to rad, kPa to N/mm^2, kg/m^3 to t/mm^3, N m to N mm)."""
+    m, d, c, a, tol = t.material, t.drill, t.cup, t.arm, t.tolerances
+    return PhysicsSettings(
+        enabled=t.enabled, edge=EdgeSupport(t.edge), thrust=t.thrust_n, mesh_size=t.mesh_size_mm,
+        material=Material(name=m.name, youngs_modulus=m.youngs_modulus_mpa, poisson=m.poisson,
+                          density=m.density_kg_m3 * 1e-12, kc1=m.kc1_mpa, mc=m.mc),
+        drill=Drill(point_angle=math.radians(d.point_angle_deg), spindle_speed=d.spindle_speed_rpm / 60.0,
+                    diameter=d.diameter_mm),
+        cup=Cup(vacuum=c.vacuum_kpa * 1e-3, safety_factor=c.safety_factor, friction=c.friction),
+        arm=Arm(joint_stiffness=tuple(k * 1e3 for k in a.joint_stiffness_nm_rad)),
+        tolerances=Tolerances(sheet_deflection=tol.sheet_deflection_mm,
+                              normality=None if tol.normality_deg is None else math.radians(tol.normality_deg),
+                              arm_lateral=tol.arm_lateral_mm))
+
+
 def workcell_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Workcell:
     """Build a Workcell from a parsed TOML document (errors carry no file name); files it names
     (a sheet mesh) are relative to ``base_dir``.
@@ -187,7 +205,8 @@ def workcell_from_dict(data: dict[str, Any], base_dir: Path | None = None) -> Wo
         _refuse_old_tool(data)
     w = _validated(WorkcellFile, data)
     return Workcell(name=w.name, robot=_robot(w.robot), bench=_bench(w.bench), sheet=_sheet(w.sheet, "sheet", base_dir),
-                    fixture=_fixture(w.fixture), process=_process(w.process), collision=_collision(w.collision))
+                    fixture=_fixture(w.fixture), process=_process(w.process), collision=_collision(w.collision),
+                    physics=_physics(w.physics))
 
 
 def load_workcell(path: str | Path) -> Workcell:

@@ -17,6 +17,7 @@ import shapely
 
 from coordplan.errors import ProblemError
 from coordplan.kinematics.chain import TOOL_FRAME_INDEX, Body, Chain, DHRow, Shape, pose_matrix, rpy_matrix
+from coordplan.physics.settings import PhysicsSettings
 from coordplan.problem import checks
 from coordplan.problem.mesh import MeshSurface
 from coordplan.problem.surface import PolySurface
@@ -568,6 +569,8 @@ class Workcell:
         fixture: The SwarmItFIX agents.
         process: Drilling constants.
         collision: Clearances of the robot's bodies.
+        physics: The process physics at every hole (material, drill, edge, cups, arm, tolerances;
+            coordplan.physics.settings, docs/physics.md).
     """
 
     name: str
@@ -577,6 +580,7 @@ class Workcell:
     fixture: Fixture
     process: Process
     collision: Collision = field(default_factory=Collision)
+    physics: PhysicsSettings = field(default_factory=PhysicsSettings)
 
     @property
     def cup_need(self) -> float:

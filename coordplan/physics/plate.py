@@ -1,0 +1,371 @@
+"""The sheet as a Kirchhoff plate (scikit-fem, Morley elements): its deflection under the drill's
+thrust and its own weight, held by its edge and by the engaged heads.
+
+Why Kirchhoff and Morley: the sheets are thin (1.6 mm over a metre: span / thickness ~ 600), where
+shear deformation is negligible and Reissner-Mindlin elements lock or need reduced integration;
+Morley's triangle is the simplest convergent Kirchhoff element (6 DOFs: the deflection at the
+vertices, the normal slope at the edge midpoints), ~4 unknowns per node, so a 1.2 x 1.0 m sheet at
+20 mm is ~15 000 unknowns, factorised in a fraction of a second. Argyris (C1, 21 DOFs) is more
+accurate per element but ~5 times the unknowns for the same mesh. The known answers
+(tests/test_physics_plate.py, docs/physics.md) are met on the 20 mm mesh.
+
+The plate lies on the sheet's outline in its own plane (a curved sheet is modelled flat on its
+outline: the shell's membrane stiffening is left out, which overstates a curved sheet's
+deflection; docs/physics.md). Bending form: a(w, v) = int D [(1 - nu) k(w):k(v) + nu tr k(w) tr k(v)],
+k = the Hessian, D = E t^3 / (12 (1 - nu^2)); loads: gravity q = rho g t over the sheet, and the
+thrust P as a point load (the Dirac delta through the basis at the hole, skfem's probes).
+
+Boundary conditions: the outline as the workcell says (free; simply supported: w = 0 on it;
+clamped: w = 0 and dw/dn = 0), and each engaged head as a rigid patch of its cup's triangle
+(w = 0 and dw/dn = 0 at every node and edge midpoint inside it: the vacuum cup holds the sheet
+flat against the head). One factorisation per set of engaged heads (:meth:`Plate.solver`, cached),
+reused by every hole drilled while that set is engaged.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+import shapely
+import skfem
+from scipy.sparse.linalg import splu
+from scipy.spatial import Delaunay
+from skfem.helpers import dd, ddot, eye, trace
+
+from coordplan.errors import InfeasibleError
+from coordplan.fixture.cup import corners, distance_to_triangle
+from coordplan.physics.settings import EdgeSupport, Material
+
+#: Interior lattice points closer than this fraction of the mesh size to the outline are dropped
+#: (they would make slivers with the outline's points) [-].
+BOUNDARY_GAP = 0.5
+#: A factorisation whose solution leaves a relative residual above this is a mechanism (a sheet
+#: not held against rigid motion) [-].
+SINGULAR_RESIDUAL = 1e-6
+#: Fewest mesh nodes a head's patch must hold (else it takes the nearest ones) [-].
+PATCH_MIN_NODES = 3
+
+
+@dataclass(frozen=True)
+class Patch:
+    """An engaged head's cup under the sheet.
+
+    Attributes:
+        support: The support's index in the plan (a key and a name).
+        centre: Cup centre (x, y) [mm].
+        side: Cup side [mm].
+        yaw: Direction of the cup's first corner from its centre [rad].
+    """
+
+    support: int
+    centre: tuple[float, float]
+    side: float
+    yaw: float
+
+
+def mesh_outline(outline: Sequence[tuple[float, float]], size: float,
+                 nodes: Sequence[tuple[float, float]] = ()) -> skfem.MeshTri:
+    """A triangle mesh of the polygon ``outline`` [mm] with edges about ``size`` [mm]: the outline
+    cut into pieces of at most ``size``, a triangular lattice of spacing ``size`` inside, their
+    Delaunay triangulation restricted to the polygon; ``nodes`` (the holes, where the point loads
+    act) are nodes of the mesh, the lattice kept half a size away from them."""
+    poly = shapely.Polygon(outline)
+    pts = []
+    ring = list(poly.exterior.coords)[:-1]
+    for i, a in enumerate(ring):
+        b = ring[(i + 1) % len(ring)]
+        n = max(1, math.ceil(math.dist(a, b) / size))
+        for k in range(n):
+            pts.append((a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n))
+    x0, y0, x1, y1 = poly.bounds
+    dy = size * math.sqrt(3.0) / 2.0
+    ys = np.arange(y0 + dy / 2.0, y1, dy)
+    grid = []
+    for j, y in enumerate(ys):
+        off = size / 2.0 if j % 2 else 0.0
+        for x in np.arange(x0 + off + size / 4.0, x1, size):
+            grid.append((x, y))
+    g = np.array(grid) if grid else np.zeros((0, 2))
+    if len(g):
+        inside = shapely.contains_xy(poly, g[:, 0], g[:, 1])
+        far = shapely.distance(poly.exterior, shapely.points(g)) > BOUNDARY_GAP * size
+        g = g[inside & far]
+    extra = np.array([xy for xy in nodes if shapely.contains_xy(poly, xy[0], xy[1])], dtype=float).reshape(-1, 2)
+    if len(extra) and len(g):
+        extra = np.unique(np.round(extra, 6), axis=0)
+        near = np.min(np.linalg.norm(g[:, None, :] - extra[None, :, :], axis=2), axis=1) < BOUNDARY_GAP * size \
+            if len(extra) * len(g) < 5e7 else _near(g, extra, BOUNDARY_GAP * size)
+        g = g[~near]
+    p = np.vstack([np.array(pts), g, extra])
+    tri = Delaunay(p).simplices
+    c = p[tri].mean(axis=1)
+    tri = tri[shapely.contains_xy(poly, c[:, 0], c[:, 1])]
+    a, b, cc = p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]]
+    area = 0.5 * ((b[:, 0] - a[:, 0]) * (cc[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (cc[:, 0] - a[:, 0]))
+    keep = np.abs(area) > 1e-9 * size**2
+    tri, area = tri[keep], area[keep]
+    tri[area < 0] = tri[area < 0][:, [0, 2, 1]]
+    used = np.unique(tri)
+    index = np.full(len(p), -1)
+    index[used] = np.arange(len(used))
+    return skfem.MeshTri(p[used].T.copy(), index[tri].T.copy())
+
+
+def _near(points: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
+    """Which points lie within ``radius`` of a centre (a KD-tree, for many of both)."""
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(centres).query(points, k=1)
+    return np.asarray(d < radius)
+
+
+def _probe(basis: skfem.CellBasis, x: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
+    """Matrices giving w, dw/dx and dw/dy of a solution at the points x (2, n) [mm]."""
+    cells = basis.mesh.element_finder(mapping=basis.mapping)(*x)
+    pts = basis.mapping.invF(x[:, :, np.newaxis], tind=cells)
+    vals, gx, gy = [], [], []
+    for k in range(basis.Nbfun):
+        f = basis.elem.gbasis(basis.mapping, pts, k, tind=cells)[0]
+        vals.append(np.asarray(f.value).ravel())
+        gx.append(np.asarray(f.grad[0]).ravel())
+        gy.append(np.asarray(f.grad[1]).ravel())
+    n = x.shape[1]
+    rows = np.tile(np.arange(n), basis.Nbfun)
+    cols = basis.element_dofs[:, cells].ravel()
+    shape = (n, basis.N)
+    return tuple(sp.coo_matrix((np.concatenate(v), (rows, cols)), shape=shape).tocsr()
+                 for v in (vals, gx, gy))
+
+
+@dataclass(frozen=True)
+class PointResponse:
+    """The plate's answer to a load at one point.
+
+    Attributes:
+        deflection: Downward deflection at the point [mm].
+        slope: Magnitude of the deflection's gradient there [rad] (small angles).
+        reactions: Upward force of each engaged head on the sheet [N], by support index.
+        edge_reaction: Upward force of the edge [N].
+    """
+
+    deflection: float
+    slope: float
+    reactions: dict[int, float]
+    edge_reaction: float
+
+
+class PlateSolver:
+    """The plate held by its edge and one set of engaged heads.
+
+    With the edge held (simply supported or clamped) the plate's edge-held stiffness is factorised
+    once per sheet (:attr:`Plate.lu`), and each head's cup enters as constraints w = 0 at its nodes
+    through their Schur complement: u = K^-1 b + G r, G = K^-1 E (K^-1 of the head's nodes, kept per
+    head), r = -(E^T G)^-1 (K^-1 b)_P, r the heads' reactions. A free edge has no such factorisation
+    (the plate alone is a mechanism): the plate with the set's heads held is factorised instead, once
+    per set.
+    """
+
+    def __init__(self, plate: Plate, patches: tuple[Patch, ...]) -> None:
+        self.plate = plate
+        self.patches = patches
+        self._dofs = {p.support: plate.patch_dofs(p) for p in patches}
+        P = np.concatenate([self._dofs[p.support] for p in patches]) if patches else np.zeros(0, dtype=int)
+        self._P = P
+        if plate.lu is not None:
+            self._G = np.hstack([plate.head_columns(p) for p in patches]) if patches else np.zeros((plate.n_free, 0))
+            S = self._G[P, :] if len(P) else np.zeros((0, 0))
+            try:
+                self._S = scipy.linalg.cho_factor(S) if len(P) else None
+            except np.linalg.LinAlgError:
+                raise InfeasibleError(self._mechanism(), constraint="sheet held against rigid motion") from None
+            self._lu = plate.lu
+            self._keep = np.arange(plate.n_free)
+        else:
+            keep = np.setdiff1d(np.arange(plate.n_free), P)
+            self._keep = keep
+            try:
+                self._lu = splu(plate.K_free[keep][:, keep].tocsc())
+            except RuntimeError:
+                raise InfeasibleError(self._mechanism(), constraint="sheet held against rigid motion") from None
+        self.gravity = self.solve(plate.gravity_free)
+
+    def _mechanism(self) -> str:
+        heads = ", ".join(str(p.support) for p in self.patches) or "none"
+        return (f"the sheet's plate model is a mechanism: edge {self.plate.edge.value} with engaged heads [{heads}] "
+                "does not hold it against rigid motion (give physics.edge = simply_supported or clamped)")
+
+    def solve(self, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The deflection on the plate's free DOFs (positive up) under the loads b [N] on them (one
+        column per load case, or a vector), and the heads' reactions at their DOFs [N] (upward on
+        the sheet), one column per case."""
+        plate = self.plate
+        if plate.lu is not None:
+            u = plate.lu.solve(b)
+            if self._S is None:
+                r = np.zeros((0,) + b.shape[1:])
+            else:
+                r = -scipy.linalg.cho_solve(self._S, u[self._P])
+                u = u + self._G @ r
+        else:
+            u = np.zeros((plate.n_free,) + b.shape[1:])
+            bk = b[self._keep]
+            uk = self._lu.solve(bk)
+            res = np.linalg.norm(plate.K_free[self._keep][:, self._keep] @ uk - bk)
+            if not np.all(np.isfinite(uk)) or res > SINGULAR_RESIDUAL * max(float(np.linalg.norm(bk)), 1e-30):
+                raise InfeasibleError(self._mechanism(), constraint="sheet held against rigid motion")
+            u[self._keep] = uk
+            r = (plate.K_free[self._P] @ u - b[self._P]) if len(self._P) else np.zeros((0,) + b.shape[1:])
+        return u, r
+
+    def _split(self, r: np.ndarray, total: float) -> tuple[dict[int, float], float]:
+        out, i = {}, 0
+        for p in self.patches:
+            n = len(self._dofs[p.support])
+            out[p.support] = float(r[i:i + n].sum())
+            i += n
+        return out, float(-total - sum(out.values()))
+
+    def points(self, xys: list[tuple[float, float]], force: float) -> list[PointResponse]:
+        """The responses to a downward ``force`` [N] at each of ``xys`` [mm], one load case each
+        (solved together; gravity not included)."""
+        if not xys:
+            return []
+        probes = [self.plate.probes(xy) for xy in xys]
+        B = -force * np.column_stack([np.asarray(V.todense()).ravel() for V, _, _ in probes])
+        U, R = self.solve(B)
+        out = []
+        for k, (V, Gx, Gy) in enumerate(probes):
+            u = U[:, k]
+            reac, edge = self._split(R[:, k], -force)
+            slope = math.hypot(float((Gx @ u)[0]), float((Gy @ u)[0]))
+            out.append(PointResponse(-float((V @ u)[0]), slope, reac, edge))
+        return out
+
+    def point(self, xy: tuple[float, float], force: float) -> PointResponse:
+        """The response to a downward ``force`` [N] at ``xy`` [mm] (gravity not included)."""
+        return self.points([xy], force)[0]
+
+    def gravity_reactions(self) -> tuple[dict[int, float], float]:
+        """The heads' and the edge's upward forces under the sheet's weight [N]."""
+        return self._split(self.gravity[1], -self.plate.weight)
+
+    def gravity_at(self, xy: tuple[float, float]) -> float:
+        """The sheet's sag under its own weight at xy [mm] (downward positive)."""
+        V, _, _ = self.plate.probes(xy)
+        return -float((V @ self.gravity[0])[0])
+
+    def gravity_field(self) -> np.ndarray:
+        """The sag at every mesh node [mm] (downward positive; 0 on a held edge)."""
+        return self.plate.nodal_values(self.gravity[0])
+
+    def point_field(self, xy: tuple[float, float], force: float) -> np.ndarray:
+        """The deflection at every mesh node under ``force`` [N] at xy [mm] (downward positive)."""
+        V, _, _ = self.plate.probes(xy)
+        u, _ = self.solve(-force * np.asarray(V.todense()).ravel())
+        return self.plate.nodal_values(u)
+
+
+class Plate:
+    """A sheet's plate model: mesh, Morley basis and bending stiffness, assembled once.
+
+    Args:
+        outline: The sheet's outline (x, y) [mm].
+        thickness: Sheet thickness [mm].
+        material: Its material.
+        edge: How the outline is held.
+        mesh_size: Target element edge [mm].
+        gravity: Gravity [mm/s^2] (0: no weight).
+        nodes: Points that are to be mesh nodes [mm] (the holes).
+    """
+
+    def __init__(self, outline: Sequence[tuple[float, float]], thickness: float, material: Material,
+                 edge: EdgeSupport, mesh_size: float, gravity: float,
+                 nodes: Sequence[tuple[float, float]] = ()) -> None:
+        self.outline = tuple((float(x), float(y)) for x, y in outline)
+        self.thickness = thickness
+        self.material = material
+        self.edge = edge
+        self.mesh = mesh_outline(self.outline, mesh_size, nodes)
+        self.basis = skfem.Basis(self.mesh, skfem.ElementTriMorley())
+        E, nu, t = material.youngs_modulus, material.poisson, thickness
+
+        def C(T: skfem.DiscreteField) -> skfem.DiscreteField:
+            return E / (1.0 + nu) * (T + nu / (1.0 - nu) * eye(trace(T), 2))
+
+        def _bending(u: skfem.DiscreteField, v: skfem.DiscreteField, _w: skfem.DiscreteField) -> skfem.DiscreteField:
+            return t**3 / 12.0 * ddot(C(dd(u)), dd(v))
+
+        q = -material.density * gravity * thickness  # weight per area, downward [N/mm^2]
+
+        def _weight(v: skfem.DiscreteField, _w: skfem.DiscreteField) -> skfem.DiscreteField:
+            return q * v
+
+        K = skfem.BilinearForm(_bending).assemble(self.basis).tocsr()
+        f = np.asarray(skfem.LinearForm(_weight).assemble(self.basis))
+        self.weight = float(-f[self.basis.nodal_dofs.ravel()].sum())  # the sheet's weight [N]
+        if edge == EdgeSupport.FREE:
+            edge_dofs = np.zeros(0, dtype=int)
+        else:
+            dofs = self.basis.get_dofs(self.mesh.boundary_facets())
+            edge_dofs = np.asarray(dofs.nodal["u"] if edge == EdgeSupport.SIMPLY_SUPPORTED else dofs.all(), dtype=int)
+        self.free = np.setdiff1d(np.arange(self.basis.N), edge_dofs)
+        self.n_free = len(self.free)
+        self._index = np.full(self.basis.N, -1)
+        self._index[self.free] = np.arange(self.n_free)
+        self.K_free = K[self.free][:, self.free].tocsr()
+        self.gravity_free = f[self.free]
+        self.lu = None if edge == EdgeSupport.FREE else splu(self.K_free.tocsc())
+
+    @functools.lru_cache(maxsize=4096)  # noqa: B019 - one plate per sheet, kept by its evaluation
+    def patch_dofs(self, patch: Patch) -> np.ndarray:
+        """The free DOFs a head's cup holds (indices among :attr:`free`): the deflection at every
+        mesh node inside the triangle (a lattice of ~mesh_size: the sheet held flat on the cup),
+        the nearest nodes when the mesh is too coarse for the cup."""
+        tri = corners(np.asarray(patch.centre), patch.side, patch.yaw)
+        nodes = np.flatnonzero(distance_to_triangle(self.mesh.p.T, tri) == 0.0)
+        if len(nodes) < PATCH_MIN_NODES:
+            d = np.linalg.norm(self.mesh.p.T - np.asarray(patch.centre), axis=1)
+            nodes = np.argsort(d)[:PATCH_MIN_NODES]
+        idx = self._index[self.basis.nodal_dofs[0, nodes]]
+        return np.asarray(idx[idx >= 0], dtype=int)
+
+    @functools.lru_cache(maxsize=4096)  # noqa: B019 - one plate per sheet, kept by its evaluation
+    def head_columns(self, patch: Patch) -> np.ndarray:
+        """K^-1 E for a head's DOFs (n_free x its DOFs), the edge-held plate's response to a unit
+        force at each of them [mm/N]."""
+        assert self.lu is not None, "a free edge has no edge-held factorisation"
+        dofs = self.patch_dofs(patch)
+        E = np.zeros((self.n_free, len(dofs)), order="F")
+        E[dofs, np.arange(len(dofs))] = 1.0
+        return np.asarray(self.lu.solve(E))
+
+    @functools.lru_cache(maxsize=65536)  # noqa: B019 - one plate per sheet, kept by its evaluation
+    def probes(self, xy: tuple[float, float]) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
+        """Matrices giving w, dw/dx, dw/dy at one point [mm] from the free DOFs."""
+        return tuple(m[:, self.free].tocsr()
+                     for m in _probe(self.basis, np.array([[xy[0]], [xy[1]]], dtype=float)))
+
+    def nodal_values(self, u_free: np.ndarray) -> np.ndarray:
+        """The deflection at every mesh node (downward positive) [mm] from the free DOFs' values."""
+        u = np.zeros(self.basis.N)
+        u[self.free] = u_free
+        return -u[self.basis.nodal_dofs[0]]
+
+    @functools.lru_cache(maxsize=256)  # noqa: B019 - a plate's solvers live as long as the plate
+    def solver(self, patches: tuple[Patch, ...]) -> PlateSolver:
+        """The plate held by the edge and ``patches``, factorised (cached per set of heads)."""
+        return PlateSolver(self, patches)
+
+    @property
+    def unknowns(self) -> int:
+        """Number of DOFs of the plate model [-]."""
+        return int(self.basis.N)
+
+
+__all__ = ["Patch", "Plate", "PlateSolver", "PointResponse", "mesh_outline"]
