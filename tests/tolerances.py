@@ -45,3 +45,21 @@ SCHEDULE_LP_S = 1e-6
 PLACEMENT_OBJECTIVE = 1e-6
 #: The assignment MILP's makespan against brute force [-, relative]: HiGHS's default MIP gap (1e-4).
 ASSIGNMENT_MILP_REL = 1e-4
+#: Plate model (Morley, 10 mm mesh on a 600 x 400 mm plate) vs Navier's series, simply supported
+#: plate under a central point load [-] (the issue's 1 %; measured 0.6 %).
+PLATE_NAVIER_REL = 0.01
+#: Clamped circular plate (R = 200 mm, 8 mm mesh, 128-gon) vs P a^2 / (16 pi D) [-] (the issue's
+#: 2 %; measured 1.1 %).
+PLATE_CLAMPED_CIRCLE_REL = 0.02
+#: Gravity sag of a simply supported strip (200 x 1000 mm, 10 mm mesh) vs 5 q L^4 / (384 D) [-]
+#: (measured 0.2 %; the 1000 mm length leaves 0.4 % of end effect at the middle, Navier).
+PLATE_STRIP_REL = 0.01
+#: Equilibrium: the heads' and the edge's reactions against the load [-] (round-off).
+PLATE_EQUILIBRIUM_REL = 1e-9
+#: The heads by their Schur complement vs the plate solved with their DOFs removed [-] (round-off
+#: of two factorisations).
+PLATE_SCHUR_REL = 1e-8
+#: Arm compliance vs finite differences of the same chain's equilibrium under springs [-]: the
+#: linear model against the exact small-load answer (second order in the load: 1e-4 relative at
+#: 1 N on ~1e-3 mm).
+COMPLIANCE_FD_REL = 1e-3

@@ -132,7 +132,7 @@ def _probe(basis: skfem.CellBasis, x: np.ndarray) -> tuple[sp.csr_matrix, sp.csr
     vals, gx, gy = [], [], []
     for k in range(basis.Nbfun):
         f = basis.elem.gbasis(basis.mapping, pts, k, tind=cells)[0]
-        vals.append(np.asarray(f.value).ravel())
+        vals.append(np.asarray(f).ravel())
         gx.append(np.asarray(f.grad[0]).ravel())
         gy.append(np.asarray(f.grad[1]).ravel())
     n = x.shape[1]

@@ -27,7 +27,7 @@ from coordplan.fixture.planner import place_supports
 from coordplan.fixture.result import Action, ActionKind
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.manipulator import PathResult, solve_path
-from coordplan.physics.evaluate import with_physics
+from coordplan.physics import evaluate as physics  # a module: the physics imports the plan model
 from coordplan.plan import model as M
 from coordplan.plan.model import FORMAT_VERSION
 from coordplan.plan.order import Ordering, in_order, order_problem, tour_bound
@@ -440,7 +440,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     # model is frozen).
     plan = plan.model_copy(update={**update, "diagnostics": plan.diagnostics.model_copy(update=diag_update)})
     say("process physics")
-    plan = with_physics(problem, plan)  # every hole's thrust, the sheet's and the arm's give (issue 31)
+    plan = physics.with_physics(problem, plan)  # every hole's thrust, the sheet's and the arm's give (issue 31)
     return PlanBundle(plan, traj, path, timing, fixture, sched, times, packed)
 
 
