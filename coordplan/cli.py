@@ -130,6 +130,10 @@ def cmd_check(args: argparse.Namespace) -> int:
 
             screen(problem)
         print(summary(problem))
+        if problem.workcell.physics.enabled:  # the thrust and the deflection foreseen (issue 31)
+            from coordplan.physics.foresee import foresight_lines
+
+            print("\n".join(foresight_lines(problem)))
     print("check     ok")
     return EXIT_OK
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +22,7 @@ import numpy as np
 from coordplan.errors import InfeasibleError
 from coordplan.physics.compliance import ArmGive, arm_give
 from coordplan.physics.cup import CupHold, cup_hold
-from coordplan.physics.plate import Patch, Plate, PlateSolver, PointResponse
+from coordplan.physics.plate import Patch, Plate, PlateSolver, PointResponse, cup_nodes
 from coordplan.physics.settings import PhysicsSettings
 from coordplan.physics.thrust import Thrust, drilling_thrust
 from coordplan.plan import model as M
@@ -32,6 +33,9 @@ from coordplan.violation import Violation
 
 #: Decimal places of the figures in the plan file (as coordplan.plan.assemble's DIGITS) [-].
 DIGITS = 9
+#: Spacing of the nodes fitted to a cup, a fraction of the mesh size [-] (ASSUMPTION, from the
+#: refinement study in docs/physics.md).
+CUP_SPACING = 0.25
 #: What the plate model leaves out (the plan's physics.model.limits).
 LIMITS = ("flat Kirchhoff plate on the outline (a curved sheet's membrane stiffening left out: its deflection is "
           "overstated); heads rigid; linear, small deflections; thrust at the hole's centre (the drill's chisel edge); "
@@ -99,16 +103,29 @@ class PhysicsResult:
         return [v for h in self.holes for v in h.violations]
 
 
-def sheet_plate(problem: Problem, settings: PhysicsSettings) -> Plate:
-    """The plate model of the problem's sheet."""
+def sheet_plate(problem: Problem, settings: PhysicsSettings, cups: Sequence[Patch] = ()) -> Plate:
+    """The plate model of the problem's sheet, its mesh fitted to ``cups`` (the plan's supports)."""
     sheet = problem.sheet
     return Plate(sheet.outline, sheet.thickness, settings.material, settings.edge, settings.mesh_size,
-                 settings.gravity)
+                 settings.gravity, fitted_nodes(cups, settings.mesh_size))
+
+
+def fitted_nodes(cups: Sequence[Patch], mesh_size: float) -> list[tuple[float, float]]:
+    """The mesh nodes that fit every cup (:func:`coordplan.physics.plate.cup_nodes`, at a quarter of
+    the mesh size: the held region is the cup's triangle, and the sheet around it is resolved)."""
+    pts: list[tuple[float, float]] = []
+    for c in cups:
+        pts += [(float(x), float(y)) for x, y in cup_nodes(c, mesh_size * CUP_SPACING)]
+    return pts
 
 
 def _q_at(t: np.ndarray, q: np.ndarray, when: float) -> np.ndarray:
-    """The configuration at ``when`` [s], linear between the samples [rad]."""
-    return np.array([np.interp(when, t, q[:, k]) for k in range(q.shape[1])])
+    """The configuration at ``when`` [s], linear between the two samples around it [rad] (a
+    bisection: the 1000-hole plan has two million samples)."""
+    i = int(np.clip(np.searchsorted(t, when), 1, len(t) - 1))
+    t0, t1 = float(t[i - 1]), float(t[i])
+    a = 0.0 if t1 <= t0 else min(1.0, max(0.0, (when - t0) / (t1 - t0)))
+    return np.asarray((1.0 - a) * q[i - 1] + a * q[i], dtype=float)
 
 
 def _bottom_time(plan: M.PlanFile, hole: M.HoleResult) -> float:
@@ -131,13 +148,15 @@ def evaluate_plan(problem: Problem, plan: M.PlanFile, plate: Plate | None = None
     t0 = time.perf_counter()
     wc = problem.workcell
     ps = wc.physics
-    plate = plate if plate is not None else sheet_plate(problem, ps)
+    side = wc.fixture.head_side
+    plate = plate if plate is not None else sheet_plate(
+        problem, ps, [Patch(s.index, (float(s.head_position[0]), float(s.head_position[1])), side,
+                            float(s.head_yaw_rad)) for s in plan.supports])
     samples = plan.samples()
     t, q = samples["t"], samples["q"]
     norm_lim = ps.tolerances.normality if ps.tolerances.normality is not None else math.inf
     lat_lim = ps.tolerances.arm_lateral if ps.tolerances.arm_lateral is not None else math.inf
     diameters = {h.id: (h.diameter if h.diameter is not None else wc.process.hole_diameter) for h in problem.job.holes}
-    side = wc.fixture.head_side
     thrusts = {hole.id: drilling_thrust(ps.drill, ps.material, diameters.get(hole.id, wc.process.hole_diameter),
                                         plan.process.tool_feed_mm_s, ps.thrust) for hole in plan.holes}
     groups: dict[tuple[tuple[Patch, ...], float], list[M.HoleResult]] = {}

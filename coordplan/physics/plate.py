@@ -28,6 +28,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -117,6 +118,39 @@ def mesh_outline(outline: Sequence[tuple[float, float]], size: float,
     return skfem.MeshTri(p[used].T.copy(), index[tri].T.copy())
 
 
+def cup_nodes(patch: Patch, spacing: float) -> np.ndarray:
+    """Points (n, 2) [mm] that make the mesh fit a cup: its corners, its sides every ``spacing``
+    and a lattice of that spacing inside, so the held region is the cup's triangle whatever the
+    mesh size."""
+    tri = corners(np.asarray(patch.centre), patch.side, patch.yaw)
+    pts = []
+    for i in range(3):
+        a, b = tri[i], tri[(i + 1) % 3]
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
+        pts += [a + (b - a) * k / n for k in range(n)]
+    lo, hi = tri.min(axis=0), tri.max(axis=0)
+    dy = spacing * math.sqrt(3.0) / 2.0
+    for j, y in enumerate(np.arange(lo[1] + dy / 2.0, hi[1], dy)):
+        for x in np.arange(lo[0] + (spacing / 2.0 if j % 2 else 0.0), hi[0], spacing):
+            q = np.array([x, y])
+            if distance_to_triangle(q[None, :], tri)[0] == 0.0 and min(
+                    _segment_distance(q, tri[i], tri[(i + 1) % 3]) for i in range(3)) > 0.5 * spacing:
+                pts.append(q)
+    return np.array(pts)
+
+
+def _segment_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    t = min(1.0, max(0.0, float((q - a) @ ab) / float(ab @ ab)))
+    return float(np.linalg.norm(q - (a + t * ab)))
+
+
+def _factor(K: sp.csr_matrix) -> Any:
+    """SuperLU of a symmetric positive definite K: symmetric mode, minimum degree on K + K^T, no
+    pivoting (half the fill of the default COLAMD on these plates, and ~5 times faster solves)."""
+    return splu(K.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+
+
 def _near(points: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
     """Which points lie within ``radius`` of a centre (a KD-tree, for many of both)."""
     from scipy.spatial import cKDTree
@@ -190,7 +224,7 @@ class PlateSolver:
             keep = np.setdiff1d(np.arange(plate.n_free), P)
             self._keep = keep
             try:
-                self._lu = splu(plate.K_free[keep][:, keep].tocsc())
+                self._lu = _factor(plate.K_free[keep][:, keep])
             except RuntimeError:
                 raise InfeasibleError(self._mechanism(), constraint="sheet held against rigid motion") from None
         self.gravity = self.solve(plate.gravity_free)
@@ -206,7 +240,7 @@ class PlateSolver:
         the sheet), one column per case."""
         plate = self.plate
         if plate.lu is not None:
-            u = plate.lu.solve(b)
+            u = plate.lu.solve(np.asfortranarray(b))
             if self._S is None:
                 r = np.zeros((0,) + b.shape[1:])
             else:
@@ -215,7 +249,7 @@ class PlateSolver:
         else:
             u = np.zeros((plate.n_free,) + b.shape[1:])
             bk = b[self._keep]
-            uk = self._lu.solve(bk)
+            uk = self._lu.solve(np.asfortranarray(bk))
             res = np.linalg.norm(plate.K_free[self._keep][:, self._keep] @ uk - bk)
             if not np.all(np.isfinite(uk)) or res > SINGULAR_RESIDUAL * max(float(np.linalg.norm(bk)), 1e-30):
                 raise InfeasibleError(self._mechanism(), constraint="sheet held against rigid motion")
@@ -236,15 +270,14 @@ class PlateSolver:
         (solved together; gravity not included)."""
         if not xys:
             return []
-        probes = [self.plate.probes(xy) for xy in xys]
-        B = -force * np.column_stack([np.asarray(V.todense()).ravel() for V, _, _ in probes])
-        U, R = self.solve(B)
+        V, Gx, Gy = self.plate.probes_many(xys)
+        U, R = self.solve(-force * np.asarray(V.T.todense()))
+        w, gx, gy = (np.asarray(M.multiply(U.T).sum(axis=1)).ravel() for M in (V, Gx, Gy))  # row k at case k
+        w = -w
         out = []
-        for k, (V, Gx, Gy) in enumerate(probes):
-            u = U[:, k]
+        for k in range(len(xys)):
             reac, edge = self._split(R[:, k], -force)
-            slope = math.hypot(float((Gx @ u)[0]), float((Gy @ u)[0]))
-            out.append(PointResponse(-float((V @ u)[0]), slope, reac, edge))
+            out.append(PointResponse(float(w[k]), math.hypot(float(gx[k]), float(gy[k])), reac, edge))
         return out
 
     def point(self, xy: tuple[float, float], force: float) -> PointResponse:
@@ -320,7 +353,7 @@ class Plate:
         self._index[self.free] = np.arange(self.n_free)
         self.K_free = K[self.free][:, self.free].tocsr()
         self.gravity_free = f[self.free]
-        self.lu = None if edge == EdgeSupport.FREE else splu(self.K_free.tocsc())
+        self.lu = None if edge == EdgeSupport.FREE else _factor(self.K_free)
 
     @functools.lru_cache(maxsize=4096)  # noqa: B019 - one plate per sheet, kept by its evaluation
     def patch_dofs(self, patch: Patch) -> np.ndarray:
@@ -328,7 +361,7 @@ class Plate:
         mesh node inside the triangle (a lattice of ~mesh_size: the sheet held flat on the cup),
         the nearest nodes when the mesh is too coarse for the cup."""
         tri = corners(np.asarray(patch.centre), patch.side, patch.yaw)
-        nodes = np.flatnonzero(distance_to_triangle(self.mesh.p.T, tri) == 0.0)
+        nodes = np.flatnonzero(distance_to_triangle(self.mesh.p.T, tri) <= 1e-6 * patch.side)
         if len(nodes) < PATCH_MIN_NODES:
             d = np.linalg.norm(self.mesh.p.T - np.asarray(patch.centre), axis=1)
             nodes = np.argsort(d)[:PATCH_MIN_NODES]
@@ -350,6 +383,11 @@ class Plate:
         """Matrices giving w, dw/dx, dw/dy at one point [mm] from the free DOFs."""
         return tuple(m[:, self.free].tocsr()
                      for m in _probe(self.basis, np.array([[xy[0]], [xy[1]]], dtype=float)))
+
+    def probes_many(self, xys: Sequence[tuple[float, float]]) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
+        """Matrices giving w, dw/dx, dw/dy at each point (one row each) from the free DOFs."""
+        x = np.array(xys, dtype=float).T.reshape(2, -1)
+        return tuple(m[:, self.free].tocsr() for m in _probe(self.basis, x))  # type: ignore[return-value]
 
     def nodal_values(self, u_free: np.ndarray) -> np.ndarray:
         """The deflection at every mesh node (downward positive) [mm] from the free DOFs' values."""

@@ -93,6 +93,16 @@ def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path
 
         if attempt(name, draw):
             figs.append((out / name, alt))
+    if plan.physics is not None and plan.sheet is not None:  # the sheet's deflection map (issue 31)
+        from coordplan.report import physics as P
+
+        def physics_map() -> bool:
+            with writing(out / P.FIGURE[0]) as tmp:
+                P.deflection_map(plan, tmp)
+            return True
+
+        if attempt(P.FIGURE[0], physics_map):
+            figs.append((out / P.FIGURE[0], P.FIGURE[1]))
     anim = None
     if animation:
         from coordplan.report.animation import animate
@@ -107,8 +117,8 @@ def write_report(path: Path, quiet: bool = True, animation: bool = True) -> Path
     clear = attempt("the clearance summary", lambda: C.summary(plan, curve))
     violations += notes
     write_atomic(report, H.page(plan, figs, anim, violations, timings, clear))
-    write_atomic(out / "report.md", H.markdown(plan, violations, [n for n, _ in FIGURES] + (["animation.gif"] if anim else []),
-                                          clear))
+    write_atomic(out / "report.md", H.markdown(plan, violations, [n for n, _ in FIGURES] + (["animation.gif"] if anim else [])
+                                          + [p.name for p, _ in figs if p.name == "fig_physics.png"], clear))
     if not quiet:
         print(f"wrote     {report} ({len(figs)} figures{', animation' if anim else ''})")
     return report

@@ -14,6 +14,9 @@ from typing import TYPE_CHECKING, Any
 import jinja2
 from markupsafe import Markup
 
+from coordplan.report.physics import HEAD as PHYSICS_HEAD
+from coordplan.report.physics import physics_lines, physics_rows
+
 if TYPE_CHECKING:
     from coordplan.plan.model import PlanFile
 
@@ -151,7 +154,7 @@ def page(plan: PlanFile, figures: list[tuple[Path, str]], animation: Path | None
         clearance_figures=by_section["clearance"],
         clearance_lines=clearance_lines(clearance) if (by_section["clearance"] or clearance) else [],
         evidence=by_section["evidence"], solvers=solvers, times=times, critical=(tp.critical or [])[:30],
-        params=params)
+        params=params, physics_lines=physics_lines(plan), physics_head=PHYSICS_HEAD, physics_rows=physics_rows(plan))
 
 
 def failure_page(diag: dict[str, Any]) -> str:
@@ -178,4 +181,5 @@ def markdown(plan: PlanFile, violations: list[str], figure_names: list[str],
         n_supports=len(plan.supports), base_steps=d.fixture.base_steps, nlp_status=d.nlp.status,
         nlp_iterations=d.nlp.iterations, tp_solved=d.time_plan.solved, tp_status=d.time_plan.status,
         sarsa_nonzero_gaps=d.fixture.sarsa_nonzero_gaps, sarsa_moves=d.fixture.sarsa_moves,
-        violations=violations, clearance_lines=clearance_lines(clearance), figure_names=figure_names)
+        violations=violations, clearance_lines=clearance_lines(clearance), figure_names=figure_names,
+        physics_lines=physics_lines(plan))
