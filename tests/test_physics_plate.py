@@ -1,6 +1,6 @@
 """The plate model against closed forms (issue 31): Navier's series, the clamped circular plate,
 a simply supported strip's sag; convergence under mesh refinement; equilibrium; the heads'
-constraints by their Schur complement against a direct solve."""
+factorisation against a direct solve."""
 
 from __future__ import annotations
 
@@ -89,7 +89,7 @@ def held() -> tuple[Plate, tuple[Patch, ...]]:
     return plate, (Patch(0, (200.0, 200.0), 100.0, 0.3), Patch(3, (420.0, 250.0), 100.0, 1.0))
 
 
-def test_heads_by_schur_complement_match_a_direct_solve(held) -> None:
+def test_the_sets_factorisation_matches_a_direct_solve(held) -> None:
     plate, patches = held
     r = plate.solver(patches).point((260.0, 215.0), 100.0)
     P = np.concatenate([plate.patch_dofs(p) for p in patches])

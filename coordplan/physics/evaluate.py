@@ -35,7 +35,7 @@ from coordplan.violation import Violation
 DIGITS = 9
 #: Spacing of the nodes fitted to a cup, a fraction of the mesh size [-] (ASSUMPTION, from the
 #: refinement study in docs/physics.md).
-CUP_SPACING = 0.25
+CUP_SPACING = 0.5
 #: What the plate model leaves out (the plan's physics.model.limits).
 LIMITS = ("flat Kirchhoff plate on the outline (a curved sheet's membrane stiffening left out: its deflection is "
           "overstated); heads rigid; linear, small deflections; thrust at the hole's centre (the drill's chisel edge); "
@@ -111,8 +111,8 @@ def sheet_plate(problem: Problem, settings: PhysicsSettings, cups: Sequence[Patc
 
 
 def fitted_nodes(cups: Sequence[Patch], mesh_size: float) -> list[tuple[float, float]]:
-    """The mesh nodes that fit every cup (:func:`coordplan.physics.plate.cup_nodes`, at a quarter of
-    the mesh size: the held region is the cup's triangle, and the sheet around it is resolved)."""
+    """The mesh nodes that fit every cup (:func:`coordplan.physics.plate.cup_nodes`, at half the
+    mesh size: the held region is the cup's triangle, and the sheet around it is resolved)."""
     pts: list[tuple[float, float]] = []
     for c in cups:
         pts += [(float(x), float(y)) for x, y in cup_nodes(c, mesh_size * CUP_SPACING)]

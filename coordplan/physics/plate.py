@@ -18,8 +18,9 @@ thrust P as a point load (the Dirac delta through the basis at the hole, skfem's
 Boundary conditions: the outline as the workcell says (free; simply supported: w = 0 on it;
 clamped: w = 0 and dw/dn = 0), and each engaged head as a rigid patch of its cup's triangle
 (w = 0 and dw/dn = 0 at every node and edge midpoint inside it: the vacuum cup holds the sheet
-flat against the head). One factorisation per set of engaged heads (:meth:`Plate.solver`, cached),
-reused by every hole drilled while that set is engaged.
+flat against the head; the mesh is fitted to every cup of the plan, its sides a node every half
+mesh size). One factorisation per set of engaged heads (:meth:`Plate.solver`, cached), reused by
+every hole drilled while that set is engaged.
 """
 
 from __future__ import annotations
@@ -31,7 +32,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
 import shapely
 import skfem
@@ -119,23 +119,14 @@ def mesh_outline(outline: Sequence[tuple[float, float]], size: float,
 
 
 def cup_nodes(patch: Patch, spacing: float) -> np.ndarray:
-    """Points (n, 2) [mm] that make the mesh fit a cup: its corners, its sides every ``spacing``
-    and a lattice of that spacing inside, so the held region is the cup's triangle whatever the
-    mesh size."""
+    """Points (n, 2) [mm] that make the mesh fit a cup: its corners and its sides every
+    ``spacing``, so the held region is the cup's triangle whatever the mesh size."""
     tri = corners(np.asarray(patch.centre), patch.side, patch.yaw)
     pts = []
     for i in range(3):
         a, b = tri[i], tri[(i + 1) % 3]
         n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
         pts += [a + (b - a) * k / n for k in range(n)]
-    lo, hi = tri.min(axis=0), tri.max(axis=0)
-    dy = spacing * math.sqrt(3.0) / 2.0
-    for j, y in enumerate(np.arange(lo[1] + dy / 2.0, hi[1], dy)):
-        for x in np.arange(lo[0] + (spacing / 2.0 if j % 2 else 0.0), hi[0], spacing):
-            q = np.array([x, y])
-            if distance_to_triangle(q[None, :], tri)[0] == 0.0 and min(
-                    _segment_distance(q, tri[i], tri[(i + 1) % 3]) for i in range(3)) > 0.5 * spacing:
-                pts.append(q)
     return np.array(pts)
 
 
@@ -195,14 +186,11 @@ class PointResponse:
 
 
 class PlateSolver:
-    """The plate held by its edge and one set of engaged heads.
+    """The plate held by its edge and one set of engaged heads, factorised once for the set.
 
-    With the edge held (simply supported or clamped) the plate's edge-held stiffness is factorised
-    once per sheet (:attr:`Plate.lu`), and each head's cup enters as constraints w = 0 at its nodes
-    through their Schur complement: u = K^-1 b + G r, G = K^-1 E (K^-1 of the head's nodes, kept per
-    head), r = -(E^T G)^-1 (K^-1 b)_P, r the heads' reactions. A free edge has no such factorisation
-    (the plate alone is a mechanism): the plate with the set's heads held is factorised instead, once
-    per set.
+    The heads' DOFs (their cups, clamped) and the edge's are removed and the rest factorised
+    (SuperLU, symmetric mode); every hole drilled while the set is engaged reuses it. The heads'
+    reactions are K u - b at their DOFs.
     """
 
     def __init__(self, plate: Plate, patches: tuple[Patch, ...]) -> None:
@@ -211,22 +199,13 @@ class PlateSolver:
         self._dofs = {p.support: plate.patch_dofs(p) for p in patches}
         P = np.concatenate([self._dofs[p.support] for p in patches]) if patches else np.zeros(0, dtype=int)
         self._P = P
-        if plate.lu is not None:
-            self._G = np.hstack([plate.head_columns(p) for p in patches]) if patches else np.zeros((plate.n_free, 0))
-            S = self._G[P, :] if len(P) else np.zeros((0, 0))
-            try:
-                self._S = scipy.linalg.cho_factor(S) if len(P) else None
-            except np.linalg.LinAlgError:
-                raise InfeasibleError(self._mechanism(), constraint="sheet held against rigid motion") from None
-            self._lu = plate.lu
-            self._keep = np.arange(plate.n_free)
-        else:
-            keep = np.setdiff1d(np.arange(plate.n_free), P)
-            self._keep = keep
-            try:
-                self._lu = _factor(plate.K_free[keep][:, keep])
-            except RuntimeError:
-                raise InfeasibleError(self._mechanism(), constraint="sheet held against rigid motion") from None
+        keep = np.setdiff1d(np.arange(plate.n_free), P)
+        self._keep = keep
+        self._K = plate.K_free[keep][:, keep].tocsc()
+        try:
+            self._lu = _factor(self._K)
+        except RuntimeError:
+            raise InfeasibleError(self._mechanism(), constraint="sheet held against rigid motion") from None
         self.gravity = self.solve(plate.gravity_free)
 
     def _mechanism(self) -> str:
@@ -237,32 +216,31 @@ class PlateSolver:
     def solve(self, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The deflection on the plate's free DOFs (positive up) under the loads b [N] on them (one
         column per load case, or a vector), and the heads' reactions at their DOFs [N] (upward on
-        the sheet), one column per case."""
+        the sheet), one column per case.
+
+        Raises:
+            InfeasibleError: the set does not hold the sheet (a mechanism: the factorisation's
+                solution does not solve the system).
+        """
         plate = self.plate
-        if plate.lu is not None:
-            u = plate.lu.solve(np.asfortranarray(b))
-            if self._S is None:
-                r = np.zeros((0,) + b.shape[1:])
-            else:
-                r = -scipy.linalg.cho_solve(self._S, u[self._P])
-                u = u + self._G @ r
-        else:
-            u = np.zeros((plate.n_free,) + b.shape[1:])
-            bk = b[self._keep]
-            uk = self._lu.solve(np.asfortranarray(bk))
-            res = np.linalg.norm(plate.K_free[self._keep][:, self._keep] @ uk - bk)
-            if not np.all(np.isfinite(uk)) or res > SINGULAR_RESIDUAL * max(float(np.linalg.norm(bk)), 1e-30):
-                raise InfeasibleError(self._mechanism(), constraint="sheet held against rigid motion")
-            u[self._keep] = uk
-            r = (plate.K_free[self._P] @ u - b[self._P]) if len(self._P) else np.zeros((0,) + b.shape[1:])
-        return u, r
+        u = np.zeros((plate.n_free,) + b.shape[1:])
+        bk = b[self._keep]
+        uk = self._lu.solve(np.asfortranarray(bk))
+        res = np.linalg.norm(self._K @ uk - bk)
+        if not np.all(np.isfinite(uk)) or res > SINGULAR_RESIDUAL * max(float(np.linalg.norm(bk)), 1e-30):
+            raise InfeasibleError(self._mechanism(), constraint="sheet held against rigid motion")
+        u[self._keep] = uk
+        r = (plate.K_free[self._P] @ u - b[self._P]) if len(self._P) else np.zeros((0,) + b.shape[1:])
+        return u, np.asarray(r)
 
     def _split(self, r: np.ndarray, total: float) -> tuple[dict[int, float], float]:
+        """Each head's upward force (its nodes' reactions; its edges' are moments) and the edge's,
+        which balances the load ``total`` (upward positive) [N]."""
         out, i = {}, 0
         for p in self.patches:
-            n = len(self._dofs[p.support])
-            out[p.support] = float(r[i:i + n].sum())
-            i += n
+            d = self._dofs[p.support]
+            out[p.support] = float(r[i:i + len(d)][self.plate.is_vertex[d]].sum())
+            i += len(d)
         return out, float(-total - sum(out.values()))
 
     def points(self, xys: list[tuple[float, float]], force: float) -> list[PointResponse]:
@@ -353,30 +331,25 @@ class Plate:
         self._index[self.free] = np.arange(self.n_free)
         self.K_free = K[self.free][:, self.free].tocsr()
         self.gravity_free = f[self.free]
-        self.lu = None if edge == EdgeSupport.FREE else _factor(self.K_free)
+        self.is_vertex = np.isin(self.free, self.basis.nodal_dofs.ravel())  # a free DOF is a node's deflection
 
     @functools.lru_cache(maxsize=4096)  # noqa: B019 - one plate per sheet, kept by its evaluation
     def patch_dofs(self, patch: Patch) -> np.ndarray:
         """The free DOFs a head's cup holds (indices among :attr:`free`): the deflection at every
-        mesh node inside the triangle (a lattice of ~mesh_size: the sheet held flat on the cup),
-        the nearest nodes when the mesh is too coarse for the cup."""
+        mesh node in the triangle or on its sides, the normal slope of every mesh edge between two
+        of them (the sheet clamped flat on the cup); the nearest nodes when the mesh is too coarse
+        for the cup and was not fitted to it."""
         tri = corners(np.asarray(patch.centre), patch.side, patch.yaw)
         nodes = np.flatnonzero(distance_to_triangle(self.mesh.p.T, tri) <= 1e-6 * patch.side)
         if len(nodes) < PATCH_MIN_NODES:
             d = np.linalg.norm(self.mesh.p.T - np.asarray(patch.centre), axis=1)
             nodes = np.argsort(d)[:PATCH_MIN_NODES]
-        idx = self._index[self.basis.nodal_dofs[0, nodes]]
+        inside = np.zeros(self.mesh.p.shape[1], dtype=bool)
+        inside[nodes] = True
+        facets = np.flatnonzero(inside[self.mesh.facets[0]] & inside[self.mesh.facets[1]])
+        dofs = np.concatenate([self.basis.nodal_dofs[0, nodes], self.basis.facet_dofs[0, facets]])
+        idx = self._index[dofs]
         return np.asarray(idx[idx >= 0], dtype=int)
-
-    @functools.lru_cache(maxsize=4096)  # noqa: B019 - one plate per sheet, kept by its evaluation
-    def head_columns(self, patch: Patch) -> np.ndarray:
-        """K^-1 E for a head's DOFs (n_free x its DOFs), the edge-held plate's response to a unit
-        force at each of them [mm/N]."""
-        assert self.lu is not None, "a free edge has no edge-held factorisation"
-        dofs = self.patch_dofs(patch)
-        E = np.zeros((self.n_free, len(dofs)), order="F")
-        E[dofs, np.arange(len(dofs))] = 1.0
-        return np.asarray(self.lu.solve(E))
 
     @functools.lru_cache(maxsize=65536)  # noqa: B019 - one plate per sheet, kept by its evaluation
     def probes(self, xy: tuple[float, float]) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:

@@ -89,8 +89,8 @@ class PhysicsInfo(_Block):
     cup_vacuum_kpa: Annotated[float, Field(gt=0)]
     cup_safety_factor: Annotated[float, Field(ge=1)]
     joint_stiffness_nm_rad: Annotated[list[float], Field(min_length=6, max_length=6)]
-    support_sets: Annotated[int, Field(ge=0, description="distinct sets of engaged heads (one constrained solve "
-                                                         "each; the edge-held plate is factorised once)")]
+    support_sets: Annotated[int, Field(ge=0, description="distinct sets of engaged heads (one factorisation "
+                                                         "each)")]
     limits: Annotated[str | None, Field(description="what the model leaves out")] = None
 
 
