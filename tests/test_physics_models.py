@@ -169,3 +169,15 @@ def test_the_workcells_physics_table() -> None:
     data["physics"] = {"cup": {"safety_factor": 0.5}}
     with pytest.raises(ProblemError, match=r"physics\.cup\.safety_factor"):
         workcell_from_dict(data)
+
+
+def test_check_foresees_the_thrust_and_a_deflection() -> None:
+    from coordplan.physics.foresee import FORESEE_HOLES, foresee, foresight_lines
+    from coordplan.problem import load_problem
+    from tests.conftest import PROBLEMS
+
+    problem = load_problem(PROBLEMS / "mrroc_m3.toml")
+    f = foresee(problem)
+    assert f.thrust == pytest.approx(drilling_thrust(Drill(), Material(), 4.8, 5.0).force)
+    assert 0.0 < f.deflection < 10.0 and f.holes == min(FORESEE_HOLES, len(problem.job.holes))
+    assert foresight_lines(problem)[0].startswith("physics   thrust 94.1 N")

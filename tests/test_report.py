@@ -56,6 +56,8 @@ def test_report_for_every_problem(path: Path, reports) -> None:
             arr = np.asarray(im.convert("L"))
             assert arr.std() > 5.0  # not blank
     assert (d / "report.md").read_text().startswith("# coordplan report:")
+    # Process physics (issue 31): the per-hole table and the deflection map at the worst hole.
+    assert "Process physics at every hole" in html and (d / "fig_physics.png").stat().st_size > 10_000
 
 
 def _chrome(*args: str) -> subprocess.CompletedProcess[str]:

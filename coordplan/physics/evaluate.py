@@ -38,7 +38,7 @@ DIGITS = 9
 CUP_SPACING = 0.5
 #: What the plate model leaves out (the plan's physics.model.limits).
 LIMITS = ("flat Kirchhoff plate on the outline (a curved sheet's membrane stiffening left out: its deflection is "
-          "overstated); heads rigid; linear, small deflections; thrust at the hole's centre (the drill's chisel edge); "
+          "overstated); heads rigid; linear, small deflections; the thrust a point load at the hole's centre; "
           "the cups' lateral grip only against the torque's share")
 
 
@@ -255,7 +255,8 @@ def physics_block(result: PhysicsResult) -> MP.PhysicsBlock:
                     "feed force of the specific-cutting-force model, 0.5 kc (D/2) fn sin(kappa)")
     info = MP.PhysicsInfo(
         plate="Kirchhoff plate, scikit-fem, Morley triangles on the sheet's outline; the edge "
-              f"{ps.edge.value}; each engaged head a rigid patch of its cup (w = 0 at its nodes)",
+              f"{ps.edge.value}; each engaged head a rigid patch of its cup, clamped (w = 0 at its nodes, dw/dn = 0 "
+              "on its edges), the mesh fitted to every cup",
         element="morley", mesh_size_mm=_r(ps.mesh_size), unknowns=plate.unknowns, edge=ps.edge.value,
         material=ps.material.name, youngs_modulus_mpa=_r(ps.material.youngs_modulus), poisson=_r(ps.material.poisson),
         density_kg_m3=_r(ps.material.density * 1e12), thickness_mm=_r(plate.thickness), thrust_model=thrust_model,

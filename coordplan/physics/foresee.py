@@ -21,7 +21,7 @@ from coordplan.problem.job import Problem
 
 #: Holes the foresight evaluates, the farthest from the outline first [-] (assumption: keeps
 #: ``coordplan check`` within seconds on the 1000-hole job).
-FORESEE_HOLES = 12
+FORESEE_HOLES = 6
 
 
 @dataclass(frozen=True)

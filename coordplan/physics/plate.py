@@ -360,7 +360,7 @@ class Plate:
     def probes_many(self, xys: Sequence[tuple[float, float]]) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
         """Matrices giving w, dw/dx, dw/dy at each point (one row each) from the free DOFs."""
         x = np.array(xys, dtype=float).T.reshape(2, -1)
-        return tuple(m[:, self.free].tocsr() for m in _probe(self.basis, x))  # type: ignore[return-value]
+        return tuple(m[:, self.free].tocsr() for m in _probe(self.basis, x))
 
     def nodal_values(self, u_free: np.ndarray) -> np.ndarray:
         """The deflection at every mesh node (downward positive) [mm] from the free DOFs' values."""

@@ -96,7 +96,7 @@ def deflection_map(plan: PlanFile, out: Path) -> None:
     ax.plot(others[:, 0], others[:, 1], ".", color="0.8", markersize=2)
     ax.plot(*xy, "x", color="red", markersize=9)
     ax.set_title(f"{plan.problem.name}: {hid}, {figures.sheet_deflection_mm:.3f} mm under {figures.thrust_n:.0f} N "
-                 f"(+ {figures.gravity_sag_mm:.3f} mm sag); edge {m.edge}")
+                 f"(+ {figures.gravity_sag_mm:.3f} mm sag); edge {m.edge}", fontsize=9)
     ax.set_aspect("equal")
     ax.set_xlabel("x [mm]")
     ax.set_ylabel("y [mm]")
