@@ -181,3 +181,26 @@ def test_check_foresees_the_thrust_and_a_deflection() -> None:
     assert f.thrust == pytest.approx(drilling_thrust(Drill(), Material(), 4.8, 5.0).force)
     assert 0.0 < f.deflection < 10.0 and f.holes == min(FORESEE_HOLES, len(problem.job.holes))
     assert foresight_lines(problem)[0].startswith("physics   thrust 94.1 N")
+
+
+@pytest.mark.slow
+def test_the_planner_writes_every_holes_physics_and_refuses_beyond_the_tolerances() -> None:
+    import dataclasses
+
+    from coordplan.errors import InfeasibleError
+    from coordplan.physics.evaluate import with_physics
+    from coordplan.plan import make_plan
+    from coordplan.plan.settings import PlanSettings
+    from coordplan.problem import load_problem
+    from coordplan.timing.settings import Mode, TimingSettings
+    from tests.conftest import PROBLEMS
+
+    problem = load_problem(PROBLEMS / "mrroc_m3.toml")
+    plan = make_plan(problem, PlanSettings(timing=TimingSettings(mode=Mode.FAST))).plan
+    assert plan.physics is not None and [h.id for h in plan.physics.holes] == [h.id for h in plan.holes]
+    assert all(h.ok and h.heads for h in plan.physics.holes)
+    assert plan.physics.worst.sheet_deflection_mm <= problem.workcell.physics.tolerances.sheet_deflection
+    tight = dataclasses.replace(problem.workcell.physics, tolerances=Tolerances(sheet_deflection=0.05))
+    strict = dataclasses.replace(problem, workcell=dataclasses.replace(problem.workcell, physics=tight))
+    with pytest.raises(InfeasibleError, match=r"^hole \S+: the sheet deflects .* mm under the 94 N thrust"):
+        with_physics(strict, plan.model_copy(update={"physics": None}))
