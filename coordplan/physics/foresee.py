@@ -50,23 +50,24 @@ def foresee(problem: Problem) -> Foresight:
     sheet = problem.sheet
     thrust = max(drilling_thrust(ps.drill, ps.material, h.diameter or wc.process.hole_diameter,
                                  wc.process.tool_feed, ps.thrust).force for h in problem.job.holes)
-    plate = sheet_plate(problem, ps)
     centre = np.asarray(sheet.polygon.centroid.coords[0])
     holes = sorted(problem.job.holes, key=lambda h: (-sheet.edge_distance(h.x, h.y), h.id))[:FORESEE_HOLES]
-    worst = (-math.inf, 0.0, "")
     r = wc.process.max_support_d
+    cases = []
     for h in holes:
         xy = np.array([h.x, h.y])
         d = centre - xy
         u = d / np.linalg.norm(d) if np.linalg.norm(d) > 1e-9 else np.array([1.0, 0.0])
         for sign in (1.0, -1.0):
             c = xy + sign * r * u
-            if not sheet.contains(float(c[0]), float(c[1])):
-                continue
-            patch = Patch(0, (float(c[0]), float(c[1])), wc.fixture.head_side, 0.0)
-            resp = plate.solver((patch,)).point((h.x, h.y), thrust)
-            if resp.deflection > worst[0]:
-                worst = (resp.deflection, resp.slope, h.id)
+            if sheet.contains(float(c[0]), float(c[1])):
+                cases.append((h, Patch(len(cases), (float(c[0]), float(c[1])), wc.fixture.head_side, 0.0)))
+    plate = sheet_plate(problem, ps, [p for _, p in cases])
+    worst = (-math.inf, 0.0, "")
+    for h, patch in cases:
+        resp = plate.solver((patch,)).point((h.x, h.y), thrust)
+        if resp.deflection > worst[0]:
+            worst = (resp.deflection, resp.slope, h.id)
     return Foresight(thrust, max(worst[0], 0.0), worst[1], worst[2], len(holes))
 
 
