@@ -17,7 +17,7 @@ import numpy as np
 from coordplan.physics.evaluate import sheet_plate
 from coordplan.physics.plate import Patch
 from coordplan.physics.thrust import drilling_thrust
-from coordplan.problem.job import Problem
+from coordplan.problem.job import Hole, Problem
 
 #: Holes the foresight evaluates, the farthest from the outline first [-] (assumption: keeps
 #: ``coordplan check`` within seconds on the 1000-hole job).
@@ -53,7 +53,7 @@ def foresee(problem: Problem) -> Foresight:
     centre = np.asarray(sheet.polygon.centroid.coords[0])
     holes = sorted(problem.job.holes, key=lambda h: (-sheet.edge_distance(h.x, h.y), h.id))[:FORESEE_HOLES]
     r = wc.process.max_support_d
-    cases = []
+    cases: list[tuple[Hole, Patch]] = []
     for h in holes:
         xy = np.array([h.x, h.y])
         d = centre - xy
