@@ -26,6 +26,7 @@ from coordplan.fixture.planner import place_supports
 from coordplan.fixture.result import Action, ActionKind
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.manipulator import PathResult, solve_path
+from coordplan.physics import evaluate as physics  # a module: the physics imports the plan model
 from coordplan.pipeline.order import Ordering, in_order, order_problem, tour_bound
 from coordplan.pipeline.settings import PlanSettings
 from coordplan.planfile import model as M
@@ -438,6 +439,8 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     # The validator's and the planner's checks' measurements join the checked plan (copies: the
     # model is frozen).
     plan = plan.model_copy(update={**update, "diagnostics": plan.diagnostics.model_copy(update=diag_update)})
+    say("process physics")
+    plan = physics.with_physics(problem, plan)  # every hole's thrust, the sheet's and the arm's give (issue 31)
     return PlanBundle(plan, traj, path, timing, fixture, sched, times, packed)
 
 

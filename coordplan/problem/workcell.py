@@ -18,6 +18,7 @@ import shapely
 from coordplan.errors import ProblemError
 from coordplan.problem import checks
 from coordplan.problem.mesh import MeshSurface
+from coordplan.problem.physics import PhysicsSettings
 from coordplan.problem.robot import Robot, Tool
 from coordplan.problem.surface import PolySurface
 
@@ -383,6 +384,8 @@ class Workcell:
         fixture: The SwarmItFIX agents.
         process: Drilling constants.
         collision: Clearances of the robot's bodies.
+        physics: The process physics at every hole (material, drill, edge, cups, arm, tolerances;
+            coordplan.problem.physics, docs/physics.md).
     """
 
     name: str
@@ -392,6 +395,7 @@ class Workcell:
     fixture: Fixture
     process: Process
     collision: Collision = field(default_factory=Collision)
+    physics: PhysicsSettings = field(default_factory=PhysicsSettings)
 
     @property
     def cup_need(self) -> float:
