@@ -15,7 +15,7 @@ __version__ = "0.1.0"
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 #: The one-call API (coordplan/api.py), loaded on first use so that ``import coordplan`` stays light.
-_API = {"Plan", "load_plan", "validate"}
+_API = {"Plan", "load_plan", "validate", "study"}
 
 
 def __getattr__(name: str) -> Any:  # module attribute
@@ -27,10 +27,15 @@ def __getattr__(name: str) -> Any:  # module attribute
         import importlib
 
         return importlib.import_module("coordplan.plan")
+    if name == "batch":  # the subpackage, callable: coordplan.batch(jobs, out, ...) (coordplan.api.batch)
+        import importlib
+
+        return importlib.import_module("coordplan.batch")
     raise AttributeError(f"module 'coordplan' has no attribute {name!r}")
 
 
 __all__ = [
     "CoordplanError", "Hole", "InfeasibleError", "Job", "Plan", "Problem", "ProblemError", "SolverError",
-    "Status", "Workcell", "load_plan", "load_problem", "load_workcell", "plan", "validate", "__version__",
+    "Status", "Workcell", "batch", "load_plan", "load_problem", "load_workcell", "plan", "study", "validate",
+    "__version__",
 ]

@@ -23,6 +23,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from coordplan.batch.runner import BatchResult
+    from coordplan.batch.study import StudyResult
     from coordplan.plan.assemble import PlanBundle
     from coordplan.plan.model import PlanFile
     from coordplan.problem import Problem
@@ -177,4 +179,49 @@ def validate(plan: Plan | PlanFile | dict[str, Any] | str | Path) -> list[Violat
     return validate_plan(plan.model if isinstance(plan, Plan) else plan)
 
 
-__all__ = ["Plan", "load_plan", "plan", "validate"]
+def batch(jobs: str | Path | list[str | Path], out: str | Path, mode: str = "fast", *, workers: int = 2,
+          scheduler: str | None = None, workcell: str | Path | None = None) -> BatchResult:
+    """Plan many jobs on a Dask cluster (``coordplan batch``, docs/batch.md): each plan written to
+    ``out/plans/MODE/JOB/`` atomically, one row per job in ``out/results.parquet`` (and .csv), a
+    summary page beside it. Jobs already finished with the same inputs are kept.
+
+    Args:
+        jobs: Job TOMLs, hole CSVs, or folders of them.
+        out: Output folder.
+        mode: ``fast`` or ``paper``.
+        workers: Worker processes of the local cluster.
+        scheduler: A running Dask scheduler's address instead of a local cluster.
+        workcell: Workcell TOML for the hole CSVs (and overriding the job TOMLs' own).
+
+    Raises:
+        ProblemError: no jobs, a missing file, two jobs of one name.
+    """
+    from coordplan.batch.jobs import discover
+    from coordplan.batch.runner import BatchSettings, run_batch
+    from coordplan.batch.summary import write_summary
+
+    paths = [Path(j) for j in (jobs if isinstance(jobs, list) else [jobs])]
+    specs = discover(paths, mode, workcell=None if workcell is None else Path(workcell))
+    result = run_batch(specs, out, BatchSettings(workers=workers, scheduler=scheduler))
+    write_summary(Path(out), list(result.rows))
+    return result
+
+
+def study(workcell: str | Path, jobs: str | Path | list[str | Path], vary: list[str], out: str | Path,
+          mode: str = "fast", *, workers: int = 2, scheduler: str | None = None) -> StudyResult:
+    """A layout study (``coordplan study``, docs/batch.md): every combination of ``vary``
+    (``"KEY=V1,V2"``, e.g. ``"robot.base_position_mm=1250,550,2900;1300,550,2900"``) times the jobs,
+    planned as one batch, with a reachability map per robot placement; ``result.best`` names the
+    best variant and ``result.verdict`` says by how much it beats the given workcell.
+
+    Raises:
+        ProblemError: a bad ``vary`` option or variant workcell, no jobs.
+    """
+    from coordplan.batch.runner import BatchSettings
+    from coordplan.batch.study import run_study
+
+    job_list = jobs if isinstance(jobs, list) else [jobs]
+    return run_study(workcell, job_list, vary, out, mode, BatchSettings(workers=workers, scheduler=scheduler))
+
+
+__all__ = ["Plan", "batch", "load_plan", "plan", "study", "validate"]

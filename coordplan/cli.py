@@ -408,6 +408,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("workcell", type=Path, help="workcell TOML")
     p.add_argument("--out", type=Path, default=None, help="output file (default: standard output)")
     p.set_defaults(func=cmd_export_urdf)
+    from coordplan.batch.cli import add_parsers as add_batch_parsers  # coordplan batch, coordplan study
+
+    add_batch_parsers(sub)
     return ap
 
 
