@@ -116,14 +116,18 @@ def run_study(workcell: str | Path, jobs: list[str | Path], vary: list[str], out
               mode: str = "fast", settings: BatchSettings = BatchSettings(),
               reach: ReachSettings = ReachSettings(),
               on_row: Callable[[dict[str, Any], int, int], None] | None = None,
-              say: Callable[[str], None] = lambda _m: None) -> StudyResult:
+              say: Callable[[str], None] = lambda _m: None, client: Any = None) -> StudyResult:
     """Plan every variant of ``workcell`` (``vary``: ``KEY=V1,V2`` options) times ``jobs``; map
     each robot placement's reach; write study.parquet/.csv, study.md, the figures and the batch's
     own table and summary into ``out_dir``.
 
+    ``client``: a dask.distributed Client to use (kept open) instead of starting a cluster.
+
     Raises:
         ProblemError: a bad ``--vary``, a variant whose workcell is invalid, a bad job list.
     """
+    from contextlib import nullcontext
+
     from coordplan.batch.figures import reach_figure, study_figure
 
     out = Path(out_dir)
@@ -137,7 +141,7 @@ def run_study(workcell: str | Path, jobs: list[str | Path], vary: list[str], out
         mapped.insert(0, next(v for v in variants if v.given))
     maps: dict[str, ReachMap] = {}
     holes_ok: dict[str, list[tuple[str, float, float, bool]]] = {}
-    with dask_client(settings) as client:
+    with (nullcontext(client) if client is not None else dask_client(settings)) as client:
         client.run(warm_up)
         pending = {}
         for v in mapped:

@@ -4,7 +4,9 @@ written as a workcell file of its own (so that it can be planned, checked or has
 Syntax of ``--vary``: ``KEY=V1,V2,...`` with KEY a dotted key of the workcell file
 (``bench.pitch_mm``, ``fixture.agents``); a key whose value is a vector takes vectors separated by
 ``;`` with their components by ``,``: ``robot.base_position_mm=1250,550,2900;1300,550,2900``.
-Values keep the file's types (an integer stays an integer).
+Values keep the file's types (an integer stays an integer). A varied ``bench.pitch_mm`` carries
+``fixture.base_side_mm`` with it (an agent's legs dock on adjacent pins, so the workcell requires
+the two equal) unless that key is varied too.
 """
 
 from __future__ import annotations
@@ -20,6 +22,10 @@ import tomli_w
 
 from coordplan.atomic import write_atomic
 from coordplan.errors import ProblemError
+
+
+#: Keys that follow a varied key (the workcell's rules tie them), unless varied themselves.
+FOLLOWERS = {"bench.pitch_mm": ("fixture.base_side_mm",)}
 
 
 @dataclass(frozen=True)
@@ -160,6 +166,9 @@ def make_variants(workcell: Path, options: list[str], out_dir: Path) -> list[Var
         data = copy.deepcopy(base)
         for key, value in combo:
             _assign(data, key, value)
+            for follower in FOLLOWERS.get(key, ()):
+                if follower not in keys:
+                    _assign(data, follower, value)
         given = combo == given_values
         if not given:
             numbered += 1
