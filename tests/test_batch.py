@@ -110,6 +110,7 @@ def test_refusal_and_crash_are_rows(tmp_path, monkeypatch):
     assert row["error"] == "ZeroDivisionError: float division by zero in the planner"
 
 
+@pytest.mark.slow
 def test_batch_interrupt_resume_and_rerun(client, tmp_path):
     jobs = tmp_path / "jobs"
     jobs.mkdir()
@@ -184,8 +185,10 @@ def test_killed_worker_loses_no_job(client, tmp_path):
     mid_job = [r for r in rows if any(k.endswith(r["key"]) for k in killed[0][2])]
     assert mid_job and all(r["worker"].split(":")[1] != str(killed[0][1]) for r in mid_job)  # planned elsewhere
     assert len(result.ran) == len(specs)
+    assert run_batch(specs, tmp_path / "out", client=client).ran == ()  # a second run plans nothing
 
 
+@pytest.mark.slow
 def test_study_shows_holes_out_of_reach(client, tmp_path):
     from coordplan.batch.reach import ReachSettings
     from coordplan.batch.study import run_study
