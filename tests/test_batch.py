@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import WORKCELL
 
 from coordplan.batch.jobs import discover, inputs_hash
 from coordplan.batch.runner import BatchSettings, run_batch
@@ -19,9 +20,7 @@ from coordplan.batch.task import Outcome, run_job
 from coordplan.batch.variants import make_variants, parse_vary
 from coordplan.errors import ProblemError
 
-from conftest import WORKCELL
-
-#: Holes of the tiny jobs: a few millimetres apart on the middle of the default sheet, each job
+#: Holes of the tiny jobs: 100-250 mm apart on the middle of the default sheet, each job
 #: a different pair (a job of two holes plans in a few seconds).
 PAIRS = [((1150.0, 1100.0), (1250.0, 1150.0)), ((1100.0, 1000.0), (1300.0, 1050.0)),
          ((1200.0, 1250.0), (1350.0, 1200.0)), ((1000.0, 1150.0), (1150.0, 1250.0))]
@@ -226,3 +225,23 @@ def test_study_shows_holes_out_of_reach(client, tmp_path):
     for name in ("study.md", "study.csv", "study.parquet", "study.png", "reach_given.png", "reach_v1.png",
                  "results.parquet", "summary.md", "summary.html"):
         assert (tmp_path / "out" / name).stat().st_size > 0
+
+
+def test_cli_batch_exit_code_table_and_summary(tmp_path):
+    import subprocess
+    import sys
+
+    for k in range(2):
+        job_toml(tmp_path / f"off{k}.toml", f"off{k}", [(100.0, 100.0 + k)])
+    out = tmp_path / "out"
+    run = subprocess.run([sys.executable, "-m", "coordplan", "batch", str(tmp_path), "--out", str(out),
+                          "--workers", "1"], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 2, run.stderr
+    assert run.stderr.strip().splitlines()[-1] == f"coordplan batch: 2 of 2 jobs not planned (see {out / 'summary.md'})"
+    with (out / "results.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["key"], r["status"]) for r in rows] == [("off0/fast", "refused"), ("off1/fast", "refused")]
+    summary = (out / "summary.md").read_text()
+    assert "Refusals (2)" in summary and summary.count("lies off the sheet outline") == 2
+    assert "lies off the sheet outline" in (out / "summary.html").read_text()
+    assert len((out / "batch.log").read_text().splitlines()) == 2

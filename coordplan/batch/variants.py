@@ -23,7 +23,6 @@ import tomli_w
 from coordplan.atomic import write_atomic
 from coordplan.errors import ProblemError
 
-
 #: Keys that follow a varied key (the workcell's rules tie them), unless varied themselves.
 FOLLOWERS = {"bench.pitch_mm": ("fixture.base_side_mm",)}
 
