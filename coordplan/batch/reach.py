@@ -14,7 +14,7 @@ multistart) are spent only on the points of a coarse sub-grid that no flood reac
 islands of reach. A point the flood reaches but cannot solve from a reachable neighbour, and that
 no random start reaches, counts as unreachable: the map is an estimate of reach at the grid's
 resolution (docs/batch.md), not a proof for each point; ``coordplan check`` screens a job's holes
-themselves. The grid is split into strips solved in parallel (worker processes).
+themselves. The grid may be split into strips solved in parallel (ReachSettings.strips).
 """
 
 from __future__ import annotations
@@ -51,14 +51,18 @@ class ReachSettings:
             point is missed with probability 0.75^10 = 6 %, an island of k coarse points with
             0.06^k; the screen spends SCREEN_STARTS = 40 on each hole, as :func:`holes_reachable`
             does: 3.7 s for each unreachable point, measured, which a dense map cannot afford).
-        strips: Strips of the grid (along x) solved in parallel [-] (assumption: one per core).
+        strips: Strips of the grid (along x) solved in parallel [-]: 1 (measured, benchmarks/batch.py:
+            the default sheet took 35.6 s in one process and 72.8 s in two spawned ones on the
+            loaded 2-core machine, 14.0 s against 23.2 s of processor time: each process imports
+            and builds the solvers, and each strip searches its own islands). In a study the maps
+            of several placements run side by side on the cluster's workers.
         seed: Seed of the random starts.
     """
 
     spacing_mm: float = 25.0
     island_stride: int = 4
     island_starts: int = 10
-    strips: int = 2
+    strips: int = 1
     seed: int = 0
 
 
