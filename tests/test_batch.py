@@ -169,8 +169,8 @@ def test_batch_interrupt_resume_and_rerun(client, tmp_path):
 def test_killed_worker_loses_no_job(client, tmp_path):
     jobs = tmp_path / "jobs"
     jobs.mkdir()
-    for k, pair in enumerate(PAIRS):
-        job_toml(jobs / f"k{k}.toml", f"k{k}", list(pair))
+    for k, pair in enumerate(PAIRS[:3]):  # one hole each: the cheapest jobs that take long enough to kill
+        job_toml(jobs / f"k{k}.toml", f"k{k}", list(pair[:1]))
     specs = discover([jobs], "fast")
     pids = client.run(os.getpid)
     killed: list[tuple[str, int, list[str]]] = []
@@ -179,11 +179,13 @@ def test_killed_worker_loses_no_job(client, tmp_path):
         deadline = time.monotonic() + 300.0
         while time.monotonic() < deadline and not killed:
             for addr, keys in client.processing().items():
-                if any(str(k).startswith("coordplan-batch") for k in keys) and addr in pids:
-                    time.sleep(0.5)  # mid-job
-                    os.kill(pids[addr], signal.SIGKILL)
-                    killed.append((addr, pids[addr], [str(k) for k in keys]))
-                    return
+                mine = {str(k) for k in keys if str(k).startswith("coordplan-batch")}
+                if mine and addr in pids:
+                    time.sleep(0.5)  # mid-job: still running the same job half a second later
+                    if mine & {str(k) for k in client.processing().get(addr, ())}:
+                        os.kill(pids[addr], signal.SIGKILL)
+                        killed.append((addr, pids[addr], sorted(mine)))
+                        return
             time.sleep(0.05)
 
     t = threading.Thread(target=killer)
