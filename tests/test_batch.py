@@ -175,16 +175,20 @@ def test_killed_worker_loses_no_job(client, tmp_path):
     pids = client.run(os.getpid)
     killed: list[tuple[str, int, list[str]]] = []
 
+    def executing() -> dict[str, list[str]]:
+        """The batch's tasks each worker is running now (not those assigned to it and waiting)."""
+        return client.run(lambda dask_worker: sorted(str(ts.key) for ts in dask_worker.state.executing
+                                                     if str(ts.key).startswith("coordplan-batch")))
+
     def killer() -> None:
         deadline = time.monotonic() + 300.0
         while time.monotonic() < deadline and not killed:
-            for addr, keys in client.processing().items():
-                mine = {str(k) for k in keys if str(k).startswith("coordplan-batch")}
-                if mine and addr in pids:
+            for addr, keys in executing().items():
+                if keys and addr in pids:
                     time.sleep(0.5)  # mid-job: still running the same job half a second later
-                    if mine & {str(k) for k in client.processing().get(addr, ())}:
+                    if keys == executing().get(addr):
                         os.kill(pids[addr], signal.SIGKILL)
-                        killed.append((addr, pids[addr], sorted(mine)))
+                        killed.append((addr, pids[addr], keys))
                         return
             time.sleep(0.05)
 
@@ -196,7 +200,7 @@ def test_killed_worker_loses_no_job(client, tmp_path):
     rows = read_rows(tmp_path / "out")
     assert sorted(r["key"] for r in rows) == sorted(s.key for s in specs)  # each job exactly once
     assert all(r["status"] == "planned" for r in rows), [r["error"] for r in rows]
-    mid_job = [r for r in rows if any(k.endswith(r["key"]) for k in killed[0][2])]
+    mid_job = [r for r in rows if any(k.endswith(r["key"]) for k in killed[0][2])]  # the job it died on
     assert mid_job and all(r["worker"].split(":")[1] != str(killed[0][1]) for r in mid_job)  # planned elsewhere
     assert len(result.ran) == len(specs)
     assert run_batch(specs, tmp_path / "out", client=client).ran == ()  # a second run plans nothing
