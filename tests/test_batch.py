@@ -233,7 +233,8 @@ def test_study_shows_holes_out_of_reach(client, tmp_path):
         assert (tmp_path / "out" / name).stat().st_size > 0
 
 
-def test_cli_batch_exit_code_table_and_summary(tmp_path):
+def test_cli_batch_exit_code_table_and_summary(client, tmp_path):
+    """The command line, on a running scheduler's cluster (--scheduler: the path of a real cluster)."""
     import subprocess
     import sys
 
@@ -241,7 +242,7 @@ def test_cli_batch_exit_code_table_and_summary(tmp_path):
         job_toml(tmp_path / f"off{k}.toml", f"off{k}", [(100.0, 100.0 + k)])
     out = tmp_path / "out"
     run = subprocess.run([sys.executable, "-m", "coordplan", "batch", str(tmp_path), "--out", str(out),
-                          "--workers", "1"], capture_output=True, text=True, timeout=600)
+                          "--scheduler", client.scheduler.address], capture_output=True, text=True, timeout=600)
     assert run.returncode == 2, run.stderr
     assert run.stderr.strip().splitlines()[-1] == f"coordplan batch: 2 of 2 jobs not planned (see {out / 'summary.md'})"
     with (out / "results.csv").open() as f:
