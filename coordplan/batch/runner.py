@@ -182,7 +182,7 @@ def run_batch(specs: list[JobSpec], out_dir: str | Path, settings: BatchSettings
         The rows of ``specs`` (old and new), which were planned now and which were kept.
     """
     t0 = time.perf_counter()
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()  # the workers write there: not relative to their own folder
     out.mkdir(parents=True, exist_ok=True)
     table = ResultsTable(out)
     keys = [s.key for s in specs]
