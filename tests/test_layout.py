@@ -25,7 +25,7 @@ def test_api_names_are_functions_after_every_subpackage_is_imported() -> None:
     for m in pkgutil.walk_packages(coordplan.__path__, "coordplan."):
         if not m.name.endswith("__main__"):
             importlib.import_module(m.name)
-    for name in ("plan", "validate", "load_plan"):
+    for name in ("plan", "validate", "load_plan", "batch", "study"):
         assert inspect.isfunction(getattr(coordplan, name)), name
     assert coordplan.plan.__module__ == "coordplan.api"
 
