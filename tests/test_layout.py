@@ -39,3 +39,9 @@ def test_no_module_past_one_jobs_size_without_a_reason() -> None:
         if n > MAX_MODULE_LINES and LENGTH_REASON not in doc:
             long.append(f"{path.relative_to(ROOT)}: {n} lines")
     assert not long, long
+
+
+def test_the_readme_lists_every_page_of_docs() -> None:
+    readme = (ROOT / "README.md").read_text()
+    missing = [p.name for p in sorted((ROOT / "docs").glob("*.md")) if f"docs/{p.name}" not in readme]
+    assert not missing, missing

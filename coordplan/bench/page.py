@@ -7,6 +7,7 @@ produced it. The history of earlier runs lives apart (docs/benchmarks_history.md
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,14 @@ ABOUT = """\
 """
 
 
+def _load() -> str:
+    """The machine's load averages over 1, 5 and 15 minutes, or '?' where the OS gives none."""
+    try:
+        return ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    except OSError:
+        return "?"
+
+
 def page_text(rows: list[dict[str, Any]], machine: dict[str, Any], command: str, plot: Path | None) -> str:
     """The whole page: the command, the machine, what each table compares, then the run's tables.
 
@@ -54,9 +63,10 @@ def page_text(rows: list[dict[str, Any]], machine: dict[str, Any], command: str,
         "```",
         "",
         f"Run finished {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
-        f"{machine.get('cores')} cores, {machine.get('memory_gib', '?')} GiB. Timings are medians of the "
-        "repeats, every method of a comparison measured in the same run on the same machine; makespans "
-        "and the other plan figures do not depend on the machine.",
+        f"{machine.get('cores')} cores, {machine.get('memory_gib', '?')} GiB; load average at the end "
+        f"{_load()} (1, 5, 15 min: above the core count, other work shared the machine and the timings "
+        "are inflated). Timings are medians of the repeats, every method of a comparison measured in the "
+        "same run on the same machine; makespans and the other plan figures do not depend on the machine.",
         "",
         "Earlier runs, issue by issue, and what changed between them: docs/benchmarks_history.md. The "
         "focused benchmarks (`benchmarks/*.py`: hole order, the global fixture schedule, plan output, "
