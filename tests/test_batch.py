@@ -111,12 +111,12 @@ def test_refusal_and_crash_are_rows(tmp_path, monkeypatch):
     row = run_job(off, str(tmp_path))
     assert row["status"] == Outcome.REFUSED.value
     assert "holes[H1]" in row["error"] and "off the sheet" in row["error"] and "\n" not in row["error"]
-    import coordplan.pipeline
+    import coordplan.problem
 
     def boom(*_a, **_k):
         raise ZeroDivisionError("float division by zero\nin the planner")
 
-    monkeypatch.setattr(coordplan.pipeline, "make_plan", boom)  # the task imports it from the package
+    monkeypatch.setattr(coordplan.problem, "load_problem", boom)  # the task imports it from the package
     row = run_job(off, str(tmp_path))
     assert row["status"] == Outcome.CRASHED.value
     assert row["error"] == "ZeroDivisionError: float division by zero in the planner"
