@@ -16,11 +16,12 @@ The module itself imports nothing heavy: each call imports the stages it needs.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
     from coordplan.pipeline.assemble import PlanBundle
@@ -119,7 +120,8 @@ class Plan:
 
 def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = None, *,
          workcell: str | Path | None = None, seed: int = 0, period_s: float | None = None,
-         schedule: str = "global", progress: Callable[[str], None] | None = None) -> Plan:
+         schedule: str = "global", progress: Callable[[str], None] | None = None,
+         time_limit_s: float | None | Literal["default"] = "default") -> Plan:
     """Plan both robots for a job and return the validated plan.
 
     Args:
@@ -132,6 +134,9 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
         schedule: ``global`` (the joint CP-SAT model chooses the fixture's goals with the time plan,
             kept when shorter) or ``turn`` (turn by turn only).
         progress: Called with each stage's name as it starts.
+        time_limit_s: Bounds the whole plan [s]: the first order is planned in full, the order
+            search and the exact plans of other orders spend what is left (None: no limit;
+            ``"default"``: PlanSettings' default).
 
     Raises:
         ProblemError: a bad input, naming the file and field.
@@ -151,6 +156,8 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
     timing = TimingSettings(mode=Mode(mode)) if period_s is None else TimingSettings(mode=Mode(mode), period=period_s)
     settings = PlanSettings(timing=timing, fixture=FixtureSettings(seed=seed),
                             schedule=schedule, order=None if order is None else Order(order))
+    if time_limit_s != "default":
+        settings = dataclasses.replace(settings, time_limit_s=time_limit_s)
     t0 = time.perf_counter()
     bundle = make_plan(problem, settings, progress=progress)
     return Plan(bundle.plan, bundle, None, time.perf_counter() - t0)

@@ -201,6 +201,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         assignment=args.assignment,
         schedule=args.schedule,
         order=None if args.order is None else Order(args.order),
+        time_limit_s=args.time_limit,
     )
     out: Path = args.out
     status = _Status(enabled=not args.quiet)
@@ -233,6 +234,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
         write_report(out / "plan.json", quiet=args.quiet)
     return EXIT_OK
+
+
+def _time_limit(text: str) -> float | None:
+    """``--time-limit``'s value: seconds, or ``none`` for no limit."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds or 'none', got {text!r}") from None
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
@@ -364,6 +375,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="drill in the hole table's order, or let coordplan sequence the holes (default: the "
                         "job's `order`, optimize when it gives none)")
     p.add_argument("--period", type=float, default=0.004, help="controller sampling period of the trajectory [s]")
+    from coordplan.pipeline.settings import DEFAULT_TIME_LIMIT_S
+
+    p.add_argument("--time-limit", type=_time_limit, default=DEFAULT_TIME_LIMIT_S, metavar="SECONDS",
+                   help=f"bound the whole plan [s] (default {DEFAULT_TIME_LIMIT_S:g}; 'none': no limit): the first "
+                        "order is planned in full, the order search and other orders' plans spend what is left")
     p.add_argument("--seed", type=int, default=0, help="seed of SARSA's exploration")
     p.add_argument("--report", action="store_true", help="also write the report (report.html, figures)")
     p.add_argument("--csv", action="store_true", help="also write DIR/trajectory.csv (t, q1..q6 per sample)")

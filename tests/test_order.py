@@ -152,7 +152,12 @@ def test_optimize_is_never_worse_than_the_table_order() -> None:
     o = opt.model.diagnostics.order
     assert o is not None and o.compared is not None and o.fixture_search is not None
     assert opt.makespan_s <= keep.makespan_s + 1e-6
-    assert o.order == "optimize" and len(o.compared) == 3  # the tour, the table's, the searched order
-    assert min(c["makespan_s"] for c in o.compared) == pytest.approx(opt.makespan_s, abs=1e-9)
+    # The tour first, then the table's and the searched order, each planned or said why not
+    # (issue 27: only what can still win is planned exactly).
+    assert o.order == "optimize" and o.compared[0]["planned"] and len(o.compared) >= 2
+    assert all(c["planned"] == ("makespan_s" in c or "refused" in c) for c in o.compared)
+    assert all(c["planned"] or c["why"] for c in o.compared)
+    assert min(c["makespan_s"] for c in o.compared if "makespan_s" in c) == pytest.approx(opt.makespan_s, abs=1e-9)
+    assert [c["makespan_s"] for c in o.compared if c["kept"]] == [pytest.approx(opt.makespan_s, abs=1e-9)]
     assert o.fixture_search["kept"] == (o.drilled_order == o.fixture_search["best_order"])
     assert opt.validate() == []

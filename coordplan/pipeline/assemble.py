@@ -26,15 +26,15 @@ from coordplan.fixture.planner import place_supports
 from coordplan.fixture.result import Action, ActionKind
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.manipulator import PathResult, solve_path
-from coordplan.pipeline.order import Ordering, in_order, order_problem, tour_bound
+from coordplan.pipeline.alternatives import Planned, other_orders
+from coordplan.pipeline.budget import Budget
+from coordplan.pipeline.order import Ordering, order_problem, tour_bound
 from coordplan.pipeline.settings import PlanSettings
 from coordplan.planfile import model as M
 from coordplan.planfile.model import FORMAT_VERSION
 from coordplan.planfile.trajectory_file import TrajectoryFile, pack_trajectory
 from coordplan.problem.job import Order, Problem
 from coordplan.schedule import RobotSeg, Schedule, plan_time
-from coordplan.sequence import OPTIMAL_RTOL
-from coordplan.status import Status
 from coordplan.timing import RobotTiming, Trajectory, check_trajectory, sample_trajectory, time_robot
 from coordplan.version import __version__
 
@@ -270,43 +270,6 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
     return path, timing, fixture, sched, None
 
 
-def _fixture_search(problem: Problem, settings: PlanSettings, ordering: Ordering, timing: RobotTiming,
-                    fixture: FixturePlan, sched: Schedule, say: Callable[[str], None], times: dict[str, float]
-                    ) -> tuple[dict[str, Any] | None, Ordering | None]:
-    """The fixture-aware order search from the planned tour (pipeline/fixture_order.py): its
-    diagnostics block (None when the job is outside its scope) and the order it found, as an
-    Ordering to plan (None: nothing better than the tour)."""
-    fs = settings.ordering.fixture_search
-    n_holes = len(problem.job.holes)
-    if n_holes > fs.max_holes or settings.schedule != "global" or settings.assignment != "round-robin":
-        return None, None
-    if sched.robot_idle < fs.min_idle_share * sched.makespan:
-        return {"skipped": (f"the robot waits {sched.robot_idle:.2f} s of the {sched.makespan:.2f} s makespan, under "
-                            f"{fs.min_idle_share:.0%}: the robot's tour sets the cycle")}, None
-    from coordplan.pipeline.fixture_order import plan_goals, search_order
-    from coordplan.sequence import clusters_contiguous, gap
-
-    say("fixture-aware order search")
-    t0 = time.perf_counter()
-    segs = robot_segments(timing)
-    found = search_order(problem, ordering.order, segs, ordering.costs, settings.fixture, fs,
-                         hint=plan_goals(ordering.problem, fixture))
-    times["fixture_order_s"] = time.perf_counter() - t0
-    info = found.summary([h.id for h in problem.job.holes], fs)
-    best = found.best.order
-    if best == ordering.order:
-        return info, None
-    res = ordering.result
-    assert res is not None
-    cost = float(ordering.costs.tour_cost(best))
-    method = f"{res.method}; then the fixture-aware order search ({found.scored} orders scored by the joint fixture model)"
-    status = Status.OPTIMAL if cost <= res.bound * (1 + OPTIMAL_RTOL) else Status.FEASIBLE
-    result = dataclasses.replace(res, order=best, cost=cost, gap=gap(cost, res.bound), method=method, status=status,
-                                 contiguous=(clusters_contiguous(best, res.clusters.labels) if res.clusters is not None
-                                             else res.contiguous))
-    return info, Ordering(in_order(problem, best), best, result, ordering.costs, ordering.file_cost, ordering.time)
-
-
 def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
               progress: Callable[[str], None] | None = None) -> PlanBundle:
     """Plan ``problem`` end to end and validate the result.
@@ -322,6 +285,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
         raise ProblemError("--period", settings.timing.period,
                            f"must be <= {settings.path.eta / v_max:.4f} s: at the fastest joint's "
                            f"{v_max:.2f} rad/s a longer period moves it more than eta between samples")
+    budget = Budget(settings.time_limit_s)
     times: dict[str, float] = {}
     if settings.order is not None:
         problem = dataclasses.replace(problem, job=dataclasses.replace(problem.job, order=settings.order))
@@ -351,38 +315,14 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     else:
         assert first is not None
         raise first
-    compared: list[dict[str, Any]] = []
     asked = problem.job.order
-    n_holes = len(problem.job.holes)
-    alternatives: list[Ordering] = []
-    if (problem.job.order == Order.OPTIMIZE and ordering.result is not None
-            and n_holes <= settings.ordering.compare_table_order_holes):
-        # "optimize" is never worse than the table's own order: plan that too, keep the shorter.
-        keep = order_problem(dataclasses.replace(problem, job=dataclasses.replace(problem.job, order=Order.KEEP)),
-                             settings.mode, settings.ordering)
-        if keep.order != ordering.order:
-            alternatives.append(keep)
-    search_info: dict[str, Any] | None = None
-    searched: Ordering | None = None
-    if problem.job.order == Order.OPTIMIZE and ordering.result is not None:
-        search_info, searched = _fixture_search(problem, settings, ordering, timing, fixture, sched, say, times)
-        if searched is not None and searched.order not in {a.order for a in alternatives}:
-            alternatives.append(searched)
-    if alternatives:
-        compared.append({"order": _order_name(ordering), "makespan_s": _r(sched.makespan)})
-    for alt in alternatives:
-        say("the table's order, for comparison" if alt.result is None else "the fixture-aware order, for comparison")
-        try:
-            a_path, a_timing, a_fixture, a_sched, a_info = _plan_stages(alt.problem, settings, say, {})
-        except InfeasibleError as exc:
-            compared.append({"order": _order_name(alt), "refused": exc.one_line()})
-            continue
-        compared.append({"order": _order_name(alt), "makespan_s": _r(a_sched.makespan)})
-        if a_sched.makespan < sched.makespan - LP_ROUND_OFF_S:
-            ordering = alt
-            path, timing, fixture, sched, joint_info = a_path, a_timing, a_fixture, a_sched, a_info
-    if search_info is not None and searched is not None:
-        search_info["kept"] = ordering.order == searched.order
+    budget.charge("first plan", budget.elapsed())
+    planned = Planned(ordering, path, timing, fixture, sched, joint_info)
+    best, compared, search_info = other_orders(
+        problem, settings, planned, _order_name(ordering), budget, say, times,
+        lambda o: Planned(o, *_plan_stages(o.problem, settings, say, {})))
+    ordering, path, timing, fixture, sched, joint_info = (best.ordering, best.path, best.timing, best.fixture,
+                                                          best.sched, best.joint_info)
     problem = ordering.problem
     t4 = time.perf_counter()
     traj = sample_trajectory(timing, settings.timing.period, sched.robot_starts)
@@ -394,6 +334,8 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
         order["compared"] = compared
     if search_info is not None:
         order["fixture_search"] = search_info
+    if asked == Order.OPTIMIZE:
+        order["budget"] = budget.summary()
     plan = _assemble(problem, settings, path, timing, fixture, sched, traj, None, order, joint_info)
     t5 = time.perf_counter()
     say("validation")

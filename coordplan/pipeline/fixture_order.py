@@ -26,6 +26,7 @@ and keeps the shortest real plan.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -73,9 +74,11 @@ class FixtureSearch:
         best: The best estimate found.
         scored: Orders estimated [-].
         improvements: Orders taken during the search [-].
-        stopped: Why it stopped: ``local optimum`` or ``estimate limit``.
+        stopped: Why it stopped: ``local optimum``, ``estimate limit`` or ``time limit``.
         trace: The orders taken, in turn: (how, estimate [s]).
         time_s: Wall time of the search [s].
+        table: The estimate of the hole table's order (None: not estimated, the time limit came
+            first).
     """
 
     start: Estimate
@@ -85,6 +88,7 @@ class FixtureSearch:
     stopped: str
     trace: tuple[tuple[str, float], ...]
     time_s: float
+    table: Estimate | None = None
 
     def summary(self, ids: Sequence[str], settings: FixtureSearchSettings) -> dict[str, Any]:
         """The plan's ``diagnostics.order.fixture_search`` block (times rounded to 1e-9 s)."""
@@ -97,6 +101,7 @@ class FixtureSearch:
                 "start_order": [ids[i] for i in self.start.order], "start_estimate_s": r(self.start.makespan_s),
                 "best_order": [ids[i] for i in self.best.order], "best_estimate_s": r(self.best.makespan_s),
                 "best_model_bound_s": r(self.best.bound_s), "best_status": self.best.status,
+                "table_order_estimate_s": r(self.table.makespan_s) if self.table is not None else None,
                 "orders_scored": self.scored, "improvements": self.improvements, "stopped": self.stopped,
                 "taken": [{"move": how, "estimate_s": r(v)} for how, v in self.trace],
                 "limits": {"max_estimates": settings.max_estimates,
@@ -218,7 +223,8 @@ def plan_goals(problem: Problem, plan: FixturePlan) -> dict[frozenset[str], tupl
 def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[RobotSeg], costs: CostMatrix,
                  fixture: FixtureSettings, settings: FixtureSearchSettings = FixtureSearchSettings(),
                  js: JointSettings = JointSettings(),
-                 hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None) -> FixtureSearch:
+                 hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None,
+                 deadline: float = math.inf) -> FixtureSearch:
     """The bounded fixture-aware local search from ``planned`` (module docstring).
 
     Args:
@@ -230,13 +236,19 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         settings: The search's bounds.
         js: The joint model's settings (candidates, seed).
         hint: The planned order's supports (:func:`plan_goals`), CP-SAT's start for that order.
+        deadline: ``time.perf_counter()`` by which the search ends (the plan's time limit,
+            pipeline/budget.py): no estimate starts unless the average one so far fits before it.
     """
     t0 = time.perf_counter()
     stroke, arcs = robot_times(planned, segments, costs)
     scored: dict[tuple[int, ...], Estimate] = {}
 
+    def out_of_time() -> bool:
+        each = (time.perf_counter() - t0) / max(len(scored), 1)
+        return time.perf_counter() + each > deadline
+
     def score(order: tuple[int, ...], hint: Estimate) -> Estimate | None:
-        if order in scored or len(scored) >= settings.max_estimates:
+        if order in scored or len(scored) >= settings.max_estimates or out_of_time():
             return None
         e = estimate(problem, order, stroke, arcs, fixture, settings, js, hint.goals)
         scored[order] = e
@@ -258,10 +270,17 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
             assert e is not None and e.makespan_s is not None
             cur = e
             trace.append((how, e.makespan_s))
+    table_e = scored.get(table)
     stopped = "estimate limit"
     while len(scored) < settings.max_estimates:
+        if out_of_time():
+            stopped = "time limit"
+            break
         for how, o in neighbours(cur.order, arcs, settings.max_run):
             if len(scored) >= settings.max_estimates:
+                break
+            if out_of_time():
+                stopped = "time limit"
                 break
             e = score(o, cur)
             if better(e, cur):
@@ -272,7 +291,7 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         else:
             stopped = "local optimum"
             break
-    return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0)
+    return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0, table_e)
 
 
 __all__ = ["Estimate", "FixtureSearch", "estimate", "in_order", "neighbours",

@@ -10,6 +10,10 @@ from coordplan.pipeline.order import OrderSettings
 from coordplan.problem.job import Order
 from coordplan.timing.settings import Mode, TimingSettings
 
+#: The default time limit of one plan [s] (assumption: issue 27's target, a 25-hole job under
+#: 10 s end to end, less the sampling and validation after the search).
+DEFAULT_TIME_LIMIT_S = 8.0
+
 
 @dataclass(frozen=True)
 class PlanSettings:
@@ -25,6 +29,9 @@ class PlanSettings:
         order: Overrides the job's ``order`` (keep the table's order, or sequence the holes);
             None: the job's own.
         ordering: How an ``optimize`` job is sequenced.
+        time_limit_s: Bounds the whole plan [s] (pipeline/budget.py): the first order is always
+            planned in full; the order search and the exact plans of other orders spend what is
+            left. None: no limit (every search runs to its own deterministic limits).
     """
 
     path: PathSettings = field(default_factory=PathSettings)
@@ -34,8 +41,13 @@ class PlanSettings:
     schedule: str = "global"
     order: Order | None = None
     ordering: OrderSettings = field(default_factory=OrderSettings)
+    time_limit_s: float | None = DEFAULT_TIME_LIMIT_S
 
     def __post_init__(self) -> None:
+        if self.time_limit_s is not None:
+            from coordplan.problem import checks
+
+            checks.positive("--time-limit", self.time_limit_s)
         if self.assignment not in ("round-robin", "milp"):
             from coordplan.errors import ProblemError
 

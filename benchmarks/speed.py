@@ -1,0 +1,138 @@
+"""Issue 27's figures: end-to-end ``coordplan plan`` wall and CPU time, makespan and stage times.
+
+Each case is planned in a fresh process (``python -m coordplan plan``), ``--repeats`` times; the
+table gives medians. CPU time is the child's user + system time (resource.getrusage), the figure
+to trust on a busy machine; wall time is what a user waits. With ``--before SRC`` every case is
+also planned by the code in SRC (a checkout of the commit before, e.g. ``git archive 87dce03 |
+tar -x -C SRC``), in the same run, alternating before and after.
+
+    python benchmarks/speed.py --cases random_25 paper_close_even --repeats 3 --before /tmp/base_src
+
+Cases: ``random_25`` (seeded random 25-hole jobs, seeds 1-3, fast, optimize; written by
+coordplan.bench.cases.random_holes), ``paper_close_even`` (paper mode, and ``coordplan check``
+of the same job), ``scale_1000`` (fast).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+#: Seeds of the random 25-hole jobs [-].
+RANDOM_SEEDS = (1, 2, 3)
+#: Holes of the random jobs [-] (issue 27's 25-hole target).
+RANDOM_HOLES = 25
+
+
+def random_job(seed: int, folder: Path) -> Path:
+    """A seeded random 25-hole ``optimize`` job on the default workcell, as a TOML file."""
+    sys.path.insert(0, str(ROOT))
+    from coordplan.bench.cases import random_holes
+    from coordplan.problem import load_workcell
+
+    wc = PROBLEMS / "workcell_default.toml"
+    holes = random_holes(seed, RANDOM_HOLES, load_workcell(wc).sheet.outline)
+    path = folder / f"random_{RANDOM_HOLES}_s{seed}.toml"
+    path.write_text(f'name = "random_{RANDOM_HOLES}_s{seed}"\nworkcell = "{wc}"\norder = "optimize"\n' + "".join(
+        f'[[holes]]\nid = "{h.id}"\nx_mm = {h.x}\ny_mm = {h.y}\n' for h in holes))
+    return path
+
+
+def scale_job(n: int, folder: Path) -> Path:
+    """The generated serpentine grid of ``n`` holes (coordplan bench's scale_n), as a TOML file."""
+    sys.path.insert(0, str(ROOT))
+    from coordplan.bench.cases import scale_holes
+
+    path = folder / f"scale_{n}.toml"
+    path.write_text(f'name = "scale_{n}"\nworkcell = "{PROBLEMS / "workcell_default.toml"}"\n' + "".join(
+        f'[[holes]]\nid = "{h}"\nx_mm = {x}\ny_mm = {y}\n' for h, x, y in scale_holes(n)))
+    return path
+
+
+def run(src: Path, args: list[str]) -> dict[str, Any]:
+    """``python -m coordplan ARGS`` with SRC's code: wall and CPU time [s], exit code."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "coordplan", *args], cwd=src, capture_output=True, text=True,
+                       env={**os.environ, "PYTHONPATH": str(src)})
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"rc": r.returncode, "wall_s": wall, "cpu_s": cpu, "err": r.stderr.strip().splitlines()[-1:] or [""]}
+
+
+def plan_case(src: Path, job: Path, mode: str, out: Path) -> dict[str, Any]:
+    """Plan ``job`` with SRC's code; the run's figures and the plan's makespan and stage times."""
+    row = run(src, ["plan", str(job), "--out", str(out), "--mode", mode, "--quiet"])
+    plan = out / "plan.json"
+    if row["rc"] == 0 and plan.exists():
+        p = json.loads(plan.read_text())
+        row["makespan_s"] = p["makespan_s"]
+        timings = out / "timings.json"
+        if timings.exists():
+            t = json.loads(timings.read_text())
+            row["stages"] = {k.split(".")[-1]: v for k, v in t.items() if "stage_times_s" in k}
+    return row
+
+
+def median(rows: list[dict[str, Any]], key: str) -> float | None:
+    vals = [r[key] for r in rows if r.get(key) is not None]
+    return statistics.median(vals) if vals else None
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", nargs="+", default=["random_25", "paper_close_even"],
+                    choices=["random_25", "paper_close_even", "scale_1000"])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--before", type=Path, default=None, help="a checkout of the code before (same run)")
+    ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
+    a = ap.parse_args()
+    srcs = [("after", ROOT)] + ([("before", a.before)] if a.before is not None else [])
+    results: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        jobs: list[tuple[str, Path, str]] = []
+        if "random_25" in a.cases:
+            jobs += [(f"random_25_s{s}", random_job(s, folder), "fast") for s in RANDOM_SEEDS]
+        if "paper_close_even" in a.cases:
+            jobs.append(("paper_close_even", PROBLEMS / "paper_close_even.toml", "paper"))
+        if "scale_1000" in a.cases:
+            jobs.append(("scale_1000", scale_job(1000, folder), "fast"))
+        for name, job, mode in jobs:
+            for label, src in srcs:
+                rows = [plan_case(src, job, mode, folder / f"{name}_{label}_{k}") for k in range(a.repeats)]
+                res = {"case": name, "code": label, "mode": mode, "runs": rows,
+                       "wall_s": median(rows, "wall_s"), "cpu_s": median(rows, "cpu_s"),
+                       "makespan_s": median(rows, "makespan_s"), "failed": [r["err"] for r in rows if r["rc"]]}
+                if name == "paper_close_even":
+                    checks = [run(src, ["check", str(job)]) for _ in range(a.repeats)]
+                    res["check_wall_s"] = median(checks, "wall_s")
+                    res["check_cpu_s"] = median(checks, "cpu_s")
+                results.append(res)
+                print(json.dumps({k: v for k, v in res.items() if k != "runs"}), flush=True)
+    print("\n| case | code | mode | wall s | CPU s | makespan s | check wall s | failed |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in results:
+        def f(x: float | None) -> str:
+            return "" if x is None else f"{x:.2f}"
+        print(f"| {r['case']} | {r['code']} | {r['mode']} | {f(r['wall_s'])} | {f(r['cpu_s'])} | "
+              f"{f(r['makespan_s'])} | {f(r.get('check_wall_s'))} | {len(r['failed'])} |")
+    if a.out is not None:
+        a.out.write_text(json.dumps(results, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,106 @@
+"""Plan once and the time limit (issue 27): other orders are planned exactly only when they can
+still win, and the plan's time limit bounds the optional work, saying how it was spent."""
+
+from __future__ import annotations
+
+import math
+import time
+from types import SimpleNamespace
+from typing import Any
+
+import pytest
+
+from coordplan.errors import ProblemError
+from coordplan.pipeline import PlanSettings, make_plan
+from coordplan.pipeline.alternatives import ESTIMATE_SLACK, Candidate, Planned, plan_alternatives
+from coordplan.pipeline.budget import Budget
+from coordplan.problem import load_problem
+from coordplan.problem.job import Order
+from coordplan.timing.settings import Mode, TimingSettings
+from tests.conftest import PROBLEMS
+
+
+def _planned(makespan: float, name: str) -> Any:
+    """A stand-in for one exact plan: plan_alternatives reads its ordering and its makespan only."""
+    return Planned(SimpleNamespace(name=name, result=name), None, None, None,  # type: ignore[arg-type]
+                   SimpleNamespace(makespan=makespan), None)  # type: ignore[arg-type]
+
+
+def _decide(first_s: float, cands: list[tuple[str, float | None, float, float]], budget: Budget | None = None
+            ) -> tuple[Any, list[dict[str, Any]], list[str]]:
+    """plan_alternatives on stand-ins: (name, estimate, bound, exact makespan if planned) per order."""
+    exact = {name: ms for name, _e, _b, ms in cands}
+    calls: list[str] = []
+
+    def plan_stages(ordering: Any) -> Any:
+        calls.append(ordering.name)
+        return _planned(exact[ordering.name], ordering.name)
+
+    first = _planned(first_s, "tour")
+    cs = [Candidate(name, SimpleNamespace(name=name, result=name), e, b)  # type: ignore[arg-type]
+          for name, e, b, _ms in cands]
+    best, rows = plan_alternatives(first, "tour", cs, plan_stages, budget or Budget(None), 1.0, lambda _m: None)
+    return best, rows, calls
+
+
+def test_an_order_whose_robot_alone_bound_cannot_win_is_not_planned() -> None:
+    """The table's order: robot alone 120 s against the tour's 100 s plan, its estimate 90 s
+    notwithstanding: not planned, and the row says why."""
+    best, rows, calls = _decide(100.0, [("table", 90.0, 120.0, 80.0)])
+    assert calls == [] and best.sched.makespan == 100.0
+    assert rows[1]["planned"] is False and "cannot be shorter" in rows[1]["why"]
+
+
+def test_an_order_estimated_longer_is_not_planned_and_a_close_one_is() -> None:
+    """Estimates beyond the slack are not planned; one within it is, and kept when its exact plan
+    is shorter; the cheapest estimate is planned first."""
+    far = 100.0 * (1 + ESTIMATE_SLACK) + 0.5
+    close = 100.0 * (1 + ESTIMATE_SLACK / 2)
+    best, rows, calls = _decide(100.0, [("far", far, 50.0, 70.0), ("close", close, 50.0, 97.0)])
+    assert calls == ["close"] and best.sched.makespan == 97.0
+    by = {r["order"]: r for r in rows}
+    assert by["close"]["planned"] and by["close"]["makespan_s"] == 97.0
+    assert not by["far"]["planned"] and "estimated" in by["far"]["why"]
+
+
+def test_an_order_without_an_estimate_is_planned_when_its_bound_allows() -> None:
+    """No estimate (the search did not run): the bound alone decides; a longer exact plan is not kept."""
+    best, rows, calls = _decide(100.0, [("table", None, 95.0, 104.0)])
+    assert calls == ["table"] and best.sched.makespan == 100.0 and rows[1]["makespan_s"] == 104.0
+
+
+def test_the_time_limit_stops_exact_plans_and_is_recorded() -> None:
+    """A spent budget: the order that could win is not planned; the row and the budget say so."""
+    b = Budget(1.0, t0=time.perf_counter() - 5.0)
+    _best, rows, calls = _decide(100.0, [("table", 90.0, 80.0, 85.0)], b)
+    assert calls == [] and "time limit" in rows[1]["why"]
+    assert b.skipped == ["exact plan of table"] and b.left() < 0
+
+
+def test_budget_arithmetic() -> None:
+    """left() nets the finishing reserve; no limit leaves infinite time."""
+    b = Budget(10.0, t0=time.perf_counter() - 2.0, reserve_s=3.0)
+    assert 4.0 < b.left() <= 5.0 and b.allows(4.0) and not b.allows(5.5)
+    assert math.isinf(Budget(None).left()) and Budget(None).allows(1e9)
+    with pytest.raises(ProblemError, match="--time-limit"):
+        PlanSettings(time_limit_s=0.0)
+
+
+def test_a_tight_time_limit_plans_the_first_order_only_and_says_so() -> None:
+    """paper_sparse, optimized, with a 0.01 s limit: the tour is planned (and validated, as every
+    plan), the search and the other orders are left out for the time limit, and the plan's
+    diagnostics record the limit, what it skipped and where the time went."""
+    pr = load_problem(PROBLEMS / "paper_sparse.toml")
+    b = make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST, period=0.004), order=Order.OPTIMIZE,
+                                   time_limit_s=0.01))
+    o = b.plan.diagnostics.order
+    assert o is not None and o.fixture_search is not None
+    assert "time limit" in o.fixture_search["skipped"]
+    extra = o.model_extra or {}
+    budget = extra["budget"]
+    assert budget["time_limit_s"] == 0.01 and "the fixture-aware order search" in budget["skipped"]
+    assert "first plan" in budget["timings_s"]["spent"]
+    assert o.compared is not None and o.compared[0]["planned"] and o.compared[0]["kept"]
+    assert [c["planned"] for c in o.compared[1:]] == [False] * (len(o.compared) - 1)
+    assert all("time limit" in c["why"] or "cannot be shorter" in c["why"] for c in o.compared[1:])
+    assert "fixture_order_s" not in (b.plan.diagnostics.stage_times_s or {})
