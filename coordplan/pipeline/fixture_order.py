@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -42,8 +43,13 @@ from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.pipeline.order import FixtureSearchSettings, in_order
 from coordplan.problem.job import Problem
 from coordplan.schedule.joint import JointSettings, candidate_index, joint_data, solve_makespan
+from coordplan.schedule.joint_data import JointMemo
 from coordplan.schedule.timeplan import RobotSeg
 from coordplan.sequence import CostMatrix
+
+#: Estimates scored side by side in the local search [-] (assumption: the machine's 2 cores;
+#: CP-SAT runs on one worker per estimate and frees the GIL while it solves).
+ESTIMATES_AT_ONCE = 2
 
 
 @dataclass(frozen=True)
@@ -158,13 +164,15 @@ def robot_segments(order: Sequence[int], stroke: np.ndarray, arcs: np.ndarray) -
 
 def estimate(problem: Problem, order: tuple[int, ...], stroke: np.ndarray, arcs: np.ndarray,
              fixture: FixtureSettings, settings: FixtureSearchSettings, js: JointSettings,
-             hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None) -> Estimate:
+             hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None,
+             memo: JointMemo | None = None) -> Estimate:
     """The joint model's makespan of ``order`` (module docstring); ``hint``: the incumbent's
-    (head, pose) by the holes a support holds."""
+    (head, pose) by the holes a support holds; ``memo``: the per-candidate data of earlier
+    estimates of the same job (schedule/joint_data.py)."""
     p = in_order(problem, order)
     try:
         placement = place_supports(p, fixture)
-        data = joint_data(p, robot_segments(order, stroke, arcs), placement, fixture, js)
+        data = joint_data(p, robot_segments(order, stroke, arcs), placement, fixture, js, memo=memo)
     except CoordplanError as exc:
         return Estimate(order, None, None, f"refused: {exc.one_line()}", {})
     ids = [h.id for h in p.job.holes]
@@ -242,6 +250,7 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
     t0 = time.perf_counter()
     stroke, arcs = robot_times(planned, segments, costs)
     scored: dict[tuple[int, ...], Estimate] = {}
+    memo = JointMemo()  # every estimate's supports' candidates, kept across the orders (issue 27)
 
     def out_of_time() -> bool:
         each = (time.perf_counter() - t0) / max(len(scored), 1)
@@ -250,15 +259,18 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
     def score(order: tuple[int, ...], hint: Estimate) -> Estimate | None:
         if order in scored or len(scored) >= settings.max_estimates or out_of_time():
             return None
-        e = estimate(problem, order, stroke, arcs, fixture, settings, js, hint.goals)
+        e = estimate(problem, order, stroke, arcs, fixture, settings, js, hint.goals, memo)
         scored[order] = e
         return e
+
+    def estimate_from(order: tuple[int, ...], hint: Estimate) -> Estimate:
+        return estimate(problem, order, stroke, arcs, fixture, settings, js, hint.goals, memo)
 
     def better(e: Estimate | None, than: Estimate) -> bool:
         return e is not None and e.makespan_s is not None and (
             than.makespan_s is None or e.makespan_s < than.makespan_s - settings.min_gain_s)
 
-    start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint)
+    start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint, memo)
     scored[planned] = start
     cur = start
     trace: list[tuple[str, float]] = []
@@ -276,20 +288,38 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         if out_of_time():
             stopped = "time limit"
             break
-        for how, o in neighbours(cur.order, arcs, settings.max_run):
+        todo = [(how, o) for how, o in neighbours(cur.order, arcs, settings.max_run) if o not in scored]
+        taken = False
+        for k in range(0, len(todo), ESTIMATES_AT_ONCE):
             if len(scored) >= settings.max_estimates:
                 break
             if out_of_time():
                 stopped = "time limit"
                 break
-            e = score(o, cur)
-            if better(e, cur):
-                assert e is not None and e.makespan_s is not None
-                cur = e
-                trace.append((how, e.makespan_s))
+            batch = todo[k:k + min(ESTIMATES_AT_ONCE, settings.max_estimates - len(scored))]
+            # Both cores: CP-SAT frees the GIL while it solves. The batch is fixed by the list's
+            # order, and the first improvement in that order is taken, so the result does not
+            # depend on which estimate finishes first.
+            orders = [o for _how, o in batch]
+            if len(orders) > 1:
+                with ThreadPoolExecutor(max_workers=len(orders)) as pool:
+                    found = list(pool.map(estimate_from, orders, [cur] * len(orders)))
+            else:
+                found = [estimate_from(orders[0], cur)]
+            scored.update(zip(orders, found))
+            for (how, _o), e in zip(batch, found):
+                if better(e, cur):
+                    assert e.makespan_s is not None
+                    cur = e
+                    trace.append((how, e.makespan_s))
+                    taken = True
+                    break
+            if taken:
                 break
         else:
             stopped = "local optimum"
+            break
+        if not taken and stopped == "time limit":
             break
     return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0, table_e)
 

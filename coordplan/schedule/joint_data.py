@@ -120,10 +120,32 @@ def _pose_distances(tr: Transitions) -> np.ndarray:
     return np.asarray(dijkstra(G), dtype=float)
 
 
+@dataclass
+class JointMemo:
+    """What joint_data computes per support and candidate, kept between calls on the same job and
+    fixture settings (the fixture-aware order search scores many orders whose supports recur;
+    issue 27). Pure functions of their keys, so a memo changes no result.
+
+    Attributes:
+        cups: (head x, head y, the support's holes' xy sorted) -> cup_yaw's answer.
+        poses: (head x, head y) -> the qualifying base poses.
+        bodies: (pose, head x, y, z, yaw) -> the agent's solids.
+        meets: (the two bodies' keys) -> whether they meet.
+    """
+
+    cups: dict[tuple[Any, ...], tuple[float, float] | None] = field(default_factory=dict)
+    poses: dict[tuple[float, float], list[int]] = field(default_factory=dict)
+    bodies: dict[tuple[Any, ...], Pose] = field(default_factory=dict)
+    meets: dict[tuple[Any, ...], bool] = field(default_factory=dict)
+
+
 def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResult, settings: FixtureSettings,
-               js: JointSettings = JointSettings(), agents: int | None = None) -> JointData:
+               js: JointSettings = JointSettings(), agents: int | None = None, memo: JointMemo | None = None
+               ) -> JointData:
     """The model's data for ``placement``'s supports and the robot's segments; ``agents``: how
-    many agents take the supports in turn (default all of the fixture's; the others stay unused)."""
+    many agents take the supports in turn (default all of the fixture's; the others stay unused);
+    ``memo``: per-candidate results kept from earlier calls on the same job and settings."""
+    memo = memo if memo is not None else JointMemo()
     wc = problem.workcell
     fx, tim = wc.fixture, wc.fixture.timing
     lat: Lattice = lattice_for(wc.bench)
@@ -141,10 +163,17 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResu
             if len(cs) >= js.candidates:
                 break
             h = np.asarray(head, dtype=float)
-            cup = cup_yaw(h[:2], fx.head_side, hole_xy[list(spec.holes)], hole_xy, cup_need)
+            own = hole_xy[list(spec.holes)]
+            ck = (float(h[0]), float(h[1]), tuple(sorted(map(tuple, own.tolist()))))
+            if ck not in memo.cups:
+                memo.cups[ck] = cup_yaw(h[:2], fx.head_side, own, hole_xy, cup_need)
+            cup = memo.cups[ck]
             if cup is None:
                 continue
-            for q in qualifying(lat, fx, h[:2], [], settings.base_clearance):
+            qk = (float(h[0]), float(h[1]))
+            if qk not in memo.poses:
+                memo.poses[qk] = list(qualifying(lat, fx, h[:2], [], settings.base_clearance))
+            for q in memo.poses[qk]:
                 cs.append(Candidate(h, q, cup[0]))
         cands.append(cs[:js.candidates])
     # The robot: strokes in order; support m's strokes are consecutive.
@@ -183,8 +212,14 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResu
                     M[i, j] = _floor(fixed + dd)
         move[m], steps[m] = M, S
     sep = fx.head_separation(settings.head_separation)
-    bodies: list[list[Pose]] = [[hold_pose(fx, wc.bench, np.array([lat.xy[p] for p in lat.triangles[c.pose]]),
-                                           c.head, c.yaw) for c in cs] for cs in cands]
+    def body_key(c: Candidate) -> tuple[Any, ...]:
+        key = (c.pose, *map(float, c.head), float(c.yaw))
+        if key not in memo.bodies:
+            memo.bodies[key] = hold_pose(fx, wc.bench, np.array([lat.xy[p] for p in lat.triangles[c.pose]]), c.head, c.yaw)
+        return key
+
+    body_keys = [[body_key(c) for c in cs] for cs in cands]
+    bodies: list[list[Pose]] = [[memo.bodies[k] for k in ks] for ks in body_keys]
     pins: dict[tuple[int, int], np.ndarray] = {}
     meet: dict[tuple[int, int], np.ndarray] = {}
     pin_of = {p: i for i, p in enumerate(lat.pins)}
@@ -205,7 +240,10 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResu
             box_gap = np.maximum.reduce([ba[..., 0] - bb[..., 2], bb[..., 0] - ba[..., 2], ba[..., 1] - bb[..., 3],
                                          bb[..., 1] - ba[..., 3]])
             for i, j in zip(*np.nonzero(~P & ~F & (box_gap < settings.body_clearance))):
-                F[i, j] = meets(bodies[s][i], bodies[t][j], settings.body_clearance)
+                mk = (body_keys[s][i], body_keys[t][j], settings.body_clearance)
+                if mk not in memo.meets:
+                    memo.meets[mk] = meets(bodies[s][i], bodies[t][j], settings.body_clearance)
+                F[i, j] = memo.meets[mk]
             pins[(s, t)], meet[(s, t)] = P, F & ~P
     # A head never under a hole being drilled (as the LP: within safe_d, or under the cup).
     under_before: list[list[list[tuple[int, int]]]] = []
