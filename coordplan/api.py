@@ -136,7 +136,7 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
         progress: Called with each stage's name as it starts.
         time_limit_s: Bounds the whole plan [s]: the first order is planned in full, the order
             search and the exact plans of other orders spend what is left (None: no limit;
-            ``"default"``: PlanSettings' default).
+            ``"default"``: pipeline.settings.DEFAULT_TIME_LIMIT_S).
 
     Raises:
         ProblemError: a bad input, naming the file and field.
@@ -156,8 +156,9 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
     timing = TimingSettings(mode=Mode(mode)) if period_s is None else TimingSettings(mode=Mode(mode), period=period_s)
     settings = PlanSettings(timing=timing, fixture=FixtureSettings(seed=seed),
                             schedule=schedule, order=None if order is None else Order(order))
-    if time_limit_s != "default":
-        settings = dataclasses.replace(settings, time_limit_s=time_limit_s)
+    from coordplan.pipeline.settings import DEFAULT_TIME_LIMIT_S
+
+    settings = dataclasses.replace(settings, time_limit_s=DEFAULT_TIME_LIMIT_S if time_limit_s == "default" else time_limit_s)
     t0 = time.perf_counter()
     bundle = make_plan(problem, settings, progress=progress)
     return Plan(bundle.plan, bundle, None, time.perf_counter() - t0)

@@ -179,8 +179,20 @@ def _summary_lines(plan: PlanFile, timings: dict[str, float]) -> list[str]:
         f"time plan {tp.solved} {tp.status}" + _schedule_note(tp.fixture_schedule),
         f"bound     {bounds_line(plan)}",
         "order     " + (f"{diag.order.order}, {diag.order.method}" if diag.order is not None else "unknown"),
+        *_budget_lines(diag.order),
         f"solvers   {stage} (s)",
     ]
+
+
+def _budget_lines(order: Any) -> list[str]:
+    """The time limit's line (issue 27): the limit and what it left out, if anything."""
+    budget = (getattr(order, "model_extra", None) or {}).get("budget") if order is not None else None
+    if not budget:
+        return []
+    limit = budget.get("time_limit_s")
+    skipped = budget.get("skipped") or []
+    head = "no time limit" if limit is None else f"time limit {limit:g} s"
+    return [f"budget    {head}" + (f"; left out: {', '.join(skipped)}" if skipped else "; nothing left out")]
 
 
 def cmd_plan(args: argparse.Namespace) -> int:

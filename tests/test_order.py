@@ -82,7 +82,8 @@ def test_same_input_same_plan_bytes(tmp_path: Path) -> None:
     outs = []
     for k in range(2):
         d = tmp_path / f"o{k}"
-        r = subprocess.run([sys.executable, "-m", "coordplan", "plan", str(job), "--out", str(d), "--quiet"],
+        r = subprocess.run([sys.executable, "-m", "coordplan", "plan", str(job), "--out", str(d), "--quiet",
+                            "--time-limit", "none"],
                            capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
         outs.append((d / "plan.json").read_bytes())
@@ -147,8 +148,8 @@ def test_optimize_is_never_worse_than_the_table_order() -> None:
     keeps the shortest, saying so."""
     from coordplan.api import plan
 
-    opt = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="optimize")
-    keep = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="keep")
+    opt = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="optimize", time_limit_s=None)
+    keep = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="keep", time_limit_s=None)
     o = opt.model.diagnostics.order
     assert o is not None and o.compared is not None and o.fixture_search is not None
     assert opt.makespan_s <= keep.makespan_s + 1e-6

@@ -10,9 +10,12 @@ from coordplan.pipeline.order import OrderSettings
 from coordplan.problem.job import Order
 from coordplan.timing.settings import Mode, TimingSettings
 
-#: The default time limit of one plan [s] (assumption: issue 27's target, a 25-hole job under
-#: 10 s end to end, less the sampling and validation after the search).
-DEFAULT_TIME_LIMIT_S = 8.0
+#: The time limit of ``coordplan plan`` and ``coordplan.plan()`` unless given [s] (assumption, from
+#: docs/speed.md: on the 2-core development machine a 25-hole random job's first plan takes
+#: 10-16 CPU s and its order search with the one further exact plan 55 CPU s, two estimates at a
+#: time; 60 s lets that search run to its own limits when the machine is not loaded, so the plan
+#: is as good as without a limit). PlanSettings itself has no limit (deterministic).
+DEFAULT_TIME_LIMIT_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -31,7 +34,8 @@ class PlanSettings:
         ordering: How an ``optimize`` job is sequenced.
         time_limit_s: Bounds the whole plan [s] (pipeline/budget.py): the first order is always
             planned in full; the order search and the exact plans of other orders spend what is
-            left. None: no limit (every search runs to its own deterministic limits).
+            left. None (the default here; the CLI and ``coordplan.plan()`` use
+            DEFAULT_TIME_LIMIT_S): no limit, every search runs to its own deterministic limits.
     """
 
     path: PathSettings = field(default_factory=PathSettings)
@@ -41,7 +45,7 @@ class PlanSettings:
     schedule: str = "global"
     order: Order | None = None
     ordering: OrderSettings = field(default_factory=OrderSettings)
-    time_limit_s: float | None = DEFAULT_TIME_LIMIT_S
+    time_limit_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.time_limit_s is not None:
