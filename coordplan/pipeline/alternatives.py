@@ -8,7 +8,9 @@ planned only when it can still win:
 * its **robot-alone bound**, every stroke of the first plan plus that order's transfers on the
   per-joint time-optimal moves between the first plan's approach configurations (speed and
   acceleration limits; the bound the plan file gives for any order), must be below the best exact
-  makespan so far: an order whose robot alone needs longer cannot be shorter;
+  makespan so far: an order whose robot alone needs longer cannot be shorter. (A bound for that
+  order's plan where it drills each hole in the first plan's configurations and strokes; its own
+  NLP may choose others, so it is a bound on this evidence, not a proof);
 * its **estimate**, the joint fixture model's makespan of that order (the search's), scaled by
   the first plan's exact / estimated makespan ratio, must be below the best exact makespan so far
   times ``1 + ESTIMATE_SLACK`` (the estimate is not a bound: the slack keeps an order whose
@@ -137,8 +139,8 @@ def plan_alternatives(first: Planned, first_name: str, candidates: list[Candidat
         rows.append(row)
         incumbent = best.sched.makespan
         if c.bound_s >= incumbent - ROUND_OFF_S:
-            row["why"] = (f"cannot be shorter: the robot alone needs {c.bound_s:.2f} s in this order, the best plan "
-                          f"{incumbent:.2f} s")
+            row["why"] = (f"cannot be shorter: the robot alone needs {c.bound_s:.2f} s in this order (on the first "
+                          f"plan's approach configurations and strokes), the best plan {incumbent:.2f} s")
             continue
         if c.estimate_s is not None and c.estimate_s >= incumbent * (1 + ESTIMATE_SLACK):
             row["why"] = (f"estimated {c.estimate_s:.2f} s, over {1 + ESTIMATE_SLACK:g} x the best plan's "
