@@ -104,3 +104,24 @@ def test_a_tight_time_limit_plans_the_first_order_only_and_says_so() -> None:
     assert [c["planned"] for c in o.compared[1:]] == [False] * (len(o.compared) - 1)
     assert all("time limit" in c["why"] or "cannot be shorter" in c["why"] for c in o.compared[1:])
     assert "fixture_order_s" not in (b.plan.diagnostics.stage_times_s or {})
+
+
+def test_the_order_search_stops_at_its_deadline() -> None:
+    """A deadline already past: the search estimates its start order only and says it stopped for
+    the time limit (the table's order not estimated); with no deadline it scores its seeds too."""
+    import dataclasses
+
+    import numpy as np
+
+    from coordplan.pipeline.fixture_order import robot_segments, search_order
+    from coordplan.pipeline.order import FixtureSearchSettings, order_problem
+
+    pr = load_problem(PROBLEMS / "paper_sparse.toml")
+    ordering = order_problem(dataclasses.replace(pr, job=dataclasses.replace(pr.job, order=Order.OPTIMIZE)), Mode.FAST)
+    segs = robot_segments(ordering.order, np.full(len(pr.job.holes), 3.0), np.array(ordering.costs.times))
+    late = search_order(pr, ordering.order, segs, ordering.costs, PlanSettings().fixture,
+                        FixtureSearchSettings(max_estimates=3), deadline=time.perf_counter())
+    assert late.stopped == "time limit" and late.scored == 1 and late.table is None and late.best == late.start
+    full = search_order(pr, ordering.order, segs, ordering.costs, PlanSettings().fixture,
+                        FixtureSearchSettings(max_estimates=3))
+    assert full.stopped != "time limit" and full.scored == 3 and full.table is not None

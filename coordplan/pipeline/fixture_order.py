@@ -81,7 +81,7 @@ class FixtureSearch:
         scored: Orders estimated [-].
         improvements: Orders taken during the search [-].
         stopped: Why it stopped: ``local optimum``, ``estimate limit`` or ``time limit``.
-        trace: The orders taken, in turn: (how, estimate [s]).
+        trace: The orders taken, in turn: (how, estimate [s], orders scored when it was taken [-]).
         time_s: Wall time of the search [s].
         table: The estimate of the hole table's order (None: not estimated, the time limit came
             first).
@@ -92,7 +92,7 @@ class FixtureSearch:
     scored: int
     improvements: int
     stopped: str
-    trace: tuple[tuple[str, float], ...]
+    trace: tuple[tuple[str, float, int], ...]
     time_s: float
     table: Estimate | None = None
 
@@ -109,7 +109,7 @@ class FixtureSearch:
                 "best_model_bound_s": r(self.best.bound_s), "best_status": self.best.status,
                 "table_order_estimate_s": r(self.table.makespan_s) if self.table is not None else None,
                 "orders_scored": self.scored, "improvements": self.improvements, "stopped": self.stopped,
-                "taken": [{"move": how, "estimate_s": r(v)} for how, v in self.trace],
+                "taken": [{"move": how, "estimate_s": r(v), "orders_scored": k} for how, v, k in self.trace],
                 "limits": {"max_estimates": settings.max_estimates,
                            "deterministic_time": settings.deterministic_time, "min_gain_s": settings.min_gain_s},
                 "search_time_s": self.time_s}
@@ -273,7 +273,7 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
     start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint, memo)
     scored[planned] = start
     cur = start
-    trace: list[tuple[str, float]] = []
+    trace: list[tuple[str, float, int]] = []
     table = tuple(range(len(planned)))
     for how, seed in (("the table's order", table), ("the tour reversed", planned[::-1]),
                       ("the table's order reversed", table[::-1])):
@@ -281,7 +281,7 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         if better(e, cur):
             assert e is not None and e.makespan_s is not None
             cur = e
-            trace.append((how, e.makespan_s))
+            trace.append((how, e.makespan_s, len(scored)))
     table_e = scored.get(table)
     stopped = "estimate limit"
     while len(scored) < settings.max_estimates:
@@ -311,7 +311,7 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
                 if better(e, cur):
                     assert e.makespan_s is not None
                     cur = e
-                    trace.append((how, e.makespan_s))
+                    trace.append((how, e.makespan_s, len(scored)))
                     taken = True
                     break
             if taken:
