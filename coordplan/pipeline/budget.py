@@ -23,7 +23,8 @@ from typing import Any
 
 #: The finishing work (sampling the trajectory, the planner's checks of the samples, the
 #: validator) is reserved as this share of the first plan's stage time [-] (assumption, from the
-#: stage tables of docs/speed.md: sampling plus validation took 0.2-0.6 of the stages before it).
+#: profiles of docs/speed.md: sampling plus validation took 0.12 of the stages before them on
+#: random_25_s2 in fast mode, 0.45 on paper_close_even in paper mode; 0.6 keeps a margin).
 FINISH_SHARE = 0.6
 
 
