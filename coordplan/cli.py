@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 from coordplan.errors import CoordplanError
 
 if TYPE_CHECKING:
-    from coordplan.planfile.model import FixtureSchedule, PlanFile
+    from coordplan.planfile.model import FixtureSchedule, OrderDiagnostics, PlanFile
     from coordplan.problem.job import Problem
 
 EXIT_OK = 0
@@ -184,9 +184,9 @@ def _summary_lines(plan: PlanFile, timings: dict[str, float]) -> list[str]:
     ]
 
 
-def _budget_lines(order: Any) -> list[str]:
+def _budget_lines(order: OrderDiagnostics | None) -> list[str]:
     """The time limit's line (issue 27): the limit and what it left out, if anything."""
-    budget = (getattr(order, "model_extra", None) or {}).get("budget") if order is not None else None
+    budget = order.budget if order is not None else None
     if not budget:
         return []
     limit = budget.get("time_limit_s")

@@ -96,9 +96,8 @@ def test_a_tight_time_limit_plans_the_first_order_only_and_says_so() -> None:
     o = b.plan.diagnostics.order
     assert o is not None and o.fixture_search is not None
     assert "time limit" in o.fixture_search["skipped"]
-    extra = o.model_extra or {}
-    budget = extra["budget"]
-    assert budget["time_limit_s"] == 0.01 and "the fixture-aware order search" in budget["skipped"]
+    budget = o.budget
+    assert budget is not None and budget["time_limit_s"] == 0.01 and "the fixture-aware order search" in budget["skipped"]
     assert "first plan" in budget["timings_s"]["spent"]
     assert o.compared is not None and o.compared[0]["planned"] and o.compared[0]["kept"]
     assert [c["planned"] for c in o.compared[1:]] == [False] * (len(o.compared) - 1)

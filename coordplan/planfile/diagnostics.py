@@ -174,6 +174,8 @@ class OrderDiagnostics(Evidence):
     compared: list[dict[str, Any]] | None = None
     fixture_search: dict[str, Any] | None = None
     sequencing_time_s: float | None = None
+    #: The plan's time limit and what it left out (issue 27, pipeline/budget.py).
+    budget: dict[str, Any] | None = None
 
 
 class Diagnostics(Block):
