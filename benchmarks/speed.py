@@ -72,9 +72,9 @@ def run(src: Path, args: list[str]) -> dict[str, Any]:
     return {"rc": r.returncode, "wall_s": wall, "cpu_s": cpu, "err": r.stderr.strip().splitlines()[-1:] or [""]}
 
 
-def plan_case(src: Path, job: Path, mode: str, out: Path) -> dict[str, Any]:
+def plan_case(src: Path, job: Path, mode: str, out: Path, extra: list[str]) -> dict[str, Any]:
     """Plan ``job`` with SRC's code; the run's figures and the plan's makespan and stage times."""
-    row = run(src, ["plan", str(job), "--out", str(out), "--mode", mode, "--quiet"])
+    row = run(src, ["plan", str(job), "--out", str(out), "--mode", mode, "--quiet", *extra])
     plan = out / "plan.json"
     if row["rc"] == 0 and plan.exists():
         p = json.loads(plan.read_text())
@@ -82,7 +82,7 @@ def plan_case(src: Path, job: Path, mode: str, out: Path) -> dict[str, Any]:
         timings = out / "timings.json"
         if timings.exists():
             t = json.loads(timings.read_text())
-            row["stages"] = {k.split(".")[-1]: v for k, v in t.items() if "stage_times_s" in k}
+            row["stages"] = t.get("diagnostics.stage_times_s")
     return row
 
 
@@ -96,6 +96,8 @@ def main() -> int:
     ap.add_argument("--cases", nargs="+", default=["random_25", "paper_close_even"],
                     choices=["random_25", "paper_close_even", "scale_1000"])
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seeds", type=int, nargs="+", default=list(RANDOM_SEEDS), help="seeds of the random jobs")
+    ap.add_argument("--time-limit", default=None, help="passed to coordplan plan of the code after (default: its own)")
     ap.add_argument("--before", type=Path, default=None, help="a checkout of the code before (same run)")
     ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
     a = ap.parse_args()
@@ -105,14 +107,15 @@ def main() -> int:
         folder = Path(tmp)
         jobs: list[tuple[str, Path, str]] = []
         if "random_25" in a.cases:
-            jobs += [(f"random_25_s{s}", random_job(s, folder), "fast") for s in RANDOM_SEEDS]
+            jobs += [(f"random_25_s{s}", random_job(s, folder), "fast") for s in a.seeds]
         if "paper_close_even" in a.cases:
             jobs.append(("paper_close_even", PROBLEMS / "paper_close_even.toml", "paper"))
         if "scale_1000" in a.cases:
             jobs.append(("scale_1000", scale_job(1000, folder), "fast"))
         for name, job, mode in jobs:
             for label, src in srcs:
-                rows = [plan_case(src, job, mode, folder / f"{name}_{label}_{k}") for k in range(a.repeats)]
+                extra = ["--time-limit", a.time_limit] if label == "after" and a.time_limit is not None else []
+                rows = [plan_case(src, job, mode, folder / f"{name}_{label}_{k}", extra) for k in range(a.repeats)]
                 res = {"case": name, "code": label, "mode": mode, "runs": rows,
                        "wall_s": median(rows, "wall_s"), "cpu_s": median(rows, "cpu_s"),
                        "makespan_s": median(rows, "makespan_s"), "failed": [r["err"] for r in rows if r["rc"]]}
