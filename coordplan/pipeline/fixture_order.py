@@ -252,8 +252,12 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
     scored: dict[tuple[int, ...], Estimate] = {}
     memo = JointMemo()  # every estimate's supports' candidates, kept across the orders (issue 27)
 
+    batch_s: list[float] = []  # wall time of each batch of estimates side by side [s]
+
     def out_of_time() -> bool:
-        each = (time.perf_counter() - t0) / max(len(scored), 1)
+        # The next step's cost: the longest batch so far (a batch of two can take longer than the
+        # average estimate), else the average estimate.
+        each = max(batch_s) if batch_s else (time.perf_counter() - t0) / max(len(scored), 1)
         return time.perf_counter() + each > deadline
 
     def score(order: tuple[int, ...], hint: Estimate) -> Estimate | None:
@@ -301,11 +305,13 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
             # order, and the first improvement in that order is taken, so the result does not
             # depend on which estimate finishes first.
             orders = [o for _how, o in batch]
+            tb = time.perf_counter()
             if len(orders) > 1:
                 with ThreadPoolExecutor(max_workers=len(orders)) as pool:
                     found = list(pool.map(estimate_from, orders, [cur] * len(orders)))
             else:
                 found = [estimate_from(orders[0], cur)]
+            batch_s.append(time.perf_counter() - tb)
             scored.update(zip(orders, found))
             for (how, _o), e in zip(batch, found):
                 if better(e, cur):
