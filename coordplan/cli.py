@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 from coordplan.errors import CoordplanError
 
 if TYPE_CHECKING:
-    from coordplan.planfile.model import FixtureSchedule, PlanFile
+    from coordplan.planfile.model import FixtureSchedule, OrderDiagnostics, PlanFile
     from coordplan.problem.job import Problem
 
 EXIT_OK = 0
@@ -183,8 +183,20 @@ def _summary_lines(plan: PlanFile, timings: dict[str, float]) -> list[str]:
         f"time plan {tp.solved} {tp.status}" + _schedule_note(tp.fixture_schedule),
         f"bound     {bounds_line(plan)}",
         "order     " + (f"{diag.order.order}, {diag.order.method}" if diag.order is not None else "unknown"),
+        *_budget_lines(diag.order),
         f"solvers   {stage} (s)",
     ]
+
+
+def _budget_lines(order: OrderDiagnostics | None) -> list[str]:
+    """The time limit's line (issue 27): the limit and what it left out, if anything."""
+    budget = order.budget if order is not None else None
+    if not budget:
+        return []
+    limit = budget.get("time_limit_s")
+    skipped = budget.get("skipped") or []
+    head = "no time limit" if limit is None else f"time limit {limit:g} s"
+    return [f"budget    {head}" + (f"; left out: {', '.join(skipped)}" if skipped else "; nothing left out")]
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -205,6 +217,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         assignment=args.assignment,
         schedule=args.schedule,
         order=None if args.order is None else Order(args.order),
+        time_limit_s=args.time_limit,
     )
     out: Path = args.out
     status = _Status(enabled=not args.quiet)
@@ -237,6 +250,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
         write_report(out / "plan.json", quiet=args.quiet)
     return EXIT_OK
+
+
+def _time_limit(text: str) -> float | None:
+    """``--time-limit``'s value: seconds, or ``none`` for no limit."""
+    if text.strip().lower() == "none":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds or 'none', got {text!r}") from None
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
@@ -378,6 +401,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="drill in the hole table's order, or let coordplan sequence the holes (default: the "
                         "job's `order`, optimize when it gives none)")
     p.add_argument("--period", type=float, default=0.004, help="controller sampling period of the trajectory [s]")
+    from coordplan.pipeline.settings import DEFAULT_TIME_LIMIT_S
+
+    p.add_argument("--time-limit", type=_time_limit, default=DEFAULT_TIME_LIMIT_S, metavar="SECONDS",
+                   help="bound the whole plan [s] (default: " + ("none" if DEFAULT_TIME_LIMIT_S is None else f"{DEFAULT_TIME_LIMIT_S:g}")
+                   + "; 'none': no limit, the same plan whatever the machine's load): the first "
+                        "order is planned in full, the order search and other orders' plans spend what is left")
     p.add_argument("--seed", type=int, default=0, help="seed of SARSA's exploration")
     p.add_argument("--report", action="store_true", help="also write the report (report.html, figures)")
     p.add_argument("--csv", action="store_true", help="also write DIR/trajectory.csv (t, q1..q6 per sample)")

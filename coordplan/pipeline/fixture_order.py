@@ -26,8 +26,10 @@ and keeps the shortest real plan.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,8 +43,13 @@ from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.pipeline.order import FixtureSearchSettings, in_order
 from coordplan.problem.job import Problem
 from coordplan.schedule.joint import JointSettings, candidate_index, joint_data, solve_makespan
+from coordplan.schedule.joint_data import JointMemo
 from coordplan.schedule.timeplan import RobotSeg
 from coordplan.sequence import CostMatrix
+
+#: Estimates scored side by side in the local search [-] (assumption: the machine's 2 cores;
+#: CP-SAT runs on one worker per estimate and frees the GIL while it solves).
+ESTIMATES_AT_ONCE = 2
 
 
 @dataclass(frozen=True)
@@ -73,9 +80,11 @@ class FixtureSearch:
         best: The best estimate found.
         scored: Orders estimated [-].
         improvements: Orders taken during the search [-].
-        stopped: Why it stopped: ``local optimum`` or ``estimate limit``.
-        trace: The orders taken, in turn: (how, estimate [s]).
+        stopped: Why it stopped: ``local optimum``, ``estimate limit`` or ``time limit``.
+        trace: The orders taken, in turn: (how, estimate [s], orders scored when it was taken [-]).
         time_s: Wall time of the search [s].
+        table: The estimate of the hole table's order (None: not estimated, the time limit came
+            first).
     """
 
     start: Estimate
@@ -83,8 +92,9 @@ class FixtureSearch:
     scored: int
     improvements: int
     stopped: str
-    trace: tuple[tuple[str, float], ...]
+    trace: tuple[tuple[str, float, int], ...]
     time_s: float
+    table: Estimate | None = None
 
     def summary(self, ids: Sequence[str], settings: FixtureSearchSettings) -> dict[str, Any]:
         """The plan's ``diagnostics.order.fixture_search`` block (times rounded to 1e-9 s)."""
@@ -97,8 +107,9 @@ class FixtureSearch:
                 "start_order": [ids[i] for i in self.start.order], "start_estimate_s": r(self.start.makespan_s),
                 "best_order": [ids[i] for i in self.best.order], "best_estimate_s": r(self.best.makespan_s),
                 "best_model_bound_s": r(self.best.bound_s), "best_status": self.best.status,
+                "table_order_estimate_s": r(self.table.makespan_s) if self.table is not None else None,
                 "orders_scored": self.scored, "improvements": self.improvements, "stopped": self.stopped,
-                "taken": [{"move": how, "estimate_s": r(v)} for how, v in self.trace],
+                "taken": [{"move": how, "estimate_s": r(v), "orders_scored": k} for how, v, k in self.trace],
                 "limits": {"max_estimates": settings.max_estimates,
                            "deterministic_time": settings.deterministic_time, "min_gain_s": settings.min_gain_s},
                 "search_time_s": self.time_s}
@@ -153,13 +164,15 @@ def robot_segments(order: Sequence[int], stroke: np.ndarray, arcs: np.ndarray) -
 
 def estimate(problem: Problem, order: tuple[int, ...], stroke: np.ndarray, arcs: np.ndarray,
              fixture: FixtureSettings, settings: FixtureSearchSettings, js: JointSettings,
-             hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None) -> Estimate:
+             hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None,
+             memo: JointMemo | None = None) -> Estimate:
     """The joint model's makespan of ``order`` (module docstring); ``hint``: the incumbent's
-    (head, pose) by the holes a support holds."""
+    (head, pose) by the holes a support holds; ``memo``: the per-candidate data of earlier
+    estimates of the same job (schedule/joint_data.py)."""
     p = in_order(problem, order)
     try:
         placement = place_supports(p, fixture)
-        data = joint_data(p, robot_segments(order, stroke, arcs), placement, fixture, js)
+        data = joint_data(p, robot_segments(order, stroke, arcs), placement, fixture, js, memo=memo)
     except CoordplanError as exc:
         return Estimate(order, None, None, f"refused: {exc.one_line()}", {})
     ids = [h.id for h in p.job.holes]
@@ -218,7 +231,8 @@ def plan_goals(problem: Problem, plan: FixturePlan) -> dict[frozenset[str], tupl
 def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[RobotSeg], costs: CostMatrix,
                  fixture: FixtureSettings, settings: FixtureSearchSettings = FixtureSearchSettings(),
                  js: JointSettings = JointSettings(),
-                 hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None) -> FixtureSearch:
+                 hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None,
+                 deadline: float = math.inf) -> FixtureSearch:
     """The bounded fixture-aware local search from ``planned`` (module docstring).
 
     Args:
@@ -230,26 +244,40 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         settings: The search's bounds.
         js: The joint model's settings (candidates, seed).
         hint: The planned order's supports (:func:`plan_goals`), CP-SAT's start for that order.
+        deadline: ``time.perf_counter()`` by which the search ends (the plan's time limit,
+            pipeline/budget.py): no estimate starts unless the average one so far fits before it.
     """
     t0 = time.perf_counter()
     stroke, arcs = robot_times(planned, segments, costs)
     scored: dict[tuple[int, ...], Estimate] = {}
+    memo = JointMemo()  # every estimate's supports' candidates, kept across the orders (issue 27)
+
+    batch_s: list[float] = []  # wall time of each batch of estimates side by side [s]
+
+    def out_of_time() -> bool:
+        # The next step's cost: the longest batch so far (a batch of two can take longer than the
+        # average estimate), else the average estimate.
+        each = max(batch_s) if batch_s else (time.perf_counter() - t0) / max(len(scored), 1)
+        return time.perf_counter() + each > deadline
 
     def score(order: tuple[int, ...], hint: Estimate) -> Estimate | None:
-        if order in scored or len(scored) >= settings.max_estimates:
+        if order in scored or len(scored) >= settings.max_estimates or out_of_time():
             return None
-        e = estimate(problem, order, stroke, arcs, fixture, settings, js, hint.goals)
+        e = estimate(problem, order, stroke, arcs, fixture, settings, js, hint.goals, memo)
         scored[order] = e
         return e
+
+    def estimate_from(order: tuple[int, ...], hint: Estimate) -> Estimate:
+        return estimate(problem, order, stroke, arcs, fixture, settings, js, hint.goals, memo)
 
     def better(e: Estimate | None, than: Estimate) -> bool:
         return e is not None and e.makespan_s is not None and (
             than.makespan_s is None or e.makespan_s < than.makespan_s - settings.min_gain_s)
 
-    start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint)
+    start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint, memo)
     scored[planned] = start
     cur = start
-    trace: list[tuple[str, float]] = []
+    trace: list[tuple[str, float, int]] = []
     table = tuple(range(len(planned)))
     for how, seed in (("the table's order", table), ("the tour reversed", planned[::-1]),
                       ("the table's order reversed", table[::-1])):
@@ -257,22 +285,49 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         if better(e, cur):
             assert e is not None and e.makespan_s is not None
             cur = e
-            trace.append((how, e.makespan_s))
+            trace.append((how, e.makespan_s, len(scored)))
+    table_e = scored.get(table)
     stopped = "estimate limit"
     while len(scored) < settings.max_estimates:
-        for how, o in neighbours(cur.order, arcs, settings.max_run):
+        if out_of_time():
+            stopped = "time limit"
+            break
+        todo = [(how, o) for how, o in neighbours(cur.order, arcs, settings.max_run) if o not in scored]
+        taken = False
+        for k in range(0, len(todo), ESTIMATES_AT_ONCE):
             if len(scored) >= settings.max_estimates:
                 break
-            e = score(o, cur)
-            if better(e, cur):
-                assert e is not None and e.makespan_s is not None
-                cur = e
-                trace.append((how, e.makespan_s))
+            if out_of_time():
+                stopped = "time limit"
+                break
+            batch = todo[k:k + min(ESTIMATES_AT_ONCE, settings.max_estimates - len(scored))]
+            # Both cores: CP-SAT frees the GIL while it solves. The batch is fixed by the list's
+            # order, and the first improvement in that order is taken, so the result does not
+            # depend on which estimate finishes first.
+            orders = [o for _how, o in batch]
+            tb = time.perf_counter()
+            if len(orders) > 1:
+                with ThreadPoolExecutor(max_workers=len(orders)) as pool:
+                    found = list(pool.map(estimate_from, orders, [cur] * len(orders)))
+            else:
+                found = [estimate_from(orders[0], cur)]
+            batch_s.append(time.perf_counter() - tb)
+            scored.update(zip(orders, found))
+            for (how, _o), e in zip(batch, found):
+                if better(e, cur):
+                    assert e.makespan_s is not None
+                    cur = e
+                    trace.append((how, e.makespan_s, len(scored)))
+                    taken = True
+                    break
+            if taken:
                 break
         else:
             stopped = "local optimum"
             break
-    return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0)
+        if not taken and stopped == "time limit":
+            break
+    return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0, table_e)
 
 
 __all__ = ["Estimate", "FixtureSearch", "estimate", "in_order", "neighbours",

@@ -10,6 +10,14 @@ from coordplan.pipeline.order import OrderSettings
 from coordplan.problem.job import Order
 from coordplan.timing.settings import Mode, TimingSettings
 
+#: The time limit of ``coordplan plan`` and ``coordplan.plan()`` unless given [s]; None: no limit.
+#: No limit by default, so that the same inputs give the same plan, byte for byte, whatever else the
+#: machine is doing: a wall-clock limit lets the machine's load decide how far the order search
+#: gets (docs/speed.md: on random_25_s2 at load 7, 60 s cut the search and the plan came out 7.3 %
+#: longer). ``--time-limit 60`` (measured: the search then runs to its own limits on an idle
+#: 2-core machine) bounds a user's wait instead.
+DEFAULT_TIME_LIMIT_S: float | None = None
+
 
 @dataclass(frozen=True)
 class PlanSettings:
@@ -25,6 +33,10 @@ class PlanSettings:
         order: Overrides the job's ``order`` (keep the table's order, or sequence the holes);
             None: the job's own.
         ordering: How an ``optimize`` job is sequenced.
+        time_limit_s: Bounds the whole plan [s] (pipeline/budget.py): the first order is always
+            planned in full; the order search and the exact plans of other orders spend what is
+            left. None (the default here; the CLI and ``coordplan.plan()`` use
+            DEFAULT_TIME_LIMIT_S): no limit, every search runs to its own deterministic limits.
     """
 
     path: PathSettings = field(default_factory=PathSettings)
@@ -34,8 +46,13 @@ class PlanSettings:
     schedule: str = "global"
     order: Order | None = None
     ordering: OrderSettings = field(default_factory=OrderSettings)
+    time_limit_s: float | None = None
 
     def __post_init__(self) -> None:
+        if self.time_limit_s is not None:
+            from coordplan.problem import checks
+
+            checks.positive("--time-limit", self.time_limit_s)
         if self.assignment not in ("round-robin", "milp"):
             from coordplan.errors import ProblemError
 
