@@ -56,13 +56,15 @@ def summarise(rows: list[dict[str, Any]], machine: dict[str, Any], plot: Path | 
         "",
     ]
     table: list[list[Any]] = []
+    refusals: list[str] = []
     for c in cases:
         for m in modes:
             p = g.get((c, m, "plan"))
             if not p:
                 e = g.get((c, m, "error"))
                 if e:
-                    table.append([c, holes[c], m, f"refused: {e[0]['figures']['error']}"])
+                    refusals.append(f"- {c}, {m}: {e[0]['figures']['error']}")
+                    table.append([c, holes[c], m, "refused (below)"])
                 continue
             table.append([c, holes[c], m, f"{_med(p, 'makespan_s'):.2f}", f"{_med(p, 'drilling_span_s'):.2f}",
                          f"{_med(p, 'robot_idle_s'):.2f}", f"{_med(p, 'supports'):.0f}", f"{_med(p, 'base_steps'):.0f}",
@@ -71,6 +73,8 @@ def summarise(rows: list[dict[str, Any]], machine: dict[str, Any], plot: Path | 
                          f"{_med(p):.3f}"])
     out += markdown_table(["case", "holes", "mode", "makespan s", "drilling span s", "robot idle s", "supports",
                            "base steps", "NLP s", "timing s", "fixture s", "time plan s", "plan s"], table)
+    if refusals:
+        out += ["", "Refused in this run:", "", *refusals]
     m0 = modes[0] if modes else "paper"
     out += ["", "## Whole-path NLP against the paper's per-waypoint IK", ""]
     table = []
