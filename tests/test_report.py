@@ -75,7 +75,7 @@ def test_page_renders_in_headless_chromium(reports, tmp_path: Path) -> None:
     url = (d / "report.html").resolve().as_uri()
     dom = _chrome(f"--user-data-dir={tmp_path / 'u1'}", "--virtual-time-budget=10000", "--dump-dom", url)
     assert dom.returncode == 0, dom.stderr[-2000:]
-    n_img = len(FIGURES) + 1  # every figure + the animation, none broken
+    n_img = len(FIGURES) + 1 + (d / "fig_physics.png").exists()  # every figure, the animation, the physics map
     assert f'id="img-check">images {n_img} broken 0<' in dom.stdout
     shot = tmp_path / "shot.png"
     r = _chrome(f"--user-data-dir={tmp_path / 'u2'}", "--window-size=1300,2400", f"--screenshot={shot}", url)
@@ -186,7 +186,8 @@ def test_clearance_figures_for_m3(reports) -> None:
         assert arr.std() > 20.0  # drawn, not blank
         assert (arr < 128).mean() > 0.005  # dark pixels: outlines, curves, text
     html = (d / "report.html").read_text()
-    assert "<h2>Clearance</h2>" in html and html.count("data:image/png;base64,") == len(FIGURES)
+    n_fig = len(FIGURES) + (d / "fig_physics.png").exists()  # and the physics map, when the plan has its block
+    assert "<h2>Clearance</h2>" in html and html.count("data:image/png;base64,") == n_fig
     md = (d / "report.md").read_text()
     line = next(x for x in md.splitlines() if x.startswith("- Clearance: "))
     assert "mm at t = " in line and " to the sheet" in line  # minimum, when, body, obstacle
