@@ -61,13 +61,15 @@ def make_refused(folder: Path, n: int) -> None:
             f'name = "off{k:02d}"\nworkcell = "{WORKCELL}"\n[[holes]]\nid = "Z"\nx_mm = 100.0\ny_mm = {100.0 + k}\n')
 
 
-def timed_batch(jobs: Path, out: Path, workers: int) -> tuple[float, list[dict]]:
-    """Wall time of the batch on a fresh, warmed LocalCluster of ``workers`` processes [s], and its rows."""
+def timed_batch(jobs: Path, out: Path, workers: int, job_threads: int = 1) -> tuple[float, list[dict]]:
+    """Wall time of the batch on a fresh, warmed LocalCluster of ``workers`` processes [s], and its rows
+    (each job's plan on ``job_threads`` threads, BatchSettings.job_threads)."""
     specs = discover([jobs], "fast")
-    with dask_client(BatchSettings(workers=workers)) as client:
+    settings = BatchSettings(workers=workers, job_threads=job_threads)
+    with dask_client(settings) as client:
         client.run(warm_up)
         t0 = time.perf_counter()
-        result = run_batch(specs, out, client=client)
+        result = run_batch(specs, out, settings, client=client)
         wall = time.perf_counter() - t0
     return wall, list(result.rows)
 
@@ -80,30 +82,37 @@ def main() -> None:
     ap.add_argument("--no-map", action="store_true")
     args = ap.parse_args()
     load0 = os.getloadavg()
+    niceness = os.nice(0)
     lines = [f"# Batch benchmark ({args.jobs} jobs of {args.holes} holes, fast mode)", "",
              f"Machine: {os.cpu_count()} cores; load average at the start {load0[0]:.1f} (1 min), "
-             f"{load0[1]:.1f} (5 min).", ""]
+             f"{load0[1]:.1f} (5 min); this run's niceness {niceness} (a negative one gives its processes "
+             "the cores over other work at niceness 0, whatever the load average says).", ""]
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         make_jobs(d / "jobs", args.jobs, args.holes)
         walls = {}
-        for w in (1, 2):
-            wall, rows = timed_batch(d / "jobs", d / f"out{w}", w)
+        # (workers, threads per job): the batch's default (one thread per job) on 1 and 2 workers,
+        # and 2 workers whose jobs use 2 threads each (the single plan's default), in one run.
+        for w, th in ((1, 1), (2, 1), (2, 2)):
+            wall, rows = timed_batch(d / "jobs", d / f"out{w}_{th}", w, th)
             planned = sum(1 for r in rows if r["status"] == "planned")
             per_job = [r["wall_time_s"] for r in rows if r["wall_time_s"] is not None]
-            walls[w] = (wall, sum(per_job), statistics.median(per_job))
-            print(f"{w} worker(s): {wall:.1f} s, {planned}/{len(rows)} planned, job median "
+            walls[w, th] = (wall, sum(per_job), statistics.median(per_job), planned, len(rows))
+            print(f"{w} worker(s), {th} thread(s) per job: {wall:.1f} s, {planned}/{len(rows)} planned, job median "
                   f"{statistics.median(per_job):.2f} s", flush=True)
         make_refused(d / "off", args.jobs)
         t_off, rows_off = timed_batch(d / "off", d / "out_off", 2)
         print(f"overhead: {args.jobs} refused jobs in {t_off:.2f} s", flush=True)
-    speedup = walls[1][0] / walls[2][0]
-    lines += ["| workers | wall [s] | jobs' own time, summed [s] | job median [s] |", "|---|---|---|---|"]
-    lines += [f"| {w} | {walls[w][0]:.1f} | {walls[w][1]:.1f} | {walls[w][2]:.2f} |" for w in (1, 2)]
-    lines += ["", f"Speed-up of 2 worker processes over 1: **{speedup:.2f}x** (target >= 1.8x).", "",
+    speedup = walls[1, 1][0] / walls[2, 1][0]
+    lines += ["| workers | threads per job | wall [s] | jobs' own time, summed [s] | job median [s] | planned |",
+              "|---|---|---|---|---|---|"]
+    lines += [f"| {w} | {th} | {v[0]:.1f} | {v[1]:.1f} | {v[2]:.2f} | {v[3]}/{v[4]} |" for (w, th), v in walls.items()]
+    lines += ["", f"Speed-up of 2 worker processes over 1 (one thread per job, the batch's default): "
+              f"**{speedup:.2f}x** (target >= 1.8x); with two threads per job: "
+              f"{walls[1, 1][0] / walls[2, 2][0]:.2f}x.", "",
               f"Scheduling overhead per job: **{t_off / args.jobs:.3f} s** ({args.jobs} jobs refused as they load, "
               f"on 2 workers, {t_off:.2f} s in all; target < 0.2 s). From the planned run: "
-              f"(2 x wall - jobs' own time) / jobs = {(2 * walls[2][0] - walls[2][1]) / args.jobs:.3f} s of idle "
+              f"(2 x wall - jobs' own time) / jobs = {(2 * walls[2, 1][0] - walls[2, 1][1]) / args.jobs:.3f} s of idle "
               "worker time per job, the tail's imbalance included.", ""]
     if not args.no_map:
         times = []

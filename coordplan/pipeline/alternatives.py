@@ -192,7 +192,8 @@ def fixture_search(problem: Problem, settings: PlanSettings, first: Planned, bud
     t0 = time.perf_counter()
     segs = [RobotSeg(s.kind, s.hole, s.duration) for s in first.timing.segments]
     found = search_order(problem, ordering.order, segs, ordering.costs, settings.fixture, fs,
-                         hint=plan_goals(ordering.problem, first.fixture), deadline=budget.deadline() - plan_cost_s)
+                         hint=plan_goals(ordering.problem, first.fixture), deadline=budget.deadline() - plan_cost_s,
+                         threads=settings.threads)
     times["fixture_order_s"] = time.perf_counter() - t0
     budget.charge("fixture-aware order search", times["fixture_order_s"])
     if found.stopped == "time limit":

@@ -347,7 +347,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     # evidence after both pass); so does packing a small plan's trajectory file (numpy, CasADi
     # and zlib free the GIL): its bytes do not depend on the verdicts, and are written only when
     # both pass. A large plan packs after, so its buffers and the validator's do not add up.
-    beside = len(traj.t) < PACK_DURING_VALIDATION_SAMPLES
+    beside = settings.threads > 1 and len(traj.t) < PACK_DURING_VALIDATION_SAMPLES
     with ThreadPoolExecutor(max_workers=2) as pool:
         checking = pool.submit(_timed, check_trajectory, problem, path, timing, traj, settings.timing) if beside else None
         packing = pool.submit(pack_trajectory, plan.samples()) if beside else None

@@ -232,7 +232,7 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
                  fixture: FixtureSettings, settings: FixtureSearchSettings = FixtureSearchSettings(),
                  js: JointSettings = JointSettings(),
                  hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None,
-                 deadline: float = math.inf) -> FixtureSearch:
+                 deadline: float = math.inf, threads: int = ESTIMATES_AT_ONCE) -> FixtureSearch:
     """The bounded fixture-aware local search from ``planned`` (module docstring).
 
     Args:
@@ -246,6 +246,8 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         hint: The planned order's supports (:func:`plan_goals`), CP-SAT's start for that order.
         deadline: ``time.perf_counter()`` by which the search ends (the plan's time limit,
             pipeline/budget.py): no estimate starts unless the average one so far fits before it.
+        threads: Estimates run side by side [-] (PlanSettings.threads); the result does not
+            depend on it.
     """
     t0 = time.perf_counter()
     stroke, arcs = robot_times(planned, segments, costs)
@@ -294,13 +296,13 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
             break
         todo = [(how, o) for how, o in neighbours(cur.order, arcs, settings.max_run) if o not in scored]
         taken = False
-        for k in range(0, len(todo), ESTIMATES_AT_ONCE):
+        for k in range(0, len(todo), threads):
             if len(scored) >= settings.max_estimates:
                 break
             if out_of_time():
                 stopped = "time limit"
                 break
-            batch = todo[k:k + min(ESTIMATES_AT_ONCE, settings.max_estimates - len(scored))]
+            batch = todo[k:k + min(threads, settings.max_estimates - len(scored))]
             # Both cores: CP-SAT frees the GIL while it solves. The batch is fixed by the list's
             # order, and the first improvement in that order is taken, so the result does not
             # depend on which estimate finishes first.

@@ -37,6 +37,14 @@ class PlanSettings:
             planned in full; the order search and the exact plans of other orders spend what is
             left. None (the default here; the CLI and ``coordplan.plan()`` use
             DEFAULT_TIME_LIMIT_S): no limit, every search runs to its own deterministic limits.
+        threads: Threads one plan may use [-], 1 or 2 (assumption: the 2 cores of the machines the
+            planner is built on). 2 (default): the planner's own sample checks run beside the
+            independent validator, and the order search estimates two orders at a time. 1: one
+            thread, for a batch worker (coordplan/plant/), where the batch already runs one job per
+            core and a second thread only takes a core from the other worker (docs/batch.md).
+            The plan is the same either way (tests/test_threads.py); its timings differ, and so may
+            the count of orders the search estimated (two at a time estimates one more order
+            when an improvement is the first of its pair).
     """
 
     path: PathSettings = field(default_factory=PathSettings)
@@ -47,12 +55,17 @@ class PlanSettings:
     order: Order | None = None
     ordering: OrderSettings = field(default_factory=OrderSettings)
     time_limit_s: float | None = None
+    threads: int = 2
 
     def __post_init__(self) -> None:
         if self.time_limit_s is not None:
             from coordplan.problem import checks
 
             checks.positive("--time-limit", self.time_limit_s)
+        if self.threads not in (1, 2):
+            from coordplan.errors import ProblemError
+
+            raise ProblemError("threads", self.threads, "must be 1 or 2")
         if self.assignment not in ("round-robin", "milp"):
             from coordplan.errors import ProblemError
 

@@ -39,6 +39,9 @@ class BatchSettings:
             ``distributed.scheduler.allowed-failures``).
         memory_limit: Memory limit of each local worker (Dask's syntax, "auto": the machine's memory
             shared among the workers).
+        job_threads: Threads each job's plan uses (PlanSettings.threads) [-]: 1 (default), since
+            the batch runs one job per worker process and per core, and a job's second thread
+            would take the core of another worker (docs/batch.md). The plans do not depend on it.
     """
 
     workers: int = 2
@@ -46,6 +49,7 @@ class BatchSettings:
     retries: int = 2
     allowed_failures: int = 3
     memory_limit: str = "auto"
+    job_threads: int = 1
 
 
 @dataclass(frozen=True)
@@ -147,7 +151,7 @@ def run_on(client: Any, specs: list[JobSpec], out_dir: Path, table: ResultsTable
     tag = uuid.uuid4().hex[:8]
     futures = {}
     for s in specs:
-        fut = client.submit(run_job, s, str(out_dir), key=f"coordplan-batch-{tag}-{s.key}", pure=False,
+        fut = client.submit(run_job, s, str(out_dir), settings.job_threads, key=f"coordplan-batch-{tag}-{s.key}", pure=False,
                             retries=settings.retries)
         futures[fut.key] = (fut, s)
     done = 0

@@ -63,13 +63,14 @@ def base_row(spec: JobSpec) -> dict[str, Any]:
             "workcell": spec.workcell or "", "inputs_hash": spec.inputs_hash}
 
 
-def run_job(spec: JobSpec, out_dir: str) -> dict[str, Any]:
+def run_job(spec: JobSpec, out_dir: str, threads: int = 1) -> dict[str, Any]:
     """Plan one job and write its plan folder; returns its results row (never raises for a job's
     own fault).
 
     Args:
         spec: The job.
         out_dir: The batch's output folder (the plan goes to ``out_dir/spec.plan_dir``).
+        threads: Threads of the job's plan (PlanSettings.threads; BatchSettings.job_threads).
     """
     from coordplan.errors import CoordplanError
     from coordplan.pipeline import PlanSettings, make_plan
@@ -87,7 +88,7 @@ def run_job(spec: JobSpec, out_dir: str) -> dict[str, Any]:
         source = Path(spec.path)
         problem = (load_problem(None, workcell=spec.workcell, holes_csv=source) if source.suffix.lower() == ".csv"
                    else load_problem(source, workcell=spec.workcell))
-        bundle = make_plan(problem, PlanSettings(timing=TimingSettings(mode=Mode(spec.mode))))
+        bundle = make_plan(problem, PlanSettings(timing=TimingSettings(mode=Mode(spec.mode)), threads=threads))
         m = bundle.plan
         final.parent.mkdir(parents=True, exist_ok=True)
         tmp = final.with_name(f".{final.name}.tmp-{uuid.uuid4().hex[:8]}")

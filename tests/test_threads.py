@@ -1,0 +1,48 @@
+"""One thread or two per plan (PlanSettings.threads, issue 30): a batch worker plans on one thread,
+and its plan is the one a single `coordplan plan` makes on two."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from coordplan.errors import ProblemError
+from coordplan.pipeline import PlanSettings, make_plan
+from coordplan.planfile import write_plan
+from coordplan.problem import load_problem
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _job(folder: Path) -> Path:
+    """A 3-hole job in the middle of the default sheet, in the table's order."""
+    wc = ROOT / "problems" / "workcell_default.toml"
+    holes = [(1100.0, 1000.0), (1250.0, 1080.0), (1400.0, 990.0)]
+    lines = ['name = "threads"', f'workcell = "{wc}"', 'order = "keep"', ""]
+    for i, (x, y) in enumerate(holes):
+        lines += ["[[holes]]", f'id = "T{i + 1}"', f"x_mm = {x}", f"y_mm = {y}", ""]
+    path = folder / "threads.toml"
+    path.write_text("\n".join(lines))
+    return path
+
+
+def test_one_thread_plans_the_same_trajectory_as_two(tmp_path: Path) -> None:
+    """The trajectory file is byte-identical, and the plan's figures equal (timings aside)."""
+    problem = load_problem(_job(tmp_path))
+    out = {}
+    for threads in (1, 2):
+        bundle = make_plan(problem, PlanSettings(threads=threads))
+        folder = tmp_path / f"t{threads}"
+        write_plan(folder, bundle.plan, {}, packed=bundle.packed)
+        out[threads] = (bundle.plan, (folder / "trajectory.npz").read_bytes())
+    (p1, b1), (p2, b2) = out[1], out[2]
+    assert b1 == b2
+    assert p1.makespan_s == p2.makespan_s and p1.robot_idle_s == p2.robot_idle_s
+    assert [s.model_dump() for s in p1.supports] == [s.model_dump() for s in p2.supports]
+
+
+@pytest.mark.parametrize("threads", [0, 3])
+def test_a_thread_count_other_than_one_or_two_is_refused(threads: int) -> None:
+    with pytest.raises(ProblemError, match="threads"):
+        PlanSettings(threads=threads)
