@@ -159,15 +159,11 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
     """
     from coordplan.fixture.settings import FixtureSettings
     from coordplan.pipeline import PlanSettings, make_plan
-    from coordplan.problem import Order, load_problem
+    from coordplan.problem import Order, load_job
     from coordplan.timing.settings import Mode, TimingSettings
 
     if isinstance(problem, (str, Path)):
-        p = Path(problem)
-        if p.suffix.lower() == ".csv":
-            problem = load_problem(None, workcell=workcell, holes_csv=p)
-        else:
-            problem = load_problem(p, workcell=workcell)
+        problem = load_job(problem, workcell)
     timing = TimingSettings(mode=Mode(mode)) if period_s is None else TimingSettings(mode=Mode(mode), period=period_s)
     settings = PlanSettings(timing=timing, fixture=FixtureSettings(seed=seed),
                             schedule=schedule, order=None if order is None else Order(order))

@@ -75,7 +75,7 @@ def run_job(spec: JobSpec, out_dir: str, threads: int = 1) -> dict[str, Any]:
     from coordplan.errors import CoordplanError
     from coordplan.pipeline import PlanSettings, make_plan
     from coordplan.planfile import write_plan
-    from coordplan.problem import load_problem
+    from coordplan.problem import load_job
     from coordplan.timing.settings import Mode, TimingSettings
 
     row = base_row(spec)
@@ -84,10 +84,8 @@ def run_job(spec: JobSpec, out_dir: str, threads: int = 1) -> dict[str, Any]:
     t0 = time.perf_counter()
     final = Path(out_dir) / spec.plan_dir
     try:
-        # The pipeline itself (as coordplan.api.plan calls it; the API is a layer above this package).
-        source = Path(spec.path)
-        problem = (load_problem(None, workcell=spec.workcell, holes_csv=source) if source.suffix.lower() == ".csv"
-                   else load_problem(source, workcell=spec.workcell))
+        # The pipeline itself, as coordplan.api.plan calls it (the API is a layer above this package).
+        problem = load_job(spec.path, spec.workcell)
         bundle = make_plan(problem, PlanSettings(timing=TimingSettings(mode=Mode(spec.mode)), threads=threads))
         m = bundle.plan
         final.parent.mkdir(parents=True, exist_ok=True)

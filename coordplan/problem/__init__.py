@@ -2,7 +2,7 @@
 
 from coordplan.kinematics.chain import DHRow
 from coordplan.problem.job import Hole, Job, Order, Problem
-from coordplan.problem.loading import load_holes_csv, load_problem, load_workcell
+from coordplan.problem.loading import load_holes_csv, load_job, load_problem, load_workcell
 from coordplan.problem.workcell import (
     Bench,
     Fixture,
@@ -15,5 +15,5 @@ from coordplan.problem.workcell import (
 
 __all__ = [
     "Bench", "DHRow", "Fixture", "Hole", "Job", "LocomotionTiming", "Order", "Problem", "Process", "Robot",
-    "Sheet", "Workcell", "load_holes_csv", "load_problem", "load_workcell",
+    "Sheet", "Workcell", "load_holes_csv", "load_job", "load_problem", "load_workcell",
 ]

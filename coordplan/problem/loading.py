@@ -375,6 +375,19 @@ def load_problem(
         raise exc.with_source(source) from None
 
 
+def load_job(path: str | Path, workcell: str | Path | None = None) -> Problem:
+    """Load a job file: a hole CSV (with ``workcell``) or a job TOML (its own workcell, unless
+    ``workcell`` overrides it), by the file's suffix.
+
+    Raises:
+        ProblemError: one line naming the file, field, value and allowed range.
+    """
+    p = Path(path)
+    if p.suffix.lower() == ".csv":
+        return load_problem(None, workcell=workcell, holes_csv=p)
+    return load_problem(p, workcell=workcell)
+
+
 def with_surface(job: Job, wc: Workcell) -> Job:
     """The job with its sheet's top surface fitted to the holes' heights when they are given and
     do not all lie on the sheet's flat height (within the position tolerance).

@@ -44,6 +44,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import shapely
 
+from coordplan.planfile.surface import monomials, polynomial_height
+
 if TYPE_CHECKING:
     from coordplan.planfile.model import PlanFile, RobotInfo, SheetInfo, Surface
 
@@ -132,10 +134,6 @@ def ends(F: np.ndarray, body: Body) -> tuple[np.ndarray, np.ndarray]:
 
 # --- the sheet ----------------------------------------------------------------------------------
 
-def _monomials(degree: int) -> list[tuple[int, int]]:
-    return [(i, d - i) for d in range(degree + 1) for i in range(d, -1, -1)]
-
-
 def _uv(surf: Surface, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """The polynomial's variables at (x, y): ``u = (x - x0)/scale``, ``v = (y - y0)/scale`` [-], and the scale [mm]."""
     assert surf.centre_mm is not None and surf.scale_mm is not None  # the planner writes both
@@ -144,13 +142,10 @@ def _uv(surf: Surface, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def surface_height(sheet: SheetInfo, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """The sheet's top z at (x, y) [mm]: ``sum c_k u^i v^j`` over the monomials (by total degree,
-    then i descending), ``u = (x - x0)/scale``, ``v = (y - y0)/scale``."""
-    u, v, _ = _uv(sheet.surface, np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-    out = np.zeros(np.broadcast(u, v).shape)
-    for c, (i, j) in zip(sheet.surface.coefficients_mm, _monomials(sheet.surface.degree)):
-        out = out + c * u**i * v**j
-    return out
+    """The sheet's top z at (x, y) [mm] (coordplan.planfile.surface: the format's definition)."""
+    surf = sheet.surface
+    assert surf.centre_mm is not None and surf.scale_mm is not None  # the planner writes both
+    return polynomial_height(surf.centre_mm, surf.scale_mm, surf.degree, surf.coefficients_mm, x, y)
 
 
 def surface_gradient(sheet: SheetInfo, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -158,7 +153,7 @@ def surface_gradient(sheet: SheetInfo, x: np.ndarray, y: np.ndarray) -> tuple[np
     u, v, sc = _uv(sheet.surface, np.asarray(x, dtype=float), np.asarray(y, dtype=float))
     shape = np.broadcast(u, v).shape
     gx, gy = np.zeros(shape), np.zeros(shape)
-    for c, (i, j) in zip(sheet.surface.coefficients_mm, _monomials(sheet.surface.degree)):
+    for c, (i, j) in zip(sheet.surface.coefficients_mm, monomials(sheet.surface.degree)):
         if i:
             gx = gx + c * i * u ** (i - 1) * v**j / sc
         if j:

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from coordplan.planfile.model import Mesh, SheetInfo, Surface
+from coordplan.planfile.surface import polynomial_height
 from coordplan.validator.common import require
 
 #: Cell size of the triangulated top surface of a curved sheet [mm] (a 5 m radius sags 0.06 mm
@@ -16,18 +17,9 @@ SURFACE_CELL_MM = 25.0
 
 
 def _poly_height(surf: Surface, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """The polynomial in the file: sum c_ij u^i v^j over i + j <= degree (by total degree, then i
-    descending), u = (x - x0)/scale, v = (y - y0)/scale [mm]."""
-    x0, y0 = require(surf.centre_mm, "sheet.surface.centre_mm")
-    sc = require(surf.scale_mm, "sheet.surface.scale_mm")
-    u, v = (np.asarray(x, dtype=float) - x0) / sc, (np.asarray(y, dtype=float) - y0) / sc
-    out = np.zeros(np.broadcast(u, v).shape)
-    k = 0
-    for d in range(surf.degree + 1):
-        for i in range(d, -1, -1):
-            out = out + surf.coefficients_mm[k] * u**i * v ** (d - i)
-            k += 1
-    return out
+    """The polynomial in the file (coordplan.planfile.surface: the format's definition) [mm]."""
+    return polynomial_height(require(surf.centre_mm, "sheet.surface.centre_mm"),
+                             require(surf.scale_mm, "sheet.surface.scale_mm"), surf.degree, surf.coefficients_mm, x, y)
 
 
 def mesh_arrays(mesh: Mesh) -> tuple[np.ndarray, np.ndarray]:

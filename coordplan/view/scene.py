@@ -18,6 +18,7 @@ import numpy as np
 
 from coordplan.errors import PlanFileError
 from coordplan.planfile.model import PlanFile, SheetInfo, Surface
+from coordplan.planfile.surface import polynomial_height
 from coordplan.view.settings import ViewSettings
 
 #: Segment kinds in the page's segment table (0, 1, 2).
@@ -44,18 +45,9 @@ def _r(x: Any, nd: int = 3) -> Any:
 # --- the sheet --------------------------------------------------------------------------------
 
 def surface_z(surf: Surface, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """The plan's polynomial surface z(x, y) [mm] (docs/plan_format.md: monomials u^i v^j,
-    i + j <= degree, by total degree then i descending, u = (x - x0)/scale)."""
-    x0, y0 = need(surf.centre_mm, "sheet.surface.centre_mm")
-    sc = need(surf.scale_mm, "sheet.surface.scale_mm")
-    u, v = (np.asarray(x, dtype=float) - x0) / sc, (np.asarray(y, dtype=float) - y0) / sc
-    out = np.zeros(np.broadcast(u, v).shape)
-    k = 0
-    for d in range(surf.degree + 1):
-        for i in range(d, -1, -1):
-            out = out + surf.coefficients_mm[k] * u**i * v ** (d - i)
-            k += 1
-    return out
+    """The plan's polynomial surface z(x, y) [mm] (coordplan.planfile.surface: the format's definition)."""
+    return polynomial_height(need(surf.centre_mm, "sheet.surface.centre_mm"),
+                             need(surf.scale_mm, "sheet.surface.scale_mm"), surf.degree, surf.coefficients_mm, x, y)
 
 
 def _inside(poly: np.ndarray, P: np.ndarray) -> np.ndarray:
