@@ -83,3 +83,16 @@ def cli_plan(out: Path, stem: str, *args: str) -> Path:
     r = run_cli("plan", str(PROBLEMS / f"{stem}.toml"), "--out", str(out), "--mode", "fast", "--quiet", *args)
     assert r.returncode == 0, r.stderr
     return out / "plan.json"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _shared_plans(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Under xdist, the workers of one run share the reference plans (tests/plans.py) through the
+    run's temporary folder (each worker's basetemp is a subfolder of it); alone, plans.py keeps
+    them in the process."""
+    import plans
+
+    if hasattr(request.config, "workerinput"):
+        shared = tmp_path_factory.getbasetemp().parent / "shared_plans"
+        shared.mkdir(exist_ok=True)
+        plans.SHARED_DIR = shared

@@ -6,7 +6,8 @@ could, and yields :class:`Mutation` objects: the rule it breaks, the rules that 
 with it (``also``: e.g. two bases on shared pins also intersect), and a witness, a one-line fact
 computed here from the edited plan (not by the validator) that shows the rule really is broken.
 
-The base plans are generated once per test session (:func:`base_plan`, cached).
+The base plans are generated once per test session (:func:`base_plan`, cached; tests/plans.py
+shares them with the other test files).
 """
 
 from __future__ import annotations
@@ -45,16 +46,9 @@ BASE_PLANS = [("paper_sparse", "fast", 0.004), ("paper_sparse", "paper", 0.008),
 
 @functools.cache
 def _generated(name: str, mode: str, period: float) -> Plan:
-    from conftest import PROBLEMS
+    import plans  # the session's shared plans: the same settings as the other files' (4 ms: the default)
 
-    from coordplan.pipeline import PlanSettings, make_plan
-    from coordplan.planfile.io import split_timings
-    from coordplan.problem import load_problem
-    from coordplan.timing import Mode, TimingSettings
-
-    bundle = make_plan(load_problem(PROBLEMS / f"{name}.toml"),
-                       PlanSettings(timing=TimingSettings(mode=Mode(mode), period=period)))
-    return split_timings(bundle.plan)[0]
+    return plans.plan_dict(name, plans.settings(mode, period))
 
 
 def base_plan(name: str, mode: str) -> Plan:

@@ -11,9 +11,10 @@ from typing import Any
 import casadi as ca
 import coal
 import numpy as np
+import plans
 import pytest
 import tolerances as tol
-from conftest import PROBLEMS, WORKCELL
+from conftest import WORKCELL
 
 from coordplan.errors import InfeasibleError, ProblemError
 from coordplan.kinematics.clearance import lowest_points, lowest_points_function
@@ -22,18 +23,14 @@ from coordplan.kinematics.pinocchio_model import body_placements, geometry_model
 from coordplan.kinematics.urdf import collision_model_from_urdf, model_from_urdf, to_urdf
 from coordplan.manipulator import PathSettings
 from coordplan.manipulator.nlp import POSE_ROWS, surface_key, waypoint_constraint
-from coordplan.pipeline import PlanSettings, make_plan
-from coordplan.planfile.io import split_timings
-from coordplan.problem import Hole, Job, Problem, load_problem, load_workcell
-from coordplan.timing import Mode, TimingSettings
+from coordplan.problem import Hole, Job, Problem, load_workcell
+from coordplan.timing import Mode
 from coordplan.validator import validate_plan
 
 
 @pytest.fixture(scope="module")
 def m3_fast():
-    pr = load_problem(PROBLEMS / "mrroc_m3.toml")
-    plan, _ = split_timings(make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST))).plan)
-    return pr, plan
+    return plans.problem("mrroc_m3"), plans.plan_dict("mrroc_m3")  # shared (tests/plans.py)
 
 
 def _random_q(robot, n: int, seed: int) -> np.ndarray:
@@ -202,8 +199,7 @@ def test_every_body_clears_the_sheet_by_the_dh_table(mode: Mode, m3_fast) -> Non
     if mode == Mode.FAST:
         _, plan = m3_fast
     else:
-        pr = load_problem(PROBLEMS / "paper_close_even.toml")
-        plan, _ = split_timings(make_plan(pr, PlanSettings(timing=TimingSettings(mode=mode))).plan)
+        plan = plans.plan_dict("paper_close_even", plans.settings(mode.value))
     clearance = plan["collision"]["clearance_mm"]
     assert plan["clearance"]["min_mm"] >= clearance - tol.CLEARANCE_MM
     assert plan["diagnostics"]["timing"]["checks"]["min_clearance_mm"] >= clearance - tol.CLEARANCE_MM

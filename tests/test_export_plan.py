@@ -7,8 +7,9 @@ import json
 from pathlib import Path
 
 import numpy as np
+import plans
 import pytest
-from conftest import cli_plan, run_cli
+from conftest import run_cli
 
 from coordplan.export import read_csv, read_pdl2, read_ros2_yaml
 from coordplan.export.from_plan import LIMIT_SLACK, check_against_limits, trajectory_from_plan
@@ -29,7 +30,9 @@ _cli = run_cli
 
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory) -> Path:
-    return cli_plan(tmp_path_factory.mktemp("uneven"), "paper_close_uneven")
+    # As `coordplan plan problems/paper_close_uneven.toml --mode fast` writes it (tests/test_plan.py
+    # plans it so through the CLI): the session's shared plan, written once (tests/plans.py).
+    return plans.written("paper_close_uneven")
 
 
 def test_ros2_export_is_the_plan(planned: Path, tmp_path: Path) -> None:

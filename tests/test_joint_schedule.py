@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import plans
 import pytest
 import tolerances as tol
 from conftest import PROBLEMS
@@ -129,10 +130,12 @@ def test_global_schedule_at_least_halves_the_wait_on_m3() -> None:
     """The real M3 job in fast mode (planned, validated): the robot's wait for the fixture at least
     halved against turn by turn (measured 22.7 s -> 4.4 s), the makespan shorter, and the lower
     bound below the makespan."""
-    from coordplan.api import plan
+    from coordplan.api import Plan
 
-    turn = plan(PROBLEMS / "mrroc_m3.toml", mode="fast", schedule="turn")
-    glob = plan(PROBLEMS / "mrroc_m3.toml", mode="fast")
+    # = coordplan.plan(PROBLEMS / "mrroc_m3.toml", mode="fast"[, schedule="turn"]): the same
+    # settings, the session's shared plans (tests/plans.py).
+    turn = Plan(plans.model("mrroc_m3", plans.settings(schedule="turn")))
+    glob = Plan(plans.model("mrroc_m3"))
     fs = glob.model.diagnostics.time_plan.fixture_schedule
     assert fs is not None and fs.used == "global"
     assert glob.robot_idle_s <= turn.robot_idle_s / 2
@@ -165,12 +168,12 @@ def test_more_agents_never_lengthen_the_global_plan() -> None:
     third unused), so the plan is no longer than with two agents; both validated."""
     import dataclasses
 
-    from coordplan.api import plan
+    from coordplan.api import Plan, plan
 
-    pr = load_problem(PROBLEMS / "paper_close_uneven.toml")
+    pr = plans.problem("paper_close_uneven")
     wc = pr.workcell
     three = dataclasses.replace(pr, workcell=dataclasses.replace(wc, fixture=dataclasses.replace(wc.fixture, agents=3)))
-    p2, p3 = plan(pr, mode="fast"), plan(three, mode="fast")
+    p2, p3 = Plan(plans.model("paper_close_uneven")), plan(three, mode="fast")  # p2 shared (tests/plans.py)
     fs = p3.model.diagnostics.time_plan.fixture_schedule
     assert fs is not None and fs.tried is not None
     tried = fs.tried

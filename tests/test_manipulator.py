@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import plans
 import pytest
 import tolerances as tol
 from conftest import JOBS, PROBLEMS, Lazy
@@ -22,8 +23,7 @@ FAST_JOBS = [p for p in JOBS if p.stem != "scale_1000" and not p.stem.startswith
 
 @pytest.fixture(scope="module")
 def solved() -> dict[str, tuple[Problem, object]]:
-    return Lazy(lambda stem: (load_problem(PROBLEMS / f"{stem}.toml"),
-                              solve_path(load_problem(PROBLEMS / f"{stem}.toml"))))
+    return Lazy(lambda stem: (plans.problem(stem), plans.path(stem)))  # shared (tests/plans.py)
 
 
 def _check_result(pr: Problem, r, settings: PathSettings = PathSettings()) -> None:

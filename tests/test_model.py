@@ -8,8 +8,8 @@ import json
 from pathlib import Path
 
 import jsonschema
+import plans
 import pytest
-from conftest import PROBLEMS
 
 from coordplan.errors import PlanFileError
 from coordplan.planfile import load_plan, write_plan
@@ -19,10 +19,10 @@ from coordplan.planfile.model import PlanFile, TrajectoryRef, schema_text
 
 @pytest.fixture(scope="module")
 def written(tmp_path_factory) -> Path:
-    import coordplan.api
-
     out = tmp_path_factory.mktemp("even")
-    coordplan.api.plan(PROBLEMS / "paper_close_even.toml", mode="paper").write(out)  # = coordplan.plan(...)
+    # = coordplan.plan(PROBLEMS / "paper_close_even.toml", mode="paper").write(out): the same
+    # settings, the session's shared plan (tests/plans.py).
+    write_plan(out, plans.model("paper_close_even", plans.settings("paper")))
     return out / "plan.json"
 
 
@@ -117,13 +117,15 @@ def _untyped(obj: object, path: str = "plan") -> list[str]:
 
 
 @pytest.mark.parametrize("stem", ["paper_close_uneven", "skin_double"])
-def test_the_planner_builds_the_typed_model_with_every_key_declared(stem: str, tmp_path: Path) -> None:
+def test_the_planner_builds_the_typed_model_with_every_key_declared(stem: str, tmp_path: Path, request) -> None:
     """make_plan returns the model itself, and every key it writes is a declared, typed field (the
     extras the model tolerates are for other writers' files); written and read back, it is equal."""
     import coordplan.api
 
-    p = coordplan.api.plan(PROBLEMS / f"{stem}.toml", mode="fast")
-    assert isinstance(p.model, PlanFile) and p.bundle is not None and p.bundle.plan is p.model
+    # = coordplan.api.plan(PROBLEMS / f"{stem}.toml", mode="fast"), shared (tests/plans.py).
+    b = plans.bundle(stem, every=plans.every(request.config, stem))  # skin_double: a share of its holes unless --slow
+    p = coordplan.api.Plan(b.plan, b)
+    assert isinstance(b.plan, PlanFile)  # make_plan returns the typed model itself
     assert _untyped(p.model) == []
     p.write(tmp_path / "a")
     back = load_plan(tmp_path / "a" / "plan.json")

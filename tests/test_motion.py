@@ -8,8 +8,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import plans
 import pytest
-from conftest import PROBLEMS
 
 from coordplan.timing.motion import (
     REPRODUCE_TOL,
@@ -151,7 +151,10 @@ def test_a_broken_law_is_refused_by_segment(law: dict, message: str) -> None:
 def m3_fast():
     import coordplan.api
 
-    return coordplan.api.plan(PROBLEMS / "mrroc_m3.toml", mode="fast")
+    # = coordplan.api.plan(PROBLEMS / "mrroc_m3.toml", mode="fast"): the same settings, the
+    # session's shared plan (tests/plans.py).
+    b = plans.bundle("mrroc_m3")
+    return coordplan.api.Plan(b.plan, b)
 
 
 def test_a_fast_plan_is_reproduced_from_its_plan_file(m3_fast, tmp_path) -> None:

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import plans
 import pytest
 from conftest import PROBLEMS, WORKCELL
 
@@ -38,9 +39,9 @@ def _plan(problem: Problem, mode: Mode = Mode.FAST) -> dict:
 
 
 def test_keep_keeps_the_table_order() -> None:
-    pr = load_problem(PROBLEMS / "paper_sparse.toml")
+    pr = plans.problem("paper_sparse")
     assert pr.job.order == Order.KEEP  # the paper's jobs say so in their files
-    plan = _plan(pr)
+    plan = plans.plan_dict("paper_sparse")  # fast mode, shared (tests/plans.py)
     assert [h["id"] for h in plan["holes"]] == [h.id for h in pr.job.holes]
     starts = [h["drill_start_s"] for h in plan["holes"]]
     assert starts == sorted(starts)
@@ -146,10 +147,13 @@ def test_optimize_is_never_worse_than_the_table_order() -> None:
     """paper_sparse, where the fixture sets the cycle: the sequenced tour plans 58.1 s and the table's
     order 51.5 s. An ``optimize`` plan compares both, and the fixture-aware search's order too, and
     keeps the shortest, saying so."""
-    from coordplan.api import plan
+    from coordplan.api import Plan, plan
 
     opt = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="optimize", time_limit_s=None)
-    keep = plan(PROBLEMS / "paper_sparse.toml", mode="fast", order="keep", time_limit_s=None)
+    # The table's order: paper_sparse.toml says order = "keep", so its shared fast plan is the
+    # plan of plan(..., order="keep", time_limit_s=None) (tests/plans.py).
+    assert plans.problem("paper_sparse").job.order == Order.KEEP
+    keep = Plan(plans.model("paper_sparse"))
     o = opt.model.diagnostics.order
     assert o is not None and o.compared is not None and o.fixture_search is not None
     assert opt.makespan_s <= keep.makespan_s + 1e-6

@@ -185,21 +185,18 @@ def test_check_foresees_the_thrust_and_a_deflection() -> None:
     assert foresight_lines(problem)[0].startswith("physics   thrust 94.1 N")
 
 
-@pytest.mark.slow
 def test_the_planner_writes_every_holes_physics_and_refuses_beyond_the_tolerances() -> None:
+    # In the default run since the plan is the session's shared one (tests/plans.py); it was slow
+    # when it planned mrroc_m3 for itself.
     import dataclasses
 
-    from conftest import PROBLEMS
+    import plans
 
     from coordplan.errors import InfeasibleError
     from coordplan.physics.evaluate import with_physics
-    from coordplan.pipeline import make_plan
-    from coordplan.pipeline.settings import PlanSettings
-    from coordplan.problem import load_problem
-    from coordplan.timing.settings import Mode, TimingSettings
 
-    problem = load_problem(PROBLEMS / "mrroc_m3.toml")
-    plan = make_plan(problem, PlanSettings(timing=TimingSettings(mode=Mode.FAST))).plan
+    problem = plans.problem("mrroc_m3")
+    plan = plans.model("mrroc_m3")
     assert plan.physics is not None and [h.id for h in plan.physics.holes] == [h.id for h in plan.holes]
     assert all(h.ok and h.heads for h in plan.physics.holes)
     assert plan.physics.worst.sheet_deflection_mm <= problem.workcell.physics.tolerances.sheet_deflection

@@ -9,6 +9,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import plans
 import pytest
 from conftest import JOBS, PROBLEMS, run_cli
 
@@ -17,7 +18,6 @@ from coordplan.kinematics import tool_pose
 from coordplan.pipeline import PlanSettings, make_plan
 from coordplan.planfile import load_plan, write_plan
 from coordplan.planfile.io import SCHEMA_PATH, TIMING_KEYS, check_schema, dumps, plan_json, split_timings
-from coordplan.problem import load_problem
 from coordplan.schedule import paper_engagement_times
 from coordplan.timing import Mode, TimingSettings
 from coordplan.validator import validate_plan
@@ -39,12 +39,12 @@ def _settings(mode: Mode, problem_name: str) -> PlanSettings:
 
 
 class _Plans(dict):
-    """(job stem, mode) -> (problem, bundle), each planned the first time a test asks for it."""
+    """(job stem, mode) -> (problem, bundle), each planned the first time a test of the session asks
+    for it (tests/plans.py shares them with the other files)."""
 
     def __missing__(self, key):
         stem, mode = key
-        pr = load_problem(PROBLEMS / f"{stem}.toml")
-        self[key] = (pr, make_plan(pr, _settings(mode, stem)))
+        self[key] = (plans.problem(stem), plans.bundle(stem, _settings(mode, stem)))
         return self[key]
 
 
@@ -55,9 +55,9 @@ def bundles():
 
 @pytest.mark.parametrize("mode", [Mode.PAPER, Mode.FAST], ids=lambda m: m.value)
 @pytest.mark.parametrize("path", PLAN_JOBS, ids=lambda p: p.stem)
-def test_every_problem_plans_and_validates(path: Path, mode: Mode, bundles) -> None:
-    pr, b = bundles[(path.stem, mode)]
-    plan, _ = split_timings(b.plan)
+def test_every_problem_plans_and_validates(path: Path, mode: Mode) -> None:
+    pr = plans.problem(path.stem)
+    plan, _ = split_timings(plans.model(path.stem, _settings(mode, path.stem)))  # the plan alone: shared across workers
     assert validate_plan(plan) == []
     check_schema(plan)  # the typed model (coordplan/planfile/model.py) on the whole plan, samples included
     assert plan["mode"] == mode.value

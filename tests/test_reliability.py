@@ -10,8 +10,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import plans
 import pytest
-from conftest import PROBLEMS, WORKCELL, cli_plan, run_cli
+from conftest import PROBLEMS, WORKCELL, run_cli
 from hypothesis import event, given
 from hypothesis import strategies as st
 
@@ -123,7 +124,7 @@ def test_unplannable_hole_refused_by_check_and_plan(tmp_path: Path, name, outlin
 
 @pytest.fixture(scope="module")
 def good_plan(tmp_path_factory) -> Path:
-    return cli_plan(tmp_path_factory.mktemp("good"), "paper_close_even")
+    return plans.written("paper_close_even")  # = `coordplan plan ... --mode fast`'s files, shared (tests/plans.py)
 
 
 def test_truncated_plan_refused_by_validate_and_report(tmp_path: Path, good_plan: Path) -> None:

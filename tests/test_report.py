@@ -9,13 +9,13 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import plans
 import pytest
 from conftest import JOBS, PROBLEMS, Lazy, job_params
 
 from coordplan.pipeline import PlanSettings, make_plan
 from coordplan.planfile import write_plan
 from coordplan.planfile.model import PlanFile, RobotInfo, SheetInfo
-from coordplan.problem import load_problem
 from coordplan.report import FIGURES, write_report
 from coordplan.timing import Mode, TimingSettings
 
@@ -32,9 +32,7 @@ CHROME_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
 def reports(tmp_path_factory):
     def make(stem: str) -> Path:
         d = tmp_path_factory.mktemp(stem)
-        pr = load_problem(PROBLEMS / f"{stem}.toml")
-        b = make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST)))
-        write_plan(d, b.plan)
+        write_plan(d, plans.model(stem))  # fast mode, shared (tests/plans.py)
         write_report(d / "plan.json", animation=stem in ("paper_sparse", "mrroc_m3"))
         return d
 
@@ -126,7 +124,12 @@ def test_cli_report_help_and_quiet_library(capfd) -> None:
     r = subprocess.run([sys.executable, "-m", "coordplan", "report", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "diagnostics.json" in r.stdout
     # The library prints nothing of its own (IPOPT, HiGHS, TOPP-RA silenced).
-    pr = load_problem(PROBLEMS / "paper_close_even.toml")
+    # The first four holes of paper_close_even: every solver of a plan runs (IPOPT, HiGHS, CP-SAT,
+    # TOPP-RA, Ruckig) on a job planned in a few seconds (the whole job is shared, tests/plans.py).
+    import dataclasses
+
+    pr = plans.problem("paper_close_even")
+    pr = dataclasses.replace(pr, job=dataclasses.replace(pr.job, holes=pr.job.holes[:4]))
     make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST)))
     out, err = capfd.readouterr()
     assert out == ""

@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import plans
 import pytest
 import tolerances as tol
 from conftest import PROBLEMS, WORKCELL
@@ -171,11 +172,15 @@ def test_head_range_refuses_a_hole_out_of_reach_of_the_heads(tmp_path: Path) -> 
 
 # --- plans -------------------------------------------------------------------------------------
 
+def _every(request: pytest.FixtureRequest, stem: str) -> int:
+    """The share of the skin's holes planned (tests/plans.py: CI_EVERY; every hole with --slow)."""
+    return plans.every(request.config, stem)
+
+
 @pytest.fixture(scope="module")
-def cylinder_fast():
-    pr = load_problem(PROBLEMS / "skin_cylinder.toml")
-    plan, _ = split_timings(make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST))).plan)
-    return pr, plan
+def cylinder_fast(request):
+    every = _every(request, "skin_cylinder")
+    return plans.problem("skin_cylinder", every), plans.plan_dict("skin_cylinder", every=every)  # shared
 
 
 def _drilled_along_normals(pr, plan: dict) -> None:
@@ -197,11 +202,12 @@ def _drilled_along_normals(pr, plan: dict) -> None:
             assert math.acos(min(1.0, float(-M.rotation[:, 2] @ n))) < pr.workcell.process.axis_tolerance
 
 
-def test_cylinder_plans_collision_free_along_each_normal(cylinder_fast) -> None:
+def test_cylinder_plans_collision_free_along_each_normal(cylinder_fast, request) -> None:
     pr, plan = cylinder_fast
     assert validate_plan(plan) == []
     assert plan["clearance"]["min_mm"] >= plan["collision"]["clearance_mm"] - tol.CLEARANCE_MM
-    assert "mesh" in plan["sheet"] and len(plan["problem"]["hole_table"]) == 40
+    # 40 holes with --slow, 10 in the default run.
+    assert "mesh" in plan["sheet"] and len(plan["problem"]["hole_table"]) == -(-40 // _every(request, "skin_cylinder"))
     _drilled_along_normals(pr, plan)
 
 
@@ -298,9 +304,10 @@ def test_support_distances_are_measured_on_the_surface(cylinder_fast) -> None:
 
 
 @pytest.mark.parametrize("mode", [Mode.FAST, Mode.PAPER], ids=lambda m: m.value)
-def test_doubly_curved_panel_plans_in_both_modes(mode: Mode) -> None:
-    pr = load_problem(PROBLEMS / "skin_double.toml")
-    plan, _ = split_timings(make_plan(pr, PlanSettings(timing=TimingSettings(mode=mode))).plan)
+def test_doubly_curved_panel_plans_in_both_modes(mode: Mode, request) -> None:
+    every = _every(request, "skin_double")
+    pr = plans.problem("skin_double", every)
+    plan = plans.plan_dict("skin_double", plans.settings(mode.value), every)  # shared (test_model.py: fast)
     assert validate_plan(plan) == []
     assert plan["clearance"]["min_mm"] >= plan["collision"]["clearance_mm"] - tol.CLEARANCE_MM
     _drilled_along_normals(pr, plan)
@@ -308,8 +315,8 @@ def test_doubly_curved_panel_plans_in_both_modes(mode: Mode) -> None:
 
 @pytest.mark.slow
 def test_cylinder_plans_in_paper_mode() -> None:
-    pr = load_problem(PROBLEMS / "skin_cylinder.toml")
-    plan, _ = split_timings(make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.PAPER))).plan)
+    pr = plans.problem("skin_cylinder")
+    plan = plans.plan_dict("skin_cylinder", plans.settings("paper"))
     assert validate_plan(plan) == []
     _drilled_along_normals(pr, plan)
 

@@ -6,12 +6,11 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+import plans
 import pytest
-from conftest import JOBS, PROBLEMS, Lazy, job_params
+from conftest import JOBS, Lazy, job_params
 
 from coordplan.errors import InfeasibleError
-from coordplan.manipulator import solve_path
-from coordplan.problem import load_problem
 from coordplan.timing import Mode, TimingSettings, check_trajectory, sample_trajectory, time_robot
 from coordplan.timing.robot import RobotTiming
 
@@ -23,8 +22,7 @@ FEED_TOL = 0.01
 
 @pytest.fixture(scope="module")
 def paths():
-    return Lazy(lambda stem: (load_problem(PROBLEMS / f"{stem}.toml"),
-                              solve_path(load_problem(PROBLEMS / f"{stem}.toml"))))
+    return Lazy(lambda stem: (plans.problem(stem), plans.path(stem)))  # shared (tests/plans.py)
 
 
 @pytest.mark.parametrize("mode", [Mode.PAPER, Mode.FAST], ids=lambda m: m.value)

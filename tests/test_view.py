@@ -11,16 +11,13 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import plans
 import pytest
 from cdp import CHROMIUM, Browser
-from conftest import PROBLEMS
 from tolerances import VIEW_FK_MM, VIEW_KEY_MM, VIEW_PAGE_FK_MM
 
 from coordplan.cli import EXIT_INVALID, main
-from coordplan.pipeline import PlanSettings, make_plan
 from coordplan.planfile import load_plan, write_plan
-from coordplan.problem import load_problem
-from coordplan.timing import Mode, TimingSettings
 from coordplan.view import VIEW_FILE, ViewSettings, view_html, write_view
 from coordplan.view.frames import plan_frames, select
 from coordplan.view.kinematics import tcp
@@ -37,8 +34,7 @@ needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium 
 def m3(tmp_path_factory) -> Path:
     """mrroc_m3 planned in fast mode (two agents, one base step), written, with its view.html."""
     d = tmp_path_factory.mktemp("m3")
-    b = make_plan(load_problem(PROBLEMS / "mrroc_m3.toml"), PlanSettings(timing=TimingSettings(mode=Mode.FAST)))
-    write_plan(d, b.plan)
+    write_plan(d, plans.model("mrroc_m3"))  # shared (tests/plans.py)
     write_view(d / "plan.json")
     return d / "plan.json"
 

@@ -1,0 +1,148 @@
+"""The reference jobs' plans, made once per test session and shared by every test file that only
+reads them (docs/testing.md).
+
+``bundle(stem, settings)`` plans ``problems/STEM.toml`` with ``settings`` the first time a test in
+this process asks for it and returns the same :class:`~coordplan.pipeline.PlanBundle` afterwards;
+``plan_dict`` is that plan as a dict without its wall-clock keys (a fresh dict on every call: edit
+it freely). ``model(stem, settings)`` is the typed plan alone, shared between the xdist workers of
+one run too: the first worker to ask plans it and pickles it into the run's shared temporary folder,
+under a lock (``fcntl``), and the others load it. (A bundle cannot cross processes: the timing
+stage's Ruckig trajectories do not pickle.) ``path(stem)`` is the whole-path NLP alone.
+
+The cache key is the job and the settings themselves (frozen, hashable dataclasses): two tests share
+a plan exactly when they would have planned it with equal settings. The plans are read-only: a test
+that edits a plan edits a copy (``plan_dict``, ``copy.deepcopy``), never the shared model or bundle.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import functools
+import hashlib
+import os
+import pickle
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from conftest import PROBLEMS
+
+#: The run's folder shared by its xdist workers (set by conftest's session fixture); None: this
+#: process is the only one, nothing is written to disk.
+SHARED_DIR: Path | None = None
+
+
+#: The default run plans every CI_EVERY-th hole of the curved skins, from the first (the same mesh,
+#: the same normals, rows leaning both ways: the code paths and rules of the whole job); --slow
+#: plans every hole (docs/testing.md).
+CI_EVERY = {"skin_cylinder": 4, "skin_double": 5}
+
+
+def every(config: Any, stem: str) -> int:
+    """1 (every hole) with --slow, else the job's CI_EVERY (1 for the jobs not listed)."""
+    return 1 if config.getoption("--slow") else CI_EVERY.get(stem, 1)
+
+
+def settings(mode: str = "fast", period: float | None = None, **kw: Any) -> Any:
+    """PlanSettings for ``mode`` (``fast`` or ``paper``), the sampling period [s] (None: the
+    default 4 ms) and any other PlanSettings field."""
+    from coordplan.pipeline import PlanSettings
+    from coordplan.timing import Mode, TimingSettings
+
+    timing = TimingSettings(mode=Mode(mode)) if period is None else TimingSettings(mode=Mode(mode), period=period)
+    return PlanSettings(timing=timing, **kw)
+
+
+@functools.cache
+def problem(stem: str, every: int = 1) -> Any:
+    """``problems/STEM.toml`` loaded (frozen: shared as it is); with ``every`` > 1, the same job with
+    every ``every``-th hole of its table only (from the first: a smaller, derandomised profile of a
+    long job for the default run, docs/testing.md)."""
+    import dataclasses
+
+    from coordplan.problem import load_problem
+
+    pr = load_problem(PROBLEMS / f"{stem}.toml")
+    if every == 1:
+        return pr
+    return dataclasses.replace(pr, job=dataclasses.replace(pr.job, holes=pr.job.holes[::every]))
+
+
+_bundles: dict[tuple[str, Any, int], Any] = {}
+_models: dict[tuple[str, Any, int], Any] = {}
+
+
+def bundle(stem: str, plan_settings: Any = None, every: int = 1) -> Any:
+    """``problem(stem, every)`` planned with ``plan_settings`` (None: fast mode, every default),
+    once per process."""
+    from coordplan.pipeline import make_plan
+
+    key = _key(stem, plan_settings, every)
+    if key not in _bundles:
+        _bundles[key] = make_plan(problem(stem, every), key[1])
+    return _bundles[key]
+
+
+def _key(stem: str, plan_settings: Any, every: int) -> tuple[str, Any, int]:
+    return (stem, plan_settings if plan_settings is not None else settings(), every)
+
+
+def model(stem: str, plan_settings: Any = None, every: int = 1) -> Any:
+    """The typed plan (PlanFile) of ``bundle(stem, plan_settings)``, made once per run: by this
+    process, or by another xdist worker of the same run (read from the shared folder)."""
+    key = _key(stem, plan_settings, every)
+    if key in _models:
+        return _models[key]
+    if key in _bundles or SHARED_DIR is None:
+        _models[key] = bundle(*key).plan
+        return _models[key]
+    file = SHARED_DIR / f"plan-{stem}-{_name(key)}.pkl"
+    with open(file.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # another worker planning it: wait for its file
+        if file.exists():
+            _models[key] = pickle.loads(file.read_bytes())
+        else:
+            m = bundle(*key).plan
+            tmp = file.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_bytes(pickle.dumps(m, protocol=pickle.HIGHEST_PROTOCOL))
+            tmp.replace(file)
+            _models[key] = m
+    return _models[key]
+
+
+def written(stem: str, plan_settings: Any = None, every: int = 1) -> Path:
+    """plan.json of the shared plan, written once per run (``write_plan``: plan.json,
+    trajectory.npz, timings.json) into a folder of the run's; read-only: copy the files to edit them."""
+    key = _key(stem, plan_settings, every)
+    base = SHARED_DIR if SHARED_DIR is not None else Path(tempfile.gettempdir()) / f"coordplan-tests-{os.getpid()}"
+    base.mkdir(parents=True, exist_ok=True)
+    out = base / f"written-{stem}-{_name(key)}"
+    with open(out.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / "plan.json").exists():
+            from coordplan.planfile import write_plan
+
+            tmp = out.with_suffix(f".{os.getpid()}.tmp")
+            write_plan(tmp, model(*key))
+            tmp.replace(out)
+    return out / "plan.json"
+
+
+def _name(key: tuple[str, Any, int]) -> str:
+    """A file name for a cache key: equal keys, equal names, in every process (a dataclass's repr)."""
+    return hashlib.sha256(repr(key).encode()).hexdigest()[:16]
+
+
+def plan_dict(stem: str, plan_settings: Any = None, every: int = 1) -> dict:
+    """The shared plan as a fresh dict without its wall-clock keys (as written to plan.json)."""
+    from coordplan.planfile.io import split_timings
+
+    return split_timings(model(stem, plan_settings, every))[0]
+
+
+@functools.cache
+def path(stem: str) -> Any:
+    """The whole-path NLP of the job's holes in file order (default PathSettings), once per process."""
+    from coordplan.manipulator import solve_path
+
+    return solve_path(problem(stem))
