@@ -107,7 +107,13 @@ def test_hole_out_of_reach_is_named(workcell) -> None:
 
 
 def test_eta_too_tight_is_named(workcell) -> None:
-    pr = load_problem(JOBS[0].parent / "paper_close_even.toml")
+    # The first three holes of paper_close_even: the same refusal (the NLP cannot keep every step
+    # within eta though each waypoint is reachable) as on the whole job, found in a tenth of the
+    # time (measured on the busy machine: 12 s standalone, against 120 s for the whole job in the suite).
+    import dataclasses
+
+    pr = plans.problem("paper_close_even")
+    pr = dataclasses.replace(pr, job=dataclasses.replace(pr.job, holes=pr.job.holes[:3]))
     with pytest.raises(InfeasibleError) as e:
         solve_path(pr, PathSettings(eta=math.radians(0.05)))
     assert "eta" in str(e.value) and "between waypoints" in str(e.value)
