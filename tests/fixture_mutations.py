@@ -166,20 +166,24 @@ def head_out_of_reach(plan: Plan) -> Iterator[Mutation]:
                 d = float(np.linalg.norm(h - c))
                 if r_lo - 2.0 <= d <= r_hi + 2.0:
                     continue
-                p = clone(plan)
-                t = p["supports"][i]
-                _shift_head(p, t, h)
+                # The candidate edits this support only (the checks read the rest of the plan):
+                # the whole plan is cloned for the chosen candidate alone (1369 clones per
+                # support took most of the mutation suite's time).
+                t = copy.deepcopy(s)
+                _shift_head(plan, t, h)
                 th = math.atan2(*(h - c)[::-1])
                 dth = (th - th0 + math.pi) % (2 * math.pi) - math.pi
                 if abs(t["pkm_rotation_rad"] + dth) > math.pi - 0.01:
                     continue
                 t["pkm_theta_rad"], t["pkm_rotation_rad"] = th, t["pkm_rotation_rad"] + dth
-                if not (_holes_in_range(p, t) and _cup_clear(p, t)):
+                if not (_holes_in_range(plan, t) and _cup_clear(plan, t)):
                     continue
                 if best is None or abs(dth) < best[0]:
-                    best = (abs(dth), p, d)
+                    best = (abs(dth), t, d)
         if best is not None:
-            _, p, d = best
+            _, t, d = best
+            p = clone(plan)
+            p["supports"][i] = t
             yield Mutation("reach annulus", "head_out_of_reach", p, f"support {i + 1}: head {d:.1f} mm from its base's "
                            f"centre, outside {r_lo:g}-{r_hi:g} mm", frozenset({"agent bodies", "head separation", "PKM rotation"}))
             return
