@@ -321,11 +321,11 @@ def test_cylinder_plans_in_paper_mode() -> None:
     _drilled_along_normals(pr, plan)
 
 
-def test_a_steep_held_out_cylinder_plans_valid(tmp_path: Path) -> None:
+def test_a_steep_held_out_cylinder_plans_valid(tmp_path: Path, request) -> None:
     """A cylinder not among the reference problems: radius 2500 mm along x, a PLY mesh written
-    here, ten holes on its flanks with CAD normals up to ~9 deg off vertical. It plans, and the
-    plan passes the validator (before the heads were tilted with the sheet, the bit met a level
-    head standing through the sheet beside a hole)."""
+    here, six holes on its flanks (three a side; ten with --slow) with CAD normals up to ~9 deg off
+    vertical. It plans, and the plan passes the validator (before the heads were tilted with the
+    sheet, the bit met a level head standing through the sheet beside a hole)."""
     import trimesh
 
     R, crown, y0 = 2500.0, 1591.6, 1200.0
@@ -342,7 +342,7 @@ def test_a_steep_held_out_cylinder_plans_valid(tmp_path: Path) -> None:
     rows = ["id,x_mm,y_mm,z_mm,nx,ny,nz"]
     k = 0
     for y in (860.0, 1540.0):  # both flanks, 340 mm off the crown line: 7.8 deg
-        for x in np.linspace(900.0, 1500.0, 5):
+        for x in np.linspace(900.0, 1500.0, 5 if request.config.getoption("--slow") else 3):
             k += 1
             n = np.array([0.0, (y - y0) / R, math.sqrt(R * R - (y - y0) ** 2) / R])
             rows.append(f"S{k},{x:.3f},{y:.3f},{z(x, y):.4f},{n[0]:.6f},{n[1]:.6f},{n[2]:.6f}")
