@@ -96,3 +96,4 @@ def _shared_plans(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempP
         shared = tmp_path_factory.getbasetemp().parent / "shared_plans"
         shared.mkdir(exist_ok=True)
         plans.SHARED_DIR = shared
+    plans.WRITTEN_DIR = tmp_path_factory.getbasetemp()

@@ -30,6 +30,9 @@ from conftest import PROBLEMS
 #: The run's folder shared by its xdist workers (set by conftest's session fixture); None: this
 #: process is the only one, nothing is written to disk.
 SHARED_DIR: Path | None = None
+#: Where ``written`` writes its plan files (set by the same fixture, xdist or not; None: a new
+#: temporary folder of this process's).
+WRITTEN_DIR: Path | None = None
 
 
 #: The default run plans every CI_EVERY-th hole of the curved skins, from the first (the same mesh,
@@ -114,7 +117,7 @@ def written(stem: str, plan_settings: Any = None, every: int = 1) -> Path:
     """plan.json of the shared plan, written once per run (``write_plan``: plan.json,
     trajectory.npz, timings.json) into a folder of the run's; read-only: copy the files to edit them."""
     key = _key(stem, plan_settings, every)
-    base = SHARED_DIR if SHARED_DIR is not None else Path(tempfile.gettempdir()) / f"coordplan-tests-{os.getpid()}"
+    base = SHARED_DIR or WRITTEN_DIR or Path(tempfile.mkdtemp(prefix="coordplan-tests-"))
     base.mkdir(parents=True, exist_ok=True)
     out = base / f"written-{stem}-{_name(key)}"
     with open(out.with_suffix(".lock"), "w") as lock:
