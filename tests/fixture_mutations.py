@@ -6,7 +6,8 @@ could, and yields :class:`Mutation` objects: the rule it breaks, the rules that 
 with it (``also``: e.g. two bases on shared pins also intersect), and a witness, a one-line fact
 computed here from the edited plan (not by the validator) that shows the rule really is broken.
 
-The base plans are generated once per test session (:func:`base_plan`, cached).
+The base plans are generated once per test session (:func:`base_plan`, cached; tests/plans.py
+shares them with the other test files).
 """
 
 from __future__ import annotations
@@ -45,16 +46,9 @@ BASE_PLANS = [("paper_sparse", "fast", 0.004), ("paper_sparse", "paper", 0.008),
 
 @functools.cache
 def _generated(name: str, mode: str, period: float) -> Plan:
-    from conftest import PROBLEMS
+    import plans  # the session's shared plans: the same settings as the other files' (4 ms: the default)
 
-    from coordplan.pipeline import PlanSettings, make_plan
-    from coordplan.planfile.io import split_timings
-    from coordplan.problem import load_problem
-    from coordplan.timing import Mode, TimingSettings
-
-    bundle = make_plan(load_problem(PROBLEMS / f"{name}.toml"),
-                       PlanSettings(timing=TimingSettings(mode=Mode(mode), period=period)))
-    return split_timings(bundle.plan)[0]
+    return plans.plan_dict(name, plans.settings(mode, period))
 
 
 def base_plan(name: str, mode: str) -> Plan:
@@ -172,20 +166,24 @@ def head_out_of_reach(plan: Plan) -> Iterator[Mutation]:
                 d = float(np.linalg.norm(h - c))
                 if r_lo - 2.0 <= d <= r_hi + 2.0:
                     continue
-                p = clone(plan)
-                t = p["supports"][i]
-                _shift_head(p, t, h)
+                # The candidate edits this support only (the checks read the rest of the plan):
+                # the whole plan is cloned for the chosen candidate alone (1369 clones per
+                # support took most of the mutation suite's time).
+                t = copy.deepcopy(s)
+                _shift_head(plan, t, h)
                 th = math.atan2(*(h - c)[::-1])
                 dth = (th - th0 + math.pi) % (2 * math.pi) - math.pi
                 if abs(t["pkm_rotation_rad"] + dth) > math.pi - 0.01:
                     continue
                 t["pkm_theta_rad"], t["pkm_rotation_rad"] = th, t["pkm_rotation_rad"] + dth
-                if not (_holes_in_range(p, t) and _cup_clear(p, t)):
+                if not (_holes_in_range(plan, t) and _cup_clear(plan, t)):
                     continue
                 if best is None or abs(dth) < best[0]:
-                    best = (abs(dth), p, d)
+                    best = (abs(dth), t, d)
         if best is not None:
-            _, p, d = best
+            _, t, d = best
+            p = clone(plan)
+            p["supports"][i] = t
             yield Mutation("reach annulus", "head_out_of_reach", p, f"support {i + 1}: head {d:.1f} mm from its base's "
                            f"centre, outside {r_lo:g}-{r_hi:g} mm", frozenset({"agent bodies", "head separation", "PKM rotation"}))
             return

@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import plans
 import pytest
 import tolerances as tol
 from conftest import PROBLEMS, WORKCELL
@@ -171,11 +172,15 @@ def test_head_range_refuses_a_hole_out_of_reach_of_the_heads(tmp_path: Path) -> 
 
 # --- plans -------------------------------------------------------------------------------------
 
+def _every(request: pytest.FixtureRequest, stem: str) -> int:
+    """The share of the skin's holes planned (tests/plans.py: CI_EVERY; every hole with --slow)."""
+    return plans.every(request.config, stem)
+
+
 @pytest.fixture(scope="module")
-def cylinder_fast():
-    pr = load_problem(PROBLEMS / "skin_cylinder.toml")
-    plan, _ = split_timings(make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST))).plan)
-    return pr, plan
+def cylinder_fast(request):
+    every = _every(request, "skin_cylinder")
+    return plans.problem("skin_cylinder", every), plans.plan_dict("skin_cylinder", every=every)  # shared
 
 
 def _drilled_along_normals(pr, plan: dict) -> None:
@@ -197,11 +202,12 @@ def _drilled_along_normals(pr, plan: dict) -> None:
             assert math.acos(min(1.0, float(-M.rotation[:, 2] @ n))) < pr.workcell.process.axis_tolerance
 
 
-def test_cylinder_plans_collision_free_along_each_normal(cylinder_fast) -> None:
+def test_cylinder_plans_collision_free_along_each_normal(cylinder_fast, request) -> None:
     pr, plan = cylinder_fast
     assert validate_plan(plan) == []
     assert plan["clearance"]["min_mm"] >= plan["collision"]["clearance_mm"] - tol.CLEARANCE_MM
-    assert "mesh" in plan["sheet"] and len(plan["problem"]["hole_table"]) == 40
+    # 40 holes with --slow, 10 in the default run.
+    assert "mesh" in plan["sheet"] and len(plan["problem"]["hole_table"]) == -(-40 // _every(request, "skin_cylinder"))
     _drilled_along_normals(pr, plan)
 
 
@@ -298,9 +304,10 @@ def test_support_distances_are_measured_on_the_surface(cylinder_fast) -> None:
 
 
 @pytest.mark.parametrize("mode", [Mode.FAST, Mode.PAPER], ids=lambda m: m.value)
-def test_doubly_curved_panel_plans_in_both_modes(mode: Mode) -> None:
-    pr = load_problem(PROBLEMS / "skin_double.toml")
-    plan, _ = split_timings(make_plan(pr, PlanSettings(timing=TimingSettings(mode=mode))).plan)
+def test_doubly_curved_panel_plans_in_both_modes(mode: Mode, request) -> None:
+    every = _every(request, "skin_double")
+    pr = plans.problem("skin_double", every)
+    plan = plans.plan_dict("skin_double", plans.settings(mode.value), every)  # shared (test_model.py: fast)
     assert validate_plan(plan) == []
     assert plan["clearance"]["min_mm"] >= plan["collision"]["clearance_mm"] - tol.CLEARANCE_MM
     _drilled_along_normals(pr, plan)
@@ -308,17 +315,17 @@ def test_doubly_curved_panel_plans_in_both_modes(mode: Mode) -> None:
 
 @pytest.mark.slow
 def test_cylinder_plans_in_paper_mode() -> None:
-    pr = load_problem(PROBLEMS / "skin_cylinder.toml")
-    plan, _ = split_timings(make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.PAPER))).plan)
+    pr = plans.problem("skin_cylinder")
+    plan = plans.plan_dict("skin_cylinder", plans.settings("paper"))
     assert validate_plan(plan) == []
     _drilled_along_normals(pr, plan)
 
 
-def test_a_steep_held_out_cylinder_plans_valid(tmp_path: Path) -> None:
+def test_a_steep_held_out_cylinder_plans_valid(tmp_path: Path, request) -> None:
     """A cylinder not among the reference problems: radius 2500 mm along x, a PLY mesh written
-    here, ten holes on its flanks with CAD normals up to ~9 deg off vertical. It plans, and the
-    plan passes the validator (before the heads were tilted with the sheet, the bit met a level
-    head standing through the sheet beside a hole)."""
+    here, six holes on its flanks (three a side; ten with --slow) with CAD normals up to ~9 deg off
+    vertical. It plans, and the plan passes the validator (before the heads were tilted with the
+    sheet, the bit met a level head standing through the sheet beside a hole)."""
     import trimesh
 
     R, crown, y0 = 2500.0, 1591.6, 1200.0
@@ -335,7 +342,7 @@ def test_a_steep_held_out_cylinder_plans_valid(tmp_path: Path) -> None:
     rows = ["id,x_mm,y_mm,z_mm,nx,ny,nz"]
     k = 0
     for y in (860.0, 1540.0):  # both flanks, 340 mm off the crown line: 7.8 deg
-        for x in np.linspace(900.0, 1500.0, 5):
+        for x in np.linspace(900.0, 1500.0, 5 if request.config.getoption("--slow") else 3):
             k += 1
             n = np.array([0.0, (y - y0) / R, math.sqrt(R * R - (y - y0) ** 2) / R])
             rows.append(f"S{k},{x:.3f},{y:.3f},{z(x, y):.4f},{n[0]:.6f},{n[1]:.6f},{n[2]:.6f}")
