@@ -57,6 +57,9 @@ class ReachSettings:
             and builds the solvers, and each strip searches its own islands). In a study the maps
             of several placements run side by side on the cluster's workers.
         seed: Seed of the random starts.
+        margin_mm: Points closer than this to the sheet's edge are left out of the map [mm]; None:
+            the hole radius (a hole may be drilled there). The base-pose study (issue 28,
+            benchmarks/base_pose.py) maps the sheet less the process's edge margin.
     """
 
     spacing_mm: float = 25.0
@@ -64,6 +67,7 @@ class ReachSettings:
     island_starts: int = 10
     strips: int = 1
     seed: int = 0
+    margin_mm: float | None = None
 
 
 @dataclass(frozen=True)
@@ -168,14 +172,16 @@ def _probe_problem(workcell: Workcell) -> Problem:
     return Problem(workcell=workcell, job=Job("reach-map", (Hole("C", float(c.x), float(c.y)),)))
 
 
-def grid(workcell: Workcell, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def grid(workcell: Workcell, spacing: float,
+         margin: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cell-centred grid over the sheet's bounding box, and which points lie on the sheet where a
-    hole may be (inside, at least the hole radius from the edge): (xs, ys, inside[ny, nx])."""
+    hole may be (inside, at least ``margin`` from the edge; None: the hole radius):
+    (xs, ys, inside[ny, nx])."""
     sheet = workcell.sheet
     x0, y0, x1, y1 = sheet.polygon.bounds
     xs = np.arange(x0 + spacing / 2.0, x1, spacing)
     ys = np.arange(y0 + spacing / 2.0, y1, spacing)
-    need = workcell.process.hole_diameter / 2.0
+    need = workcell.process.hole_diameter / 2.0 if margin is None else margin
     inside = np.array([[sheet.contains(x, y) and sheet.edge_distance(x, y) >= need for x in xs] for y in ys])
     return xs, ys, inside.reshape(len(ys), len(xs))
 
@@ -192,7 +198,7 @@ def fill_strip(workcell_path: str, i0: int, i1: int,
 
     cpu0 = time.process_time()
     wc = load_workcell(workcell_path)
-    xs, ys, inside = grid(wc, settings.spacing_mm)
+    xs, ys, inside = grid(wc, settings.spacing_mm, settings.margin_mm)
     xs, inside = xs[i0:i1], inside[:, i0:i1]
     tester = PointTester(wc)
     ny, nx = inside.shape
@@ -256,7 +262,7 @@ def reach_map(workcell_path: str | Path, settings: ReachSettings = ReachSettings
 
     t0 = time.perf_counter()
     wc = load_workcell(workcell_path)
-    xs, ys, inside = grid(wc, settings.spacing_mm)
+    xs, ys, inside = grid(wc, settings.spacing_mm, settings.margin_mm)
     bounds = np.linspace(0, len(xs), max(1, settings.strips) + 1).round().astype(int)
     parts = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
     args = [(str(workcell_path), a, b, settings) for a, b in parts]
