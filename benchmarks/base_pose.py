@@ -219,7 +219,11 @@ def main() -> None:
             sheet_rows.append((far, m.share))
             sheet_maps[far] = m
             print(f"sheet far edge {far:g}: {m.share:.4f} less the margin", flush=True)
-        sheet = next((far for far, share in sheet_rows if share >= 1.0), None)
+        # The chosen sheet: one step below the largest fully reached one. A cell-centred grid's last
+        # row lies up to half a spacing inside the margin's line (17.5 mm at 25 mm from y = 1640),
+        # untested; the next smaller sheet's margin line lies inside the rows that were reached.
+        full_edges = [far for far, share in sheet_rows if share >= 1.0]
+        sheet = full_edges[1] if len(full_edges) > 1 else None
         for pose in args.references:
             refs.append((tuple(pose), plan_references(write_candidate(folder, data, *pose))))
         if args.figure:
@@ -269,7 +273,8 @@ def main() -> None:
     lines += ["", f"Best base (reaches the most): {'none' if best is None else (best.x, best.y, best.z, best.yaw)}", "",
               "Today's base, the sheet's far edge pulled in:", "", "| far edge y mm | share less margin |", "|---:|---:|"]
     lines += [f"| {far:g} | {share:.4f} |" for far, share in sheet_rows]
-    lines += ["", f"Largest sheet fully reached from today's base: far edge y = {sheet} mm", ""]
+    lines += ["", f"Largest sheet fully reached from today's base: far edge y = {max(full_edges, default=None)} mm; "
+              f"chosen (one step of slack): {sheet} mm", ""]
     for pose, res in refs:
         lines += [f"Reference jobs with the base at {pose}:", "", "| job | mode | makespan s | refusal |", "|---|---|---:|---|"]
         lines += [f"| {j} | {m} | {ms} | {ln} |" for j, m, ms, ln in res] + [""]

@@ -97,12 +97,11 @@ def test_reach_map_agrees_with_the_screen():
     from coordplan.plant.reach import ReachSettings, holes_reachable, reach_map
 
     m = reach_map(WORKCELL, ReachSettings(spacing_mm=100.0, strips=1))
-    assert m.points == 120 and m.inside.all()  # 1200 x 1000 mm at 100 mm, cell centres
-    assert 0.85 <= m.share < 1.0  # the far corners are out of reach (docs/batch.md)
-    j, i = int(abs(m.ys - 1650.0).argmin()), int(abs(m.xs - 700.0).argmin())
-    jc, ic = int(abs(m.ys - 1150.0).argmin()), int(abs(m.xs - 1200.0).argmin())
-    assert not m.reachable[j, i] and m.reachable[jc, ic]
-    # The screen's full search (40 random starts) on the same two points says the same.
+    assert m.points == 108 and m.inside.all()  # 1200 x 920 mm at 100 mm, cell centres
+    # Issue 28: the default sheet ends where the robot's reach does (docs/conventions.md).
+    assert m.share == 1.0
+    # Beyond its far edge (the old sheet's far corner, y = 1650 mm) the screen's full search (40
+    # random starts) finds no pose, as the old map did; the middle has one.
     assert holes_reachable(WORKCELL, [(700.0, 1650.0, None, None), (1200.0, 1150.0, None, None)]) == [False, True]
 
 

@@ -170,7 +170,7 @@ def test_infeasible_problem_gives_one_line_and_diagnostics(tmp_path: Path) -> No
     csv = tmp_path / "far.csv"
     wc_text = (PROBLEMS / "workcell_default.toml").read_text()
     wc = tmp_path / "wc.toml"
-    wc.write_text(wc_text.replace("[[650.0, 700.0], [1850.0, 700.0], [1850.0, 1700.0], [650.0, 1700.0]]",
+    wc.write_text(wc_text.replace("[[650.0, 700.0], [1850.0, 700.0], [1850.0, 1620.0], [650.0, 1620.0]]",
                                   "[[0.0, 0.0], [2700.0, 0.0], [2700.0, 2400.0], [0.0, 2400.0]]"))
     csv.write_text("id,x_mm,y_mm\nA,1200,1100\nFAR,2500,2250\n")
     out = tmp_path / "out"

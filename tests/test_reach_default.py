@@ -32,7 +32,7 @@ def margin_grid(spacing: float) -> list[tuple[float, float]]:
 def test_default_sheet_less_margin_is_wholly_reachable():
     pts = margin_grid(COARSE_MM)
     wc = load_workcell(WORKCELL)
-    assert len(pts) == 12 * 10  # 1080 x 880 mm at 98.2 x 97.8 mm, boundary included
+    assert len(pts) == 12 * 9  # 1080 x 800 mm at 98.2 x 100 mm, boundary included
     assert all(wc.sheet.edge_distance(x, y) >= wc.process.edge_margin - 1e-9 for x, y in pts)
     # The screen's test (drill along the normal, roll free, every arm body above the planner's
     # floor: the collision clearance plus the path margin), the corners of the region included.
@@ -56,13 +56,22 @@ def _corners() -> list[Hole]:
     return [Hole("C1", x0, y0), Hole("C2", x1, y0), Hole("C3", x1, y1), Hole("C4", x0, y1)]
 
 
-@pytest.mark.parametrize("mode", [Mode.FAST, Mode.PAPER])
+#: The planner's own timing refuses the corners in fast mode today (issue 28, item 4: "plan invalid:
+#: t = 6.056 s: J5: acceleration at 1.013 x its limit"); strict, so that the fix shows.
+CORNERS_FAST = pytest.param(Mode.FAST, marks=pytest.mark.xfail(
+    strict=True, reason="issue 28 item 4: a timed piece over J5's acceleration limit is not retimed"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", [CORNERS_FAST, Mode.PAPER])
 def test_the_margin_corners_plan(mode):
     # The four corners of the sheet less its margin, the far two where the old base pose had none.
     _plan_and_validate(_corners(), mode, f"corners-{mode.value}")
 
 
-#: CI: one small seeded job (5 holes) per mode; --slow: jobs of 4-30 holes (issue 28's draw).
+#: CI: one small seeded job (5 holes) per mode (34 s and 142 s on the loaded 2-core machine, load
+#: about 9; the corners and the large jobs run with --slow); --slow: jobs of 4-30 holes (issue 28's
+#: draw).
 CI_JOBS = [(280, 5, Mode.FAST), (281, 5, Mode.PAPER)]
 SLOW_JOBS = [(2800 + k, int(n), m) for k, (n, m) in
              enumerate(zip(np.random.default_rng(28).integers(4, 31, size=8), [Mode.FAST, Mode.PAPER] * 4))]

@@ -156,7 +156,7 @@ def test_hand_edited_plan_refused(tmp_path: Path, good_plan: Path) -> None:
 
 # -- property-based: random valid jobs -------------------------------------------------------
 
-SHEET_REGION = ((700.0, 1750.0), (820.0, 1650.0))  # inside the default sheet, near the NS16's reach
+SHEET_REGION = ((700.0, 1750.0), (820.0, 1560.0))  # inside the default sheet, less its 60 mm edge margin at the far edge
 
 
 @st.composite

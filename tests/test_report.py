@@ -90,7 +90,7 @@ def test_page_renders_in_headless_chromium(reports, tmp_path: Path) -> None:
 def test_report_of_a_failed_run(tmp_path: Path) -> None:
     wc = tmp_path / "wc.toml"
     wc.write_text((PROBLEMS / "workcell_default.toml").read_text().replace(
-        "[[650.0, 700.0], [1850.0, 700.0], [1850.0, 1700.0], [650.0, 1700.0]]",
+        "[[650.0, 700.0], [1850.0, 700.0], [1850.0, 1620.0], [650.0, 1620.0]]",
         "[[0.0, 0.0], [2700.0, 0.0], [2700.0, 2400.0], [0.0, 2400.0]]"))
     csv = tmp_path / "far.csv"
     csv.write_text("id,x_mm,y_mm\nA,1200,1100\nFAR,2500,2250\n")
