@@ -184,6 +184,36 @@ def table(rows: list[Row], title: str) -> list[str]:
     return out + [""]
 
 
+LOG_LINE = re.compile(r"^(?P<cell>.*) (?P<job>r\d{3}) \((?P<n>\d+) holes\) (?P<mode>fast|paper): "
+                      r"check (?P<check>\S+); (?P<outcome>\S+) (?P<wall>[\d.]+) s ?(?P<line>.*)$")
+
+
+def rows_from_log(path: Path) -> list[Row]:
+    """The rows of a run's printed log (one line per planned job; a run stopped early keeps the
+    jobs it finished). The check's own line is not in the log."""
+    rows = []
+    for ln in path.read_text().splitlines():
+        m = LOG_LINE.match(ln)
+        if m:
+            rows.append(Row(m["cell"], m["job"], int(m["n"]), m["mode"], m["check"], "", m["outcome"], m["line"],
+                            float(m["wall"])))
+    return rows
+
+
+def page(rows: list[Row], header: list[str]) -> list[str]:
+    """The markdown page: the header, then one table per cell (in the rows' order)."""
+    lines = list(header)
+    for cell in dict.fromkeys(r.cell for r in rows):
+        rs = [r for r in rows if r.cell == cell and r.outcome != "not counted"]
+        skipped = sum(r.cell == cell and r.outcome == "not counted" for r in rows)
+        title = cell if not skipped else f"{cell} ({skipped} job-modes not counted: check refused the job there)"
+        if rs:
+            lines += table(rs, title)
+        else:
+            lines += [f"### {title}", "", "no job accepted by check", ""]
+    return lines
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--jobs", type=int, default=40, help="random jobs per mode in the default cell")
@@ -198,7 +228,14 @@ def main() -> None:
     ap.add_argument("--move-z", type=float, default=MOVE_Z_MM)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "random_jobs.md")
     ap.add_argument("--csv", type=Path, default=ROOT / "benchmarks" / "results" / "random_jobs.csv")
+    ap.add_argument("--from-log", type=Path, nargs="+", default=None,
+                    help="only write the page from the printed logs of earlier runs (stopped early or not)")
     args = ap.parse_args()
+    if args.from_log:
+        rows = [r for log in args.from_log for r in rows_from_log(log)]
+        args.out.write_text("\n".join(page(rows, ["# Random jobs (issue 28, item 6)", "",
+                                                   f"From the logs of {len(args.from_log)} run(s).", ""])))
+        return
 
     wc = load_workcell(WORKCELL)
     outline, margin = list(wc.sheet.outline), wc.process.edge_margin
@@ -252,14 +289,7 @@ def main() -> None:
              f"--seed {args.seed}`: wall time {total / 60:.1f} min, {args.workers} jobs at a time; load average "
              f"{load0[0]:.1f} at the start, {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f} (1, 5, 15 min) at the "
              f"end on {os.cpu_count()} cores.", ""]
-    for cell, _, _, _ in cells:
-        rs = [r for r in rows if r.cell == cell and r.outcome != "not counted"]
-        skipped = sum(r.cell == cell and r.outcome == "not counted" for r in rows)
-        title = cell if not skipped else f"{cell} ({skipped} job-modes not counted: check refused the job there)"
-        if rs:
-            lines += table(rs, title)
-        else:
-            lines += [f"### {title}", "", "no job accepted by check", ""]
+    lines = page(rows, lines)
     args.out.write_text("\n".join(lines))
     print("\n".join(lines))
 
