@@ -338,10 +338,11 @@ def test_wrist_folded_into_the_upper_arm_is_rejected(m3_fast) -> None:
 
 
 def test_a_hole_no_pose_reaches_collision_free_is_refused_by_name(workcell) -> None:
-    """A hole in the far corner of the default sheet: the refusal names the hole and the body."""
+    """A hole in the far corner of the default sheet (in its edge margin, issue 28): the refusal names
+    the hole and the body."""
     from coordplan.pipeline.screen import screen
 
-    pr = Problem(workcell, Job("corner", (Hole("C1", 660.0, 1690.0),)))
+    pr = Problem(workcell, Job("corner", (Hole("C1", 700.0, 1600.0),)))
     with pytest.raises(InfeasibleError, match=r"^hole C1: (no collision-free pose: the \w[\w ]* would be|out of)"):
         screen(pr)
 
