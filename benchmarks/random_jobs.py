@@ -63,6 +63,7 @@ REASONS = (
     ("plan invalid (the planner's own validator)", r"plan invalid"),
     ("eta too tight (the planner's own)", r"eta = .* too tight"),
     ("NLP infeasible (the planner's own)", r"infeasib|ipopt|restoration"),
+    ("transfer not clear (the planner's own)", r"^transfer between"),
     ("no pose for a hole (the cell's reach)",
      r"no collision-free pose|cannot be normal|out of the robot's reach|no pose"),
     ("no support for a hole", r"support|head"),
