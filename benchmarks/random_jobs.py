@@ -189,15 +189,26 @@ LOG_LINE = re.compile(r"^(?P<cell>.*) (?P<job>r\d{3}) \((?P<n>\d+) holes\) (?P<m
                       r"check (?P<check>\S+); (?P<outcome>\S+) (?P<wall>[\d.]+) s ?(?P<line>.*)$")
 
 
+CHECK_LINE = re.compile(r"^(?P<cell>.*) (?P<job>r\d{3}) \((?P<n>\d+) holes\): check (?P<check>\S+) ?(?P<line>.*)$")
+
+
 def rows_from_log(path: Path) -> list[Row]:
-    """The rows of a run's printed log (one line per planned job; a run stopped early keeps the
-    jobs it finished). The check's own line is not in the log."""
-    rows = []
+    """The rows of a run's printed log (one line per planned job, one per check; a run stopped
+    early keeps the jobs it finished). A job of a base-moved variant that check refused is a
+    ``not counted`` row."""
+    rows, checks = [], {}
     for ln in path.read_text().splitlines():
         m = LOG_LINE.match(ln)
         if m:
             rows.append(Row(m["cell"], m["job"], int(m["n"]), m["mode"], m["check"], "", m["outcome"], m["line"],
                             float(m["wall"])))
+        elif c := CHECK_LINE.match(ln):
+            checks[(c["cell"], c["job"])] = (int(c["n"]), c["check"], c["line"])
+    rows = [Row(r.cell, r.job, r.holes, r.mode, r.check, checks.get((r.cell, r.job), (0, "", ""))[2], r.outcome,
+                r.line, r.wall_s) for r in rows]
+    for (cell, job), (n, chk, line) in checks.items():
+        if cell != "default" and chk != "accepted":
+            rows.append(Row(cell, job, n, "fast", chk, line, "not counted", "check refused it", 0.0))
     return rows
 
 
@@ -262,6 +273,8 @@ def main() -> None:
         jobs = list(dict.fromkeys(t[1] for t in tasks))
         with ThreadPoolExecutor(args.workers) as pool:
             checks = dict(zip(jobs, pool.map(run_check, jobs)))
+        for cell, job, _, n, _ in dict.fromkeys((t[0], t[1], "", t[3], "") for t in tasks):
+            print(f"{cell} {job.stem} ({n} holes): check {checks[job][0]} {checks[job][1]}".rstrip(), flush=True)
 
         def one(task: tuple[str, Path, str, int, str]) -> Row:
             cell, job, mode, n, tag = task
