@@ -199,6 +199,8 @@ def rows_from_log(path: Path) -> list[Row]:
     rows, checks = [], {}
     for ln in path.read_text().splitlines():
         m = LOG_LINE.match(ln)
+        if m and m["outcome"] == "crashed" and m["line"].startswith("exit -15"):
+            continue  # killed by SIGTERM: the run was stopped while it planned, not the planner's fault
         if m:
             rows.append(Row(m["cell"], m["job"], int(m["n"]), m["mode"], m["check"], "", m["outcome"], m["line"],
                             float(m["wall"])))
