@@ -77,6 +77,8 @@ class RobotTiming:
     ruckig_time: float = 0.0
     feed_time: float = 0.0
     notes: list[str] = field(default_factory=list)
+    #: Pieces timed again because their first timing broke a limit (timing/retime.py), one line each.
+    retimed: list[str] = field(default_factory=list)
 
     @property
     def duration(self) -> float:
@@ -90,7 +92,8 @@ class RobotTiming:
             methods[s.method] = methods.get(s.method, 0) + 1
         return {"mode": self.mode.value, "robot_motion_s": self.duration, "segments": len(self.segments),
                 "methods": methods, "toppra_time_s": self.toppra_time, "ruckig_time_s": self.ruckig_time,
-                "feed_check_time_s": self.feed_time, "notes": list(self.notes)}
+                "feed_check_time_s": self.feed_time, "notes": list(self.notes),
+                "retimed": len(self.retimed), "retimed_pieces": list(self.retimed)}
 
 
 def _line_deviation(robot: Robot, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
@@ -222,4 +225,10 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
                                             jp.q[0], jp.q[-1], time.perf_counter() - t1, None, jp.waypoints))
     for mv_out in path.home_out:
         timing.segments.append(home_move(mv_out, len(ids) - 1, d_last / v - lift / v, ids[-1]))
+    # Issue 28, item 4: every piece checked where it is made; one that breaks a limit is timed again.
+    from coordplan.timing.retime import retime_segments
+
+    timing.segments, timing.retimed = retime_segments(
+        robot, timing.segments, settings.period, settings.velocity_step_periods,
+        settings.toppra_gridpoints_per_waypoint, settings.toppra_limit_fraction)
     return timing

@@ -1,0 +1,266 @@
+"""Each timed piece checked where it is made, and timed again until it keeps the limits (issue 28, item 4).
+
+A piece is sampled as the plan will sample it: at the controller period, at several phases (the
+plan's samples fall at the global period grid, whose phase inside a piece depends on when the piece
+starts), with its ends as samples and the robot at rest before and after it (every segment is
+rest-to-rest; a constant-feed stroke's instant start and end are velocity steps at segment
+boundaries). On those samples, the rules a controller needs (the planner's own statement of them,
+not the validator's code, which shares nothing with the planner):
+
+* the velocities and accelerations of the law within the joints' limits;
+* chord speeds ``(q[i+1] - q[i]) / dt`` over windows of 1, 4, 16 and 64 intervals change by no
+  more than the acceleration limit times the time between the chords' midpoints, plus the step a
+  controller follows within ``velocity_step_periods`` periods where the window holds one of the
+  piece's ends (a velocity step inside a piece, e.g. a stroke's instant reversal at the bottom,
+  gets no allowance).
+
+A piece that breaks one is timed again, tighter each round: a Ruckig move under limits shrunk by
+``RetimeSettings.shrink`` (its accelerations by the square, its jerks by the cube: the move a
+uniform slow-down would give, time-optimal again), a TOPP-RA piece against a smaller fraction of
+the limits, a stroke with ramps at its start, bottom and end and then a gentler
+ramp (the feed itself is the process's and does not change), anything else slowed uniformly
+(:class:`~coordplan.timing.pieces.Stretched`). A stroke whose constant feed alone breaks a limit is
+refused naming its hole: no ramp can help there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from coordplan.errors import InfeasibleError, SolverError
+from coordplan.problem.workcell import Robot
+from coordplan.timing.pieces import (
+    Chain,
+    ConstantFeed,
+    RampedFeed,
+    RuckigMove,
+    Stretched,
+    ToppraPath,
+    ruckig_solve,
+    toppra_move,
+)
+from coordplan.timing.stroke import RAMP_ACCELERATION_SHARE, StrokeRamps
+
+
+@dataclass(frozen=True)
+class RetimeSettings:
+    """How pieces are checked and timed again.
+
+    Attributes:
+        phases: Phases of the controller grid a piece is sampled at [-] (assumption: 4, a quarter
+            period apart).
+        windows: Chord-speed windows [intervals] (assumption: 1, 4, 16, 64: short ones catch
+            steps, long ones a sustained excess).
+        shrink: Each round multiplies the limits a piece is timed against (or its speed) by this
+            [-] (assumption: 0.9).
+        rounds: Rounds at most before the piece is refused [-] (assumption: 12: 0.9^12 = 0.28).
+        slack: Relative slack on every limit (round-off) [-] (assumption: 1e-6, the planner's
+            trajectory checks' own).
+        min_chord_s: Sample intervals shorter than this are left out of the chord rule [s]
+            (assumption: 5e-5 s; a chord over a shorter interval is round-off of the 1e-9 file).
+    """
+
+    phases: int = 4
+    windows: tuple[int, ...] = (1, 4, 16, 64)
+    shrink: float = 0.9
+    rounds: int = 12
+    slack: float = 1e-6
+    min_chord_s: float = 5e-5
+
+
+@dataclass(frozen=True)
+class PieceCheck:
+    """What the check of one piece found: ``rule`` is None when it keeps every limit.
+
+    Attributes:
+        rule: ``velocity``, ``acceleration`` or ``velocity step`` (None: kept).
+        joint: 0-based joint of the worst excess (-1 when none).
+        ratio: The worst excess as a multiple of what the rule allows [-].
+        time: Local time of the worst excess [s].
+    """
+
+    rule: str | None
+    joint: int = -1
+    ratio: float = 0.0
+    time: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.rule is None
+
+    def describe(self) -> str:
+        """One line: the rule, the joint, how far over."""
+        return f"J{self.joint + 1} {self.rule} at {self.ratio:.3f} x its limit, t = {self.time:.4f} s into the piece"
+
+
+def _times(duration: float, period: float, phase: float, pad: int) -> np.ndarray:
+    """Sample times of a piece at one grid phase, its ends included, ``pad`` rest samples each side."""
+    grid = np.arange(phase * period, duration, period)
+    grid = grid[(grid >= 0.01 * period) & (grid <= duration - 0.01 * period)]
+    before = -period * np.arange(pad, 0, -1)
+    after = duration + period * np.arange(1, pad + 1)
+    return np.concatenate([before, [0.0], grid, [duration], after])
+
+
+def check_piece(robot: Robot, piece: Any, period: float, step_periods: float,
+                settings: RetimeSettings = RetimeSettings()) -> PieceCheck:
+    """Check ``piece`` (a sampler of duration T, at rest before 0 and after T) against the joints'
+    velocity and acceleration limits and the chord-speed rule (module docstring)."""
+    vmax, amax = np.array(robot.velocity), np.array(robot.acceleration)
+    T = float(piece.duration)
+    worst = PieceCheck(None)
+    pad = max(settings.windows) + 1
+    phases = [_times(T, period, ph / settings.phases, pad) for ph in range(settings.phases)]
+    # One call of the sampler for every phase (and the ends): a call costs more than its samples.
+    every = np.concatenate([np.array([0.0, T])] + [t[(t >= 0.0) & (t <= T)] for t in phases])
+    q_all, qd_all, qdd_all = piece.sample(every)
+    for rule, x, lim in (("velocity", qd_all, vmax), ("acceleration", qdd_all, amax)):
+        r = np.abs(x) / lim
+        i, j = np.unravel_index(int(np.argmax(r)), r.shape)
+        if r[i, j] > 1.0 + settings.slack and r[i, j] > worst.ratio:
+            worst = PieceCheck(rule, int(j), float(r[i, j]), float(every[i]))
+    at = 2
+    allowance = period * step_periods
+    for t in phases:
+        inside = (t >= 0.0) & (t <= T)
+        n_in = int(inside.sum())
+        q = np.empty((len(t), 6))
+        q[inside] = q_all[at:at + n_in]
+        at += n_in
+        q[t < 0.0], q[t > T] = q_all[0], q_all[1]
+        keep = np.flatnonzero(np.append(np.diff(t) >= settings.min_chord_s, True))
+        tk, qk = t[keep], q[keep]
+        w = np.diff(qk, axis=0) / (np.diff(tk)[:, None] * amax)  # chord speeds over the limits [s]
+        mid = 0.5 * (tk[1:] + tk[:-1])
+        for m in settings.windows:
+            if m >= len(w):
+                break
+            lo_t, hi_t = tk[:len(w) - m], tk[m + 1:]
+            at_end = ((lo_t <= 0.0) & (hi_t >= 0.0)) | ((lo_t <= T) & (hi_t >= T))
+            allowed = (mid[m:] - mid[:-m]) * (1.0 + settings.slack) + np.where(at_end, allowance, 0.0)
+            excess = np.abs(w[m:] - w[:-m]) / allowed[:, None]
+            i, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
+            if excess[i, j] > 1.0 and excess[i, j] > worst.ratio:
+                worst = PieceCheck("velocity step", int(j), float(excess[i, j]), float(tk[i]))
+    return worst
+
+
+def _tighter(piece: Any, robot: Robot, factor: float, gridpoints_per_waypoint: int, toppra_fraction: float) -> Any:
+    """``piece`` timed again against limits ``factor`` times its own (or ``factor`` times as fast)."""
+    if isinstance(piece, RuckigMove) and piece.inputs is not None:
+        i = piece.inputs
+        return ruckig_solve(dataclasses.replace(
+            i, max_velocity=tuple(factor * v for v in i.max_velocity),
+            max_acceleration=tuple(factor * factor * a for a in i.max_acceleration),
+            max_jerk=tuple(factor ** 3 * j for j in i.max_jerk)))
+    if isinstance(piece, ToppraPath) and piece.path is not None:
+        per = (max(1, round(len(piece.gridpoints) / len(piece.path.s))) if piece.gridpoints is not None
+               else gridpoints_per_waypoint)
+        return toppra_move(robot, piece.path, per, toppra_fraction * factor)
+    if isinstance(piece, Stretched):
+        return Stretched(piece.inner, piece.duration / factor)
+    return Stretched(piece, piece.duration / factor)
+
+
+def _ramped(piece: Chain, robot: Robot, a: float | None) -> tuple[Chain, float]:
+    """A stroke's chain with ramps at its start, bottom and end of path acceleration ``a``
+    [mm/s^2] (None: the most the joints allow beside the path's curvature)."""
+    feeds = [p for p in piece.parts if isinstance(p, (ConstantFeed, RampedFeed))]
+    if a is None:
+        amax = np.array(robot.acceleration)
+        room = []
+        for f in feeds:
+            ss = np.linspace(0.0, f.path.length, max(20, 4 * len(f.path.s)))
+            d1, d2 = np.abs(f.path.spline(ss, 1)), np.abs(f.path.spline(ss, 2))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room.append(float(np.where(d1 > 1e-12, (RAMP_ACCELERATION_SHARE * amax - d2 * f.v ** 2) / d1,
+                                           np.inf).min()))
+        a = min(room)
+    if not (math.isfinite(a) and a > 0.0):
+        raise SolverError("retiming", "no ramp acceleration keeps the joints within their limits")
+    parts: list[Any] = [RampedFeed(p.path, p.v, a, True, True) if isinstance(p, (ConstantFeed, RampedFeed)) else p
+                        for p in piece.parts]
+    return Chain(parts), a
+
+
+@dataclass(frozen=True)
+class Retimed:
+    """A piece after its check: the piece (the same object when it kept the limits), how many
+    rounds it was timed again, what the first check found, and, for a stroke, its ramps."""
+
+    piece: Any
+    rounds: int
+    first: PieceCheck
+    ramps: StrokeRamps | None = None
+
+
+def retime(robot: Robot, piece: Any, period: float, step_periods: float, gridpoints_per_waypoint: int,
+           toppra_fraction: float, what: str, settings: RetimeSettings = RetimeSettings()) -> Retimed:
+    """Check ``piece`` and time it again until it keeps the limits (module docstring).
+
+    Args:
+        what: The piece's name for a refusal (``stroke of hole H3``).
+
+    Raises:
+        InfeasibleError: no retiming within ``settings.rounds`` keeps the limits (naming ``what``,
+            the joint and the rule).
+    """
+    first = check_piece(robot, piece, period, step_periods, settings)
+    if first.ok:
+        return Retimed(piece, 0, first)
+    stroke = isinstance(piece, Chain) and any(isinstance(p, (ConstantFeed, RampedFeed)) for p in piece.parts)
+    current, found, a = piece, first, None
+    ramps: StrokeRamps | None = None
+    for k in range(1, settings.rounds + 1):
+        try:
+            if stroke:
+                current, a = _ramped(piece, robot, None if a is None else a * settings.shrink)
+                ramps = StrokeRamps(True, True, True, a)
+            else:
+                current = _tighter(piece, robot, settings.shrink ** k, gridpoints_per_waypoint, toppra_fraction)
+        except SolverError:
+            current = Stretched(piece, piece.duration / settings.shrink ** k)
+        found = check_piece(robot, current, period, step_periods, settings)
+        if found.ok:
+            return Retimed(current, k, first, ramps)
+    raise InfeasibleError(
+        f"{what}: still breaks a limit after {settings.rounds} retimings ({found.describe()}; first: "
+        f"{first.describe()})", culprits=[what], constraint=f"J{found.joint + 1} {found.rule}")
+
+
+__all__ = ["PieceCheck", "RetimeSettings", "Retimed", "check_piece", "retime", "retime_segments"]
+
+
+def retime_segments(robot: Robot, segments: list[Any], period: float, step_periods: float,
+                    gridpoints_per_waypoint: int, toppra_fraction: float,
+                    settings: RetimeSettings = RetimeSettings()) -> tuple[list[Any], list[str]]:
+    """Every robot segment (``timing.robot.RobotSegment``) checked and, where it breaks a limit,
+    timed again (:func:`retime`); returns the segments (a retimed one replaced, its method marked
+    ``, retimed``) and one line per retimed piece for the diagnostics.
+
+    Raises:
+        InfeasibleError: a piece no retiming keeps within the limits.
+    """
+    out: list[Any] = []
+    lines: list[str] = []
+    for k, seg in enumerate(segments):
+        near = f"hole {seg.hole_id}" if seg.hole_id else "the first hole"
+        what = f"{seg.kind} {'of' if str(seg.kind) == 'stroke' else 'near'} {near} (segment {k})"
+        r = retime(robot, seg.piece, period, step_periods, gridpoints_per_waypoint, toppra_fraction, what, settings)
+        if r.rounds == 0:
+            out.append(seg)
+            continue
+        changes: dict[str, Any] = {"piece": r.piece, "duration": float(r.piece.duration),
+                                   "method": f"{seg.method}, retimed"}
+        if r.ramps is not None:
+            changes["ramps"] = r.ramps
+            changes["method"] = "constant feed, ramps, retimed"
+        out.append(dataclasses.replace(seg, **changes))
+        lines.append(f"{what}: {r.first.describe()}; timed again in {r.rounds} round(s), "
+                     f"{seg.duration:.3f} s -> {r.piece.duration:.3f} s")
+    return out, lines

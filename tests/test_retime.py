@@ -1,0 +1,95 @@
+"""Issue 28, item 4: a timed piece that breaks a limit is timed again where it is made."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import toppra as ta
+
+from coordplan.errors import InfeasibleError
+from coordplan.problem import load_workcell
+from coordplan.timing.paths import JointPath
+from coordplan.timing.pieces import Chain, ConstantFeed, RampedFeed, RuckigInputs, ruckig_solve
+from coordplan.timing.retime import check_piece, retime
+from coordplan.timing.stroke import stroke_ramps
+from coordplan.validator.motion import check_accelerations
+
+PERIOD_S = 0.004
+STEP_PERIODS = 2.0
+FEED_MM_S = 5.0
+
+
+@pytest.fixture(scope="module")
+def robot():  # type: ignore[no-untyped-def]
+    return load_workcell("problems/workcell_default.toml").robot
+
+
+def _stroke(robot, dq_ds: float) -> Chain:  # type: ignore[no-untyped-def]
+    """A 10 mm stroke down and straight back up whose J3 moves ``dq_ds`` rad per mm (no dwell)."""
+    q0 = np.array(robot.home, dtype=float)
+    s = np.linspace(0.0, 10.0, 5)
+    q = np.tile(q0, (len(s), 1))
+    q[:, 2] += dq_ds * s
+    down = JointPath(s, q, ta.SplineInterpolator(s, q, bc_type="not-a-knot"), ())
+    up = JointPath(s, q[::-1], ta.SplineInterpolator(s, q[::-1], bc_type="not-a-knot"), ())
+    return Chain([ConstantFeed(down, FEED_MM_S), ConstantFeed(up, FEED_MM_S)])
+
+
+def _validator_says(robot, piece) -> list:  # type: ignore[no-untyped-def]
+    """The independent validator's acceleration rule on the piece sampled as a plan samples it
+    (one segment, at rest 0.5 s before and after)."""
+    T = piece.duration
+    t = np.unique(np.round(np.concatenate([np.arange(-0.5, T + 0.5, PERIOD_S) + 0.0013, [0.0, T]]), 9))
+    q = piece.sample(np.clip(t, 0.0, T))[0]
+    plan = SimpleNamespace(robot=SimpleNamespace(acceleration_limits=list(robot.acceleration)),
+                           segments=[SimpleNamespace(start_s=0.0, end_s=T)])
+    return check_accelerations(plan, t, q)  # type: ignore[arg-type]
+
+
+def test_bottom_reversal_within_the_stroke_ramp_rule_is_caught_and_ramped(robot) -> None:  # type: ignore[no-untyped-def]
+    # J3's reversal at the bottom jumps by 2 * 0.0035 * 5 = 0.035 rad/s: under the 2-period step
+    # the stroke-ramp rule lets through (0.042 rad/s), over the one period of the acceleration
+    # limit a step inside a segment gets (0.021 rad/s): issue 28's "plan invalid: joint J3".
+    piece = _stroke(robot, 0.0035)
+    allowed = np.array(robot.acceleration) * PERIOD_S * STEP_PERIODS
+    assert not stroke_ramps(robot, piece.parts[0].path, FEED_MM_S, allowed).any
+    assert _validator_says(robot, piece), "the validator refuses the piece as first timed"
+    first = check_piece(robot, piece, PERIOD_S, STEP_PERIODS)
+    assert first.rule == "velocity step" and first.joint == 2
+    r = retime(robot, piece, PERIOD_S, STEP_PERIODS, 4, 0.98, "stroke of hole H1")
+    assert r.rounds >= 1 and r.ramps is not None and r.ramps.bottom
+    assert check_piece(robot, r.piece, PERIOD_S, STEP_PERIODS).ok
+    assert _validator_says(robot, r.piece) == []
+    # The feed is the process's: every part still runs at 5 mm/s, with ramps, so it takes longer.
+    assert all(isinstance(p, RampedFeed) and p.v == FEED_MM_S for p in r.piece.parts)
+    assert r.piece.duration > piece.duration
+
+
+def test_a_piece_within_the_limits_is_kept(robot) -> None:  # type: ignore[no-untyped-def]
+    piece = _stroke(robot, 0.0005)
+    r = retime(robot, piece, PERIOD_S, STEP_PERIODS, 4, 0.98, "stroke of hole H1")
+    assert r.rounds == 0 and r.piece is piece
+
+
+def test_a_ruckig_move_over_the_limits_is_timed_again_under_tighter_ones(robot) -> None:  # type: ignore[no-untyped-def]
+    q0 = np.array(robot.home, dtype=float)
+    over = 1.3  # a move computed against limits 30 % above the robot's
+    inputs = RuckigInputs(tuple(q0), tuple(q0 + np.array([0.8, 0.3, -0.4, 0.5, 0.2, 0.1])),
+                          tuple(over * v for v in robot.velocity), tuple(over * a for a in robot.acceleration),
+                          tuple(robot.jerk))
+    piece = ruckig_solve(inputs)
+    first = check_piece(robot, piece, PERIOD_S, STEP_PERIODS)
+    assert first.rule in ("velocity", "acceleration")
+    r = retime(robot, piece, PERIOD_S, STEP_PERIODS, 4, 0.98, "transfer near hole H1")
+    assert check_piece(robot, r.piece, PERIOD_S, STEP_PERIODS).ok
+    _, qd, qdd = r.piece.sample(np.linspace(0.0, r.piece.duration, 2000))
+    assert (np.abs(qd) <= np.array(robot.velocity) * (1 + 1e-6)).all()
+    assert (np.abs(qdd) <= np.array(robot.acceleration) * (1 + 1e-6)).all()
+
+
+def test_a_stroke_no_ramp_can_save_is_refused_naming_it(robot) -> None:  # type: ignore[no-untyped-def]
+    # J3 at 40 rad/mm x 5 mm/s = 200 rad/s: over its speed limit at the feed itself.
+    with pytest.raises(InfeasibleError, match="stroke of hole H9"):
+        retime(robot, _stroke(robot, 40.0), PERIOD_S, STEP_PERIODS, 4, 0.98, "stroke of hole H9")
