@@ -68,7 +68,10 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings()) -> Pat
     drill = build_waypoints(problem, settings.waypoints)
     ik = WaypointIK(robot, floor, settings.limit_margin)
     seeds = chained_seeds(drill, ik, settings)
-    seed = next(seeds)
+    # Issue 28, item 2: the ladder graph's start beside the chained one; the better starts the NLP.
+    from coordplan.manipulator.ladder import pick_start
+
+    seed, seeds = pick_start(problem, drill, ik, settings, seeds)
     if seed.failed:
         diagnose(problem, drill, ik, settings, seed_failed=seed.failed)
     wps = drill

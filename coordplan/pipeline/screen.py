@@ -38,6 +38,11 @@ def screen(problem: Problem, settings: FixtureSettings = FixtureSettings(),
     wc = problem.workcell
     proc = wc.process
     floor = path_floor(problem, path_settings)
+    # Issue 28, item 5: the plan's own test first (the ladder graph's candidates, manipulator/ladder.py),
+    # so a hole the planner refuses for want of a configuration is refused here in the same line.
+    from coordplan.manipulator.ladder import hole_refusals, ladder_rungs
+
+    hole_refusals(problem, ladder_rungs(problem, WaypointIK(wc.robot, floor, path_settings.limit_margin), path_settings))
     ik = WaypointIK(wc.robot, floor)
     poses = PoseSolver(wc.robot, floor)
     q_prev: np.ndarray | None = None

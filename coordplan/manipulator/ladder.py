@@ -1,0 +1,314 @@
+"""A global choice of arm configuration before the whole-path NLP: the ladder graph (issue 28, item 2).
+
+The idea of ROS-Industrial's Descartes planner: one layer ("rung") per hole, holding that hole's
+candidate configurations at its approach point: every closed-form IK branch of the NS16
+(:mod:`coordplan.manipulator.branches`) at ``LadderSettings.rolls`` samples of the free roll about
+the drill axis, screened for the joint limits (with the planner's margin and Eq. 3), the wrist-bend
+limit and every arm body's clearance above the sheet. An edge joins each candidate of one hole to
+each of the next, weighted by the time a joint move between them takes at the joints' speed limits
+(the slowest joint's ``|dq| / v_max``); an edge whose largest joint change the transfer's waypoints
+cannot take within eta (``LadderSettings.step_fraction`` of eta per step, the rest left to the
+NLP) costs ``INFEASIBLE_EDGE_S`` more. The first rung's candidates cost their move from home, the
+last's their move home. The shortest path through this DAG is a dynamic program over the rungs.
+
+The chosen configurations start the NLP: each waypoint is solved (damped least squares) from the
+chosen configuration of its hole, transfers from the straight joint-space blend of their ends'.
+
+A hole with no candidate is checked once more by the pose solver's random starts (the roll samples
+may miss a narrow window of clear poses); when that finds none either, the hole is refused, in the
+same line by ``coordplan check`` and ``coordplan plan`` (:func:`hole_refusals`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import re
+import time
+import zlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from coordplan.errors import InfeasibleError
+from coordplan.manipulator.branches import branch_solutions
+from coordplan.manipulator.ik import IKTarget, WaypointIK
+from coordplan.manipulator.nlp import _tangent_basis
+from coordplan.manipulator.pose import PoseSolver
+from coordplan.manipulator.seed import SEED_JUMP_ETA, Seed, target_for
+from coordplan.manipulator.settings import PathSettings
+from coordplan.manipulator.waypoints import Kind, SegmentKind, Waypoints, segment_waypoints
+
+if TYPE_CHECKING:
+    from coordplan.problem.job import Problem
+
+#: Cost added to an edge whose joint change the transfer's waypoints cannot take within eta [s]
+#: (assumption: far above any real move, so such an edge is taken only where no other exists).
+INFEASIBLE_EDGE_S = 1e3
+#: Random starts of the pose solver at a hole the roll samples left without a candidate [-] (as
+#: ``coordplan check``'s screen: the pose solver finds a clear pose from about one start in four).
+FALLBACK_STARTS = 40
+
+
+@dataclass(frozen=True)
+class LadderSettings:
+    """The ladder graph's sampling.
+
+    Attributes:
+        rolls: Samples of the free roll about the drill axis per hole [-] (assumption: 24, every
+            15 deg; the NLP refines the roll it starts from).
+        step_fraction: Share of eta a transfer's seed may use per waypoint step [-] (as the
+            chained seed's ``SEED_STEP_FRACTION``: the NLP needs the rest to adjust).
+    """
+
+    rolls: int = 24
+    step_fraction: float = 0.8
+
+
+@dataclass(frozen=True)
+class Rung:
+    """One hole's candidates and what the screen threw out.
+
+    Attributes:
+        hole: Hole index (in the planned order).
+        q: (n, 6) candidate configurations at the approach point [rad].
+        solutions: IK solutions found over every roll sample (before screening).
+        out_of_limits: Of those, outside the joint limits (with margin, Eq. 3).
+        wrist_bend: Outside the wrist-bend limit.
+        too_low: A body below the clearance (``lowest``: the worst of these, its body and height).
+        fallback: The candidate came from the pose solver's random starts, not the roll samples.
+    """
+
+    hole: int
+    q: np.ndarray
+    solutions: int
+    out_of_limits: int
+    wrist_bend: int
+    too_low: int
+    lowest: tuple[str, float] | None = None
+    fallback: bool = False
+
+
+def _tool_pose(p: np.ndarray, normal: np.ndarray, roll: float) -> np.ndarray:
+    """The tool frame at ``p`` with its z (the drill axis) along -normal, rolled by ``roll`` [rad]."""
+    z = -np.asarray(normal, dtype=float)
+    u, v = _tangent_basis(-z)
+    x = math.cos(roll) * u + math.sin(roll) * v
+    x -= (x @ z) * z
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, p
+    return T
+
+
+def rung(ik: WaypointIK, hole: int, p: np.ndarray, normal: np.ndarray, settings: LadderSettings) -> Rung:
+    """The screened candidates of one hole whose approach point is ``p`` [mm]."""
+    robot = ik.robot
+    lo_j, hi_j = np.array(robot.lower_effective) + ik.limit_margin, np.array(robot.upper) - ik.limit_margin
+    wrist = ik.floor.wrist_bend if ik.floor is not None else math.inf
+    kept: list[np.ndarray] = []
+    n_sol = n_lim = n_wrist = n_low = 0
+    lowest: tuple[str, float] | None = None
+    for k in range(settings.rolls):
+        for q in branch_solutions(robot.chain, _tool_pose(p, normal, 2.0 * math.pi * k / settings.rolls),
+                                  np.array(robot.lower), np.array(robot.upper)):
+            n_sol += 1
+            if (q < lo_j - 1e-12).any() or (q > hi_j + 1e-12).any():
+                n_lim += 1
+                continue
+            if abs(q[4]) > wrist:
+                n_wrist += 1
+                continue
+            d = ik.deficits(q)
+            if d.max() > 0.0:
+                n_low += 1
+                j = int(np.argmax(d))
+                above = (ik.floor.offset if ik.floor is not None else 0.0) - float(d[j])
+                if lowest is None or above < lowest[1]:
+                    lowest = (ik.points[j].body.replace("_", " "), above)
+                continue
+            kept.append(q)
+    Q = np.array(kept).reshape(-1, 6)
+    return Rung(hole, Q, n_sol, n_lim, n_wrist, n_low, lowest)
+
+
+def _natural(hole_id: str) -> tuple[object, ...]:
+    """Sort key of a hole id: its digit runs as numbers (R2 before R10)."""
+    return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", hole_id))
+
+
+def _approach_points(problem: Problem) -> list[tuple[np.ndarray, np.ndarray]]:
+    proc = problem.workcell.process
+    out = []
+    for h in problem.job.holes:
+        n = problem.hole_normal(h)
+        out.append((np.array([h.x, h.y, problem.hole_z(h)]) + proc.clearance * n, n))
+    return out
+
+
+def _refusal_line(hole_id: str, r: Rung, p: np.ndarray, rolls: int) -> str:
+    if r.solutions == 0:
+        why = "out of the robot's reach with the drill normal to the sheet"
+    else:
+        parts = [f"{r.out_of_limits} outside the joint limits" if r.out_of_limits else "",
+                 f"{r.wrist_bend} beyond the wrist-bend limit" if r.wrist_bend else "",
+                 (f"{r.too_low} with a body too low (best: the {r.lowest[0]} {r.lowest[1]:.0f} mm above the sheet)"
+                  if r.too_low and r.lowest is not None else "")]
+        why = (f"no arm configuration within the joint limits and the wrist bend and clear of the sheet: "
+               f"{r.solutions} IK solutions over {rolls} rolls about the drill axis, {', '.join(x for x in parts if x)}")
+    return f"hole {hole_id}: {why} (approach point {np.round(p, 3).tolist()} mm)"
+
+
+def ladder_rungs(problem: Problem, ik: WaypointIK, path_settings: PathSettings,
+                 settings: LadderSettings = LadderSettings()) -> list[Rung]:
+    """Every hole's rung (in the problem's order); a rung left empty by the roll samples gets the
+    pose solver's clear pose when its random starts find one."""
+    poses = PoseSolver(ik.robot, ik.floor, ik.limit_margin) if ik.floor is not None else None
+    out = []
+    for i, (p, n) in enumerate(_approach_points(problem)):
+        r = rung(ik, i, p, n, settings)
+        if len(r.q) == 0 and poses is not None:
+            # Seeded by the hole's id, not its place in the order: check and plan find the same.
+            seed = path_settings.seed + zlib.crc32(problem.job.holes[i].id.encode())
+            found = poses.multistart(IKTarget(p, -n, 0.0), FALLBACK_STARTS, seed, stop_after=1)
+            if found:
+                r = Rung(i, found[0].q.reshape(1, 6), r.solutions, r.out_of_limits, r.wrist_bend, r.too_low,
+                         r.lowest, fallback=True)
+        out.append(r)
+    return out
+
+
+def hole_refusals(problem: Problem, rungs: list[Rung], settings: LadderSettings = LadderSettings()) -> None:
+    """Raise InfeasibleError for the holes with no candidate: the first by hole id (natural order,
+    whatever the planned order, so ``check`` and ``plan`` name the same one), the others counted."""
+    empty = sorted((r for r in rungs if len(r.q) == 0), key=lambda r: _natural(problem.job.holes[r.hole].id))
+    if not empty:
+        return
+    pts = _approach_points(problem)
+    first = empty[0]
+    hid = problem.job.holes[first.hole].id
+    ids = [problem.job.holes[r.hole].id for r in empty]
+    more = f" (and {len(ids) - 1} more: {', '.join(ids[1:6])})" if len(ids) > 1 else ""
+    line = _refusal_line(hid, first, pts[first.hole][0], settings.rolls) + more
+    constraint = "reach" if first.solutions == 0 else "clearance" if first.too_low else "joint limits"
+    raise InfeasibleError(line, culprits=ids, constraint=constraint)
+
+
+def shortest_path(rungs: list[Rung], home: np.ndarray, v_max: np.ndarray, step_limits: list[float]
+                  ) -> tuple[list[int], float, int]:
+    """The dynamic program over the rungs: the candidate index per hole, the path's cost [s] and
+    how many of its edges exceed what their transfer can take (``step_limits[i]``: the largest joint
+    change from hole i to i+1 [rad])."""
+    cost = (np.abs(rungs[0].q - home) / v_max).max(axis=1)
+    back: list[np.ndarray] = []
+    for i in range(1, len(rungs)):
+        A, B = rungs[i - 1].q, rungs[i].q
+        D = np.abs(A[:, None, :] - B[None, :, :])
+        w = (D / v_max).max(axis=2) + np.where(D.max(axis=2) > step_limits[i - 1], INFEASIBLE_EDGE_S, 0.0)
+        total = cost[:, None] + w
+        arg = np.argmin(total, axis=0)
+        back.append(arg)
+        cost = total[arg, np.arange(len(B))]
+    cost = cost + (np.abs(rungs[-1].q - home) / v_max).max(axis=1)
+    k = int(np.argmin(cost))
+    picks = [k]
+    for arg in reversed(back):
+        picks.append(int(arg[picks[-1]]))
+    picks.reverse()
+    bad = sum(1 for i in range(1, len(rungs))
+              if np.abs(rungs[i - 1].q[picks[i - 1]] - rungs[i].q[picks[i]]).max() > step_limits[i - 1])
+    return picks, float(cost[k]), bad
+
+
+def seed_cost(Q: np.ndarray, wps: Waypoints, home: np.ndarray, v_max: np.ndarray) -> float:
+    """A start's joint travel as time at the speed limits [s]: the sum over waypoint steps of the
+    slowest joint's ``|dq| / v_max``, plus the moves from and to home (how the ladder's start and
+    the chained one are compared)."""
+    prev = np.array(wps.prev)
+    has = prev >= 0
+    steps = (np.abs(Q[has] - Q[prev[has]]) / v_max).max(axis=1).sum()
+    ends = (np.abs(Q[0] - home) / v_max).max() + (np.abs(Q[-1] - home) / v_max).max()
+    return float(steps + ends)
+
+
+def ladder_seed(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: PathSettings,
+                settings: LadderSettings = LadderSettings()) -> tuple[Seed, list[Rung]]:
+    """The ladder's start for the NLP (module docstring).
+
+    Raises:
+        InfeasibleError: a hole with no candidate (:func:`hole_refusals`).
+    """
+    t0 = time.perf_counter()
+    rungs = ladder_rungs(problem, ik, path_settings, settings)
+    hole_refusals(problem, rungs, settings)
+    robot = ik.robot
+    home, v_max = np.array(robot.home), np.array(robot.velocity)
+    eta = path_settings.eta
+    transfers = [s for s in wps.segments if s.kind == SegmentKind.TRANSFER and 0 <= s.hole < len(rungs) - 1]
+    steps = {s.hole: len(segment_waypoints(wps, s)) - 1 for s in transfers}
+    limits = [settings.step_fraction * eta * steps.get(i, 1) for i in range(len(rungs) - 1)]
+    picks, cost, bad = shortest_path(rungs, home, v_max, limits)
+    chosen = [r.q[k] for r, k in zip(rungs, picks)]
+    # The guess of every waypoint: its hole's chosen configuration; transfers the blend of their ends'.
+    guess = np.zeros((wps.count, 6))
+    for w in range(wps.count):
+        h = int(wps.holes[w])
+        guess[w] = chosen[max(h, 0)]
+    for s in wps.segments:
+        if s.kind != SegmentKind.TRANSFER or not (0 <= s.hole < len(rungs) - 1):
+            continue
+        idx = segment_waypoints(wps, s)
+        for k, w in enumerate(idx):
+            f = k / (len(idx) - 1)
+            guess[w] = (1.0 - f) * chosen[s.hole] + f * chosen[s.hole + 1]
+    Q = np.zeros((wps.count, 6))
+    failed: list[int] = []
+    for w in range(wps.count):
+        target = target_for(wps, w, path_settings, seeding=True)
+        q_prev = Q[wps.prev[w]] if wps.prev[w] >= 0 else guess[w]
+        tries = [ik.solve(target, guess[w])]
+        if wps.prev[w] >= 0:
+            tries.append(ik.solve(target, q_prev))
+        if wps.kinds[w] == Kind.TRANSFER:
+            tries += [ik.solve(target_for(wps, w, path_settings), t.q) for t in tries if not t.converged]
+        good = [t for t in tries if t.converged]
+        best = min(good or tries, key=lambda t: float(np.abs(ik.unwrap_near(t.q, q_prev) - q_prev).max()))
+        Q[w] = ik.unwrap_near(best.q, q_prev)
+        if not best.converged or (wps.prev[w] >= 0 and float(np.abs(Q[w] - q_prev).max()) > SEED_JUMP_ETA * eta):
+            failed.append(w)
+    n_cand = sum(len(r.q) for r in rungs)
+    fallback = sum(1 for r in rungs if r.fallback)
+    method = (f"ladder graph: {n_cand} screened configurations over {len(rungs)} holes ({settings.rolls} rolls "
+              f"about the drill axis x every IK branch{f', {fallback} from random pose starts' if fallback else ''}), "
+              f"shortest path {cost:.2f} s at the speed limits"
+              f"{f', {bad} edges beyond eta' if bad else ''}"
+              f"{f', {len(failed)} waypoints unconverged' if failed else ''}, waypoints solved from it")
+    return Seed(Q, method, tuple(failed), time.perf_counter() - t0), rungs
+
+
+def pick_start(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: PathSettings,
+               chained: Iterator[Seed], settings: LadderSettings = LadderSettings()) -> tuple[Seed, Iterator[Seed]]:
+    """The NLP's first start and the ones after it: the ladder's start and the chained one's first,
+    the better first (fewer unconverged waypoints, then the smaller :func:`seed_cost`), the other
+    next, then the chained starts that follow.
+
+    Raises:
+        InfeasibleError: a hole with no candidate (:func:`hole_refusals`).
+    """
+    lad, _ = ladder_seed(problem, wps, ik, path_settings, settings)
+    first = next(chained)
+    home, v_max = np.array(ik.robot.home), np.array(ik.robot.velocity)
+    c_lad, c_chain = seed_cost(lad.q, wps, home, v_max), seed_cost(first.q, wps, home, v_max)
+    ladder_wins = (len(lad.failed), c_lad) < (len(first.failed), c_chain)
+    note = (f"; kept the {'ladder' if ladder_wins else 'chained'} start ({c_lad:.2f} s ladder, {c_chain:.2f} s "
+            f"chained at the speed limits{'' if not lad.failed else f'; ladder: {len(lad.failed)} unconverged'})")
+    if ladder_wins:
+        other = dataclasses.replace(first, method=first.method + " (the ladder's start was tried first)")
+        return dataclasses.replace(lad, method=lad.method + note), itertools.chain([other], chained)
+    return dataclasses.replace(first, method=first.method + note), itertools.chain([lad], chained)
+
+
+__all__ = ["LadderSettings", "pick_start", "Rung", "hole_refusals", "ladder_rungs", "ladder_seed", "seed_cost", "shortest_path"]
