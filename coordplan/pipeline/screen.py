@@ -26,7 +26,8 @@ SCREEN_STARTS = 40
 
 def screen(problem: Problem, settings: FixtureSettings = FixtureSettings(),
            path_settings: PathSettings = PathSettings()) -> None:
-    """Raise InfeasibleError for the first hole that cannot be drilled or supported.
+    """Raise InfeasibleError for a hole that cannot be drilled or supported (every hole is screened;
+    of those the arm cannot reach, the one the planner would name, see below).
 
     A hole's approach and bottom points must each have a pose with the drill along the hole's
     normal and every arm body clear of the sheet (the planner's floor: the clearance plus its
@@ -38,12 +39,8 @@ def screen(problem: Problem, settings: FixtureSettings = FixtureSettings(),
     wc = problem.workcell
     proc = wc.process
     floor = path_floor(problem, path_settings)
-    # Issue 28, item 5: the plan's own test first (the ladder graph's candidates, manipulator/ladder.py),
-    # so a hole the planner refuses for want of a configuration is refused here in the same line.
-    from coordplan.manipulator.ladder import hole_refusals, ladder_rungs
-
-    hole_refusals(problem, ladder_rungs(problem, WaypointIK(wc.robot, floor, path_settings.limit_margin), path_settings))
     ik = WaypointIK(wc.robot, floor)
+    failing: list[tuple[int, InfeasibleError]] = []
     poses = PoseSolver(wc.robot, floor)
     q_prev: np.ndarray | None = None
     for i, h in enumerate(problem.job.holes):
@@ -69,8 +66,19 @@ def screen(problem: Problem, settings: FixtureSettings = FixtureSettings(),
                 reason = constraint = "drill cannot be normal to the sheet there"
             else:
                 reason = constraint = "out of the robot's reach"
-            raise InfeasibleError(f"hole {h.id}: {reason} ({what} point {np.round(p, 3).tolist()} mm)",
-                                  culprits=[h.id], constraint=constraint)
+            failing.append((i, InfeasibleError(f"hole {h.id}: {reason} ({what} point {np.round(p, 3).tolist()} mm)",
+                                               culprits=[h.id], constraint=constraint)))
+            break
+    if failing:
+        # Issue 28, item 5: the plan's own test of these holes (the ladder graph's candidates,
+        # manipulator/ladder.py), so a hole the planner refuses for want of a configuration is
+        # refused here in the same line; the screen's own line where the ladder finds one.
+        from coordplan.manipulator.ladder import hole_refusals, ladder_rungs
+
+        rungs = ladder_rungs(problem, WaypointIK(wc.robot, floor, path_settings.limit_margin), path_settings,
+                             only={i for i, _ in failing})
+        hole_refusals(problem, rungs)
+        raise failing[0][1]
     bad = unsupported_holes(problem, lattice_for(wc.bench), settings)
     if bad:
         raise bad[0]
