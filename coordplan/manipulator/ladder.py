@@ -104,8 +104,12 @@ def _tool_pose(p: np.ndarray, normal: np.ndarray, roll: float) -> np.ndarray:
     return T
 
 
-def rung(ik: WaypointIK, hole: int, p: np.ndarray, normal: np.ndarray, settings: LadderSettings) -> Rung:
-    """The screened candidates of one hole whose approach point is ``p`` [mm]."""
+def rung(ik: WaypointIK, hole: int, p: np.ndarray, normal: np.ndarray, settings: LadderSettings,
+         depth: float = 0.0, lift: float = 0.0) -> Rung:
+    """The screened candidates of one hole whose approach point is ``p`` [mm]; with ``depth`` [mm]
+    (from the approach point to the stroke's bottom), a candidate's branch at the bottom must pass
+    the same screen (its arm comes ``depth`` lower there); with ``lift`` [mm] (the first and last
+    holes' lift points above the approach point), its branch there too."""
     robot = ik.robot
     lo_j, hi_j = np.array(robot.lower_effective) + ik.limit_margin, np.array(robot.upper) - ik.limit_margin
     wrist = ik.floor.wrist_bend if ik.floor is not None else math.inf
@@ -113,16 +117,22 @@ def rung(ik: WaypointIK, hole: int, p: np.ndarray, normal: np.ndarray, settings:
     n_sol = n_lim = n_wrist = n_low = 0
     lowest: tuple[str, float] | None = None
     for k in range(settings.rolls):
-        for q in branch_solutions(robot.chain, _tool_pose(p, normal, 2.0 * math.pi * k / settings.rolls),
-                                  np.array(robot.lower), np.array(robot.upper)):
+        roll = 2.0 * math.pi * k / settings.rolls
+        others = [branch_solutions(robot.chain, _tool_pose(p - off * normal, normal, roll), np.array(robot.lower),
+                                   np.array(robot.upper)) for off in (depth, -lift) if off != 0.0]
+        for q in branch_solutions(robot.chain, _tool_pose(p, normal, roll), np.array(robot.lower), np.array(robot.upper)):
             n_sol += 1
-            if (q < lo_j - 1e-12).any() or (q > hi_j + 1e-12).any():
+            ends = [q]
+            for sols in others:  # the same branch at the bottom (and the lift point): the solution nearest q
+                near = min(sols, key=lambda b: float(np.abs(b - q).max()), default=None)
+                ends.append(near if near is not None else np.full(6, np.inf))
+            if any((e < lo_j - 1e-12).any() or (e > hi_j + 1e-12).any() for e in ends):
                 n_lim += 1
                 continue
-            if abs(q[4]) > wrist:
+            if any(abs(e[4]) > wrist for e in ends):
                 n_wrist += 1
                 continue
-            d = ik.deficits(q)
+            d = np.max([ik.deficits(e) for e in ends], axis=0)
             if d.max() > 0.0:
                 n_low += 1
                 j = int(np.argmax(d))
@@ -138,6 +148,11 @@ def rung(ik: WaypointIK, hole: int, p: np.ndarray, normal: np.ndarray, settings:
 def _natural(hole_id: str) -> tuple[object, ...]:
     """Sort key of a hole id: its digit runs as numbers (R2 before R10)."""
     return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", hole_id))
+
+
+def _depth(problem: Problem) -> float:
+    """From a hole's approach point down to its stroke's bottom [mm]."""
+    return problem.workcell.process.clearance + problem.workcell.process.drill_depth
 
 
 def _approach_points(problem: Problem) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -171,7 +186,8 @@ def ladder_rungs(problem: Problem, ik: WaypointIK, path_settings: PathSettings,
     for i, (p, n) in enumerate(_approach_points(problem)):
         if only is not None and i not in only:
             continue
-        r = rung(ik, i, p, n, settings)
+        ends = i == 0 or i == len(problem.job.holes) - 1
+        r = rung(ik, i, p, n, settings, _depth(problem), path_settings.waypoints.lift if ends else 0.0)
         if len(r.q) == 0 and poses is not None:
             # Seeded by the hole's id, not its place in the order: check and plan find the same.
             seed = path_settings.seed + zlib.crc32(problem.job.holes[i].id.encode())
@@ -236,31 +252,39 @@ def seed_cost(Q: np.ndarray, wps: Waypoints, home: np.ndarray, v_max: np.ndarray
     return float(steps + ends)
 
 
-def ladder_seed(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: PathSettings,
-                settings: LadderSettings = LadderSettings()) -> tuple[Seed, list[Rung]]:
-    """The ladder's start for the NLP (module docstring).
+def choose(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: PathSettings,
+           settings: LadderSettings = LadderSettings(), free: bool = False
+           ) -> tuple[list[np.ndarray], list[Rung], float, int]:
+    """The ladder's configuration per hole (the DP's shortest path), the rungs, the path's cost [s]
+    and its edges beyond eta; ``free``: the transfers' waypoints follow the joint distance
+    (:mod:`coordplan.manipulator.transfers`), so no edge is beyond them.
 
     Raises:
         InfeasibleError: a hole with no candidate (:func:`hole_refusals`).
     """
-    t0 = time.perf_counter()
     rungs = ladder_rungs(problem, ik, path_settings, settings)
     hole_refusals(problem, rungs, settings)
     robot = ik.robot
     home, v_max = np.array(robot.home), np.array(robot.velocity)
-    eta = path_settings.eta
     transfers = [s for s in wps.segments if s.kind == SegmentKind.TRANSFER and 0 <= s.hole < len(rungs) - 1]
     steps = {s.hole: len(segment_waypoints(wps, s)) - 1 for s in transfers}
-    limits = [settings.step_fraction * eta * steps.get(i, 1) for i in range(len(rungs) - 1)]
+    limits = [math.inf if free else settings.step_fraction * path_settings.eta * steps.get(i, 1)
+              for i in range(len(rungs) - 1)]
     picks, cost, bad = shortest_path(rungs, home, v_max, limits)
-    chosen = [r.q[k] for r, k in zip(rungs, picks)]
-    # The guess of every waypoint: its hole's chosen configuration; transfers the blend of their ends'.
+    return [r.q[k] for r, k in zip(rungs, picks)], rungs, cost, bad
+
+
+def solve_from(wps: Waypoints, ik: WaypointIK, path_settings: PathSettings, chosen: list[np.ndarray],
+               free: frozenset[int] = frozenset()) -> tuple[np.ndarray, list[int]]:
+    """Every waypoint's configuration from the chosen ones (damped least squares from its hole's
+    choice; a transfer's from the straight joint-space blend of its ends'); a ``free`` waypoint
+    (no TCP target) is the blend itself. Returns Q and the unconverged waypoints."""
+    n = len(chosen)
     guess = np.zeros((wps.count, 6))
     for w in range(wps.count):
-        h = int(wps.holes[w])
-        guess[w] = chosen[max(h, 0)]
+        guess[w] = chosen[max(int(wps.holes[w]), 0)]
     for s in wps.segments:
-        if s.kind != SegmentKind.TRANSFER or not (0 <= s.hole < len(rungs) - 1):
+        if s.kind != SegmentKind.TRANSFER or not (0 <= s.hole < n - 1):
             continue
         idx = segment_waypoints(wps, s)
         for k, w in enumerate(idx):
@@ -269,26 +293,48 @@ def ladder_seed(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings:
     Q = np.zeros((wps.count, 6))
     failed: list[int] = []
     for w in range(wps.count):
+        if w in free:
+            Q[w] = guess[w]
+            continue
         target = target_for(wps, w, path_settings, seeding=True)
         q_prev = Q[wps.prev[w]] if wps.prev[w] >= 0 else guess[w]
         tries = [ik.solve(target, guess[w])]
-        if wps.prev[w] >= 0:
+        if wps.prev[w] >= 0 and wps.prev[w] not in free:
             tries.append(ik.solve(target, q_prev))
         if wps.kinds[w] == Kind.TRANSFER:
             tries += [ik.solve(target_for(wps, w, path_settings), t.q) for t in tries if not t.converged]
         good = [t for t in tries if t.converged]
         best = min(good or tries, key=lambda t: float(np.abs(ik.unwrap_near(t.q, q_prev) - q_prev).max()))
         Q[w] = ik.unwrap_near(best.q, q_prev)
-        if not best.converged or (wps.prev[w] >= 0 and float(np.abs(Q[w] - q_prev).max()) > SEED_JUMP_ETA * eta):
+        jump = wps.prev[w] >= 0 and wps.prev[w] not in free and \
+            float(np.abs(Q[w] - q_prev).max()) > SEED_JUMP_ETA * path_settings.eta
+        if not best.converged or jump:
             failed.append(w)
+    return Q, failed
+
+
+def ladder_seed(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: PathSettings,
+                settings: LadderSettings = LadderSettings()) -> tuple[Seed, list[Rung]]:
+    """The ladder's start for the NLP (module docstring).
+
+    Raises:
+        InfeasibleError: a hole with no candidate (:func:`hole_refusals`).
+    """
+    t0 = time.perf_counter()
+    chosen, rungs, cost, bad = choose(problem, wps, ik, path_settings, settings)
+    Q, failed = solve_from(wps, ik, path_settings, chosen)
+    return Seed(Q, describe(rungs, settings, cost, bad, failed), tuple(failed), time.perf_counter() - t0), rungs
+
+
+def describe(rungs: list[Rung], settings: LadderSettings, cost: float, bad: int, failed: list[int]) -> str:
+    """The start's method line for the report."""
     n_cand = sum(len(r.q) for r in rungs)
     fallback = sum(1 for r in rungs if r.fallback)
-    method = (f"ladder graph: {n_cand} screened configurations over {len(rungs)} holes ({settings.rolls} rolls "
-              f"about the drill axis x every IK branch{f', {fallback} from random pose starts' if fallback else ''}), "
-              f"shortest path {cost:.2f} s at the speed limits"
-              f"{f', {bad} edges beyond eta' if bad else ''}"
-              f"{f', {len(failed)} waypoints unconverged' if failed else ''}, waypoints solved from it")
-    return Seed(Q, method, tuple(failed), time.perf_counter() - t0), rungs
+    return (f"ladder graph: {n_cand} screened configurations over {len(rungs)} holes ({settings.rolls} rolls "
+            f"about the drill axis x every IK branch{f', {fallback} from random pose starts' if fallback else ''}), "
+            f"shortest path {cost:.2f} s at the speed limits"
+            f"{f', {bad} edges beyond eta' if bad else ''}"
+            f"{f', {len(failed)} waypoints unconverged' if failed else ''}, waypoints solved from it")
 
 
 def pick_start(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: PathSettings,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -40,12 +41,15 @@ def path_floor(problem: Problem, settings: PathSettings) -> Floor:
                  wrist_bend_limit(problem.workcell.robot.chain, own))
 
 
-def solve_path(problem: Problem, settings: PathSettings = PathSettings()) -> PathResult:
+def solve_path(problem: Problem, settings: PathSettings = PathSettings(), free_transfers: bool = False) -> PathResult:
     """Solve the whole-path NLP for ``problem`` and check the result; add the home moves.
 
     The start: chained IK along the drill path (lift point to lift point, every body clear of the
     sheet); the NLP plans the whole drill path in one solve; the joint-space moves from home and
     back (:mod:`coordplan.manipulator.home`) join its ends.
+
+    ``free_transfers`` (fast mode): when no start gives a valid path, the path is planned again
+    with joint-space transfers between holes (:mod:`coordplan.manipulator.transfers`).
 
     Returns:
         A PathResult whose status is OPTIMAL/FEASIBLE only when every check passed.
@@ -104,6 +108,18 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings()) -> Pat
             break
         restarts += 1
         seed = nxt
+    free: tuple[int, ...] = ()
+    if fails and free_transfers:  # issue 28, item 3: the transfers in joint space (a hole's refusal propagates)
+        from coordplan.manipulator.transfers import solve_free_transfers
+
+        alt = solve_free_transfers(problem, settings, ik, floor)
+        seed_time += alt.seed.time
+        solve_time += alt.solve_time
+        if not alt.fails:
+            wps, Q, sol, stats, checks, fails, free = (alt.waypoints, alt.q, alt.sol, alt.stats, alt.checks, alt.fails,
+                                                       alt.free_holes)
+            seed = dataclasses.replace(alt.seed, method=alt.seed.method + f" (the line-following NLP failed: "
+                                                                          f"{'; '.join(first[4]) if first else ''})")
     home_in: tuple[JointMove, ...] = ()
     home_out: tuple[JointMove, ...] = ()
     if not fails:
@@ -141,6 +157,7 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings()) -> Pat
         home_in=home_in,
         home_out=home_out,
         transfer_cone=settings.transfer_cone,
+        free_transfers=free,
     )
     log.info("whole-path NLP: %s in %d iterations, %.3f s", ipopt_status, result.iterations, solve_time)
     if not status.ok:

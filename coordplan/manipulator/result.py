@@ -95,6 +95,8 @@ class PathResult:
     home_in: tuple[JointMove, ...] = ()
     home_out: tuple[JointMove, ...] = ()
     transfer_cone: float = 0.0
+    #: Holes whose transfer to the next hole is a joint-space move (no TCP line; issue 28, item 3).
+    free_transfers: tuple[int, ...] = ()
 
     @property
     def total_time(self) -> float:
@@ -124,6 +126,7 @@ class PathResult:
             "clearance_offset_mm": self.clearance_offset,
             "worst_clearance_body": c.worst_clearance_body,
             "seed_method": self.seed_method,
+            "free_transfers": len(self.free_transfers),
             "messages": list(self.messages),
             "per_waypoint": {
                 "residual_mm": list(c.residuals), "axis_error_rad": list(c.axis_errors),

@@ -161,8 +161,11 @@ def _over_surface(points: np.ndarray, a: np.ndarray, b: np.ndarray, surface: Pol
     return out
 
 
-def build_waypoints(problem: Problem, settings: WaypointSettings = WaypointSettings()) -> Waypoints:
-    """Sample the drill path of ``problem`` (see the module docstring)."""
+def build_waypoints(problem: Problem, settings: WaypointSettings = WaypointSettings(),
+                    min_points: dict[int, int] | None = None) -> Waypoints:
+    """Sample the drill path of ``problem`` (see the module docstring); ``min_points``: at least
+    that many interior points on the transfer to hole i (a joint-space transfer's waypoints follow
+    its joint distance, manipulator/transfers.py)."""
     proc = problem.workcell.process
     sheet = problem.sheet
     pos: list[np.ndarray] = []
@@ -190,7 +193,10 @@ def build_waypoints(problem: Problem, settings: WaypointSettings = WaypointSetti
         a = surface + proc.clearance * normal
         bottom = surface - proc.drill_depth * normal
         seg_start = last
-        for p in _over_surface(_line(from_p, a, settings.spacing), from_p, a, sheet.surface):
+        spacing = settings.spacing
+        if min_points and min_points.get(i, 0) > 0:
+            spacing = min(spacing, float(np.linalg.norm(a - from_p)) / (min_points[i] + 1) * (1 - 1e-9))
+        for p in _over_surface(_line(from_p, a, spacing), from_p, a, sheet.surface):
             last = add(p, Kind.TRANSFER, i - 1, last)
         w_a = add(a, Kind.APPROACH, i, last)
         segments.append(Segment(SegmentKind.TRANSFER, seg_start, w_a, i - 1, float(np.linalg.norm(a - from_p))))

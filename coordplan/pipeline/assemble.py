@@ -218,7 +218,7 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
     (and the global schedule's diagnostics, when it ran)."""
     t0 = time.perf_counter()
     say("whole-path NLP")
-    path = solve_path(problem, settings.path)
+    path = solve_path(problem, settings.path, free_transfers=settings.mode.value == "fast")  # issue 28, item 3
     times["nlp_s"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     say("timing")

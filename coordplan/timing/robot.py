@@ -208,6 +208,18 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
             timing.segments.append(RobotSegment(SegmentKind.TRANSFER, seg.hole, hole_id, "constant feed", cf.duration,
                                                 cf, jp.q[0], jp.q[-1], 0.0, None, jp.waypoints))
             continue
+        if seg.hole in path.free_transfers:  # issue 28, item 3: a joint-space transfer (no TCP line)
+            t0 = time.perf_counter()
+            mv = ruckig_move(robot, jp.q[0], jp.q[-1], straight=True)
+            timing.ruckig_time += time.perf_counter() - t0
+            qs = mv.sample(_samples(mv.duration, settings.period))[0]
+            piece_f: Any = mv
+            method_f = "ruckig (joint-space transfer)"
+            if not clearance.clear(qs[thinned(qs, check_step)]):
+                piece_f, method_f = toppra(configuration_path(jp.q)), "toppra (joint-space transfer)"
+            timing.segments.append(RobotSegment(SegmentKind.TRANSFER, seg.hole, hole_id, method_f, piece_f.duration,
+                                                piece_f, jp.q[0], jp.q[-1], time.perf_counter() - t0))
+            continue
         t0 = time.perf_counter()
         mv = ruckig_move(robot, jp.q[0], jp.q[-1])
         timing.ruckig_time += time.perf_counter() - t0
