@@ -240,8 +240,8 @@ def retime_segments(robot: Robot, segments: list[Any], period: float, step_perio
                     gridpoints_per_waypoint: int, toppra_fraction: float,
                     settings: RetimeSettings = RetimeSettings()) -> tuple[list[Any], list[str]]:
     """Every robot segment (``timing.robot.RobotSegment``) checked and, where it breaks a limit,
-    timed again (:func:`retime`); returns the segments (a retimed one replaced, its method marked
-    ``, retimed``) and one line per retimed piece for the diagnostics.
+    timed again (:func:`retime`); returns the segments (a retimed one replaced) and one line per
+    retimed piece for the diagnostics.
 
     Raises:
         InfeasibleError: a piece no retiming keeps within the limits.
@@ -255,11 +255,11 @@ def retime_segments(robot: Robot, segments: list[Any], period: float, step_perio
         if r.rounds == 0:
             out.append(seg)
             continue
-        changes: dict[str, Any] = {"piece": r.piece, "duration": float(r.piece.duration),
-                                   "method": f"{seg.method}, retimed"}
+        # The method stays what timed it (a stroke: with ramps now); the diagnostics name the retimed.
+        changes: dict[str, Any] = {"piece": r.piece, "duration": float(r.piece.duration)}
         if r.ramps is not None:
             changes["ramps"] = r.ramps
-            changes["method"] = "constant feed, ramps, retimed"
+            changes["method"] = "constant feed, ramps"
         out.append(dataclasses.replace(seg, **changes))
         lines.append(f"{what}: {r.first.describe()}; timed again in {r.rounds} round(s), "
                      f"{seg.duration:.3f} s -> {r.piece.duration:.3f} s")
