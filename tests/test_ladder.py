@@ -88,5 +88,6 @@ def test_check_and_plan_refuse_an_unreachable_hole_in_the_same_line(unreachable_
     with pytest.raises(InfeasibleError) as by_plan:
         make_plan(unreachable_job)
     line = by_check.value.one_line()
-    assert line.startswith("hole B7: ") and "outside the joint limits" in line
+    # B7's IK branches all lie outside J2/J3's limits: no pose with the drill normal at all.
+    assert line.startswith("hole B7: ") and ("drill cannot be normal" in line or "out of the robot's reach" in line)
     assert by_plan.value.one_line() == line

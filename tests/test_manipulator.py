@@ -101,7 +101,7 @@ def test_hole_out_of_reach_is_named(workcell) -> None:
     pr = Problem(workcell, Job("far", holes, sheet=big))
     with pytest.raises(InfeasibleError) as e:
         solve_path(pr)
-    assert str(e.value).startswith("hole FAR: out of reach") or str(e.value).startswith(
+    assert str(e.value).startswith("hole FAR: out of the robot's reach") or str(e.value).startswith(
         "hole FAR: no collision-free pose: the ")
     assert e.value.culprits == ["FAR"]
 

@@ -177,7 +177,7 @@ def test_infeasible_problem_gives_one_line_and_diagnostics(tmp_path: Path) -> No
     r = _cli("plan", "--workcell", str(wc), "--holes", str(csv), "--out", str(out), "--quiet")
     assert r.returncode == 2
     assert r.stderr.strip() == r.stderr.strip().splitlines()[0]
-    assert "hole FAR: out of reach" in r.stderr
+    assert "hole FAR: out of the robot's reach" in r.stderr  # check's line (issue 28)
     assert (out / "diagnostics.json").exists() and not (out / "plan.json").exists()
     diag = json.loads((out / "diagnostics.json").read_text())
     assert diag["culprits"] == ["FAR"]

@@ -100,7 +100,7 @@ def test_report_of_a_failed_run(tmp_path: Path) -> None:
     assert r.returncode == 2
     page = write_report(out / "diagnostics.json")
     html = page.read_text()
-    assert "could not be planned" in html and "FAR" in html and "out of reach" in html
+    assert "could not be planned" in html and "FAR" in html and "out of the robot" in html
 
 
 def test_report_of_a_hand_broken_plan_lists_its_violations(reports, tmp_path: Path) -> None:

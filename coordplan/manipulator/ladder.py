@@ -164,17 +164,26 @@ def _approach_points(problem: Problem) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def _refusal_line(hole_id: str, r: Rung, p: np.ndarray, rolls: int) -> str:
-    if r.solutions == 0:
-        why = "out of the robot's reach with the drill normal to the sheet"
-    else:
-        parts = [f"{r.out_of_limits} outside the joint limits" if r.out_of_limits else "",
-                 f"{r.wrist_bend} beyond the wrist-bend limit" if r.wrist_bend else "",
-                 (f"{r.too_low} with a body too low (best: the {r.lowest[0]} {r.lowest[1]:.0f} mm above the sheet)"
-                  if r.too_low and r.lowest is not None else "")]
-        why = (f"no arm configuration within the joint limits and the wrist bend and clear of the sheet: "
-               f"{r.solutions} IK solutions over {rolls} rolls about the drill axis, {', '.join(x for x in parts if x)}")
-    return f"hole {hole_id}: {why} (approach point {np.round(p, 3).tolist()} mm)"
+def point_reason(ik: WaypointIK, p: np.ndarray, normal: np.ndarray, seed: int) -> tuple[str, str] | None:
+    """Why no pose puts the drill at ``p`` [mm] along -``normal`` with every body clear (None: one
+    does): the pose solver's best effort names the body that stays too low; failing any solved pose,
+    whether the point is reachable with some other axis. ``(reason, constraint)``."""
+    assert ik.floor is not None
+    poses = PoseSolver(ik.robot, ik.floor, ik.limit_margin)
+    target = IKTarget(p, -normal, 0.0)
+    best = poses.best_effort(target, FALLBACK_STARTS, seed + 1)
+    if best is not None and best.clear:
+        return None
+    if best is not None:
+        d = ik.deficits(best.q)
+        k = int(np.argmax(d))
+        above = ik.floor.offset - float(d[k])
+        body = ik.points[k].body.replace("_", " ")
+        where = f"{-above:.0f} mm below the sheet" if above < 0 else f"only {above:.0f} mm above the sheet"
+        return f"no collision-free pose: the {body} would be {where} (clearance {ik.floor.offset:g} mm)", "clearance"
+    if WaypointIK(ik.robot).multistart(IKTarget(p), FALLBACK_STARTS, seed, 1):
+        return "drill cannot be normal to the sheet there", "drill cannot be normal to the sheet there"
+    return "out of the robot's reach", "out of the robot's reach"
 
 
 def ladder_rungs(problem: Problem, ik: WaypointIK, path_settings: PathSettings,
@@ -189,9 +198,8 @@ def ladder_rungs(problem: Problem, ik: WaypointIK, path_settings: PathSettings,
         ends = i == 0 or i == len(problem.job.holes) - 1
         r = rung(ik, i, p, n, settings, _depth(problem), path_settings.waypoints.lift if ends else 0.0)
         if len(r.q) == 0 and poses is not None:
-            # Seeded by the hole's id, not its place in the order: check and plan find the same.
-            seed = path_settings.seed + zlib.crc32(problem.job.holes[i].id.encode())
-            found = poses.multistart(IKTarget(p, -n, 0.0), FALLBACK_STARTS, seed, stop_after=1)
+            found = poses.multistart(IKTarget(p, -n, 0.0), FALLBACK_STARTS, hole_seed(problem, i, path_settings),
+                                     stop_after=1)
             if found:
                 r = Rung(i, found[0].q.reshape(1, 6), r.solutions, r.out_of_limits, r.wrist_bend, r.too_low,
                          r.lowest, fallback=True)
@@ -199,20 +207,35 @@ def ladder_rungs(problem: Problem, ik: WaypointIK, path_settings: PathSettings,
     return out
 
 
-def hole_refusals(problem: Problem, rungs: list[Rung], settings: LadderSettings = LadderSettings()) -> None:
+def hole_seed(problem: Problem, i: int, path_settings: PathSettings) -> int:
+    """The random starts' seed of hole ``i``: from its id, not its place in the order, so ``check``
+    (the table's order) and ``plan`` (the planned order) draw the same starts."""
+    return path_settings.seed + zlib.crc32(problem.job.holes[i].id.encode())
+
+
+def hole_refusals(problem: Problem, rungs: list[Rung], ik: WaypointIK, path_settings: PathSettings) -> None:
     """Raise InfeasibleError for the holes with no candidate: the first by hole id (natural order,
-    whatever the planned order, so ``check`` and ``plan`` name the same one), the others counted."""
+    whatever the planned order, so ``check`` and ``plan`` name the same one) in the line ``check``
+    has always printed (:func:`point_reason` at its approach point, else its bottom), the others
+    counted."""
     empty = sorted((r for r in rungs if len(r.q) == 0), key=lambda r: _natural(problem.job.holes[r.hole].id))
     if not empty:
         return
-    pts = _approach_points(problem)
-    first = empty[0]
-    hid = problem.job.holes[first.hole].id
-    ids = [problem.job.holes[r.hole].id for r in empty]
-    more = f" (and {len(ids) - 1} more: {', '.join(ids[1:6])})" if len(ids) > 1 else ""
-    line = _refusal_line(hid, first, pts[first.hole][0], settings.rolls) + more
-    constraint = "reach" if first.solutions == 0 else "clearance" if first.too_low else "joint limits"
-    raise InfeasibleError(line, culprits=ids, constraint=constraint)
+    depth = _depth(problem)
+    for r in empty:
+        p, n = _approach_points(problem)[r.hole]
+        seed = hole_seed(problem, r.hole, path_settings)
+        for what, point in (("approach", p), ("bottom", p - depth * n)):
+            why = point_reason(ik, point, n, seed)
+            if why is None:
+                continue
+            ids = [problem.job.holes[x.hole].id for x in empty]
+            more = f" (and {len(ids) - 1} more: {', '.join(ids[1:6])})" if len(ids) > 1 else ""
+            hid = problem.job.holes[r.hole].id
+            raise InfeasibleError(f"hole {hid}: {why[0]} ({what} point {np.round(point, 3).tolist()} mm){more}",
+                                  culprits=ids, constraint=why[1])
+    # Every empty rung's points have a clear pose on their own: the screen's candidates missed them
+    # (a branch change between the approach and the bottom): no refusal here; the NLP decides.
 
 
 def shortest_path(rungs: list[Rung], home: np.ndarray, v_max: np.ndarray, step_limits: list[float]
@@ -263,7 +286,7 @@ def choose(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: Path
         InfeasibleError: a hole with no candidate (:func:`hole_refusals`).
     """
     rungs = ladder_rungs(problem, ik, path_settings, settings)
-    hole_refusals(problem, rungs, settings)
+    hole_refusals(problem, rungs, ik, path_settings)
     robot = ik.robot
     home, v_max = np.array(robot.home), np.array(robot.velocity)
     transfers = [s for s in wps.segments if s.kind == SegmentKind.TRANSFER and 0 <= s.hole < len(rungs) - 1]

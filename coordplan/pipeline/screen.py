@@ -75,9 +75,9 @@ def screen(problem: Problem, settings: FixtureSettings = FixtureSettings(),
         # refused here in the same line; the screen's own line where the ladder finds one.
         from coordplan.manipulator.ladder import hole_refusals, ladder_rungs
 
-        rungs = ladder_rungs(problem, WaypointIK(wc.robot, floor, path_settings.limit_margin), path_settings,
-                             only={i for i, _ in failing})
-        hole_refusals(problem, rungs)
+        lik = WaypointIK(wc.robot, floor, path_settings.limit_margin)
+        hole_refusals(problem, ladder_rungs(problem, lik, path_settings, only={i for i, _ in failing}), lik,
+                      path_settings)
         raise failing[0][1]
     bad = unsupported_holes(problem, lattice_for(wc.bench), settings)
     if bad:
