@@ -200,6 +200,8 @@ def ladder_rungs(problem: Problem, ik: WaypointIK, path_settings: PathSettings,
         if len(r.q) == 0 and poses is not None:
             found = poses.multistart(IKTarget(p, -n, 0.0), FALLBACK_STARTS, hole_seed(problem, i, path_settings),
                                      stop_after=1)
+            # The stroke's bottom must be clear from that pose too (as the sampled candidates' is).
+            found = [f for f in found if poses.solve(IKTarget(p - _depth(problem) * n, -n, 0.0), f.q).clear]
             if found:
                 r = Rung(i, found[0].q.reshape(1, 6), r.solutions, r.out_of_limits, r.wrist_bend, r.too_low,
                          r.lowest, fallback=True)
