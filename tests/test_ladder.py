@@ -21,11 +21,11 @@ BRANCH_TOL_RAD = 1e-6
 
 
 @pytest.fixture(scope="module")
-def robot():  # type: ignore[no-untyped-def]
+def robot():
     return load_workcell(PROBLEMS / "workcell_default.toml").robot
 
 
-def test_closed_form_branches_recover_every_random_configuration(robot) -> None:  # type: ignore[no-untyped-def]
+def test_closed_form_branches_recover_every_random_configuration(robot) -> None:
     rng = np.random.default_rng(28)
     lo, hi = np.array(robot.lower), np.array(robot.upper)
     counts = []
@@ -63,7 +63,7 @@ def test_ladder_shortest_path_is_the_brute_force_optimum() -> None:
 
 
 @pytest.fixture(scope="module")
-def unreachable_job(tmp_path_factory):  # type: ignore[no-untyped-def]
+def unreachable_job(tmp_path_factory):
     """The default cell with its base 400 mm higher: holes near the base are reached, the far edge
     is not (J2/J3 limits)."""
     d = tmp_path_factory.mktemp("high")
@@ -79,7 +79,7 @@ def unreachable_job(tmp_path_factory):  # type: ignore[no-untyped-def]
     return load_problem(d / "job.toml")
 
 
-def test_check_and_plan_refuse_an_unreachable_hole_in_the_same_line(unreachable_job) -> None:  # type: ignore[no-untyped-def]
+def test_check_and_plan_refuse_an_unreachable_hole_in_the_same_line(unreachable_job) -> None:
     from coordplan.pipeline import make_plan
     from coordplan.pipeline.screen import screen
 

@@ -22,11 +22,11 @@ FEED_MM_S = 5.0
 
 
 @pytest.fixture(scope="module")
-def robot():  # type: ignore[no-untyped-def]
+def robot():
     return load_workcell("problems/workcell_default.toml").robot
 
 
-def _stroke(robot, dq_ds: float) -> Chain:  # type: ignore[no-untyped-def]
+def _stroke(robot, dq_ds: float) -> Chain:
     """A 10 mm stroke down and straight back up whose J3 moves ``dq_ds`` rad per mm (no dwell)."""
     q0 = np.array(robot.home, dtype=float)
     s = np.linspace(0.0, 10.0, 5)
@@ -37,7 +37,7 @@ def _stroke(robot, dq_ds: float) -> Chain:  # type: ignore[no-untyped-def]
     return Chain([ConstantFeed(down, FEED_MM_S), ConstantFeed(up, FEED_MM_S)])
 
 
-def _validator_says(robot, piece) -> list:  # type: ignore[no-untyped-def]
+def _validator_says(robot, piece) -> list:
     """The independent validator's acceleration rule on the piece sampled as a plan samples it
     (one segment, at rest 0.5 s before and after)."""
     T = piece.duration
@@ -48,7 +48,7 @@ def _validator_says(robot, piece) -> list:  # type: ignore[no-untyped-def]
     return check_accelerations(plan, t, q)  # type: ignore[arg-type]
 
 
-def test_bottom_reversal_within_the_stroke_ramp_rule_is_caught_and_ramped(robot) -> None:  # type: ignore[no-untyped-def]
+def test_bottom_reversal_within_the_stroke_ramp_rule_is_caught_and_ramped(robot) -> None:
     # J3's reversal at the bottom jumps by 2 * 0.0035 * 5 = 0.035 rad/s: under the 2-period step
     # the stroke-ramp rule lets through (0.042 rad/s), over the one period of the acceleration
     # limit a step inside a segment gets (0.021 rad/s): issue 28's "plan invalid: joint J3".
@@ -67,13 +67,13 @@ def test_bottom_reversal_within_the_stroke_ramp_rule_is_caught_and_ramped(robot)
     assert r.piece.duration > piece.duration
 
 
-def test_a_piece_within_the_limits_is_kept(robot) -> None:  # type: ignore[no-untyped-def]
+def test_a_piece_within_the_limits_is_kept(robot) -> None:
     piece = _stroke(robot, 0.0005)
     r = retime(robot, piece, PERIOD_S, STEP_PERIODS, 4, 0.98, "stroke of hole H1")
     assert r.rounds == 0 and r.piece is piece
 
 
-def test_a_ruckig_move_over_the_limits_is_timed_again_under_tighter_ones(robot) -> None:  # type: ignore[no-untyped-def]
+def test_a_ruckig_move_over_the_limits_is_timed_again_under_tighter_ones(robot) -> None:
     q0 = np.array(robot.home, dtype=float)
     over = 1.3  # a move computed against limits 30 % above the robot's
     inputs = RuckigInputs(tuple(q0), tuple(q0 + np.array([0.8, 0.3, -0.4, 0.5, 0.2, 0.1])),
@@ -89,7 +89,7 @@ def test_a_ruckig_move_over_the_limits_is_timed_again_under_tighter_ones(robot) 
     assert (np.abs(qdd) <= np.array(robot.acceleration) * (1 + 1e-6)).all()
 
 
-def test_a_stroke_no_ramp_can_save_is_refused_naming_it(robot) -> None:  # type: ignore[no-untyped-def]
+def test_a_stroke_no_ramp_can_save_is_refused_naming_it(robot) -> None:
     # J3 at 40 rad/mm x 5 mm/s = 200 rad/s: over its speed limit at the feed itself.
     with pytest.raises(InfeasibleError, match="stroke of hole H9"):
         retime(robot, _stroke(robot, 40.0), PERIOD_S, STEP_PERIODS, 4, 0.98, "stroke of hole H9")
