@@ -115,7 +115,7 @@ def test_refusal_and_crash_are_rows(tmp_path, monkeypatch):
     def boom(*_a, **_k):
         raise ZeroDivisionError("float division by zero\nin the planner")
 
-    monkeypatch.setattr(coordplan.problem, "load_problem", boom)  # the task imports it from the package
+    monkeypatch.setattr(coordplan.problem, "load_job", boom)  # the task imports it from the package
     row = run_job(off, str(tmp_path))
     assert row["status"] == Outcome.CRASHED.value
     assert row["error"] == "ZeroDivisionError: float division by zero in the planner"

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import plans
 import pytest
+import tolerances
 from conftest import JOBS, PROBLEMS, run_cli
 
 from coordplan.errors import PlanFileError
@@ -90,9 +91,12 @@ def test_paper_mode_matches_the_real_planners_span(bundles) -> None:
     # Same travel speed and 3 s per hole, every hole supported, no waits: the span is path / v + 3 s
     # per hole. 50x100 is flat: at most the real 361.425 s; M3 rises 8 mm along its path, which the
     # real planner's clock (x, y run length) ignores: within 0.05 s. The real figure is rounded
-    # to the millisecond: 1 ms slack.
+    # to the millisecond: 1 ms slack. A stroke whose instant reversal at the bottom no joint could
+    # follow is timed again with ramps (timing/retime.py): the real planner's clock has no such
+    # limit, so each one the plan reports may add RAMPED_STROKE_EXTRA_S.
     _, b = bundles[("mrroc_50x100", Mode.PAPER)]
-    assert b.plan.drilling_span_s <= 361.425 + 0.001
+    ramped = sum(1 for r in b.plan.diagnostics.timing.retimed_pieces or [] if r.startswith("stroke"))
+    assert b.plan.drilling_span_s <= 361.425 + 0.001 + ramped * tolerances.RAMPED_STROKE_EXTRA_S
     _, b = bundles[("mrroc_m3", Mode.PAPER)]
     assert b.plan.drilling_span_s <= 221.915 + 0.05
 

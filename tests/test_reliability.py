@@ -38,7 +38,7 @@ def _refused(r: subprocess.CompletedProcess[str], command: str) -> str:
 
 
 WORKCELL_CASES = [
-    ("malformed TOML", "pitch_mm = 340.0", "pitch_mm = = 3", "toml: malformed TOML: Invalid value (at line 152, column 12)"),
+    ("malformed TOML", "pitch_mm = 340.0", "pitch_mm = = 3", "toml: malformed TOML: Invalid value (at line 154, column 12)"),
     ("missing field", "pitch_mm = 340.0\n", "", "bench.pitch_mm: missing required field"),
     ("unknown field", "rows = 8", "rows = 8\nrowz = 8", "bench.rowz = 8: unknown field"),
     ("wrong type", "pitch_mm = 340.0", 'pitch_mm = "wide"', "bench.pitch_mm = 'wide': expected a number"),
@@ -230,7 +230,7 @@ def test_ipopt_iteration_limit_is_a_clean_refusal(tmp_path: Path, capsys, monkey
     import coordplan.pipeline.assemble as asm
     from coordplan.manipulator import solve_path as real
 
-    monkeypatch.setattr(asm, "solve_path", lambda pr, s: real(pr, dataclasses.replace(s, max_iter=1)))
+    monkeypatch.setattr(asm, "solve_path", lambda pr, s, **kw: real(pr, dataclasses.replace(s, max_iter=1), **kw))
     code, err, out = _plan_in_process(tmp_path, capsys)
     assert code == 2
     assert "whole-path NLP failed (Maximum_Iterations_Exceeded)" in err

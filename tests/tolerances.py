@@ -74,3 +74,7 @@ PLATE_SCHUR_REL = 1e-8
 #: linear model against the exact small-load answer (second order in the load: 1e-4 relative at
 #: 1 N on ~1e-3 mm).
 COMPLIANCE_FD_REL = 1e-3
+#: What one stroke timed again with ramps (timing/retime.py: a joint that would reverse
+#: instantly at the stroke's bottom, beyond its acceleration limit) may add over the paper's
+#: instant reversal [s] (measured: mrroc_50x100's H37, 3.000 -> 3.006 s).
+RAMPED_STROKE_EXTRA_S = 0.01

@@ -38,6 +38,8 @@ class NlpDiagnostics(Evidence):
     build_time_s: float | None = None
     seed_time_s: float | None = None
     solve_time_s: float | None = None
+    free_transfers: Annotated[int | None, Field(description="transfers planned in joint space, freed from the "
+                                                             "straight TCP line (issue 28, fast mode)")] = None
 
 
 class TimingChecks(Evidence):
@@ -67,6 +69,9 @@ class TimingDiagnostics(Evidence):
     toppra_time_s: float | None = None
     ruckig_time_s: float | None = None
     feed_check_time_s: float | None = None
+    retimed: Annotated[int | None, Field(description="pieces timed again where they were made because their first "
+                                                      "timing broke a limit (timing/retime.py)")] = None
+    retimed_pieces: Annotated[list[str] | None, Field(description="those pieces, one line each")] = None
 
 
 class PlacementDiagnostics(Evidence):
