@@ -56,16 +56,12 @@ def _corners() -> list[Hole]:
     return [Hole("C1", x0, y0), Hole("C2", x1, y0), Hole("C3", x1, y1), Hole("C4", x0, y1)]
 
 
-#: The planner's own timing refuses the corners in fast mode today (issue 28, item 4: "plan invalid:
-#: t = 6.056 s: J5: acceleration at 1.013 x its limit"); strict, so that the fix shows.
-CORNERS_FAST = pytest.param(Mode.FAST, marks=pytest.mark.xfail(
-    strict=True, reason="issue 28 item 4: a timed piece over J5's acceleration limit is not retimed"))
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("mode", [CORNERS_FAST, Mode.PAPER])
+@pytest.mark.parametrize("mode", [Mode.FAST, Mode.PAPER])
 def test_the_margin_corners_plan(mode):
     # The four corners of the sheet less its margin, the far two where the old base pose had none.
+    # (Fast mode was refused before the retiming of issue 28 item 4: "J5: acceleration at 1.013 x
+    # its limit"; it plans now.)
     _plan_and_validate(_corners(), mode, f"corners-{mode.value}")
 
 
