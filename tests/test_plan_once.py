@@ -13,8 +13,9 @@ from conftest import PROBLEMS
 
 from coordplan.errors import ProblemError
 from coordplan.pipeline import PlanSettings, make_plan
-from coordplan.pipeline.alternatives import ESTIMATE_SLACK, Candidate, Planned, plan_alternatives
+from coordplan.pipeline.alternatives import Candidate, Planned, plan_alternatives
 from coordplan.pipeline.budget import Budget
+from coordplan.pipeline.order import OrderSettings
 from coordplan.problem import load_problem
 from coordplan.problem.job import Order
 from coordplan.timing.settings import Mode, TimingSettings
@@ -51,16 +52,39 @@ def test_an_order_whose_robot_alone_bound_cannot_win_is_not_planned() -> None:
     assert rows[1]["planned"] is False and "cannot be shorter" in rows[1]["why"]
 
 
-def test_an_order_estimated_longer_is_not_planned_and_a_close_one_is() -> None:
-    """Estimates beyond the slack are not planned; one within it is, and kept when its exact plan
-    is shorter; the cheapest estimate is planned first."""
-    far = 100.0 * (1 + ESTIMATE_SLACK) + 0.5
-    close = 100.0 * (1 + ESTIMATE_SLACK / 2)
-    best, rows, calls = _decide(100.0, [("far", far, 50.0, 70.0), ("close", close, 50.0, 97.0)])
-    assert calls == ["close"] and best.sched.makespan == 97.0
+def test_only_an_order_estimated_shorter_by_the_gain_is_planned() -> None:
+    """An estimate less than min_plan_gain (1 %) below the best plan is not planned, nor one
+    estimated longer; one estimated shorter by more is, and kept when its exact plan is shorter;
+    the cheapest estimate is planned first."""
+    gain = OrderSettings().min_plan_gain
+    close = 100.0 * (1 - gain / 2)  # shorter, but by less than the gain
+    longer = 100.5
+    shorter = 100.0 * (1 - 2 * gain)
+    best, rows, calls = _decide(100.0, [("close", close, 50.0, 70.0), ("longer", longer, 50.0, 60.0),
+                                        ("shorter", shorter, 50.0, 97.0)])
+    assert calls == ["shorter"] and best.sched.makespan == 97.0
     by = {r["order"]: r for r in rows}
-    assert by["close"]["planned"] and by["close"]["makespan_s"] == 97.0
-    assert not by["far"]["planned"] and "estimated" in by["far"]["why"]
+    assert by["shorter"]["planned"] and by["shorter"]["makespan_s"] == 97.0
+    assert not by["close"]["planned"] and "not 1% shorter" in by["close"]["why"]
+    assert not by["longer"]["planned"] and "estimated" in by["longer"]["why"]
+
+
+def test_a_negative_gain_plans_an_order_estimated_longer() -> None:
+    """min_plan_gain -0.02 (the rule before issue 27's second pass): an order estimated 1 % longer
+    is planned; a gain outside (-1, 1) is refused by name."""
+    best, _rows, calls = _decide(100.0, [("longer", 101.0, 50.0, 99.0)])
+    assert calls == []
+    exact = {"longer": 99.0}
+    first = _planned(100.0, "tour")
+    cs = [Candidate("longer", SimpleNamespace(name="longer", result="longer"), 101.0, 50.0)]  # type: ignore[arg-type]
+    def plan_stages(ordering: Any) -> Any:
+        return _planned(exact[ordering.name], ordering.name)
+
+    best, _rows = plan_alternatives(first, "tour", cs, plan_stages, Budget(None), 1.0, lambda _m: None,
+                                    min_gain=-0.02)
+    assert best.sched.makespan == 99.0
+    with pytest.raises(ProblemError, match="ordering.min_plan_gain"):
+        OrderSettings(min_plan_gain=1.5)
 
 
 def test_an_order_without_an_estimate_is_planned_when_its_bound_allows() -> None:

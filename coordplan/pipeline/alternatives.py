@@ -11,10 +11,13 @@ planned only when it can still win:
   makespan so far: an order whose robot alone needs longer cannot be shorter. (A bound for that
   order's plan where it drills each hole in the first plan's configurations and strokes; its own
   NLP may choose others, so it is a bound on this evidence, not a proof);
-* its **estimate**, the joint fixture model's makespan of that order (the search's), scaled by
-  the first plan's exact / estimated makespan ratio, must be below the best exact makespan so far
-  times ``1 + ESTIMATE_SLACK`` (the estimate is not a bound: the slack keeps an order whose
-  estimate is close);
+* its **estimate**, the joint fixture model's makespan of that order (the search's; where the
+  search did not run, the table's order is estimated by the model's forward pass alone), scaled
+  by the first plan's exact / estimated makespan ratio, must be at least
+  ``OrderSettings.min_plan_gain`` (1 %) below the best exact makespan so far: an exact plan costs
+  as much as the first one, and a smaller predicted gain is within the estimate's own error
+  (issue 27; before, orders estimated up to 2 % *longer* were planned too: on two seeded 25-hole
+  jobs that cost a second exact plan each, for -0.26 % and +0.40 %);
 * what is left of the time limit covers one more plan (the first plan's stage time).
 
 The orders are taken cheapest estimate first; the plan keeps the shortest exact plan, and
@@ -48,10 +51,6 @@ if TYPE_CHECKING:
     from coordplan.sequence import CostMatrix
     from coordplan.timing import RobotTiming
 
-#: An order whose calibrated estimate is at most this share above the best exact makespan so far
-#: is still planned [-] (assumption: the estimates of the reference and random jobs were within
-#: 1.5 % of their exact plans after the first plan's calibration, docs/speed.md).
-ESTIMATE_SLACK = 0.02
 #: Makespans closer than this are equal (the LP's round-off, as pipeline/assemble.py) [s].
 ROUND_OFF_S = 1e-6
 
@@ -115,10 +114,12 @@ def _r(x: float) -> float:
 
 def plan_alternatives(first: Planned, first_name: str, candidates: list[Candidate],
                       plan_stages: Callable[[Ordering], Planned], budget: Budget, plan_cost_s: float,
-                      say: Callable[[str], None]) -> tuple[Planned, list[dict[str, Any]]]:
+                      say: Callable[[str], None], min_gain: float = 0.01) -> tuple[Planned, list[dict[str, Any]]]:
     """Plan exactly those ``candidates`` that can still win (module docstring).
 
     Args:
+        min_gain: An order with an estimate is planned only when it is at least this share below
+            the best exact makespan [-] (OrderSettings.min_plan_gain).
         first: The first order's plan.
         first_name: How the plan file names its order.
         candidates: The other orders, with estimates and bounds.
@@ -142,8 +143,8 @@ def plan_alternatives(first: Planned, first_name: str, candidates: list[Candidat
             row["why"] = (f"cannot be shorter: the robot alone needs {c.bound_s:.2f} s in this order (on the first "
                           f"plan's approach configurations and strokes), the best plan {incumbent:.2f} s")
             continue
-        if c.estimate_s is not None and c.estimate_s >= incumbent * (1 + ESTIMATE_SLACK):
-            row["why"] = (f"estimated {c.estimate_s:.2f} s, over {1 + ESTIMATE_SLACK:g} x the best plan's "
+        if c.estimate_s is not None and c.estimate_s > incumbent * (1 - min_gain):
+            row["why"] = (f"estimated {c.estimate_s:.2f} s, not {min_gain:.0%} shorter than the best plan's "
                           f"{incumbent:.2f} s")
             continue
         if not budget.allows(plan_cost_s):
@@ -213,6 +214,35 @@ def fixture_search(problem: Problem, settings: PlanSettings, first: Planned, bud
     return info, Ordering(in_order(problem, best), best, result, ordering.costs, ordering.file_cost, ordering.time), found
 
 
+def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, candidates: list[Candidate]) -> None:
+    """Where the order search did not estimate the hole table's order: its estimate by the joint
+    model's forward pass (pipeline/fixture_order.py), calibrated by the first order's forward pass
+    on the first plan's own supports, set on its candidate in ``candidates`` (when its bound lets
+    it win at all; a few tenths of a second against one more exact plan)."""
+    from coordplan.errors import CoordplanError
+    from coordplan.pipeline.fixture_order import estimate, plan_goals, robot_times
+    from coordplan.schedule.joint import JointSettings
+    from coordplan.schedule.joint_data import JointMemo
+
+    table = tuple(range(len(problem.job.holes)))
+    k = next((k for k, c in enumerate(candidates) if c.ordering.order == table and c.estimate_s is None), None)
+    if k is None or candidates[k].bound_s >= first.sched.makespan - ROUND_OFF_S:
+        return
+    ordering = first.ordering
+    segs = [RobotSeg(s.kind, s.hole, s.duration) for s in first.timing.segments]
+    fs, js, memo = settings.ordering.fixture_search, JointSettings(), JointMemo()
+    try:
+        stroke, arcs = robot_times(ordering.order, segs, ordering.costs)
+        e0 = estimate(problem, ordering.order, stroke, arcs, settings.fixture, fs, js,
+                      plan_goals(ordering.problem, first.fixture), memo, solve=False)
+        et = estimate(problem, table, stroke, arcs, settings.fixture, fs, js, e0.goals, memo, solve=False)
+    except CoordplanError:
+        return  # no estimate: the bound alone decides, as before
+    if e0.makespan_s and et.makespan_s is not None:
+        candidates[k] = dataclasses.replace(candidates[k],
+                                            estimate_s=et.makespan_s * first.sched.makespan / e0.makespan_s)
+
+
 def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first_name: str, budget: Budget,
                  say: Callable[[str], None], times: dict[str, float], plan_stages: Callable[[Ordering], Planned]
                  ) -> tuple[Planned, list[dict[str, Any]] | None, dict[str, Any] | None]:
@@ -264,7 +294,10 @@ def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first
                                       else _r(found.start.makespan_s), "ratio": _r(ratio)}
     if not candidates:
         return first, None, search_info
-    best, rows = plan_alternatives(first, first_name, candidates, plan_stages, budget, plan_cost, say)
+    if (found is None or found.table is None) and budget.allows(plan_cost):  # (no plan fits: no estimate needed)
+        estimate_table(problem, settings, first, candidates)
+    best, rows = plan_alternatives(first, first_name, candidates, plan_stages, budget, plan_cost, say,
+                                   settings.ordering.min_plan_gain)
     if search_info is not None and searched is not None:
         search_info["kept"] = best.ordering.order == searched.order
     for row in rows:
@@ -273,5 +306,5 @@ def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first
     return best, rows, search_info
 
 
-__all__ = ["ESTIMATE_SLACK", "Candidate", "Planned", "fixture_search", "joint_bound_costs", "other_orders",
-           "plan_alternatives", "robot_alone_bound"]
+__all__ = ["Candidate", "Planned", "fixture_search", "joint_bound_costs", "other_orders",
+           "estimate_table", "plan_alternatives", "robot_alone_bound"]

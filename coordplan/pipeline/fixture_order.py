@@ -10,18 +10,30 @@ orders by the global fixture schedule's model (schedule/joint.py):
   as planned (a stroke does not depend on the order), each transfer the planned one where the plan
   has that arc, else the order's transfer-cost matrix scaled by the planned / matrix ratio over
   the plan's own arcs;
-* the support placement of that order (the placement program, as the plan runs it), then one
-  CP-SAT model over every support (agents in turn; :func:`solve_makespan`), hinted with the
-  incumbent's head and base pose of each support that holds the same holes. Its makespan is the
-  estimate (a relaxation of the LP's for the goals it chooses, as in the global schedule).
+* the support placement of that order (the placement program, as the plan runs it), then the
+  model over every support (agents in turn), started from the incumbent's head and base pose of
+  each support that holds the same holes (a beam search where that start breaks a pin rule).
+  The **forward pass** of that start (:func:`forward_makespan`, the earliest times of one
+  candidate per support) is the order's estimate during the search; **CP-SAT**
+  (:func:`solve_makespan`, from the same start, so never worse) solves the tour's model and, after
+  each local search, the ``finalists`` orders whose forward pass is within ``finalist_share`` of
+  the best estimate. Either is a makespan of the model (a relaxation of the LP's for the goals
+  chosen, as in the global schedule).
+
+Why two tiers (issue 27): in 1 deterministic second CP-SAT returned its start unchanged on all 30
+orders of a 25-hole random job and on 29 of 30 of paper_sparse's shuffled copy; the one it lowered
+(50.0 -> 44.9 s, the order the search kept) had a forward pass equal to the incumbent's, so it is
+a finalist. CP-SAT and its model's build were 55 % of an estimate's time.
 
 The search: the tour, then the table's order and both reversed; then first-improvement local
 search over 2-opt reversals and Or-opt moves (a run of 1 to ``max_run`` holes moved elsewhere),
 tried in order of the robot's estimated tour time (cheapest first, ties by the move), an order
 taken when its estimate is at least ``min_gain_s`` shorter. It stops at a local optimum or after
-``max_estimates`` estimates. CP-SAT runs on one worker with a fixed seed and a deterministic
-limit, so the same input gives the same order. pipeline/assemble.py then plans the best order exactly
-and keeps the shortest real plan.
+``max_estimates`` estimates; then the finalists, and when CP-SAT lowers one below the incumbent,
+the local search goes on from it while estimates are left. CP-SAT runs on one worker with a fixed
+seed and a deterministic limit, so the same input gives the same order. pipeline/assemble.py then
+plans the best order exactly when its estimate says it is shorter (pipeline/alternatives.py) and
+keeps the shortest real plan.
 """
 
 from __future__ import annotations
@@ -42,7 +54,7 @@ from coordplan.fixture.settings import FixtureSettings
 from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.pipeline.order import FixtureSearchSettings, in_order
 from coordplan.problem.job import Problem
-from coordplan.schedule.joint import JointSettings, candidate_index, joint_data, solve_makespan
+from coordplan.schedule.joint import JointSettings, candidate_index, forward_makespan, joint_data, solve_makespan
 from coordplan.schedule.joint_data import JointMemo
 from coordplan.schedule.timeplan import RobotSeg
 from coordplan.sequence import CostMatrix
@@ -50,6 +62,8 @@ from coordplan.sequence import CostMatrix
 #: Estimates scored side by side in the local search [-] (assumption: the machine's 2 cores;
 #: CP-SAT runs on one worker per estimate and frees the GIL while it solves).
 ESTIMATES_AT_ONCE = 2
+#: An estimate's status when it is the start's forward pass alone (no CP-SAT).
+FORWARD = "forward pass"
 
 
 @dataclass(frozen=True)
@@ -85,6 +99,7 @@ class FixtureSearch:
         time_s: Wall time of the search [s].
         table: The estimate of the hole table's order (None: not estimated, the time limit came
             first).
+        solved: Orders CP-SAT solved (the start and the finalists) [-].
     """
 
     start: Estimate
@@ -95,6 +110,7 @@ class FixtureSearch:
     trace: tuple[tuple[str, float, int], ...]
     time_s: float
     table: Estimate | None = None
+    solved: int = 0
 
     def summary(self, ids: Sequence[str], settings: FixtureSearchSettings) -> dict[str, Any]:
         """The plan's ``diagnostics.order.fixture_search`` block (times rounded to 1e-9 s)."""
@@ -102,16 +118,19 @@ class FixtureSearch:
             return None if x is None else round(float(x), 9)
 
         return {"method": ("first-improvement 2-opt and Or-opt local search from the tour, scored by the "
-                           "global fixture schedule's CP-SAT model (agents in turn) on the plan's stroke and "
-                           "transfer times"),
+                           "global fixture schedule's model (agents in turn) on the plan's stroke and transfer "
+                           "times: a forward pass from the incumbent's supports for every order, CP-SAT for the "
+                           "tour and for the orders whose forward pass is close to the best"),
                 "start_order": [ids[i] for i in self.start.order], "start_estimate_s": r(self.start.makespan_s),
                 "best_order": [ids[i] for i in self.best.order], "best_estimate_s": r(self.best.makespan_s),
                 "best_model_bound_s": r(self.best.bound_s), "best_status": self.best.status,
                 "table_order_estimate_s": r(self.table.makespan_s) if self.table is not None else None,
-                "orders_scored": self.scored, "improvements": self.improvements, "stopped": self.stopped,
+                "orders_scored": self.scored, "orders_solved_by_cp_sat": self.solved,
+                "improvements": self.improvements, "stopped": self.stopped,
                 "taken": [{"move": how, "estimate_s": r(v), "orders_scored": k} for how, v, k in self.trace],
                 "limits": {"max_estimates": settings.max_estimates,
-                           "deterministic_time": settings.deterministic_time, "min_gain_s": settings.min_gain_s},
+                           "deterministic_time": settings.deterministic_time, "min_gain_s": settings.min_gain_s,
+                           "finalists": settings.finalists, "finalist_share": settings.finalist_share},
                 "search_time_s": self.time_s}
 
 
@@ -165,10 +184,11 @@ def robot_segments(order: Sequence[int], stroke: np.ndarray, arcs: np.ndarray) -
 def estimate(problem: Problem, order: tuple[int, ...], stroke: np.ndarray, arcs: np.ndarray,
              fixture: FixtureSettings, settings: FixtureSearchSettings, js: JointSettings,
              hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None,
-             memo: JointMemo | None = None) -> Estimate:
+             memo: JointMemo | None = None, solve: bool = True) -> Estimate:
     """The joint model's makespan of ``order`` (module docstring); ``hint``: the incumbent's
     (head, pose) by the holes a support holds; ``memo``: the per-candidate data of earlier
-    estimates of the same job (schedule/joint_data.py)."""
+    estimates of the same job (schedule/joint_data.py); ``solve``: CP-SAT from the start (else
+    the start's forward pass alone, status ``forward pass``: an upper bound of the solved one)."""
     p = in_order(problem, order)
     try:
         placement = place_supports(p, fixture)
@@ -184,12 +204,17 @@ def estimate(problem: Problem, order: tuple[int, ...], stroke: np.ndarray, arcs:
             want = hint.get(key)
             k = candidate_index(cands, want[0], want[1]) if want is not None else None
             h0.append(-1 if k is None else k)
-    status, choice, value, bound = solve_makespan(data, h0, js, settings.deterministic_time, settings.start_width)
+    if solve:
+        status, choice, value, bound = solve_makespan(data, h0, js, settings.deterministic_time, settings.start_width)
+        how = status.value
+    else:
+        status, choice, value = forward_makespan(data, h0, settings.start_width)
+        bound, how = None, FORWARD
     if value is None:
-        return Estimate(order, None, None, f"no schedule (CP-SAT: {status.value})", {})
+        return Estimate(order, None, None, f"no schedule ({'CP-SAT' if solve else FORWARD}: {status.value})", {})
     goals = {key: ((float(data.cands[m][k].head[0]), float(data.cands[m][k].head[1])), int(data.cands[m][k].pose))
              for m, (key, k) in enumerate(zip(keys, choice))}
-    return Estimate(order, value, bound, status.value, goals)
+    return Estimate(order, value, bound, how, goals)
 
 
 def neighbours(order: tuple[int, ...], arcs: np.ndarray, max_run: int) -> list[tuple[str, tuple[int, ...]]]:
@@ -251,7 +276,8 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
     """
     t0 = time.perf_counter()
     stroke, arcs = robot_times(planned, segments, costs)
-    scored: dict[tuple[int, ...], Estimate] = {}
+    scored: dict[tuple[int, ...], Estimate] = {}  # every order estimated, by its forward pass (the start: CP-SAT)
+    solved: dict[tuple[int, ...], Estimate] = {}  # the orders CP-SAT solved
     memo = JointMemo()  # every estimate's supports' candidates, kept across the orders (issue 27)
 
     batch_s: list[float] = []  # wall time of each batch of estimates side by side [s]
@@ -262,74 +288,102 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         each = max(batch_s) if batch_s else (time.perf_counter() - t0) / max(len(scored), 1)
         return time.perf_counter() + each > deadline
 
-    def score(order: tuple[int, ...], hint: Estimate) -> Estimate | None:
-        if order in scored or len(scored) >= settings.max_estimates or out_of_time():
-            return None
-        e = estimate(problem, order, stroke, arcs, fixture, settings, js, hint.goals, memo)
-        scored[order] = e
-        return e
+    def run(orders: list[tuple[int, ...]], hints: list[Estimate], solve: bool) -> list[Estimate]:
+        # Both cores: CP-SAT frees the GIL while it solves, numpy in part. The batch is fixed by the
+        # list's order, and the first improvement in that order is taken, so the result does not
+        # depend on which estimate finishes first.
+        def one(order: tuple[int, ...], h: Estimate) -> Estimate:
+            return estimate(problem, order, stroke, arcs, fixture, settings, js, h.goals, memo, solve)
 
-    def estimate_from(order: tuple[int, ...], hint: Estimate) -> Estimate:
-        return estimate(problem, order, stroke, arcs, fixture, settings, js, hint.goals, memo)
+        tb = time.perf_counter()
+        if len(orders) > 1:
+            with ThreadPoolExecutor(max_workers=len(orders)) as pool:
+                found = list(pool.map(one, orders, hints))
+        else:
+            found = [one(o, h) for o, h in zip(orders, hints)]
+        batch_s.append(time.perf_counter() - tb)
+        return found
 
     def better(e: Estimate | None, than: Estimate) -> bool:
         return e is not None and e.makespan_s is not None and (
             than.makespan_s is None or e.makespan_s < than.makespan_s - settings.min_gain_s)
 
     start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint, memo)
-    scored[planned] = start
+    scored[planned] = solved[planned] = start
     cur = start
     trace: list[tuple[str, float, int]] = []
     table = tuple(range(len(planned)))
     for how, seed in (("the table's order", table), ("the tour reversed", planned[::-1]),
                       ("the table's order reversed", table[::-1])):
-        e = score(seed, cur)
+        if seed in scored or len(scored) >= settings.max_estimates or out_of_time():
+            continue
+        e = run([seed], [cur], False)[0]
+        scored[seed] = e
         if better(e, cur):
-            assert e is not None and e.makespan_s is not None
+            assert e.makespan_s is not None
             cur = e
             trace.append((how, e.makespan_s, len(scored)))
-    table_e = scored.get(table)
     stopped = "estimate limit"
-    while len(scored) < settings.max_estimates:
-        if out_of_time():
-            stopped = "time limit"
-            break
-        todo = [(how, o) for how, o in neighbours(cur.order, arcs, settings.max_run) if o not in scored]
-        taken = False
-        for k in range(0, len(todo), threads):
-            if len(scored) >= settings.max_estimates:
-                break
+    while True:
+        # Local search on forward passes, first improvement.
+        while len(scored) < settings.max_estimates:
             if out_of_time():
                 stopped = "time limit"
                 break
-            batch = todo[k:k + min(threads, settings.max_estimates - len(scored))]
-            # Both cores: CP-SAT frees the GIL while it solves. The batch is fixed by the list's
-            # order, and the first improvement in that order is taken, so the result does not
-            # depend on which estimate finishes first.
-            orders = [o for _how, o in batch]
-            tb = time.perf_counter()
-            if len(orders) > 1:
-                with ThreadPoolExecutor(max_workers=len(orders)) as pool:
-                    found = list(pool.map(estimate_from, orders, [cur] * len(orders)))
+            todo = [(how, o) for how, o in neighbours(cur.order, arcs, settings.max_run) if o not in scored]
+            taken = False
+            for k in range(0, len(todo), threads):
+                if len(scored) >= settings.max_estimates:
+                    break
+                if out_of_time():
+                    stopped = "time limit"
+                    break
+                batch = todo[k:k + min(threads, settings.max_estimates - len(scored))]
+                orders = [o for _how, o in batch]
+                found = run(orders, [cur] * len(orders), False)
+                scored.update(zip(orders, found))
+                for (how, _o), e in zip(batch, found):
+                    if better(e, cur):
+                        assert e.makespan_s is not None
+                        cur = e
+                        trace.append((how, e.makespan_s, len(scored)))
+                        taken = True
+                        break
+                if taken:
+                    break
             else:
-                found = [estimate_from(orders[0], cur)]
-            batch_s.append(time.perf_counter() - tb)
-            scored.update(zip(orders, found))
-            for (how, _o), e in zip(batch, found):
+                stopped = "local optimum"
+                break
+            if not taken and stopped == "time limit":
+                break
+        if stopped == "time limit":
+            break
+        # The finalists: CP-SAT on the orders whose forward pass is close to the best estimate
+        # (it can only lower an estimate), closest first; the best of them is taken.
+        assert cur.makespan_s is not None
+        near = sorted((e.makespan_s, k, o) for k, (o, e) in enumerate(scored.items())
+                      if o not in solved and e.makespan_s is not None
+                      and e.makespan_s <= cur.makespan_s * (1 + settings.finalist_share))[:settings.finalists]
+        improved = False
+        for k in range(0, len(near), threads):
+            if out_of_time():
+                stopped = "time limit"
+                break
+            orders = [o for _v, _k, o in near[k:k + threads]]
+            found = run(orders, [scored[o] for o in orders], True)
+            solved.update(zip(orders, found))
+            for o, e in zip(orders, found):
+                if e.makespan_s is not None:
+                    scored[o] = e
                 if better(e, cur):
                     assert e.makespan_s is not None
                     cur = e
-                    trace.append((how, e.makespan_s, len(scored)))
-                    taken = True
-                    break
-            if taken:
-                break
-        else:
-            stopped = "local optimum"
+                    improved = True
+                    trace.append(("CP-SAT on a close order", e.makespan_s, len(scored)))
+        if not improved or stopped == "time limit" or len(scored) >= settings.max_estimates:
             break
-        if not taken and stopped == "time limit":
-            break
-    return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0, table_e)
+    return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0,
+                         scored.get(table), len(solved))
 
 
 __all__ = ["Estimate", "FixtureSearch", "estimate", "in_order", "neighbours",

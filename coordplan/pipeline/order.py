@@ -11,6 +11,7 @@ rest of the pipeline plans that order as given.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -18,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from coordplan.errors import InfeasibleError
+from coordplan.errors import InfeasibleError, ProblemError
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.problem import checks
 from coordplan.problem.job import Order, Problem
@@ -71,6 +72,13 @@ class FixtureSearchSettings:
             share of the planned makespan [-] (assumption: where the robot sets the cycle, the
             tour already minimises it; measured robot idle: paper_sparse 36-42 %, the other
             reference jobs of the order benchmark 1.3-6.6 %).
+        finalists: Orders CP-SAT solves after each local search on forward passes, those whose
+            forward pass is closest to the best estimate [-] (issue 27; measured: on a 25-hole
+            random job CP-SAT returned its start on all 30 orders in 1 deterministic second, on
+            paper_sparse's shuffled copy it lowered 1 of 30, 50.0 -> 44.9 s, the order the search
+            kept, whose forward pass equalled the incumbent's; 4 is an assumption).
+        finalist_share: An order is a finalist when its forward pass is at most this share above
+            the best estimate [-] (assumption: 1 %, the spread of the 25-hole job's close orders).
     """
 
     max_holes: int = 40
@@ -80,11 +88,14 @@ class FixtureSearchSettings:
     max_run: int = 3
     start_width: int = 8
     min_idle_share: float = 0.1
+    finalists: int = 4
+    finalist_share: float = 0.01
 
     def __post_init__(self) -> None:
-        for name, least in (("max_holes", 0), ("max_estimates", 0), ("max_run", 0), ("start_width", 1)):
+        for name, least in (("max_holes", 0), ("max_estimates", 0), ("max_run", 0), ("start_width", 1),
+                            ("finalists", 0)):
             checks.positive_int(f"fixture_search.{name}", getattr(self, name), least)
-        for name in ("deterministic_time", "min_gain_s", "min_idle_share"):
+        for name in ("deterministic_time", "min_gain_s", "min_idle_share", "finalist_share"):
             checks.non_negative(f"fixture_search.{name}", getattr(self, name))
 
 
@@ -103,12 +114,22 @@ class OrderSettings:
         fixture_search: The fixture-aware order search's bounds (pipeline/fixture_order.py): for
             small jobs where the robot waits for the fixture, orders near the tour are scored by
             the joint fixture model and the best one is planned too.
+        min_plan_gain: Another order (the search's, the table's) is planned exactly only when its
+            calibrated estimate is at least this share shorter than the best exact plan so far
+            [-] (pipeline/alternatives.py; assumption: 1 %, the accuracy of the calibrated
+            estimates, docs/speed.md; a negative value plans orders estimated longer too, as
+            -0.02 did before issue 27's second pass).
     """
 
     sequence: SequenceSettings = dataclasses.field(default_factory=SequenceSettings)
     clusters: bool = True
     compare_table_order_holes: int = 200
     fixture_search: FixtureSearchSettings = dataclasses.field(default_factory=FixtureSearchSettings)
+    min_plan_gain: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.min_plan_gain) and -1.0 < self.min_plan_gain < 1.0):
+            raise ProblemError("ordering.min_plan_gain", self.min_plan_gain, "must be a share between -1 and 1")
 
 
 @dataclass(frozen=True)

@@ -225,6 +225,34 @@ def _solve(md: Any, js: JointSettings, limit: float) -> tuple[Any, Any]:  # (CpS
     return solver, status
 
 
+def first_choice(data: JointData, prefer: list[int] | None, width: int) -> list[int] | None:
+    """The start :func:`solve_makespan` gives CP-SAT: ``prefer`` when it is a legal choice (one
+    candidate per support, pins apart, every move possible), else :func:`start_choice`'s beam."""
+    if prefer is not None and min(prefer, default=-1) >= 0 and evaluate(data, prefer) is not None:
+        return list(prefer)
+    return start_choice(data, prefer, width)
+
+
+def forward_makespan(data: JointData, prefer: list[int] | None, width: int
+                     ) -> tuple[Status, list[int], float | None]:
+    """The model's makespan of :func:`first_choice`'s start, by a forward pass alone (no CP-SAT):
+    the fixture-aware order search's cheap estimate of an order, an upper bound of what
+    :func:`solve_makespan` returns for the same data and start (CP-SAT starts from it and only
+    improves on it).
+
+    Returns:
+        Status (FEASIBLE, or INFEASIBLE when no legal start was found), the choice and the
+        model's makespan [s] (None when infeasible).
+    """
+    if not data.cands or min(len(c) for c in data.cands) == 0:
+        return Status.INFEASIBLE, [], None
+    start = first_choice(data, prefer, width)
+    value = evaluate(data, start) if start is not None else None
+    if start is None or value is None:
+        return Status.INFEASIBLE, [], None
+    return Status.FEASIBLE, start, value * TIME_UNIT_S
+
+
 def solve_makespan(data: JointData, prefer: list[int] | None, js: JointSettings, deterministic_time: float,
                    width: int) -> tuple[Status, list[int], float | None, float | None]:
     """One CP-SAT model over every support of ``data``, the makespan only (no base-step objective,
@@ -249,8 +277,7 @@ def solve_makespan(data: JointData, prefer: list[int] | None, js: JointSettings,
     M = len(data.cands)
     if M == 0 or min(len(c) for c in data.cands) == 0:
         return Status.INFEASIBLE, [], None, None
-    start = (prefer if prefer is not None and min(prefer) >= 0 and evaluate(data, prefer) is not None
-             else start_choice(data, prefer, width))
+    start = first_choice(data, prefer, width)
     md, P, T, _loco = _build(data, 0, M, [], start)
     md.minimize(T)
     solver, st = _solve(md, js, deterministic_time)
@@ -357,5 +384,5 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
                        solve_t, build, counts)
 
 
-__all__ = ["TIME_UNIT_S", "JointData", "JointResult", "JointSettings", "candidate_index", "evaluate", "joint_data",
-           "solve_joint", "solve_makespan", "start_choice"]
+__all__ = ["TIME_UNIT_S", "JointData", "JointResult", "JointSettings", "candidate_index", "evaluate", "first_choice",
+           "forward_makespan", "joint_data", "solve_joint", "solve_makespan", "start_choice"]

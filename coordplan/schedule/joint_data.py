@@ -131,12 +131,15 @@ class JointMemo:
         poses: (head x, head y) -> the qualifying base poses.
         bodies: (pose, head x, y, z, yaw) -> the agent's solids.
         meets: (the two bodies' keys) -> whether they meet.
+        under: (head x, head y, cup yaw) -> the ids of the job's holes within safe_d of the head
+            or under its cup.
     """
 
     cups: dict[tuple[Any, ...], tuple[float, float] | None] = field(default_factory=dict)
     poses: dict[tuple[float, float], list[int]] = field(default_factory=dict)
     bodies: dict[tuple[Any, ...], Pose] = field(default_factory=dict)
     meets: dict[tuple[Any, ...], bool] = field(default_factory=dict)
+    under: dict[tuple[float, float, float], tuple[str, ...]] = field(default_factory=dict)
 
 
 def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResult, settings: FixtureSettings,
@@ -196,20 +199,18 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResu
     steps: dict[int, np.ndarray] = {}
     for m in range(n, len(sups)):
         a, b = cands[m - n], cands[m]
-        M = np.zeros((len(a), len(b)), dtype=np.int64)
-        S = np.zeros((len(a), len(b)), dtype=np.int64)
-        for i, ca in enumerate(a):
-            for j, cb in enumerate(b):
-                if ca.pose == cb.pose:
-                    d = turn_between(lat, lat.triangles[ca.pose], ca.head, cb.head)
-                    M[i, j] = _floor(fixed + (tim.pkm_rotation(d) if d > 1e-9 else 0.0))
-                else:
-                    dd = dist[ca.pose, cb.pose]
-                    if not np.isfinite(dd):
-                        M[i, j] = -1
-                        continue
-                    S[i, j] = _floor(dd)
-                    M[i, j] = _floor(fixed + dd)
+        pa = np.array([c.pose for c in a], dtype=int)
+        pb = np.array([c.pose for c in b], dtype=int)
+        dd = dist[pa[:, None], pb[None, :]] if len(a) and len(b) else np.zeros((len(a), len(b)))
+        reach = np.isfinite(dd)
+        # The same arithmetic as _floor, element by element (one array operation per support).
+        S = np.where(reach, np.floor(np.where(reach, dd, 0.0) / TIME_UNIT_S + 1e-9), 0).astype(np.int64)
+        M = np.where(reach, np.floor((fixed + np.where(reach, dd, 0.0)) / TIME_UNIT_S + 1e-9), -1).astype(np.int64)
+        for i, j in zip(*np.nonzero(pa[:, None] == pb[None, :])):  # the same pose: the PKM turns
+            ca, cb = a[i], b[j]
+            d = turn_between(lat, lat.triangles[ca.pose], ca.head, cb.head)
+            M[i, j] = _floor(fixed + (tim.pkm_rotation(d) if d > 1e-9 else 0.0))
+            S[i, j] = 0
         move[m], steps[m] = M, S
     sep = fx.head_separation(settings.head_separation)
     def body_key(c: Candidate) -> tuple[Any, ...]:
@@ -248,12 +249,17 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResu
     # A head never under a hole being drilled (as the LP: within safe_d, or under the cup).
     under_before: list[list[list[tuple[int, int]]]] = []
     under_after: list[list[list[tuple[int, int]]]] = []
+    index_of = {h.id: i for i, h in enumerate(holes)}
     for m, spec in enumerate(sups):
         ub, ua = [], []
         for c in cands[m]:
-            d = np.linalg.norm(hole_xy - c.head[:2], axis=1)
-            under = distance_to_triangle(hole_xy, corners(c.head[:2], fx.head_side, c.yaw)) < cup_need
-            near = [where[int(h)] for h in np.where((d < wc.process.safe_d) | under)[0] if int(h) not in spec.holes]
+            uk = (float(c.head[0]), float(c.head[1]), float(c.yaw))
+            if uk not in memo.under:
+                d = np.linalg.norm(hole_xy - c.head[:2], axis=1)
+                under = distance_to_triangle(hole_xy, corners(c.head[:2], fx.head_side, c.yaw)) < cup_need
+                memo.under[uk] = tuple(holes[int(h)].id for h in np.where((d < wc.process.safe_d) | under)[0])
+            near_idx = sorted(index_of[i] for i in memo.under[uk])
+            near = [where[h] for h in near_idx if h not in spec.holes]
             ub.append([w for w in near if w[0] < m])
             ua.append([w for w in near if w[0] > m])
         under_before.append(ub)
