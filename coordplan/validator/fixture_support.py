@@ -3,6 +3,8 @@ heads apart, the vacuum cup on the sheet, each stroke supported."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from coordplan.planfile.model import PlanFile, Support
@@ -11,6 +13,10 @@ from coordplan.validator.fixture_common import as_pin, bench_pins, fixture_viola
 from coordplan.validator.geometry import cup_corners, edge_distance, point_in_polygon, triangle_distance
 from coordplan.validator.surface import surface_height
 from coordplan.violation import Violation
+
+#: The broad phases' margin over the exact tests' distances [mm] (assumption: far above round-off;
+#: a pair within it goes on to the exact test, so it changes no verdict, only what is tested).
+BROAD_PHASE_SLACK_MM = 1.0
 
 
 def check_geometry(plan: PlanFile) -> list[Violation]:
@@ -77,11 +83,18 @@ def check_cups(plan: PlanFile) -> list[Violation]:
     side = plan.fixture.head_side_mm
     need = plan.process.hole_diameter_mm / 2.0 + require(plan.collision, "collision").bit_clearance_mm
     holes = {h.id: h for h in plan.holes}
+    ids = list(holes)
+    xy = np.array([holes[i].position[:2] for i in ids], dtype=float).reshape(-1, 2)
+    # Broad phase: the cup lies inside its circumcircle (radius side / sqrt 3), so a hole farther
+    # than that plus ``need`` (and a millimetre for round-off) from the head's centre is clear.
+    reach = side / math.sqrt(3.0) + need + BROAD_PHASE_SLACK_MM
     for s in plan.supports:
         tri = cup_corners(np.asarray(s.head_position), side, s.head_yaw_rad)
         e, r = s.engaged_s, s.released_s
         own = set(s.holes)
-        for hid, h in holes.items():
+        close = np.hypot(xy[:, 0] - s.head_position[0], xy[:, 1] - s.head_position[1]) <= reach
+        for k in np.nonzero(close)[0]:
+            hid, h = ids[int(k)], holes[ids[int(k)]]
             d = triangle_distance(np.asarray(h.position[:2]), tri)
             if d >= need - LENGTH_SLACK_MM:
                 continue
@@ -103,6 +116,7 @@ def check_supports(plan: PlanFile) -> list[Violation]:
     proc, sheet = plan.process, require(plan.sheet, "sheet")
     lo, hi = proc.safe_d_mm, proc.max_support_d_mm
     sups = plan.supports
+    heads = np.array([s.head_position[:2] for s in sups], dtype=float).reshape(-1, 2)
     owner: dict[str, list[Support]] = {}
     for s in sups:
         if not s.engaged_s < s.released_s + TIME_SLACK_S:
@@ -126,7 +140,9 @@ def check_supports(plan: PlanFile) -> list[Violation]:
         if mine and not ok:
             out.append(fixture_violation(t0, f"hole {h.id}", "stroke support", f"no head engaged {lo:g}-{hi:g} mm from it (on the surface) for its "
                           f"whole stroke ({t0:.3f}-{t1:.3f} s)"))
-        for s in sups:
+        near = np.hypot(heads[:, 0] - pos[0], heads[:, 1] - pos[1]) < lo + BROAD_PHASE_SLACK_MM  # broad phase
+        for k in np.nonzero(near)[0]:
+            s = sups[int(k)]
             d = float(np.linalg.norm(np.asarray(s.head_position[:2]) - pos[:2]))
             if d < lo - LENGTH_SLACK_MM and s.engaged_s < t1 and s.released_s > t0:
                 out.append(fixture_violation(t0, f"hole {h.id}", "head under the drill", f"head of support {s.index + 1} is "
