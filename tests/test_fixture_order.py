@@ -87,6 +87,30 @@ def test_search_is_deterministic_and_never_worse_than_its_start() -> None:
     assert a.best.makespan_s <= a.start.makespan_s
 
 
+def test_cp_sat_never_raises_a_forward_estimate() -> None:
+    """The two tiers of an estimate (issue 27): on paper_sparse's shuffled copy, for the tour and
+    its first neighbours, CP-SAT from the same start gives a makespan at most the forward pass's,
+    and the forward pass is the model's makespan of the supports it names."""
+    from coordplan.pipeline.fixture_order import FORWARD, estimate
+    from coordplan.schedule.joint import JointSettings
+    from coordplan.schedule.joint_data import JointMemo
+
+    pr = _shuffled(load_problem(PROBLEMS / "paper_sparse.toml"), 1)
+    ordering = order_problem(dataclasses.replace(pr, job=dataclasses.replace(pr.job, order=Order.OPTIMIZE)),
+                             Mode.FAST)
+    stroke, arcs = np.full(len(pr.job.holes), 3.0), np.array(ordering.costs.times)
+    fs, js, memo, fixture = FixtureSearchSettings(), JointSettings(), JointMemo(), PlanSettings().fixture
+    tour = estimate(pr, ordering.order, stroke, arcs, fixture, fs, js, None, memo, solve=False)
+    assert tour.status == FORWARD and tour.makespan_s is not None and tour.bound_s is None
+    for order in [ordering.order] + [o for _how, o in neighbours(ordering.order, arcs, fs.max_run)[:3]]:
+        fwd = estimate(pr, order, stroke, arcs, fixture, fs, js, tour.goals, memo, solve=False)
+        cp = estimate(pr, order, stroke, arcs, fixture, fs, js, fwd.goals, memo, solve=True)
+        assert fwd.makespan_s is not None and cp.makespan_s is not None
+        assert cp.makespan_s <= fwd.makespan_s + 1e-9
+        again = estimate(pr, order, stroke, arcs, fixture, fs, js, fwd.goals, memo, solve=False)
+        assert again.makespan_s == fwd.makespan_s and again.goals == fwd.goals  # its own supports: the same pass
+
+
 @pytest.mark.slow
 def test_shuffled_paper_sparse_within_target_of_the_table_order_and_deterministic(tmp_path: Path) -> None:
     """Issue 15's target on the job it missed: paper_sparse's seeded shuffled copy (the benchmark's
@@ -114,3 +138,7 @@ def test_robot_bound_job_skips_the_search() -> None:
     o = b.plan.diagnostics.order
     assert o is not None and o.fixture_search is not None
     assert "skipped" in o.fixture_search and "fixture_order_s" not in (b.plan.diagnostics.stage_times_s or {})
+    # The table's order, not scored by a search: estimated by the model's forward pass before any
+    # exact plan of it (issue 27), unless its robot-alone bound already rules it out.
+    table = [c for c in (o.compared or []) if c["order"] == "the hole table's order"]
+    assert table and all(c["estimate_s"] is not None or "cannot be shorter" in c["why"] for c in table)
