@@ -171,9 +171,11 @@ def evaluate_plan(problem: Problem, plan: M.PlanFile, plate: Plate | None = None
             raise InfeasibleError(f"hole {first}: {exc}", [h.id for h in holes], "sheet held against rigid motion") \
                 from None
         g_reac, g_edge = solver.gravity_reactions()
-        responses = solver.points([(float(h.position[0]), float(h.position[1])) for h in holes], force)
-        for hole, resp in zip(holes, responses):
-            figures[hole.id] = _hole_figures(problem, plan, hole, thrusts[hole.id], patches, solver, resp,
+        xys = [(float(h.position[0]), float(h.position[1])) for h in holes]
+        responses = solver.points(xys, force)
+        sags = solver.gravity_many(xys)
+        for hole, resp, sag in zip(holes, responses, sags):
+            figures[hole.id] = _hole_figures(problem, plan, hole, thrusts[hole.id], patches, float(sag), resp,
                                              g_reac, g_edge, t, q, norm_lim, lat_lim)
     out = [figures[h.id] for h in plan.holes]
     sets = {p for p, _ in groups}
@@ -182,13 +184,13 @@ def evaluate_plan(problem: Problem, plan: M.PlanFile, plate: Plate | None = None
 
 
 def _hole_figures(problem: Problem, plan: M.PlanFile, hole: M.HoleResult, thrust: Thrust, patches: tuple[Patch, ...],
-                  solver: PlateSolver, resp: PointResponse, g_reac: dict[int, float], g_edge: float, t: np.ndarray,
+                  sag: float, resp: PointResponse, g_reac: dict[int, float], g_edge: float, t: np.ndarray,
                   q: np.ndarray, norm_lim: float, lat_lim: float) -> HoleFigures:
-    """One hole's figures and violations from its plate response."""
+    """One hole's figures and violations from its plate response; ``sag``: the sheet's sag under
+    its own weight there [mm]."""
     wc = problem.workcell
     ps = wc.physics
     side = wc.fixture.head_side
-    sag = solver.gravity_at((float(hole.position[0]), float(hole.position[1])))
     arm = arm_give(wc.robot.chain, _q_at(t, q, _bottom_time(plan, hole)), ps.arm.joint_stiffness, thrust.force)
     cups = []
     for p in patches:

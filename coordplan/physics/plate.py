@@ -271,6 +271,14 @@ class PlateSolver:
         V, _, _ = self.plate.probes(xy)
         return -float((V @ self.gravity[0])[0])
 
+    def gravity_many(self, xys: Sequence[tuple[float, float]]) -> np.ndarray:
+        """:meth:`gravity_at` at each of ``xys`` [mm] (one probe for all: issue 27, a 1000-hole
+        plan spent 17 s probing one hole at a time)."""
+        if not len(xys):
+            return np.zeros(0)
+        V, _, _ = self.plate.probes_many(xys)
+        return -np.asarray(V @ self.gravity[0], dtype=float).ravel()
+
     def gravity_field(self) -> np.ndarray:
         """The sag at every mesh node [mm] (downward positive; 0 on a held edge)."""
         return self.plate.nodal_values(self.gravity[0])
