@@ -142,3 +142,24 @@ def test_robot_bound_job_skips_the_search() -> None:
     # exact plan of it (issue 27), unless its robot-alone bound already rules it out.
     table = [c for c in (o.compared or []) if c["order"] == "the hole table's order"]
     assert table and all(c["estimate_s"] is not None or "cannot be shorter" in c["why"] for c in table)
+
+
+def test_table_order_wins_where_the_search_does_not_run(tmp_path: Path) -> None:
+    """A 4-hole random job (benchmarks/random_jobs.py, seed 28, r008) where the robot sets the cycle,
+    so the search does not run: its table's order plans 18.65 s against the tour's 19.78 s, and
+    the tour's plan breaks the sheet-deflection tolerance (3.29 mm, more than 2 mm). The table's
+    order must be estimated well enough to be planned: ``optimize`` plans it and keeps it, never
+    longer than ``keep``'s plan of the same table."""
+    job = tmp_path / "r008.toml"
+    job.write_text(f'name = "r008"\nworkcell = "{PROBLEMS / "workcell_default.toml"}"\n' + "".join(
+        f'[[holes]]\nid = "R{k + 1}"\nx_mm = {x}\ny_mm = {y}\n'
+        for k, (x, y) in enumerate([(1778.0, 1488.6), (1164.4, 1084.7), (1198.6, 1424.1), (1487.4, 811.1)])))
+    pr = load_problem(job)
+    fast = TimingSettings(mode=Mode.FAST)
+    opt = make_plan(pr, PlanSettings(timing=fast, order=Order.OPTIMIZE)).plan
+    keep = make_plan(pr, PlanSettings(timing=fast, order=Order.KEEP)).plan
+    assert opt.makespan_s <= keep.makespan_s + 1e-6
+    o = opt.diagnostics.order
+    assert o is not None and o.fixture_search is not None and "skipped" in o.fixture_search
+    table = [c for c in (o.compared or []) if c["order"] == "the hole table's order"]
+    assert table and table[0]["planned"] and table[0]["kept"]

@@ -12,7 +12,7 @@ planned only when it can still win:
   order's plan where it drills each hole in the first plan's configurations and strokes; its own
   NLP may choose others, so it is a bound on this evidence, not a proof);
 * its **estimate**, the joint fixture model's makespan of that order (the search's; where the
-  search did not run, the table's order is estimated by the model's forward pass alone), scaled
+  search did not run, the table's order is estimated by the model solved by CP-SAT), scaled
   by the first plan's exact / estimated makespan ratio, must be at least
   ``OrderSettings.min_plan_gain`` (1 %) below the best exact makespan so far: an exact plan costs
   as much as the first one, and a smaller predicted gain is within the estimate's own error
@@ -216,9 +216,11 @@ def fixture_search(problem: Problem, settings: PlanSettings, first: Planned, bud
 
 def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, candidates: list[Candidate]) -> None:
     """Where the order search did not estimate the hole table's order: its estimate by the joint
-    model's forward pass (pipeline/fixture_order.py), calibrated by the first order's forward pass
-    on the first plan's own supports, set on its candidate in ``candidates`` (when its bound lets
-    it win at all; a few tenths of a second against one more exact plan)."""
+    model solved by CP-SAT (pipeline/fixture_order.py), calibrated by the first order's on the
+    first plan's own supports, set on its candidate in ``candidates`` (when its bound lets it win
+    at all; about two CP-SAT seconds against one more exact plan). Not the forward pass alone: the
+    table's supports hold other holes than the tour's, so the start is a beam search's, and on
+    a 4-hole random job that start put the table's order at 31.0 s where its plan is 18.6 s."""
     from coordplan.errors import CoordplanError
     from coordplan.pipeline.fixture_order import estimate, plan_goals, robot_times
     from coordplan.schedule.joint import JointSettings
@@ -234,8 +236,8 @@ def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, can
     try:
         stroke, arcs = robot_times(ordering.order, segs, ordering.costs)
         e0 = estimate(problem, ordering.order, stroke, arcs, settings.fixture, fs, js,
-                      plan_goals(ordering.problem, first.fixture), memo, solve=False)
-        et = estimate(problem, table, stroke, arcs, settings.fixture, fs, js, e0.goals, memo, solve=False)
+                      plan_goals(ordering.problem, first.fixture), memo)
+        et = estimate(problem, table, stroke, arcs, settings.fixture, fs, js, e0.goals, memo)
     except CoordplanError:
         return  # no estimate: the bound alone decides, as before
     if e0.makespan_s and et.makespan_s is not None:

@@ -15,8 +15,10 @@ orders by the global fixture schedule's model (schedule/joint.py):
   each support that holds the same holes (a beam search where that start breaks a pin rule).
   The **forward pass** of that start (:func:`forward_makespan`, the earliest times of one
   candidate per support) is the order's estimate during the search; **CP-SAT**
-  (:func:`solve_makespan`, from the same start, so never worse) solves the tour's model and, after
-  each local search, the ``finalists`` orders whose forward pass is within ``finalist_share`` of
+  (:func:`solve_makespan`, from the same start, so never worse) solves the tour's model, the
+  table's order and its reverse (their supports hold other holes than the tour's, so they start
+  from a beam search's choice, whose forward pass can be far above the optimum), and, after each
+  local search, the ``finalists`` orders whose forward pass is within ``finalist_share`` of
   the best estimate. Either is a makespan of the model (a relaxation of the LP's for the goals
   chosen, as in the global schedule).
 
@@ -313,12 +315,18 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
     cur = start
     trace: list[tuple[str, float, int]] = []
     table = tuple(range(len(planned)))
-    for how, seed in (("the table's order", table), ("the tour reversed", planned[::-1]),
-                      ("the table's order reversed", table[::-1])):
+    # The seeds far from the tour (the table's order and its reverse: their supports hold other
+    # holes, so the incumbent's supports do not start them and the forward pass of a beam search's
+    # start can be far above the model's optimum) are solved by CP-SAT; the tour reversed keeps
+    # the tour's supports.
+    for how, seed, solve in (("the table's order", table, True), ("the tour reversed", planned[::-1], False),
+                             ("the table's order reversed", table[::-1], True)):
         if seed in scored or len(scored) >= settings.max_estimates or out_of_time():
             continue
-        e = run([seed], [cur], False)[0]
+        e = run([seed], [cur], solve)[0]
         scored[seed] = e
+        if solve:
+            solved[seed] = e
         if better(e, cur):
             assert e.makespan_s is not None
             cur = e
