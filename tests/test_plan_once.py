@@ -69,6 +69,25 @@ def test_only_an_order_estimated_shorter_by_the_gain_is_planned() -> None:
     assert not by["longer"]["planned"] and "estimated" in by["longer"]["why"]
 
 
+def test_an_order_whose_model_bound_cannot_win_is_not_planned() -> None:
+    """CP-SAT found no schedule for an order in its limit (no estimate) but proved its joint model
+    needs 137 s: against a 131 s plan it is not planned, and the row says why; a bound below the
+    plan leaves the order to the other rules (planned here: no estimate, the robot bound allows)."""
+    first = _planned(131.0, "tour")
+    calls: list[str] = []
+
+    def plan_stages(ordering: Any) -> Any:
+        calls.append(ordering.name)
+        return _planned(192.0, ordering.name)
+
+    cs = [Candidate("far", SimpleNamespace(name="far", result="far"), None, 92.0, 137.0),  # type: ignore[arg-type]
+          Candidate("near", SimpleNamespace(name="near", result="near"), None, 92.0, 120.0)]  # type: ignore[arg-type]
+    best, rows = plan_alternatives(first, "tour", cs, plan_stages, Budget(None), 1.0, lambda _m: None)
+    assert calls == ["near"] and best.sched.makespan == 131.0
+    by = {r["order"]: r for r in rows}
+    assert not by["far"]["planned"] and "joint fixture model" in by["far"]["why"] and by["far"]["model_bound_s"] == 137.0
+
+
 def test_a_negative_gain_plans_an_order_estimated_longer() -> None:
     """min_plan_gain -0.02 (the rule before issue 27's second pass): an order estimated 1 % longer
     is planned; a gain outside (-1, 1) is refused by name."""

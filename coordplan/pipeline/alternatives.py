@@ -43,7 +43,7 @@ if TYPE_CHECKING:
     from coordplan.fixture import FixturePlan
     from coordplan.manipulator import PathResult
     from coordplan.pipeline.budget import Budget
-    from coordplan.pipeline.fixture_order import FixtureSearch
+    from coordplan.pipeline.fixture_order import Estimate, FixtureSearch
     from coordplan.pipeline.settings import PlanSettings
     from coordplan.problem.job import Problem
     from coordplan.problem.workcell import Robot
@@ -77,12 +77,16 @@ class Candidate:
         estimate_s: The joint model's estimate, calibrated to the first plan [s] (None: not
             estimated).
         bound_s: The robot-alone bound of that order [s].
+        model_bound_s: CP-SAT's bound on the joint fixture model of that order, calibrated like
+            the estimate [s] (None: not solved): a lower bound on its plans from these supports'
+            candidates with agents in turn, on the estimated robot times.
     """
 
     name: str
     ordering: Ordering
     estimate_s: float | None
     bound_s: float
+    model_bound_s: float | None = None
 
 
 def joint_bound_costs(path: PathResult, robot: Robot) -> CostMatrix:
@@ -142,6 +146,11 @@ def plan_alternatives(first: Planned, first_name: str, candidates: list[Candidat
         if c.bound_s >= incumbent - ROUND_OFF_S:
             row["why"] = (f"cannot be shorter: the robot alone needs {c.bound_s:.2f} s in this order (on the first "
                           f"plan's approach configurations and strokes), the best plan {incumbent:.2f} s")
+            continue
+        if c.model_bound_s is not None and c.model_bound_s >= incumbent - ROUND_OFF_S:
+            row["model_bound_s"] = _r(c.model_bound_s)
+            row["why"] = (f"cannot be shorter: the joint fixture model of this order needs at least "
+                          f"{c.model_bound_s:.2f} s (CP-SAT's bound), the best plan {incumbent:.2f} s")
             continue
         if c.estimate_s is not None and c.estimate_s > incumbent * (1 - min_gain):
             row["why"] = (f"estimated {c.estimate_s:.2f} s, not {min_gain:.0%} shorter than the best plan's "
@@ -240,9 +249,11 @@ def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, can
         et = estimate(problem, table, stroke, arcs, settings.fixture, fs, js, e0.goals, memo)
     except CoordplanError:
         return  # no estimate: the bound alone decides, as before
-    if e0.makespan_s and et.makespan_s is not None:
-        candidates[k] = dataclasses.replace(candidates[k],
-                                            estimate_s=et.makespan_s * first.sched.makespan / e0.makespan_s)
+    if e0.makespan_s:
+        ratio = first.sched.makespan / e0.makespan_s
+        candidates[k] = dataclasses.replace(
+            candidates[k], estimate_s=None if et.makespan_s is None else et.makespan_s * ratio,
+            model_bound_s=None if et.bound_s is None else et.bound_s * ratio)
 
 
 def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first_name: str, budget: Budget,
@@ -270,17 +281,24 @@ def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first
     if found is not None and found.start.makespan_s:
         ratio = first.sched.makespan / found.start.makespan_s
 
-    def calibrated(order: tuple[int, ...]) -> float | None:
+    def found_estimate(order: tuple[int, ...]) -> Estimate | None:
         if found is None:
             return None
-        e = found.best if found.best.order == order else found.table if found.table is not None and \
+        return found.best if found.best.order == order else found.table if found.table is not None and \
             found.table.order == order else None
+
+    def calibrated(order: tuple[int, ...]) -> float | None:
+        e = found_estimate(order)
         return None if e is None or e.makespan_s is None else e.makespan_s * ratio
+
+    def calibrated_bound(order: tuple[int, ...]) -> float | None:
+        e = found_estimate(order)
+        return None if e is None or e.bound_s is None else e.bound_s * ratio
 
     candidates: list[Candidate] = []
     if searched is not None:
         candidates.append(Candidate("the fixture-aware order", searched, calibrated(searched.order),
-                                    robot_alone_bound(first, robot, searched.order)))
+                                    robot_alone_bound(first, robot, searched.order), calibrated_bound(searched.order)))
     n_holes = len(problem.job.holes)
     table = tuple(range(n_holes))
     if n_holes <= settings.ordering.compare_table_order_holes and table != ordering.order and (
@@ -289,7 +307,7 @@ def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first
         keep = order_problem(dataclasses.replace(problem, job=dataclasses.replace(problem.job, order=Order.KEEP)),
                              settings.mode, settings.ordering)
         candidates.append(Candidate("the hole table's order", keep, calibrated(table),
-                                    robot_alone_bound(first, robot, table)))
+                                    robot_alone_bound(first, robot, table), calibrated_bound(table)))
     if search_info is not None and found is not None:
         search_info["calibration"] = {"first_plan_makespan_s": _r(first.sched.makespan),
                                       "first_plan_estimate_s": None if found.start.makespan_s is None

@@ -75,7 +75,8 @@ class Estimate:
     Attributes:
         order: Indices into the table's holes, in drilling order.
         makespan_s: The joint model's makespan [s], or None when the order was not scheduled.
-        bound_s: CP-SAT's bound on that model's makespan [s] (None: not solved).
+        bound_s: CP-SAT's bound on that model's makespan [s] (None: not solved; it may be given
+            where CP-SAT found no schedule within its limit).
         status: ``optimal``/``feasible`` (CP-SAT), or the one-line reason it was not scheduled.
         goals: Per support, the ids of the holes it holds -> (head x, y [mm], base pose index).
     """
@@ -213,7 +214,7 @@ def estimate(problem: Problem, order: tuple[int, ...], stroke: np.ndarray, arcs:
         status, choice, value = forward_makespan(data, h0, settings.start_width)
         bound, how = None, FORWARD
     if value is None:
-        return Estimate(order, None, None, f"no schedule ({'CP-SAT' if solve else FORWARD}: {status.value})", {})
+        return Estimate(order, None, bound, f"no schedule ({'CP-SAT' if solve else FORWARD}: {status.value})", {})
     goals = {key: ((float(data.cands[m][k].head[0]), float(data.cands[m][k].head[1])), int(data.cands[m][k].pose))
              for m, (key, k) in enumerate(zip(keys, choice))}
     return Estimate(order, value, bound, how, goals)

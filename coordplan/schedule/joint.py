@@ -270,7 +270,8 @@ def solve_makespan(data: JointData, prefer: list[int] | None, js: JointSettings,
 
     Returns:
         Status (OPTIMAL, FEASIBLE, INFEASIBLE or ERROR), the choice (empty when none), the model's
-        makespan [s] and CP-SAT's bound on it [s] (None when not solved, or no bound).
+        makespan [s] and CP-SAT's bound on it [s] (None when there is no bound; a bound with no
+        makespan when CP-SAT found no schedule within its limit).
     """
     from ortools.sat.python import cp_model
 
@@ -289,7 +290,10 @@ def solve_makespan(data: JointData, prefer: list[int] | None, js: JointSettings,
         value = evaluate(data, start)
         if value is not None:
             return Status.FEASIBLE, list(start), value * TIME_UNIT_S, None
-    return (Status.INFEASIBLE if st == cp_model.INFEASIBLE else Status.ERROR), [], None, None
+    # No schedule in the limit: CP-SAT's bound still holds (a lower bound on the model's makespan).
+    lower = solver.best_objective_bound if st == cp_model.UNKNOWN else math.nan
+    return ((Status.INFEASIBLE if st == cp_model.INFEASIBLE else Status.ERROR), [], None,
+            int(math.floor(lower)) * TIME_UNIT_S if math.isfinite(lower) else None)
 
 
 def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementResult, settings: FixtureSettings,
