@@ -77,6 +77,25 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "coordplan", *args], capture_output=True, text=True)
 
 
+def main_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    """``coordplan ARGS`` run in this process (``coordplan.cli.main``), its stdout, stderr and exit
+    code captured as ``run_cli`` gives them: for the tests of what a command says, writes and
+    returns, without a fresh interpreter's ~4-5 s of imports. ``run_cli`` stays for the tests of
+    the process boundary itself (docs/testing.md)."""
+    import contextlib
+    import io
+
+    from coordplan.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exc:  # argparse: --help, a usage error
+            code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    return subprocess.CompletedProcess(["coordplan", *args], code, out.getvalue(), err.getvalue())
+
+
 def cli_plan(out: Path, stem: str, *args: str) -> Path:
     """``coordplan plan problems/STEM.toml --out OUT --mode fast --quiet ARGS`` in a fresh process;
     the written plan.json (the run must succeed)."""

@@ -8,19 +8,24 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import JOBS, PROBLEMS, WORKCELL
+from conftest import JOBS, PROBLEMS, WORKCELL, main_cli
 
 from coordplan.errors import ProblemError
 from coordplan.problem import Bench, Hole, Job, Problem, load_holes_csv, load_problem, load_workcell
 
+#: ``coordplan check`` runs in this process (conftest.main_cli: the console script's ``main``, its
+#: output captured); the demo's job is checked in a fresh process too (``_fresh_cli``), as a user
+#: runs it.
+run_cli = main_cli
 
-def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
+
+def _fresh_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([sys.executable, "-m", "coordplan", *args], capture_output=True, text=True)
 
 
 @pytest.mark.parametrize("path", [WORKCELL, *JOBS, *sorted(PROBLEMS.glob("*.csv"))], ids=lambda p: p.name)
 def test_every_problem_file_passes_check(path: Path) -> None:
-    r = run_cli("check", str(path))
+    r = (_fresh_cli if path.name == "paper_sparse.toml" else run_cli)("check", str(path))
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().endswith("check     ok")
 

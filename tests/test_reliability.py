@@ -12,7 +12,7 @@ from pathlib import Path
 
 import plans
 import pytest
-from conftest import PROBLEMS, WORKCELL, run_cli
+from conftest import PROBLEMS, WORKCELL, main_cli, run_cli
 from hypothesis import event, given
 from hypothesis import strategies as st
 
@@ -25,7 +25,16 @@ from coordplan.problem import Hole, Job, Problem, load_workcell
 from coordplan.timing import Mode, TimingSettings
 from coordplan.validator import validate_plan
 
-_cli = run_cli
+#: The refusal tests run the command line in this process (``main_cli``: the same ``main`` the
+#: console script runs, its output captured); the first case of each table runs it in a fresh
+#: process too (``run_cli``), so the exit code and the one line are checked across the process
+#: boundary as well (docs/testing.md).
+_cli = main_cli
+
+
+def _both(first: bool):  # noqa: ANN202
+    """``run_cli`` for the first case of a table, else ``main_cli``."""
+    return run_cli if first else main_cli
 
 
 def _refused(r: subprocess.CompletedProcess[str], command: str) -> str:
@@ -55,6 +64,7 @@ WORKCELL_CASES = [
 
 @pytest.mark.parametrize(("name", "old", "new", "message"), WORKCELL_CASES, ids=[c[0] for c in WORKCELL_CASES])
 def test_bad_workcell_refused(tmp_path: Path, name: str, old: str, new: str, message: str) -> None:
+    _cli = _both(name == WORKCELL_CASES[0][0])
     text = WORKCELL.read_text()
     assert old in text
     wc = tmp_path / "wc.toml"
@@ -84,6 +94,7 @@ HOLE_CASES = [
 
 @pytest.mark.parametrize(("name", "text", "message"), HOLE_CASES, ids=[c[0] for c in HOLE_CASES])
 def test_bad_hole_table_refused(tmp_path: Path, name: str, text: str, message: str) -> None:
+    _cli = _both(name == HOLE_CASES[0][0])
     csv = tmp_path / "h.csv"
     csv.write_text(text)
     assert _refused(_cli("check", "--workcell", str(WORKCELL), "--holes", str(csv)), "check") == f"{csv}: {message}"
@@ -198,13 +209,14 @@ def test_random_jobs_plan_validly_or_refuse_cleanly(holes) -> None:
 # -- determinism -----------------------------------------------------------------------------
 
 def test_same_input_same_bytes(tmp_path: Path) -> None:
+    """`coordplan plan` in a fresh process and make_plan in this one (another process, its hash
+    seed and its caches warm from the other tests) write the same bytes. (Two fresh processes of
+    an ``optimize`` job: tests/test_order.py.)"""
     outs = []
-    for k in range(2):
-        d = tmp_path / f"o{k}"
-        r = _cli("plan", str(PROBLEMS / "mrroc_m3.toml"), "--out", str(d), "--mode", "fast", "--seed", "3", "--quiet")
-        assert r.returncode == 0, r.stderr
-        outs.append((d / "plan.json").read_bytes() + (d / "trajectory.npz").read_bytes())
-    assert outs[0] == outs[1]
+    d = tmp_path / "o0"
+    r = run_cli("plan", str(PROBLEMS / "mrroc_m3.toml"), "--out", str(d), "--mode", "fast", "--seed", "3", "--quiet")
+    assert r.returncode == 0, r.stderr
+    outs.append((d / "plan.json").read_bytes() + (d / "trajectory.npz").read_bytes())
     # and in-process, against the subprocess
     from coordplan.fixture import FixtureSettings
     from coordplan.problem import load_problem
@@ -230,7 +242,10 @@ def test_ipopt_iteration_limit_is_a_clean_refusal(tmp_path: Path, capsys, monkey
     import coordplan.pipeline.assemble as asm
     from coordplan.manipulator import solve_path as real
 
-    monkeypatch.setattr(asm, "solve_path", lambda pr, s, **kw: real(pr, dataclasses.replace(s, max_iter=1), **kw))
+    # No restart from further chained starts (each fails the same way at one iteration; the
+    # restarts have their own test, tests/test_manipulator.py): the refusal is the same line.
+    monkeypatch.setattr(asm, "solve_path", lambda pr, s, **kw: real(pr, dataclasses.replace(s, max_iter=1, nlp_restarts=0),
+                                                                   **kw))
     code, err, out = _plan_in_process(tmp_path, capsys)
     assert code == 2
     assert "whole-path NLP failed (Maximum_Iterations_Exceeded)" in err
