@@ -149,3 +149,40 @@ def path(stem: str) -> Any:
     from coordplan.manipulator import solve_path
 
     return solve_path(problem(stem))
+
+
+#: The failed run shared by tests/test_plan.py (the one-line refusal and its diagnostics.json) and
+#: tests/test_report.py (the report of a failed run): the default workcell on a 2700 x 2400 mm
+#: sheet, and a hole (FAR) out of the robot's reach beside one it reaches (A).
+FAR_OUTLINE = ("[[650.0, 700.0], [1850.0, 700.0], [1850.0, 1620.0], [650.0, 1620.0]]",
+               "[[0.0, 0.0], [2700.0, 0.0], [2700.0, 2400.0], [0.0, 2400.0]]")
+FAR_HOLES = "id,x_mm,y_mm\nA,1200,1100\nFAR,2500,2250\n"
+
+
+def far_run() -> tuple[Any, Path]:
+    """``coordplan plan --workcell WC --holes far.csv --out OUT --quiet`` (the job above), run once
+    per run (in the process of the first test to ask: conftest.main_cli) and shared: the
+    CompletedProcess (exit code, stdout, stderr) and the folder OUT (read-only: copy it to edit).
+    Planning it takes ~30-60 s (every pose search for FAR fails), twice as long as the tests that
+    read it."""
+    import json
+    import subprocess
+
+    from conftest import WORKCELL, main_cli
+
+    base = SHARED_DIR or WRITTEN_DIR or Path(tempfile.mkdtemp(prefix="coordplan-tests-"))
+    base.mkdir(parents=True, exist_ok=True)
+    d = base / "far-run"
+    done = d / "completed.json"
+    with open(base / "far-run.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            d.mkdir(exist_ok=True)
+            (d / "wc.toml").write_text(WORKCELL.read_text().replace(*FAR_OUTLINE))
+            (d / "far.csv").write_text(FAR_HOLES)
+            r = main_cli("plan", "--workcell", str(d / "wc.toml"), "--holes", str(d / "far.csv"), "--out",
+                         str(d / "out"), "--quiet")
+            done.write_text(json.dumps({"args": r.args, "returncode": r.returncode, "stdout": r.stdout,
+                                        "stderr": r.stderr}))
+    c = json.loads(done.read_text())
+    return subprocess.CompletedProcess(c["args"], c["returncode"], c["stdout"], c["stderr"]), d / "out"

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import plans
 import pytest
-from conftest import run_cli
+from conftest import main_cli, run_cli
 
 from coordplan.export import read_csv, read_pdl2, read_ros2_yaml
 from coordplan.export.from_plan import LIMIT_SLACK, check_against_limits, trajectory_from_plan
@@ -25,7 +25,9 @@ PDL2_DEG = 1e-3
 CSV_RAD = 1e-9
 
 
-_cli = run_cli
+#: ``coordplan export`` in this process (conftest.main_cli, the console script's ``main``); the ROS 2
+#: export runs in a fresh process (``run_cli``), as a user runs it.
+_cli = main_cli
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +39,7 @@ def planned(tmp_path_factory) -> Path:
 
 def test_ros2_export_is_the_plan(planned: Path, tmp_path: Path) -> None:
     out = tmp_path / "traj.yaml"
-    r = _cli("export", str(planned), "--format", "ros2", "--out", str(out))
+    r = run_cli("export", str(planned), "--format", "ros2", "--out", str(out))
     assert r.returncode == 0, r.stderr
     plan = load_plan(planned)
     tr = plan.samples()

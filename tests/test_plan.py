@@ -12,7 +12,7 @@ import numpy as np
 import plans
 import pytest
 import tolerances
-from conftest import JOBS, PROBLEMS, run_cli
+from conftest import JOBS, PROBLEMS, Lazy, main_cli, run_cli
 
 from coordplan.errors import PlanFileError
 from coordplan.kinematics import tool_pose
@@ -54,6 +54,14 @@ def bundles():
     return _Plans()
 
 
+@pytest.fixture(scope="module")
+def models():
+    """(job stem, mode) -> (problem, typed plan): the plan alone, shared by the run's workers
+    (tests/plans.py), for the tests that read nothing but the plan (a bundle is made once per
+    worker: only test_assignment_milp needs the stages' results)."""
+    return Lazy(lambda key: (plans.problem(key[0]), plans.model(key[0], _settings(key[1], key[0]))))
+
+
 @pytest.mark.parametrize("mode", [Mode.PAPER, Mode.FAST], ids=lambda m: m.value)
 @pytest.mark.parametrize("path", PLAN_JOBS, ids=lambda p: p.stem)
 def test_every_problem_plans_and_validates(path: Path, mode: Mode) -> None:
@@ -71,39 +79,40 @@ def test_every_problem_plans_and_validates(path: Path, mode: Mode) -> None:
 
 
 @pytest.mark.parametrize("name", ["paper_close_even", "paper_close_uneven", "paper_sparse"])
-def test_paper_mode_reproduces_eq12_13(name: str, bundles) -> None:
-    pr, b = bundles[(name, Mode.PAPER)]
+def test_paper_mode_reproduces_eq12_13(name: str, models) -> None:
+    pr, m = models[(name, Mode.PAPER)]
     home = tool_pose(pr.workcell.robot.chain, np.array(pr.workcell.robot.home))[0]
-    expected = paper_engagement_times(pr, (home[0], home[1]), [s.holes for s in b.fixture.supports])
-    got = [s.engaged_s for s in b.plan.supports]
-    assert b.plan.robot_idle_s == 0.0
+    index = {h.id: i for i, h in enumerate(pr.job.holes)}  # the plan's supports name their holes
+    expected = paper_engagement_times(pr, (home[0], home[1]), [tuple(index[h] for h in s.holes) for s in m.supports])
+    got = [s.engaged_s for s in m.supports]
+    assert m.robot_idle_s == 0.0
     assert np.max(np.abs(np.array(got) - np.array(expected))) < EQ12_TOL_S
 
 
-def test_fast_mode_at_least_twice_as_fast_as_the_real_planner(bundles) -> None:
+def test_fast_mode_at_least_twice_as_fast_as_the_real_planner(models) -> None:
     # The real SwarmItFIX planner: 221.9 s (M3) and 361.4 s (50x100), first drill start to last drill end.
     for name, real in (("mrroc_m3", 221.915), ("mrroc_50x100", 361.425)):
-        _, b = bundles[(name, Mode.FAST)]
-        assert b.plan.drilling_span_s <= real / 2
+        _, m = models[(name, Mode.FAST)]
+        assert m.drilling_span_s <= real / 2
 
 
-def test_paper_mode_matches_the_real_planners_span(bundles) -> None:
+def test_paper_mode_matches_the_real_planners_span(models) -> None:
     # Same travel speed and 3 s per hole, every hole supported, no waits: the span is path / v + 3 s
     # per hole. 50x100 is flat: at most the real 361.425 s; M3 rises 8 mm along its path, which the
     # real planner's clock (x, y run length) ignores: within 0.05 s. The real figure is rounded
     # to the millisecond: 1 ms slack. A stroke whose instant reversal at the bottom no joint could
     # follow is timed again with ramps (timing/retime.py): the real planner's clock has no such
     # limit, so each one the plan reports may add RAMPED_STROKE_EXTRA_S.
-    _, b = bundles[("mrroc_50x100", Mode.PAPER)]
-    ramped = sum(1 for r in b.plan.diagnostics.timing.retimed_pieces or [] if r.startswith("stroke"))
-    assert b.plan.drilling_span_s <= 361.425 + 0.001 + ramped * tolerances.RAMPED_STROKE_EXTRA_S
-    _, b = bundles[("mrroc_m3", Mode.PAPER)]
-    assert b.plan.drilling_span_s <= 221.915 + 0.05
+    _, m = models[("mrroc_50x100", Mode.PAPER)]
+    ramped = sum(1 for r in m.diagnostics.timing.retimed_pieces or [] if r.startswith("stroke"))
+    assert m.drilling_span_s <= 361.425 + 0.001 + ramped * tolerances.RAMPED_STROKE_EXTRA_S
+    _, m = models[("mrroc_m3", Mode.PAPER)]
+    assert m.drilling_span_s <= 221.915 + 0.05
 
 
 @pytest.fixture(scope="module")
-def m3_fast_plan(bundles) -> dict:
-    plan, _ = split_timings(bundles[("mrroc_m3", Mode.FAST)][1].plan)
+def m3_fast_plan(models) -> dict:
+    plan, _ = split_timings(models[("mrroc_m3", Mode.FAST)][1])
     assert plan["base_moves"], "the M3 fast plan needs base moves for the broken-step test"
     return plan
 
@@ -143,7 +152,9 @@ def test_shared_pins_are_caught(m3_fast_plan) -> None:
     assert any("start on shared pins" in m for m in msgs), msgs
 
 
-_cli = run_cli
+#: The command line in this process (conftest.main_cli: the console script's ``main``); the valid
+#: plan is validated in a fresh process too (``run_cli``), as a user runs it.
+_cli = main_cli
 
 
 def test_cli_plan_validate_and_refusals(tmp_path: Path, m3_fast_plan) -> None:
@@ -152,7 +163,7 @@ def test_cli_plan_validate_and_refusals(tmp_path: Path, m3_fast_plan) -> None:
              "--csv")
     assert r.returncode == 0, r.stderr
     assert all((out / f).exists() for f in ("plan.json", "trajectory.npz", "trajectory.csv", "timings.json"))
-    r = _cli("validate", str(out / "plan.json"))
+    r = run_cli("validate", str(out / "plan.json"))
     assert r.returncode == 0 and "valid" in r.stdout
     header = (out / "trajectory.csv").read_text().splitlines()[0]
     assert header == "t_s,q1_rad,q2_rad,q3_rad,q4_rad,q5_rad,q6_rad"
@@ -170,15 +181,10 @@ def test_cli_plan_validate_and_refusals(tmp_path: Path, m3_fast_plan) -> None:
     assert r.stderr.strip().startswith(f"coordplan validate: error: {tmp_path / 'cut.json'}: not valid JSON")
 
 
-def test_infeasible_problem_gives_one_line_and_diagnostics(tmp_path: Path) -> None:
-    csv = tmp_path / "far.csv"
-    wc_text = (PROBLEMS / "workcell_default.toml").read_text()
-    wc = tmp_path / "wc.toml"
-    wc.write_text(wc_text.replace("[[650.0, 700.0], [1850.0, 700.0], [1850.0, 1620.0], [650.0, 1620.0]]",
-                                  "[[0.0, 0.0], [2700.0, 0.0], [2700.0, 2400.0], [0.0, 2400.0]]"))
-    csv.write_text("id,x_mm,y_mm\nA,1200,1100\nFAR,2500,2250\n")
-    out = tmp_path / "out"
-    r = _cli("plan", "--workcell", str(wc), "--holes", str(csv), "--out", str(out), "--quiet")
+def test_infeasible_problem_gives_one_line_and_diagnostics() -> None:
+    # A hole out of reach beside one in reach, on a 2700 x 2400 mm sheet: `coordplan plan` run once
+    # per run and shared with tests/test_report.py (tests/plans.py).
+    r, out = plans.far_run()
     assert r.returncode == 2
     assert r.stderr.strip() == r.stderr.strip().splitlines()[0]
     assert "hole FAR: out of the robot's reach" in r.stderr  # check's line (issue 28)
@@ -195,9 +201,9 @@ def test_load_plan_refuses_a_schema_break(tmp_path: Path, m3_fast_plan) -> None:
         load_plan(tmp_path / "p.json")
 
 
-def test_written_plan_round_trips(tmp_path: Path, bundles) -> None:
-    _, b = bundles[("paper_close_even", Mode.FAST)]
-    files = write_plan(tmp_path, b.plan)
+def test_written_plan_round_trips(tmp_path: Path, models) -> None:
+    _, m = models[("paper_close_even", Mode.FAST)]
+    files = write_plan(tmp_path, m)
     plan = load_plan(files[0])
     assert validate_plan(plan) == []
     text = (tmp_path / "plan.json").read_text()
@@ -205,10 +211,10 @@ def test_written_plan_round_trips(tmp_path: Path, bundles) -> None:
     assert (tmp_path / "timings.json").exists()
 
 
-def test_full_schema_on_a_small_plan(bundles) -> None:
+def test_full_schema_on_a_small_plan(models) -> None:
     import jsonschema
 
-    model = bundles[("paper_close_uneven", Mode.FAST)][1].plan
+    model = models[("paper_close_uneven", Mode.FAST)][1]
     plan, _ = split_timings(model)
     schema = json.loads(SCHEMA_PATH.read_text())
     jsonschema.validate(json.loads(dumps(plan)), schema)  # samples inline
@@ -241,7 +247,7 @@ def test_assignment_milp(name: str, bundles) -> None:
     assert choice.milp_makespan <= turn + 1e-6
 
 
-def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, bundles) -> None:
+def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, models) -> None:
     """plan.json names trajectory.npz; reading it back gives every sample exactly as planned (the
     plan's 1e-9 resolution), and an edited, swapped or missing file is refused by name."""
     from coordplan.planfile.trajectory_file import (
@@ -252,14 +258,15 @@ def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, bundles) -> Non
         trajectory_bytes,
     )
 
-    _, b = bundles[("paper_close_even", Mode.FAST)]
-    write_plan(tmp_path, b.plan)
+    _, m = models[("paper_close_even", Mode.FAST)]
+    planned = m.robot.trajectory  # the planner's sampled arrays themselves (pipeline/assemble.py)
+    write_plan(tmp_path, m)
     ref = json.loads((tmp_path / "plan.json").read_text())["robot"]["trajectory"]
-    assert ref["file"] == "trajectory.npz" and ref["samples"] == len(b.trajectory.t)
+    assert ref["file"] == "trajectory.npz" and ref["samples"] == len(planned.t)
     plan = load_plan(tmp_path / "plan.json")
     tr = plan.samples()
     for k in ("t", "q", "qd", "qdd"):
-        want = np.round(getattr(b.trajectory, k), 9)
+        want = np.round(np.asarray(getattr(planned, k)), 9)
         assert np.abs(tr[k] - want).max() <= QUANTUM * 1e-3, k  # integers in 1e-9 units: exact
     x = np.random.default_rng(7).normal(scale=3.0, size=(250_001, 6)).round(9)  # 3 encoding chunks
     assert np.abs(decode_column(encode_column(x)) - x).max() < 1e-12
@@ -288,13 +295,13 @@ def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, bundles) -> Non
 
 
 @pytest.mark.parametrize("k", [999, 1000, 1001])
-def test_validator_step_check_sees_across_its_chunks(k: int, bundles, monkeypatch) -> None:
+def test_validator_step_check_sees_across_its_chunks(k: int, models, monkeypatch) -> None:
     """The validator checks steps and speeds in chunks of samples; a jump at a chunk's edge is caught."""
     import coordplan.validator.motion as V
 
     monkeypatch.setattr(V, "VALIDATE_CHUNK_SAMPLES", 1000)
-    _, b = bundles[("paper_close_even", Mode.FAST)]
-    plan, _ = split_timings(b.plan)
+    _, m = models[("paper_close_even", Mode.FAST)]
+    plan, _ = split_timings(m)
     tr = plan["robot"]["trajectory"]
     q = np.array(tr["q"])
     q[k, 3] += 0.2  # J4 jumps by more than eta between k-1 and k

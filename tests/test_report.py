@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import plans
 import pytest
-from conftest import JOBS, PROBLEMS, Lazy, job_params
+from conftest import JOBS, Lazy, job_params
 
 from coordplan.pipeline import PlanSettings, make_plan
 from coordplan.planfile import write_plan
@@ -86,16 +86,12 @@ def test_page_renders_in_headless_chromium(reports, tmp_path: Path) -> None:
 
 
 def test_report_of_a_failed_run(tmp_path: Path) -> None:
-    wc = tmp_path / "wc.toml"
-    wc.write_text((PROBLEMS / "workcell_default.toml").read_text().replace(
-        "[[650.0, 700.0], [1850.0, 700.0], [1850.0, 1620.0], [650.0, 1620.0]]",
-        "[[0.0, 0.0], [2700.0, 0.0], [2700.0, 2400.0], [0.0, 2400.0]]"))
-    csv = tmp_path / "far.csv"
-    csv.write_text("id,x_mm,y_mm\nA,1200,1100\nFAR,2500,2250\n")
-    out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", "coordplan", "plan", "--workcell", str(wc), "--holes", str(csv),
-                        "--out", str(out), "--quiet"], capture_output=True, text=True)
+    # A hole out of reach beside one in reach: `coordplan plan`'s refusal, run once per run and
+    # shared with tests/test_plan.py (tests/plans.py); its folder copied, the report written here.
+    r, failed = plans.far_run()
     assert r.returncode == 2
+    out = tmp_path / "out"
+    shutil.copytree(failed, out)
     page = write_report(out / "diagnostics.json")
     html = page.read_text()
     assert "could not be planned" in html and "FAR" in html and "out of the robot" in html
