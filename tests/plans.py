@@ -75,15 +75,43 @@ _bundles: dict[tuple[str, Any, int], Any] = {}
 _models: dict[tuple[str, Any, int], Any] = {}
 
 
+def tour_only(mode: str = "fast", **kw: Any) -> Any:
+    """``settings(mode, **kw)`` planning the sequencer's tour alone: no fixture-aware order search
+    and no exact plan of the table's order (both tested on flat jobs: test_order.py,
+    test_fixture_order.py, test_plan_once.py). For the default run's share of a long job whose
+    tests are not about its order (docs/testing.md)."""
+    from coordplan.pipeline.order import FixtureSearchSettings, OrderSettings
+
+    return settings(mode, ordering=OrderSettings(compare_table_order_holes=0,
+                                                 fixture_search=FixtureSearchSettings(max_estimates=0)), **kw)
+
+
 def bundle(stem: str, plan_settings: Any = None, every: int = 1) -> Any:
     """``problem(stem, every)`` planned with ``plan_settings`` (None: fast mode, every default),
-    once per process."""
+    once per process. Under xdist its typed plan is also left for the other workers (``model``),
+    and a plan another worker is making is waited for rather than made twice at once."""
     from coordplan.pipeline import make_plan
 
     key = _key(stem, plan_settings, every)
-    if key not in _bundles:
+    if key in _bundles:
+        return _bundles[key]
+    if SHARED_DIR is None:
         _bundles[key] = make_plan(problem(stem, every), key[1])
+        return _bundles[key]
+    file = SHARED_DIR / f"plan-{stem}-{_name(key)}.pkl"
+    with open(file.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        _bundles[key] = make_plan(problem(stem, every), key[1])
+        if not file.exists():
+            _publish(file, _bundles[key].plan)
     return _bundles[key]
+
+
+def _publish(file: Path, m: Any) -> None:
+    """Pickle the typed plan ``m`` to ``file`` (atomically: a temporary file renamed)."""
+    tmp = file.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_bytes(pickle.dumps(m, protocol=pickle.HIGHEST_PROTOCOL))
+    tmp.replace(file)
 
 
 def _key(stem: str, plan_settings: Any, every: int) -> tuple[str, Any, int]:
@@ -105,12 +133,19 @@ def model(stem: str, plan_settings: Any = None, every: int = 1) -> Any:
         if file.exists():
             _models[key] = pickle.loads(file.read_bytes())
         else:
-            m = bundle(*key).plan
-            tmp = file.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_bytes(pickle.dumps(m, protocol=pickle.HIGHEST_PROTOCOL))
-            tmp.replace(file)
+            m = _bundles[key].plan if key in _bundles else make_plan_once(key)
+            _publish(file, m)
             _models[key] = m
     return _models[key]
+
+
+def make_plan_once(key: tuple[str, Any, int]) -> Any:
+    """The typed plan of ``key``, made here and kept as this process's bundle (the caller holds
+    the key's lock)."""
+    from coordplan.pipeline import make_plan
+
+    _bundles[key] = make_plan(problem(key[0], key[2]), key[1])
+    return _bundles[key].plan
 
 
 def written(stem: str, plan_settings: Any = None, every: int = 1) -> Path:

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import PROBLEMS
+from conftest import PROBLEMS, WORKCELL, main_cli
 
 from coordplan.bench import Case, dask_executor, local_executor, plan_tasks, read_rows, sweep_cases
 from coordplan.bench.summary import fit_exponent
@@ -30,12 +30,13 @@ def test_tiny_benchmark_runs_and_resumes(tmp_path: Path) -> None:
     cells = [[c.strip() for c in line.strip("|").split("|")] for line in summary.splitlines() if line.startswith("|")]
     row = next(c for c in cells if c[:3] == ["paper_close_uneven", "16", "fast"])
     assert float(row[3]) > 0  # the makespan, a number in the Markdown table
-    # Resume: nothing new to measure.
-    r = _bench(prob, "--modes", "fast", "--repeats", "1", "--out", str(out), "--problems-dir", str(PROBLEMS))
+    # Resume: nothing new to measure (in this process: conftest.main_cli; the first run above is
+    # the command in a fresh process, as a user runs it).
+    r = main_cli("bench", prob, "--modes", "fast", "--repeats", "1", "--out", str(out), "--problems-dir", str(PROBLEMS))
     assert "0 tasks to run" in r.stderr
     assert len(read_rows(out / "results.csv")) == len(rows)
-    r = _bench(prob, "--modes", "fast", "--repeats", "1", "--out", str(out), "--force", "--quiet",
-               "--problems-dir", str(PROBLEMS))
+    r = main_cli("bench", prob, "--modes", "fast", "--repeats", "1", "--out", str(out), "--force", "--quiet",
+                 "--problems-dir", str(PROBLEMS))
     assert r.returncode == 0 and len(read_rows(out / "results.csv")) == len(rows)
 
 
@@ -51,8 +52,15 @@ def _deterministic(rows: list[dict]) -> dict:
 
 def test_dask_batch_equals_in_process(tmp_path: Path) -> None:
     pytest.importorskip("dask.distributed")
-    cases = sweep_cases([Case("paper_close_uneven", str(PROBLEMS / "paper_close_uneven.toml"))],
-                        ["process.safe_d_mm=35,45"])
+    # The first four holes of paper_close_uneven (every stage of a task runs, as on the whole job:
+    # the executors, not the job, are under test), swept over two safe distances.
+    from coordplan.problem import load_problem
+
+    holes = load_problem(PROBLEMS / "paper_close_uneven.toml").job.holes[:4]
+    job = tmp_path / "four.toml"
+    job.write_text(f'name = "four"\nworkcell = "{WORKCELL}"\norder = "keep"\n' + "".join(
+        f'[[holes]]\nid = "{h.id}"\nx_mm = {h.x}\ny_mm = {h.y}\n' for h in holes))
+    cases = sweep_cases([Case("four", str(job))], ["process.safe_d_mm=35,45"])
     tasks = plan_tasks(cases, ["fast"], 1, PROBLEMS, set())
     assert len(tasks) == 2
     local = [row for rows in local_executor(tasks) for row in rows]

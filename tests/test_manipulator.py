@@ -95,10 +95,14 @@ def test_cone_mode_uses_its_freedom(solved) -> None:
     assert cone.objective <= exact.objective + 1e-9
 
 
-def test_hole_out_of_reach_is_named(workcell) -> None:
+@pytest.mark.parametrize("ids", [("A1", "FAR"), pytest.param(("A1", "FAR", "A2"), marks=pytest.mark.slow)],
+                         ids=lambda ids: "-".join(ids))
+def test_hole_out_of_reach_is_named(workcell, ids: tuple[str, ...]) -> None:
+    # The hole out of reach after one in reach (every pose search for FAR fails: ~10 s a hole
+    # beside it, measured); with --slow, between two.
     big = Sheet(outline=((0.0, 0.0), (2700.0, 0.0), (2700.0, 2400.0), (0.0, 2400.0)), height=1570.0, thickness=1.6)
-    holes = (Hole("A1", 1200.0, 1100.0), Hole("FAR", 2500.0, 2250.0), Hole("A2", 1250.0, 1100.0))
-    pr = Problem(workcell, Job("far", holes, sheet=big))
+    at = {"A1": (1200.0, 1100.0), "FAR": (2500.0, 2250.0), "A2": (1250.0, 1100.0)}
+    pr = Problem(workcell, Job("far", tuple(Hole(i, *at[i]) for i in ids), sheet=big))
     with pytest.raises(InfeasibleError) as e:
         solve_path(pr)
     assert str(e.value).startswith("hole FAR: out of the robot's reach") or str(e.value).startswith(
@@ -195,13 +199,19 @@ def test_a_failed_nlp_is_solved_again_from_the_next_chained_start(monkeypatch) -
         calls.append(1)
         return ["injected: the first start's answer"] if len(calls) == 1 else real(*args, **kwargs)
 
+    # The first four holes of paper_close_even: the same restart as on the whole job (the NLP and
+    # its chained starts do not depend on the job's size), in a fraction of the time.
+    import dataclasses
+
+    pr = plans.problem("paper_close_even")
+    pr = dataclasses.replace(pr, job=dataclasses.replace(pr.job, holes=pr.job.holes[:4]))
     monkeypatch.setattr(P, "failures", first_fails)
-    r = solve_path(load_problem(PROBLEMS / "paper_close_even.toml"))
+    r = solve_path(pr)
     assert len(calls) == 2 and r.status.ok and not r.messages
     assert r.seed_method.endswith("the NLP solved from 2 starts")
     monkeypatch.setattr(P, "failures", lambda *a, **k: ["injected: always"])
     with pytest.raises(InfeasibleError, match="injected: always"):
-        solve_path(load_problem(PROBLEMS / "paper_close_even.toml"), PathSettings(nlp_restarts=1))
+        solve_path(pr, PathSettings(nlp_restarts=1))
 
 
 def test_m3_plans_when_its_tool_frame_changes_in_the_last_bit(monkeypatch) -> None:

@@ -177,10 +177,18 @@ def _every(request: pytest.FixtureRequest, stem: str) -> int:
     return plans.every(request.config, stem)
 
 
+def _cylinder_settings(every: int):  # noqa: ANN202
+    """The share's settings: the tour alone (plans.tour_only: these tests are about the normals,
+    the mesh and the heads, not the order; the order search on a curved sheet: the doubly curved
+    panel); with --slow, the whole job with every default."""
+    return plans.tour_only() if every > 1 else None
+
+
 @pytest.fixture(scope="module")
 def cylinder_fast(request):
     every = _every(request, "skin_cylinder")
-    return plans.problem("skin_cylinder", every), plans.plan_dict("skin_cylinder", every=every)  # shared
+    return plans.problem("skin_cylinder", every), plans.plan_dict("skin_cylinder", _cylinder_settings(every),
+                                                                  every=every)  # shared
 
 
 def _drilled_along_normals(pr, plan: dict) -> None:
@@ -323,8 +331,8 @@ def test_cylinder_plans_in_paper_mode() -> None:
 
 def test_a_steep_held_out_cylinder_plans_valid(tmp_path: Path, request) -> None:
     """A cylinder not among the reference problems: radius 2500 mm along x, a PLY mesh written
-    here, six holes on its flanks (three a side; ten with --slow) with CAD normals up to ~9 deg off
-    vertical. It plans, and the plan passes the validator (before the heads were tilted with the
+    here, six holes on its flanks (three a side, the tour alone; ten with --slow, every default)
+    with CAD normals up to ~9 deg off vertical. It plans, and the plan passes the validator (before the heads were tilted with the
     sheet, the bit met a level head standing through the sheet beside a hole)."""
     import trimesh
 
@@ -350,5 +358,9 @@ def test_a_steep_held_out_cylinder_plans_valid(tmp_path: Path, request) -> None:
     pr = load_problem(p)
     lean = max(math.degrees(math.acos(pr.hole_normal(h)[2])) for h in pr.job.holes)
     assert lean > 7.5
-    plan, _ = split_timings(make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST))).plan)
+    # The tour alone by default (plans.tour_only: the test is about the heads on a steep sheet, not
+    # the order); with --slow, every default (the order search too).
+    slow = request.config.getoption("--slow")
+    plan, _ = split_timings(make_plan(pr, PlanSettings(timing=TimingSettings(mode=Mode.FAST)) if slow
+                                      else plans.tour_only()).plan)
     assert validate_plan(plan) == []
