@@ -30,12 +30,13 @@ chromium:
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium \
 	  >/dev/null; } || echo "chromium not installed: the browser test will be skipped"
 
-# Two workers (the machine's two cores), one test file each at a time (module fixtures are built once).
+# Two workers (the machine's two cores); each test file whole on one worker but for the files tests/conftest.py
+# splits, the longest units first (docs/testing.md).
 test: $(STAMP) chromium
 	$(BIN)/ruff check coordplan tests benchmarks problems examples
 	$(BIN)/mypy
 	$(BIN)/lint-imports --no-cache
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

@@ -56,13 +56,95 @@ def pytest_configure(config: pytest.Config) -> None:
     settings.load_profile("slow" if config.getoption("--slow") else "ci")
 
 
+#: make test runs ``pytest -n 2 --dist loadgroup --no-loadscope-reorder`` (docs/testing.md): each
+#: xdist_group runs whole on one worker, each test outside a group is a unit of its own, and the
+#: units go to the workers in collection order. Every file is one group (as ``--dist loadfile``:
+#: its module fixtures are built once) but the files named here, whose tests are scheduled one by
+#: one: none holds a costly per-process fixture (their plans are the run's shared ones,
+#: tests/plans.py, or their own).
+SPLIT_FILES = frozenset({
+    "test_bench.py", "test_examples.py", "test_export_plan.py", "test_ladder.py", "test_order.py", "test_plan.py",
+    "test_problem.py", "test_reach_default.py", "test_reliability.py", "test_sequence.py", "test_surface.py",
+})
+#: Tests of a split file that share a module fixture: one group, one worker (nodeid prefix -> group).
+SPLIT_GROUPS = {
+    # the cylinder share's plan (cylinder_fast): planned once, read by five tests
+    "tests/test_surface.py::test_cylinder_plans": "surface-cylinder",
+    "tests/test_surface.py::test_validator_checks": "surface-cylinder",
+    "tests/test_surface.py::test_heads_hold": "surface-cylinder",
+    "tests/test_surface.py::test_support_distances": "surface-cylinder",
+}
+#: The long units first (the scheduler hands them out in collection order: the longest first, the
+#: short ones fill the end). A whole file's weight [s] (FILE_WEIGHTS), else the sum of its tests'
+#: (WEIGHTS, nodeid prefix -> s; 1 s a test not listed, none a skipped one). Measured on this
+#: 2-core machine at load 3-5 (docs/testing.md); only their order matters.
+FILE_WEIGHTS = {
+    "test_manipulator.py": 110.0, "test_report.py": 90.0, "test_fixture_mutations.py": 80.0, "test_model.py": 80.0,
+    "test_joint_schedule.py": 53.0, "test_batch.py": 48.0, "test_collision.py": 45.0, "test_fixture.py": 39.0,
+    "test_export.py": 34.0, "test_fixture_order.py": 31.0, "test_timing.py": 25.0, "test_validator_rules.py": 22.0,
+    "test_view.py": 19.0, "test_validate_fixture.py": 17.0, "test_plan_once.py": 15.0, "test_threads.py": 10.0,
+}
+WEIGHTS = {
+    "tests/test_order.py::test_optimize_is_never_worse": 80.0,
+    "tests/test_reliability.py::test_random_jobs": 75.0,
+    "tests/test_plan.py::test_infeasible": 55.0,
+    "tests/test_surface.py::test_cylinder_plans": 35.0,
+    "tests/test_reliability.py::test_same_input": 35.0,
+    "tests/test_surface.py::test_a_steep": 30.0,
+    "tests/test_bench.py::test_dask": 30.0,
+    "tests/test_ladder.py::test_check_and_plan": 29.0,
+    "tests/test_order.py::test_a_refused": 27.0,
+    "tests/test_bench.py::test_tiny": 26.0,
+    "tests/test_reach_default.py::test_random_jobs_plan": 25.0,
+    "tests/test_reliability.py::test_unplannable": 25.0,
+    "tests/test_reliability.py::test_progress": 23.0,
+    "tests/test_examples.py::test_example_runs": 22.0,
+    "tests/test_plan.py::test_assignment": 20.0,
+    "tests/test_surface.py::test_doubly": 20.0,
+    "tests/test_order.py::test_a_shuffled": 18.0,
+    "tests/test_order.py::test_same_input": 18.0,
+    "tests/test_reliability.py::test_ipopt": 18.0,
+    "tests/test_plan.py::test_every_problem": 12.0,
+    "tests/test_plan.py::test_cli": 12.0,
+}
+
+
+def _unit(item: pytest.Item) -> str | None:
+    """The item's xdist group (None: a unit of its own)."""
+    for prefix, group in SPLIT_GROUPS.items():
+        if item.nodeid.startswith(prefix):
+            return group
+    return None if item.path.name in SPLIT_FILES else item.path.name
+
+
+def _weight(item: pytest.Item) -> float:
+    return next((w for prefix, w in WEIGHTS.items() if item.nodeid.startswith(prefix)), 1.0)
+
+
+@pytest.hookimpl(trylast=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    if config.getoption("--slow"):
-        return
-    skip = pytest.mark.skip(reason="slow: run with --slow")
+    if not config.getoption("--slow"):
+        skip = pytest.mark.skip(reason="slow: run with --slow")
+        for item in items:
+            if "slow" in item.keywords:
+                item.add_marker(skip)
+    # The groups, and the units in decreasing weight (a skipped test weighs nothing); the same order
+    # in every worker (xdist requires it), the tests of a unit in their file's order.
+    units: dict[str, list[pytest.Item]] = {}
     for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
+        group = _unit(item)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+        units.setdefault(group or item.nodeid, []).append(item)
+
+    def weight(unit: list[pytest.Item]) -> float:
+        group = _unit(unit[0])
+        if group in FILE_WEIGHTS:
+            return FILE_WEIGHTS[group]
+        return sum(0.0 if item.get_closest_marker("skip") else _weight(item) for item in unit)
+
+    ordered = sorted(units.values(), key=weight, reverse=True)  # stable: ties keep collection order
+    items[:] = [item for unit in ordered for item in unit]
 
 
 @pytest.fixture(scope="session")
