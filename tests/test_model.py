@@ -228,10 +228,14 @@ def test_a_non_number_in_inline_samples_is_refused(written: Path, tmp_path: Path
     assert "\n" not in msg and "robot.trajectory" in msg and (column in msg or "t and q" in msg), msg
 
 
-def test_strings_and_booleans_in_a_dicts_inline_samples_are_one_violation(written: Path) -> None:
+def test_strings_and_booleans_in_a_dicts_inline_samples_are_one_violation() -> None:
     """coordplan.validate on a dict whose inline sample lists hold a "0.02" or a true: one violation
     naming the column (numpy alone would have read them as numbers)."""
     import coordplan
+
+    # The fast plan of paper_close_even (written once per run, tests/plans.py): its samples as
+    # Python lists are the cost of this test, and the fast plan has fewer of them than the paper one.
+    written = plans.written("paper_close_even")
 
     for column, edit in (("t", lambda tr: tr["t"].__setitem__(5, str(tr["t"][5]))),
                          ("qd", lambda tr: tr["qd"][100].__setitem__(0, True))):

@@ -293,7 +293,9 @@ def test_progress_only_on_a_terminal(tmp_path: Path) -> None:
     import os
     import pty
 
-    args = [sys.executable, "-m", "coordplan", "plan", str(PROBLEMS / "paper_sparse.toml"), "--mode", "fast"]
+    # paper_close_even: the job a fast plan takes least time on (~4 s, against ~10-15 s for
+    # paper_sparse); every stage runs and reports its progress the same way.
+    args = [sys.executable, "-m", "coordplan", "plan", str(PROBLEMS / "paper_close_even.toml"), "--mode", "fast"]
     r = subprocess.run([*args, "--out", str(tmp_path / "a")], capture_output=True, text=True)
     assert r.returncode == 0 and r.stderr == ""
     master, slave = pty.openpty()
