@@ -75,15 +75,43 @@ _bundles: dict[tuple[str, Any, int], Any] = {}
 _models: dict[tuple[str, Any, int], Any] = {}
 
 
+def tour_only(mode: str = "fast", **kw: Any) -> Any:
+    """``settings(mode, **kw)`` planning the sequencer's tour alone: no fixture-aware order search
+    and no exact plan of the table's order (both tested on flat jobs: test_order.py,
+    test_fixture_order.py, test_plan_once.py). For the default run's share of a long job whose
+    tests are not about its order (docs/testing.md)."""
+    from coordplan.pipeline.order import FixtureSearchSettings, OrderSettings
+
+    return settings(mode, ordering=OrderSettings(compare_table_order_holes=0,
+                                                 fixture_search=FixtureSearchSettings(max_estimates=0)), **kw)
+
+
 def bundle(stem: str, plan_settings: Any = None, every: int = 1) -> Any:
     """``problem(stem, every)`` planned with ``plan_settings`` (None: fast mode, every default),
-    once per process."""
+    once per process. Under xdist its typed plan is also left for the other workers (``model``),
+    and a plan another worker is making is waited for rather than made twice at once."""
     from coordplan.pipeline import make_plan
 
     key = _key(stem, plan_settings, every)
-    if key not in _bundles:
+    if key in _bundles:
+        return _bundles[key]
+    if SHARED_DIR is None:
         _bundles[key] = make_plan(problem(stem, every), key[1])
+        return _bundles[key]
+    file = SHARED_DIR / f"plan-{stem}-{_name(key)}.pkl"
+    with open(file.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        _bundles[key] = make_plan(problem(stem, every), key[1])
+        if not file.exists():
+            _publish(file, _bundles[key].plan)
     return _bundles[key]
+
+
+def _publish(file: Path, m: Any) -> None:
+    """Pickle the typed plan ``m`` to ``file`` (atomically: a temporary file renamed)."""
+    tmp = file.with_suffix(f".{os.getpid()}.tmp")
+    tmp.write_bytes(pickle.dumps(m, protocol=pickle.HIGHEST_PROTOCOL))
+    tmp.replace(file)
 
 
 def _key(stem: str, plan_settings: Any, every: int) -> tuple[str, Any, int]:
@@ -105,12 +133,19 @@ def model(stem: str, plan_settings: Any = None, every: int = 1) -> Any:
         if file.exists():
             _models[key] = pickle.loads(file.read_bytes())
         else:
-            m = bundle(*key).plan
-            tmp = file.with_suffix(f".{os.getpid()}.tmp")
-            tmp.write_bytes(pickle.dumps(m, protocol=pickle.HIGHEST_PROTOCOL))
-            tmp.replace(file)
+            m = _bundles[key].plan if key in _bundles else make_plan_once(key)
+            _publish(file, m)
             _models[key] = m
     return _models[key]
+
+
+def make_plan_once(key: tuple[str, Any, int]) -> Any:
+    """The typed plan of ``key``, made here and kept as this process's bundle (the caller holds
+    the key's lock)."""
+    from coordplan.pipeline import make_plan
+
+    _bundles[key] = make_plan(problem(key[0], key[2]), key[1])
+    return _bundles[key].plan
 
 
 def written(stem: str, plan_settings: Any = None, every: int = 1) -> Path:
@@ -149,3 +184,40 @@ def path(stem: str) -> Any:
     from coordplan.manipulator import solve_path
 
     return solve_path(problem(stem))
+
+
+#: The failed run shared by tests/test_plan.py (the one-line refusal and its diagnostics.json) and
+#: tests/test_report.py (the report of a failed run): the default workcell on a 2700 x 2400 mm
+#: sheet, and a hole (FAR) out of the robot's reach beside one it reaches (A).
+FAR_OUTLINE = ("[[650.0, 700.0], [1850.0, 700.0], [1850.0, 1620.0], [650.0, 1620.0]]",
+               "[[0.0, 0.0], [2700.0, 0.0], [2700.0, 2400.0], [0.0, 2400.0]]")
+FAR_HOLES = "id,x_mm,y_mm\nA,1200,1100\nFAR,2500,2250\n"
+
+
+def far_run() -> tuple[Any, Path]:
+    """``coordplan plan --workcell WC --holes far.csv --out OUT --quiet`` (the job above), run once
+    per run (in the process of the first test to ask: conftest.main_cli) and shared: the
+    CompletedProcess (exit code, stdout, stderr) and the folder OUT (read-only: copy it to edit).
+    Planning it takes ~30-60 s (every pose search for FAR fails), twice as long as the tests that
+    read it."""
+    import json
+    import subprocess
+
+    from conftest import WORKCELL, main_cli
+
+    base = SHARED_DIR or WRITTEN_DIR or Path(tempfile.mkdtemp(prefix="coordplan-tests-"))
+    base.mkdir(parents=True, exist_ok=True)
+    d = base / "far-run"
+    done = d / "completed.json"
+    with open(base / "far-run.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not done.exists():
+            d.mkdir(exist_ok=True)
+            (d / "wc.toml").write_text(WORKCELL.read_text().replace(*FAR_OUTLINE))
+            (d / "far.csv").write_text(FAR_HOLES)
+            r = main_cli("plan", "--workcell", str(d / "wc.toml"), "--holes", str(d / "far.csv"), "--out",
+                         str(d / "out"), "--quiet")
+            done.write_text(json.dumps({"args": r.args, "returncode": r.returncode, "stdout": r.stdout,
+                                        "stderr": r.stderr}))
+    c = json.loads(done.read_text())
+    return subprocess.CompletedProcess(c["args"], c["returncode"], c["stdout"], c["stderr"]), d / "out"
