@@ -73,20 +73,24 @@ def minimum_spanning_tree_dense(W: np.ndarray) -> tuple[float, np.ndarray]:
     deg = np.zeros(m, dtype=int)
     if m <= 1:
         return 0.0, deg
-    in_tree = np.zeros(m, dtype=bool)
-    in_tree[0] = True
-    best = W[0].astype(float).copy()
+    out = np.ones(m, dtype=bool)  # not yet in the tree
+    out[0] = False
+    best = W[0].astype(float).copy()  # cheapest edge into the tree; inf once a node is in it
     parent = np.zeros(m, dtype=int)
     best[0] = np.inf
     total = 0.0
+    upd = np.empty(m, dtype=bool)
     for _ in range(m - 1):
-        j = int(np.argmin(np.where(in_tree, np.inf, best)))
+        j = int(np.argmin(best))
         total += float(best[j])
-        in_tree[j] = True
+        out[j] = False
+        best[j] = np.inf
         deg[j] += 1
         deg[parent[j]] += 1
-        upd = (W[j] < best) & ~in_tree
-        best[upd] = W[j][upd]
+        Wj = W[j]
+        np.less(Wj, best, out=upd)
+        upd &= out
+        best[upd] = Wj[upd]
         parent[upd] = j
     return total, deg
 
