@@ -163,3 +163,22 @@ def test_table_order_wins_where_the_search_does_not_run(tmp_path: Path) -> None:
     assert o is not None and o.fixture_search is not None and "skipped" in o.fixture_search
     table = [c for c in (o.compared or []) if c["order"] == "the hole table's order"]
     assert table and table[0]["planned"] and table[0]["kept"]
+
+
+def test_search_with_no_order_estimated_ends_cleanly(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every estimate refused (its placement or model): the search ends at its limit with the start
+    as its best, no finalists, no exception."""
+    import coordplan.pipeline.fixture_order as fo
+
+    def refused(problem: Problem, order: tuple[int, ...], *args: object, **kwargs: object) -> fo.Estimate:
+        return fo.Estimate(order, None, None, "refused: stand-in", {})
+
+    monkeypatch.setattr(fo, "estimate", refused)
+    pr = load_problem(PROBLEMS / "paper_sparse.toml")
+    ordering = order_problem(dataclasses.replace(pr, job=dataclasses.replace(pr.job, order=Order.OPTIMIZE)),
+                             Mode.FAST)
+    segs = robot_segments(ordering.order, np.full(len(pr.job.holes), 3.0), np.array(ordering.costs.times))
+    fs = FixtureSearchSettings(max_estimates=6)
+    found = search_order(pr, ordering.order, segs, ordering.costs, PlanSettings().fixture, fs)
+    assert found.best.makespan_s is None and found.best.order == ordering.order
+    assert found.scored == fs.max_estimates and found.improvements == 0

@@ -369,7 +369,8 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
             break
         # The finalists: CP-SAT on the orders whose forward pass is close to the best estimate
         # (it can only lower an estimate), closest first; the best of them is taken.
-        assert cur.makespan_s is not None
+        if cur.makespan_s is None:  # no order estimated at all (every one refused): nothing is close
+            break
         near = sorted((e.makespan_s, k, o) for k, (o, e) in enumerate(scored.items())
                       if o not in solved and e.makespan_s is not None
                       and e.makespan_s <= cur.makespan_s * (1 + settings.finalist_share))[:settings.finalists]
