@@ -268,8 +268,7 @@ class PlateSolver:
 
     def gravity_at(self, xy: tuple[float, float]) -> float:
         """The sheet's sag under its own weight at xy [mm] (downward positive)."""
-        V, _, _ = self.plate.probes(xy)
-        return -float((V @ self.gravity[0])[0])
+        return float(self.gravity_many([xy])[0])
 
     def gravity_many(self, xys: Sequence[tuple[float, float]]) -> np.ndarray:
         """:meth:`gravity_at` at each of ``xys`` [mm] (one probe for all: issue 27, a 1000-hole

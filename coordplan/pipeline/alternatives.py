@@ -230,7 +230,6 @@ def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, can
     at all; about two CP-SAT seconds against one more exact plan). Not the forward pass alone: the
     table's supports hold other holes than the tour's, so the start is a beam search's, and on
     a 4-hole random job that start put the table's order at 31.0 s where its plan is 18.6 s."""
-    from coordplan.errors import CoordplanError
     from coordplan.pipeline.fixture_order import estimate, plan_goals, robot_times
     from coordplan.schedule.joint import JointSettings
     from coordplan.schedule.joint_data import JointMemo
@@ -242,13 +241,11 @@ def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, can
     ordering = first.ordering
     segs = [RobotSeg(s.kind, s.hole, s.duration) for s in first.timing.segments]
     fs, js, memo = settings.ordering.fixture_search, JointSettings(), JointMemo()
-    try:
-        stroke, arcs = robot_times(ordering.order, segs, ordering.costs)
-        e0 = estimate(problem, ordering.order, stroke, arcs, settings.fixture, fs, js,
-                      plan_goals(ordering.problem, first.fixture), memo)
-        et = estimate(problem, table, stroke, arcs, settings.fixture, fs, js, e0.goals, memo)
-    except CoordplanError:
-        return  # no estimate: the bound alone decides, as before
+    stroke, arcs = robot_times(ordering.order, segs, ordering.costs)
+    # (estimate() answers a refused placement or model with an estimate that has no makespan.)
+    e0 = estimate(problem, ordering.order, stroke, arcs, settings.fixture, fs, js,
+                  plan_goals(ordering.problem, first.fixture), memo)
+    et = estimate(problem, table, stroke, arcs, settings.fixture, fs, js, e0.goals, memo)
     if e0.makespan_s:
         ratio = first.sched.makespan / e0.makespan_s
         candidates[k] = dataclasses.replace(

@@ -110,8 +110,18 @@ class JointData:
     free: tuple[int, int]
 
 
+#: Round-off allowed below a whole time unit before a duration is floored [units] (assumption:
+#: far above float error, far below one unit).
+FLOOR_SLACK = 1e-9
+
+
 def _floor(x: float) -> int:
-    return int(math.floor(x / TIME_UNIT_S + 1e-9))
+    return int(math.floor(x / TIME_UNIT_S + FLOOR_SLACK))
+
+
+def _floor_all(x: np.ndarray) -> np.ndarray:
+    """:func:`_floor` element by element (the same arithmetic)."""
+    return np.floor(x / TIME_UNIT_S + FLOOR_SLACK).astype(np.int64)
 
 
 def _pose_distances(tr: Transitions) -> np.ndarray:
@@ -203,9 +213,9 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResu
         pb = np.array([c.pose for c in b], dtype=int)
         dd = dist[pa[:, None], pb[None, :]] if len(a) and len(b) else np.zeros((len(a), len(b)))
         reach = np.isfinite(dd)
-        # The same arithmetic as _floor, element by element (one array operation per support).
-        S = np.where(reach, np.floor(np.where(reach, dd, 0.0) / TIME_UNIT_S + 1e-9), 0).astype(np.int64)
-        M = np.where(reach, np.floor((fixed + np.where(reach, dd, 0.0)) / TIME_UNIT_S + 1e-9), -1).astype(np.int64)
+        d0 = np.where(reach, dd, 0.0)
+        S = np.where(reach, _floor_all(d0), 0)
+        M = np.where(reach, _floor_all(fixed + d0), -1)
         for i, j in zip(*np.nonzero(pa[:, None] == pb[None, :])):  # the same pose: the PKM turns
             ca, cb = a[i], b[j]
             d = turn_between(lat, lat.triangles[ca.pose], ca.head, cb.head)

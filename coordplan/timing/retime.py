@@ -233,9 +233,6 @@ def retime(robot: Robot, piece: Any, period: float, step_periods: float, gridpoi
         f"{first.describe()})", culprits=[what], constraint=f"J{found.joint + 1} {found.rule}")
 
 
-__all__ = ["PieceCheck", "RetimeSettings", "Retimed", "check_piece", "retime", "retime_segments"]
-
-
 def retime_segments(robot: Robot, segments: list[Any], period: float, step_periods: float,
                     gridpoints_per_waypoint: int, toppra_fraction: float,
                     settings: RetimeSettings = RetimeSettings()) -> tuple[list[Any], list[str]]:
@@ -264,3 +261,6 @@ def retime_segments(robot: Robot, segments: list[Any], period: float, step_perio
         lines.append(f"{what}: {r.first.describe()}; timed again in {r.rounds} round(s), "
                      f"{seg.duration:.3f} s -> {r.piece.duration:.3f} s")
     return out, lines
+
+
+__all__ = ["PieceCheck", "RetimeSettings", "Retimed", "check_piece", "retime", "retime_segments"]
