@@ -78,3 +78,8 @@ COMPLIANCE_FD_REL = 1e-3
 #: instantly at the stroke's bottom, beyond its acceleration limit) may add over the paper's
 #: instant reversal [s] (measured: mrroc_50x100's H37, 3.000 -> 3.006 s).
 RAMPED_STROKE_EXTRA_S = 0.01
+
+#: A home move taken as the straight joint line against the home-move NLP solved from its default
+#: start, where no row binds: the line is the objective's exact minimiser, IPOPT stops within its
+#: tolerance of it (measured 2.2e-5 rad on paper_close_even; 1e-4 rad moves the TCP < 0.2 mm) [rad].
+HOME_LINE_RAD = 1e-4

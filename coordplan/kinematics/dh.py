@@ -50,3 +50,21 @@ def frames_numpy(chain: Chain, q: np.ndarray) -> list[np.ndarray]:
 def fk_numpy(chain: Chain, q: np.ndarray) -> np.ndarray:
     """Tool pose in the world frame (4x4, mm) by plain numpy: the reference the others are tested on."""
     return frames_numpy(chain, q)[-1]
+
+
+def reach_radius(chain: Chain) -> float:
+    """An upper bound on the distance from frame 1's origin to the TCP over every configuration
+    [mm]: each later DH row moves the origin by ``hypot(d, a)``, the tool by its translation
+    (the triangle inequality; joint limits only make the true reach shorter)."""
+    hops = sum(float(np.hypot(row.d, row.a)) for row in chain.dh[1:])
+    return hops + float(np.linalg.norm(chain.tool_in_flange[:3, 3]))
+
+
+def beyond_reach(chain: Chain, p: np.ndarray) -> float:
+    """How far the point ``p`` [mm, world] lies beyond :func:`reach_radius` from every place frame
+    1's origin can take (a circle of radius ``|a1|`` at height ``d1`` about the base's z) [mm];
+    positive: no configuration puts the TCP at ``p``, whatever the tool's axis."""
+    row = chain.dh[0]
+    pb = np.linalg.solve(chain.base_in_world, np.append(np.asarray(p, dtype=float), 1.0))[:3]
+    to_circle = float(np.hypot(np.hypot(pb[0], pb[1]) - abs(row.a), pb[2] - row.d))
+    return to_circle - reach_radius(chain)

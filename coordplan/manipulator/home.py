@@ -51,6 +51,8 @@ HOME_MOVE_POINTS = 80
 HOME_MOVE_RETRY_FACTOR = 2
 #: A home move counts as clear when no configuration is more than this below the floor [mm].
 HOME_CLEARANCE_TOL_MM = 1e-6
+#: ``JointMove.status`` of a move that is the straight joint line (clear there: no NLP solved).
+STRAIGHT_LINE_STATUS = "straight joint line clear"
 
 
 @dataclass(frozen=True)
@@ -212,7 +214,6 @@ def plan_home_move(robot: Robot, floor: Floor, home: np.ndarray, q_path: np.ndar
     if need > (HOME_MOVE_POINTS + 1) * settings.eta:
         raise InfeasibleError(f"home move to {towards}: needs {math.degrees(need):.0f} deg of joint travel, more than "
                               f"{HOME_MOVE_POINTS + 1} steps of eta", culprits=[towards], constraint="eta")
-    solver = home_move_solver(robot, surface_key(floor.surface), settings.eta)
     margin = settings.clearance_margin
     ik = WaypointIK(robot, floor)
     why = ""
@@ -222,11 +223,36 @@ def plan_home_move(robot: Robot, floor: Floor, home: np.ndarray, q_path: np.ndar
     ends = np.asarray(home_row_function(robot, surface_key(floor.surface))(np.column_stack([home, q_path]),
                                                                           floor.surface.coefficients))
     own_floor = min(self_clearance, float(ends[1].min()) - margin)
+    rows_f = home_row_function(robot, surface_key(floor.surface)).map(HOME_MOVE_POINTS)
+
+    def shortfalls(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float, float, float]:
+        """The move through the free configurations ``X`` (K x 6): its configurations, each one's
+        worst clearance deficit [mm], the least self, ceiling and bit margins [mm] (negative: short)
+        and its largest joint step [rad]."""
+        Q = np.vstack([home, X, q_path])
+        d = np.array([ik.deficits(q).max() for q in Q])
+        f = rows_f if len(X) == HOME_MOVE_POINTS else home_row_function(robot, surface_key(floor.surface)).map(len(X))
+        rows = np.asarray(f(X.T, floor.surface.coefficients))
+        return (Q, d, float(rows[1].min()) - own_floor, float(rows[2].min()) - self_clearance,
+                float(rows[3].min()) - bit_clearance, float(np.abs(np.diff(Q, axis=0)).max()))
+
+    def clear(d: np.ndarray, own: float, top: float, bit: float, steps: float) -> bool:
+        return not (d.max() > HOME_CLEARANCE_TOL_MM or own < -HOME_CLEARANCE_TOL_MM or top < -HOME_CLEARANCE_TOL_MM
+                    or bit < -HOME_CLEARANCE_TOL_MM or steps > settings.eta * (1 + 1e-6))
+
+    # The NLP's objective (the sum of squared joint steps, both ends fixed) is least on the straight
+    # joint line in equal steps; where every configuration there is within the bounds and clear, that
+    # line is the NLP's solution and no solve is needed (measured: where it is clear IPOPT returns it
+    # to 1e-4 rad; paper_close_even and paper_sparse, both moves).
+    line = home + np.outer(np.arange(1, HOME_MOVE_POINTS + 1) / (HOME_MOVE_POINTS + 1), q_path - home)
+    if ((line >= lo).all() and (line <= hi).all()):
+        Q, d, own, top, bit, steps = shortfalls(line)
+        if clear(d, own, top, bit, steps):
+            return JointMove(Q[::-1].copy() if name == "out" else Q, name, 0, STRAIGHT_LINE_STATUS)
     attempts = [(K, order) for K in (HOME_MOVE_POINTS, HOME_MOVE_RETRY_FACTOR * HOME_MOVE_POINTS)
                 for order in SEED_ORDERS]
     for K, order in attempts:
         solver = home_move_solver(robot, surface_key(floor.surface), settings.eta, K)
-        rows_f = home_row_function(robot, surface_key(floor.surface)).map(K)
         lb_rows = np.tile([floor.offset, own_floor + margin, self_clearance + margin, bit_clearance + margin], K)
         x0 = _seed(home, q_path, order, K)
         sol = solver(x0=np.clip(x0, lo, hi).ravel(), p=np.concatenate([home, q_path, floor.surface.coefficients]),
@@ -234,16 +260,8 @@ def plan_home_move(robot: Robot, floor: Floor, home: np.ndarray, q_path: np.ndar
                      lbg=np.concatenate([lb_rows, np.full(6 * (K + 1), -settings.eta)]),
                      ubg=np.concatenate([np.full(HOME_ROWS * K, np.inf), np.full(6 * (K + 1), settings.eta)]))
         stats = solver.stats()
-        X = np.asarray(sol["x"]).reshape(K, 6)
-        Q = np.vstack([home, X, q_path])
-        d = np.array([ik.deficits(q).max() for q in Q])
-        rows = np.asarray(rows_f(X.T, floor.surface.coefficients))
-        own = float(rows[1].min()) - own_floor
-        top = float(rows[2].min()) - self_clearance
-        bit = float(rows[3].min()) - bit_clearance
-        steps = np.abs(np.diff(Q, axis=0)).max()
-        if not (d.max() > HOME_CLEARANCE_TOL_MM or own < -HOME_CLEARANCE_TOL_MM or top < -HOME_CLEARANCE_TOL_MM
-                or bit < -HOME_CLEARANCE_TOL_MM or steps > settings.eta * (1 + 1e-6)):
+        Q, d, own, top, bit, steps = shortfalls(np.asarray(sol["x"]).reshape(K, 6))
+        if clear(d, own, top, bit, steps):
             break
         if not why:  # the first (default) start's reason is the one reported
             k = int(np.argmax(d))

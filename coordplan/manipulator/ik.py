@@ -21,6 +21,7 @@ import numpy as np
 from coordplan.kinematics.casadi_fk import fk_function
 from coordplan.kinematics.chain import TOOL_FRAME_INDEX
 from coordplan.kinematics.clearance import CheckPoint, lowest_points_function
+from coordplan.kinematics.dh import beyond_reach
 from coordplan.problem.surface import PolySurface
 from coordplan.problem.workcell import Robot
 
@@ -263,9 +264,12 @@ class WaypointIK:
 
     def multistart(self, target: IKTarget, starts: int, seed: int, stop_after: int | None = None) -> list[IKResult]:
         """Converged solutions from ``starts`` seeded random starts within the joint limits
-        (stopping once ``stop_after`` have converged)."""
+        (stopping once ``stop_after`` have converged); none, without a solve, for a point beyond
+        the arm's reach (:func:`~coordplan.kinematics.dh.beyond_reach`)."""
         rng = np.random.default_rng(seed)
         out: list[IKResult] = []
+        if beyond_reach(self.robot.chain, target.position) > 0.0:
+            return out
         for _ in range(starts):
             res = self.solve(target, rng.uniform(self.lower, self.upper), iterations=100)
             if res.converged:

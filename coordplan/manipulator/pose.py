@@ -18,6 +18,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from coordplan.kinematics.dh import beyond_reach
 from coordplan.manipulator.ik import Floor, IKTarget
 from coordplan.manipulator.nlp import (
     POSE_ROWS,
@@ -124,9 +125,12 @@ class PoseSolver:
     def multistart(self, target: IKTarget, starts: int, seed: int, q_ref: np.ndarray | None = None,
                    stop_after: int | None = None) -> list[PoseResult]:
         """Clear poses from ``starts`` seeded random starts within the limits (nearest ``q_ref``,
-        else nearest each start), stopping once ``stop_after`` are found."""
+        else nearest each start), stopping once ``stop_after`` are found; none, without a solve, for
+        a point beyond the arm's reach (:func:`~coordplan.kinematics.dh.beyond_reach`)."""
         rng = np.random.default_rng(seed)
         out: list[PoseResult] = []
+        if beyond_reach(self.robot.chain, target.position) > 0.0:
+            return out
         for _ in range(starts):
             q0 = rng.uniform(self.start_lower, self.start_upper)
             r = self.solve(target, q0, q_ref)
@@ -138,9 +142,11 @@ class PoseSolver:
 
     def best_effort(self, target: IKTarget, starts: int, seed: int) -> PoseResult | None:
         """The solved pose with the least clearance slack over ``starts`` random starts (None when
-        the TCP and axis rows never hold)."""
+        the TCP and axis rows never hold; at once for a point beyond the arm's reach)."""
         rng = np.random.default_rng(seed)
         best: PoseResult | None = None
+        if beyond_reach(self.robot.chain, target.position) > 0.0:
+            return best
         for _ in range(starts):
             r = self.solve(target, rng.uniform(self.start_lower, self.start_upper))
             if r.solved and (best is None or r.slack < best.slack):

@@ -13,7 +13,7 @@ import numpy as np
 from coordplan.errors import InfeasibleError
 from coordplan.fixture import FixtureSettings, lattice_for
 from coordplan.fixture.placement import unsupported_holes
-from coordplan.manipulator.ik import IKTarget, WaypointIK
+from coordplan.manipulator.ik import Floor, IKTarget, WaypointIK
 from coordplan.manipulator.path import path_floor, worst_body
 from coordplan.manipulator.pose import PoseSolver
 from coordplan.manipulator.settings import PathSettings
@@ -40,7 +40,7 @@ def screen(problem: Problem, settings: FixtureSettings = FixtureSettings(),
     proc = wc.process
     floor = path_floor(problem, path_settings)
     ik = WaypointIK(wc.robot, floor)
-    failing: list[tuple[int, InfeasibleError]] = []
+    failing: list[tuple[int, str, np.ndarray]] = []
     poses = PoseSolver(wc.robot, floor)
     q_prev: np.ndarray | None = None
     for i, h in enumerate(problem.job.holes):
@@ -57,17 +57,7 @@ def screen(problem: Problem, settings: FixtureSettings = FixtureSettings(),
             if found:
                 q_prev = found[0].q
                 continue
-            best = poses.best_effort(target, SCREEN_STARTS, i + 1)
-            free = WaypointIK(wc.robot)
-            if best is not None:
-                reason = f"no collision-free pose: {worst_body(ik, best.q, floor)}"
-                constraint = "clearance"
-            elif free.multistart(IKTarget(p), SCREEN_STARTS, i, 1):
-                reason = constraint = "drill cannot be normal to the sheet there"
-            else:
-                reason = constraint = "out of the robot's reach"
-            failing.append((i, InfeasibleError(f"hole {h.id}: {reason} ({what} point {np.round(p, 3).tolist()} mm)",
-                                               culprits=[h.id], constraint=constraint)))
+            failing.append((i, what, p))
             break
     if failing:
         # Issue 28, item 5: the plan's own test of these holes (the ladder graph's candidates,
@@ -76,9 +66,28 @@ def screen(problem: Problem, settings: FixtureSettings = FixtureSettings(),
         from coordplan.manipulator.ladder import hole_refusals, ladder_rungs
 
         lik = WaypointIK(wc.robot, floor, path_settings.limit_margin)
-        hole_refusals(problem, ladder_rungs(problem, lik, path_settings, only={i for i, _ in failing}), lik,
+        hole_refusals(problem, ladder_rungs(problem, lik, path_settings, only={i for i, _, _ in failing}), lik,
                       path_settings)
-        raise failing[0][1]
+        i, what, p = failing[0]
+        raise _refusal(problem, i, what, p, ik, poses, floor)
     bad = unsupported_holes(problem, lattice_for(wc.bench), settings)
     if bad:
         raise bad[0]
+
+
+def _refusal(problem: Problem, i: int, what: str, p: np.ndarray, ik: WaypointIK, poses: PoseSolver,
+             floor: Floor) -> InfeasibleError:
+    """The screen's own line for hole ``i``'s ``what`` point ``p`` [mm], which no start reached
+    (only where the ladder's test finds a pose for every failing hole on its own)."""
+    h = problem.job.holes[i]
+    target = IKTarget(p, -problem.hole_normal(h), 0.0)
+    best = poses.best_effort(target, SCREEN_STARTS, i + 1)
+    if best is not None:
+        reason = f"no collision-free pose: {worst_body(ik, best.q, floor)}"
+        constraint = "clearance"
+    elif WaypointIK(problem.workcell.robot).multistart(IKTarget(p), SCREEN_STARTS, i, 1):
+        reason = constraint = "drill cannot be normal to the sheet there"
+    else:
+        reason = constraint = "out of the robot's reach"
+    return InfeasibleError(f"hole {h.id}: {reason} ({what} point {np.round(p, 3).tolist()} mm)",
+                           culprits=[h.id], constraint=constraint)
