@@ -91,3 +91,68 @@ def test_check_and_plan_refuse_an_unreachable_hole_in_the_same_line(unreachable_
     # B7's IK branches all lie outside J2/J3's limits: no pose with the drill normal at all.
     assert line.startswith("hole B7: ") and ("drill cannot be normal" in line or "out of the robot's reach" in line)
     assert by_plan.value.one_line() == line
+
+
+def _count_pose_solves(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """Counts the pose solver's IPOPT solves (not the calls answered without one)."""
+    from coordplan.manipulator.pose import PoseSolver
+
+    calls = [0]
+    init = PoseSolver.__init__
+
+    class Counted:
+        def __init__(self, f):
+            self.f = f
+
+        def __call__(self, *a, **k):
+            calls[0] += 1
+            return self.f(*a, **k)
+
+        def stats(self):
+            return self.f.stats()
+
+    def counted_init(self, *a, **k):
+        init(self, *a, **k)
+        self.solver = Counted(self.solver)
+
+    monkeypatch.setattr(PoseSolver, "__init__", counted_init)
+    return calls
+
+
+def test_a_refused_hole_is_searched_once(unreachable_job, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The ladder's refusal of an empty rung names the hole from the rung's own random-start search
+    (its best effort), not from a second search of the same point: at most FALLBACK_STARTS pose
+    solves at the approach point, plus the bottom point's of a clear approach pose."""
+    from coordplan.manipulator.ik import WaypointIK
+    from coordplan.manipulator.ladder import FALLBACK_STARTS, hole_refusals, ladder_rungs
+    from coordplan.manipulator.path import path_floor
+    from coordplan.manipulator.settings import PathSettings
+
+    s = PathSettings()
+    ik = WaypointIK(unreachable_job.workcell.robot, path_floor(unreachable_job, s), s.limit_margin)
+    b7 = next(i for i, h in enumerate(unreachable_job.job.holes) if h.id == "B7")
+    calls = _count_pose_solves(monkeypatch)
+    with pytest.raises(InfeasibleError, match="hole B7: "):
+        hole_refusals(unreachable_job, ladder_rungs(unreachable_job, ik, s, only={b7}), ik, s)
+    assert 0 < calls[0] <= FALLBACK_STARTS + 1
+
+
+def test_a_point_beyond_reach_is_refused_without_a_pose_solve(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    """A hole beyond the reach bound (coordplan/kinematics/dh.py) is refused as out of reach by
+    check and plan alike, and neither runs a pose solve for it."""
+    from coordplan.pipeline import make_plan
+    from coordplan.pipeline.screen import screen
+
+    job = tmp_path / "far.toml"
+    job.write_text(f'name = "far"\nworkcell = "{PROBLEMS / "workcell_default.toml"}"\n[sheet]\n'
+                   'outline_mm = [[0.0, 0.0], [2700.0, 0.0], [2700.0, 2400.0], [0.0, 2400.0]]\n'
+                   'height_mm = 1570.0\nthickness_mm = 1.6\n[[holes]]\nid = "FAR"\nx_mm = 2500.0\ny_mm = 2250.0\n')
+    pr = load_problem(job)
+    calls = _count_pose_solves(monkeypatch)
+    lines = []
+    for run in (screen, make_plan):
+        with pytest.raises(InfeasibleError) as exc:
+            run(pr)
+        lines.append(exc.value.one_line())
+    assert lines[0] == lines[1] and lines[0].startswith("hole FAR: out of the robot's reach")
+    assert calls[0] == 0

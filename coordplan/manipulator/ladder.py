@@ -37,7 +37,7 @@ from coordplan.errors import InfeasibleError
 from coordplan.manipulator.branches import branch_solutions
 from coordplan.manipulator.ik import IKTarget, WaypointIK
 from coordplan.manipulator.nlp import _tangent_basis
-from coordplan.manipulator.pose import PoseSolver
+from coordplan.manipulator.pose import PoseResult, PoseSolver
 from coordplan.manipulator.seed import SEED_JUMP_ETA, Seed, target_for
 from coordplan.manipulator.settings import PathSettings
 from coordplan.manipulator.waypoints import Kind, SegmentKind, Waypoints, segment_waypoints
@@ -80,6 +80,9 @@ class Rung:
         wrist_bend: Outside the wrist-bend limit.
         too_low: A body below the clearance (``lowest``: the worst of these, its body and height).
         fallback: The candidate came from the pose solver's random starts, not the roll samples.
+        searched: The pose solver's random starts ran at the approach point (the roll samples left
+            the rung empty); ``best``: their solved pose with the least clearance slack (None:
+            none solved), which :func:`hole_refusals` names the hole by without searching again.
     """
 
     hole: int
@@ -90,6 +93,8 @@ class Rung:
     too_low: int
     lowest: tuple[str, float] | None = None
     fallback: bool = False
+    searched: bool = False
+    best: PoseResult | None = None
 
 
 def _tool_pose(p: np.ndarray, normal: np.ndarray, roll: float) -> np.ndarray:
@@ -164,14 +169,18 @@ def _approach_points(problem: Problem) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def point_reason(ik: WaypointIK, p: np.ndarray, normal: np.ndarray, seed: int) -> tuple[str, str] | None:
+def point_reason(ik: WaypointIK, p: np.ndarray, normal: np.ndarray, seed: int,
+                 searched: tuple[PoseResult | None] | None = None) -> tuple[str, str] | None:
     """Why no pose puts the drill at ``p`` [mm] along -``normal`` with every body clear (None: one
     does): the pose solver's best effort names the body that stays too low; failing any solved pose,
-    whether the point is reachable with some other axis. ``(reason, constraint)``."""
+    whether the point is reachable with some other axis. ``(reason, constraint)``. ``searched``:
+    the best effort of a search already made at ``p`` (in a 1-tuple), instead of a new one."""
     assert ik.floor is not None
-    poses = PoseSolver(ik.robot, ik.floor, ik.limit_margin)
-    target = IKTarget(p, -normal, 0.0)
-    best = poses.best_effort(target, FALLBACK_STARTS, seed + 1)
+    if searched is not None:
+        best = searched[0]
+    else:
+        poses = PoseSolver(ik.robot, ik.floor, ik.limit_margin)
+        best = poses.best_effort(IKTarget(p, -normal, 0.0), FALLBACK_STARTS, seed + 1)
     if best is not None and best.clear:
         return None
     if best is not None:
@@ -198,13 +207,13 @@ def ladder_rungs(problem: Problem, ik: WaypointIK, path_settings: PathSettings,
         ends = i == 0 or i == len(problem.job.holes) - 1
         r = rung(ik, i, p, n, settings, _depth(problem), path_settings.waypoints.lift if ends else 0.0)
         if len(r.q) == 0 and poses is not None:
-            found = poses.multistart(IKTarget(p, -n, 0.0), FALLBACK_STARTS, hole_seed(problem, i, path_settings),
-                                     stop_after=1)
+            found, best = poses.search(IKTarget(p, -n, 0.0), FALLBACK_STARTS, hole_seed(problem, i, path_settings),
+                                       stop_after=1)
             # The stroke's bottom must be clear from that pose too (as the sampled candidates' is).
             found = [f for f in found if poses.solve(IKTarget(p - _depth(problem) * n, -n, 0.0), f.q).clear]
+            r = dataclasses.replace(r, searched=True, best=best)
             if found:
-                r = Rung(i, found[0].q.reshape(1, 6), r.solutions, r.out_of_limits, r.wrist_bend, r.too_low,
-                         r.lowest, fallback=True)
+                r = dataclasses.replace(r, q=found[0].q.reshape(1, 6), fallback=True)
         out.append(r)
     return out
 
@@ -228,7 +237,7 @@ def hole_refusals(problem: Problem, rungs: list[Rung], ik: WaypointIK, path_sett
         p, n = _approach_points(problem)[r.hole]
         seed = hole_seed(problem, r.hole, path_settings)
         for what, point in (("approach", p), ("bottom", p - depth * n)):
-            why = point_reason(ik, point, n, seed)
+            why = point_reason(ik, point, n, seed, (r.best,) if what == "approach" and r.searched else None)
             if why is None:
                 continue
             ids = [problem.job.holes[x.hole].id for x in empty]

@@ -96,8 +96,11 @@ class PoseSolver:
             self.start_lower[k], self.start_upper[k] = max(self.lower[k], -np.pi), min(self.upper[k], np.pi)
 
     def solve(self, target: IKTarget, q0: np.ndarray, q_ref: np.ndarray | None = None) -> PoseResult:
-        """The pose for ``target`` nearest ``q_ref`` (default ``q0``), started at ``q0``."""
+        """The pose for ``target`` nearest ``q_ref`` (default ``q0``), started at ``q0``; unsolved at
+        ``q0``, without a solve, for a point beyond the arm's reach (no pose exists)."""
         q0 = np.clip(np.asarray(q0, dtype=float), self.lower, self.upper)
+        if beyond_reach(self.robot.chain, target.position) > 0.0:
+            return PoseResult(q0, float("inf"), False)
         q_ref = q0 if q_ref is None else np.asarray(q_ref, dtype=float)
         lbg = np.zeros(self.rows)
         ubg = np.zeros(self.rows)
@@ -122,38 +125,37 @@ class PoseSolver:
         ok = bool(self.solver.stats().get("success", False)) and float(viol.max()) <= POSE_TOL
         return PoseResult(x[:6], float(x[6]), ok)
 
-    def multistart(self, target: IKTarget, starts: int, seed: int, q_ref: np.ndarray | None = None,
-                   stop_after: int | None = None) -> list[PoseResult]:
+    def search(self, target: IKTarget, starts: int, seed: int, q_ref: np.ndarray | None = None,
+               stop_after: int | None = None) -> tuple[list[PoseResult], PoseResult | None]:
         """Clear poses from ``starts`` seeded random starts within the limits (nearest ``q_ref``,
-        else nearest each start), stopping once ``stop_after`` are found; none, without a solve, for
-        a point beyond the arm's reach (:func:`~coordplan.kinematics.dh.beyond_reach`)."""
+        else nearest each start), stopping once ``stop_after`` are found, and the solved pose with
+        the least clearance slack among all of them (None when the TCP and axis rows never held);
+        neither, without a solve, for a point beyond the arm's reach
+        (:func:`~coordplan.kinematics.dh.beyond_reach`)."""
         rng = np.random.default_rng(seed)
         out: list[PoseResult] = []
+        best: PoseResult | None = None
         if beyond_reach(self.robot.chain, target.position) > 0.0:
-            return out
+            return out, best
         for _ in range(starts):
             q0 = rng.uniform(self.start_lower, self.start_upper)
             r = self.solve(target, q0, q_ref)
+            if r.solved and (best is None or r.slack < best.slack):
+                best = r
             if r.clear:
                 out.append(r)
                 if stop_after is not None and len(out) >= stop_after:
                     break
-        return out
+        return out, best
+
+    def multistart(self, target: IKTarget, starts: int, seed: int, q_ref: np.ndarray | None = None,
+                   stop_after: int | None = None) -> list[PoseResult]:
+        """The clear poses of :meth:`search`."""
+        return self.search(target, starts, seed, q_ref, stop_after)[0]
 
     def best_effort(self, target: IKTarget, starts: int, seed: int) -> PoseResult | None:
-        """The solved pose with the least clearance slack over ``starts`` random starts (None when
-        the TCP and axis rows never hold; at once for a point beyond the arm's reach)."""
-        rng = np.random.default_rng(seed)
-        best: PoseResult | None = None
-        if beyond_reach(self.robot.chain, target.position) > 0.0:
-            return best
-        for _ in range(starts):
-            r = self.solve(target, rng.uniform(self.start_lower, self.start_upper))
-            if r.solved and (best is None or r.slack < best.slack):
-                best = r
-                if r.clear:
-                    break
-        return best
-
+        """The solved pose with the least clearance slack over ``starts`` random starts, stopping at
+        the first clear one (None when the TCP and axis rows never hold)."""
+        return self.search(target, starts, seed, stop_after=1)[1]
 
 __all__ = ["PoseResult", "PoseSolver", "pose_solver"]
