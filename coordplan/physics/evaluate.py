@@ -291,8 +291,10 @@ def refusal(result: PhysicsResult) -> InfeasibleError | None:
                            {"physics": [str(v) for v in bad[:50]]})
 
 
-def with_physics(problem: Problem, plan: M.PlanFile) -> M.PlanFile:
-    """The plan with its ``physics`` block (unchanged when the workcell turns physics off).
+def with_physics(problem: Problem, plan: M.PlanFile, result: PhysicsResult | None = None) -> M.PlanFile:
+    """The plan with its ``physics`` block (unchanged when the workcell turns physics off);
+    ``result``: :func:`evaluate_plan` of this plan's supports, holes and samples, when it ran
+    already (beside the plan's checks).
 
     Raises:
         InfeasibleError: a hole outside the tolerances or a cup that cannot hold, in one line naming
@@ -300,7 +302,8 @@ def with_physics(problem: Problem, plan: M.PlanFile) -> M.PlanFile:
     """
     if not problem.workcell.physics.enabled:
         return plan
-    result = evaluate_plan(problem, plan)
+    if result is None:
+        result = evaluate_plan(problem, plan)
     bad = refusal(result)
     if bad is not None:
         raise bad

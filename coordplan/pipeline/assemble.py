@@ -347,10 +347,14 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     # evidence after both pass); so does packing a small plan's trajectory file (numpy, CasADi
     # and zlib free the GIL): its bytes do not depend on the verdicts, and are written only when
     # both pass. A large plan packs after, so its buffers and the validator's do not add up.
+    # The process physics reads the supports, holes and samples alone, which the checks' results
+    # do not change: it runs beside them too, and joins the plan only once they pass.
     beside = settings.threads > 1 and len(traj.t) < PACK_DURING_VALIDATION_SAMPLES
-    with ThreadPoolExecutor(max_workers=2) as pool:
+    with ThreadPoolExecutor(max_workers=3) as pool:
         checking = pool.submit(_timed, check_trajectory, problem, path, timing, traj, settings.timing) if beside else None
         packing = pool.submit(pack_trajectory, plan.samples()) if beside else None
+        physics_run = (pool.submit(physics.evaluate_plan, problem, plan)
+                       if beside and problem.workcell.physics.enabled else None)
         if checking is None:  # a large plan: one pass over the samples at a time (peak memory)
             tchecks, check_s = _timed(check_trajectory, problem, path, timing, traj, settings.timing)
         violations, report = validate_plan_report(plan)
@@ -382,7 +386,8 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
     # model is frozen).
     plan = plan.model_copy(update={**update, "diagnostics": plan.diagnostics.model_copy(update=diag_update)})
     say("process physics")
-    plan = physics.with_physics(problem, plan)  # every hole's thrust, the sheet's and the arm's give (issue 31)
+    # every hole's thrust, the sheet's and the arm's give (issue 31)
+    plan = physics.with_physics(problem, plan, None if physics_run is None else physics_run.result())
     return PlanBundle(plan, traj, path, timing, fixture, sched, times, packed)
 
 
