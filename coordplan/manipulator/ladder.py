@@ -286,8 +286,27 @@ def seed_cost(Q: np.ndarray, wps: Waypoints, home: np.ndarray, v_max: np.ndarray
     return float(steps + ends)
 
 
+class JobRungs:
+    """The rungs of one job, made the first time they are asked for (by the chained start before
+    its best-effort chain, whose cost a refused hole would waste, then by the ladder's start),
+    the job's hole refusals (:func:`hole_refusals`) raised then, both asks answered alike."""
+
+    def __init__(self, problem: Problem, ik: WaypointIK, path_settings: PathSettings,
+                 settings: LadderSettings = LadderSettings()) -> None:
+        self.problem, self.ik, self.path_settings, self.settings = problem, ik, path_settings, settings
+        self._rungs: list[Rung] | None = None
+
+    def __call__(self) -> list[Rung]:
+        """The rungs (raises InfeasibleError for a hole with no candidate)."""
+        if self._rungs is None:
+            rungs = ladder_rungs(self.problem, self.ik, self.path_settings, self.settings)
+            hole_refusals(self.problem, rungs, self.ik, self.path_settings)
+            self._rungs = rungs
+        return self._rungs
+
+
 def choose(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: PathSettings,
-           settings: LadderSettings = LadderSettings(), free: bool = False
+           settings: LadderSettings = LadderSettings(), free: bool = False, rungs: JobRungs | None = None
            ) -> tuple[list[np.ndarray], list[Rung], float, int]:
     """The ladder's configuration per hole (the DP's shortest path), the rungs, the path's cost [s]
     and its edges beyond eta; ``free``: the transfers' waypoints follow the joint distance
@@ -296,16 +315,15 @@ def choose(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: Path
     Raises:
         InfeasibleError: a hole with no candidate (:func:`hole_refusals`).
     """
-    rungs = ladder_rungs(problem, ik, path_settings, settings)
-    hole_refusals(problem, rungs, ik, path_settings)
+    rung_list = (rungs or JobRungs(problem, ik, path_settings, settings))()
     robot = ik.robot
     home, v_max = np.array(robot.home), np.array(robot.velocity)
-    transfers = [s for s in wps.segments if s.kind == SegmentKind.TRANSFER and 0 <= s.hole < len(rungs) - 1]
+    transfers = [s for s in wps.segments if s.kind == SegmentKind.TRANSFER and 0 <= s.hole < len(rung_list) - 1]
     steps = {s.hole: len(segment_waypoints(wps, s)) - 1 for s in transfers}
     limits = [math.inf if free else settings.step_fraction * path_settings.eta * steps.get(i, 1)
-              for i in range(len(rungs) - 1)]
-    picks, cost, bad = shortest_path(rungs, home, v_max, limits)
-    return [r.q[k] for r, k in zip(rungs, picks)], rungs, cost, bad
+              for i in range(len(rung_list) - 1)]
+    picks, cost, bad = shortest_path(rung_list, home, v_max, limits)
+    return [r.q[k] for r, k in zip(rung_list, picks)], rung_list, cost, bad
 
 
 def solve_from(wps: Waypoints, ik: WaypointIK, path_settings: PathSettings, chosen: list[np.ndarray],
@@ -348,16 +366,16 @@ def solve_from(wps: Waypoints, ik: WaypointIK, path_settings: PathSettings, chos
 
 
 def ladder_seed(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: PathSettings,
-                settings: LadderSettings = LadderSettings()) -> tuple[Seed, list[Rung]]:
+                settings: LadderSettings = LadderSettings(), rungs: JobRungs | None = None) -> tuple[Seed, list[Rung]]:
     """The ladder's start for the NLP (module docstring).
 
     Raises:
         InfeasibleError: a hole with no candidate (:func:`hole_refusals`).
     """
     t0 = time.perf_counter()
-    chosen, rungs, cost, bad = choose(problem, wps, ik, path_settings, settings)
+    chosen, made, cost, bad = choose(problem, wps, ik, path_settings, settings, rungs=rungs)
     Q, failed = solve_from(wps, ik, path_settings, chosen)
-    return Seed(Q, describe(rungs, settings, cost, bad, failed), tuple(failed), time.perf_counter() - t0), rungs
+    return Seed(Q, describe(made, settings, cost, bad, failed), tuple(failed), time.perf_counter() - t0), made
 
 
 def describe(rungs: list[Rung], settings: LadderSettings, cost: float, bad: int, failed: list[int]) -> str:
@@ -372,28 +390,33 @@ def describe(rungs: list[Rung], settings: LadderSettings, cost: float, bad: int,
 
 
 def pick_start(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: PathSettings,
-               chained: Iterator[Seed], settings: LadderSettings = LadderSettings()) -> tuple[Seed, Iterator[Seed]]:
+               chained: Iterator[Seed], settings: LadderSettings = LadderSettings(), rungs: JobRungs | None = None
+               ) -> tuple[Seed, Iterator[Seed]]:
     """The NLP's first start and the ones after it. Today's chained start stays first where it
     chains through (measured: a start the ladder's travel measure calls better gave paper_sparse a
     0.15 s longer makespan, so the measure does not decide between two good starts); the ladder's
     start replaces it where it does not (fewer unconverged waypoints), and is the next start when
     the NLP fails from the chained one.
 
+    ``rungs``: the job's rungs, shared with ``chained`` (which asks for them before its
+    best-effort chain, so a hole with no candidate is refused before that chain is made).
+
     Raises:
         InfeasibleError: the chained start fails and a hole has no candidate (:func:`hole_refusals`).
     """
+    rungs = rungs or JobRungs(problem, ik, path_settings, settings)
     first = next(chained)
     if not first.failed:
         def ladder_next() -> Iterator[Seed]:
-            lad, _ = ladder_seed(problem, wps, ik, path_settings, settings)
+            lad, _ = ladder_seed(problem, wps, ik, path_settings, settings, rungs)
             if not lad.failed:
                 yield dataclasses.replace(lad, method=lad.method + " (after the chained start's NLP failed)")
         return first, itertools.chain(ladder_next(), chained)
-    lad, _ = ladder_seed(problem, wps, ik, path_settings, settings)
+    lad, _ = ladder_seed(problem, wps, ik, path_settings, settings, rungs)
     if len(lad.failed) < len(first.failed):
         note = f"; the chained start left {len(first.failed)} waypoints unconverged"
         return dataclasses.replace(lad, method=lad.method + note), chained
     return first, chained
 
 
-__all__ = ["LadderSettings", "pick_start", "Rung", "hole_refusals", "ladder_rungs", "ladder_seed", "seed_cost", "shortest_path"]
+__all__ = ["JobRungs", "LadderSettings", "pick_start", "Rung", "hole_refusals", "ladder_rungs", "ladder_seed", "seed_cost", "shortest_path"]

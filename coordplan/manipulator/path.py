@@ -71,13 +71,15 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings(), free_t
             culprits=["robot.home_deg"], constraint="clearance")
     drill = build_waypoints(problem, settings.waypoints)
     ik = WaypointIK(robot, floor, settings.limit_margin)
-    seeds = chained_seeds(drill, ik, settings)
     # Issue 28, item 2: the ladder graph's start beside the chained one; the better starts the NLP.
-    from coordplan.manipulator.ladder import pick_start
+    # Its rungs (and the refusal of a hole with none) come before the chained start's best effort.
+    from coordplan.manipulator.ladder import JobRungs, pick_start
 
-    seed, seeds = pick_start(problem, drill, ik, settings, seeds)
+    rungs = JobRungs(problem, ik, settings)
+    seeds = chained_seeds(drill, ik, settings, before_best_effort=rungs)
+    seed, seeds = pick_start(problem, drill, ik, settings, seeds, rungs=rungs)
     if seed.failed:
-        diagnose(problem, drill, ik, settings, seed_failed=seed.failed)
+        diagnose(problem, drill, ik, settings, seed_failed=seed.failed, q_guess=seed.q)
     wps = drill
     surface = problem.sheet.surface
     t0 = time.perf_counter()
@@ -175,9 +177,14 @@ def worst_body(ik: WaypointIK, q: np.ndarray, floor: Floor) -> str:
     return f"the {body} would be {where} (clearance {floor.offset:g} mm)"
 
 
-def _probe(ik: WaypointIK, wps: Waypoints, settings: PathSettings, w: int) -> str | None:
-    """None when waypoint ``w`` is reachable on its own with every body clear, else the reason."""
+def _probe(ik: WaypointIK, wps: Waypoints, settings: PathSettings, w: int, q_guess: np.ndarray | None = None
+           ) -> str | None:
+    """None when waypoint ``w`` is reachable on its own with every body clear, else the reason;
+    ``q_guess``: a configuration near it (the failed start's or the NLP's), from which one damped
+    least-squares solve settles most waypoints before any random start."""
     target = target_for(wps, w, settings)
+    if q_guess is not None and ik.floor is not None and ik.solve(target, q_guess).converged:
+        return None
     if ik.floor is None:
         return None if ik.multistart(target, PROBE_STARTS, settings.seed + w, stop_after=1) else "out of reach"
     poses = PoseSolver(ik.robot, ik.floor, ik.limit_margin)
@@ -192,13 +199,22 @@ def _probe(ik: WaypointIK, wps: Waypoints, settings: PathSettings, w: int) -> st
 
 
 def diagnose(problem: Problem, wps: Waypoints, ik: WaypointIK, settings: PathSettings,
-             seed_failed: tuple[int, ...] = (), result: PathResult | None = None) -> None:
+             seed_failed: tuple[int, ...] = (), result: PathResult | None = None,
+             q_guess: np.ndarray | None = None) -> None:
     """Find which holes or waypoints make the path infeasible, and raise InfeasibleError.
 
-    Probed on its own (multi-start IK, with its axis rule, then by position alone): first each
-    suspect hole's approach and bottom points, then the suspect transfer waypoints. If every
-    waypoint is reachable alone, eta is the culprit: the pair with the largest step is named.
+    Probed on its own (a damped least-squares solve from ``q_guess``, the (W, 6) configurations
+    of the failed start, else ``result``'s; then multi-start IK, with its axis rule, then by
+    position alone): first each suspect hole's approach and bottom points, then the suspect
+    transfer waypoints. If every waypoint is reachable alone, eta is the culprit: the pair with
+    the largest step is named.
     """
+    if q_guess is None and result is not None:
+        q_guess = result.q
+
+    def guess(w: int) -> np.ndarray | None:
+        return None if q_guess is None else q_guess[w]
+
     suspects = list(seed_failed) or list(range(wps.count))
     hole_idx = sorted({int(wps.holes[w]) for w in suspects if wps.holes[w] >= 0})
     drill_points: dict[int, list[int]] = {}
@@ -208,7 +224,7 @@ def diagnose(problem: Problem, wps: Waypoints, ik: WaypointIK, settings: PathSet
     bad_holes: list[tuple[int, int, str]] = []
     for i in sorted(drill_points):
         for w in drill_points[i]:
-            reason = _probe(ik, wps, settings, w)
+            reason = _probe(ik, wps, settings, w, guess(w))
             if reason is not None:
                 bad_holes.append((i, w, reason))
                 break
@@ -224,7 +240,7 @@ def diagnose(problem: Problem, wps: Waypoints, ik: WaypointIK, settings: PathSet
     for w in suspects[:TRANSFER_PROBES]:
         if wps.kinds[w] != Kind.TRANSFER or not np.all(np.isfinite(wps.positions[w])):
             continue
-        reason = _probe(ik, wps, settings, w)
+        reason = _probe(ik, wps, settings, w, guess(w))
         if reason is not None:
             i = int(wps.holes[w])
             between = (f"between holes {wps.hole_ids[i]} and {wps.hole_ids[i + 1]}" if 0 <= i < len(wps.hole_ids) - 1

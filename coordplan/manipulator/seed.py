@@ -14,7 +14,7 @@ through every waypoint.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,11 +134,13 @@ def chained_seed(wps: Waypoints, ik: WaypointIK, settings: PathSettings) -> Seed
     return next(chained_seeds(wps, ik, settings))
 
 
-def chained_seeds(wps: Waypoints, ik: WaypointIK, settings: PathSettings) -> Iterator[Seed]:
+def chained_seeds(wps: Waypoints, ik: WaypointIK, settings: PathSettings,
+                  before_best_effort: Callable[[], object] | None = None) -> Iterator[Seed]:
     """The starts in turn: each first-waypoint candidate (best room first, batch after batch up to
     ``settings.seed_starts``) that chains through every waypoint; when none does, one best-effort
-    start from the candidate that got furthest. The first is :func:`chained_seed`'s; the next ones
-    are computed only when asked (the whole-path NLP asks when it fails from the one before)."""
+    start from the candidate that got furthest (``before_best_effort`` called first: a refusal it
+    raises spares that chain). The first is :func:`chained_seed`'s; the next ones are computed
+    only when asked (the whole-path NLP asks when it fails from the one before)."""
     t0 = time.perf_counter()
     poses = PoseSolver(ik.robot, ik.floor, ik.limit_margin) if ik.floor is not None else None
     first = target_for(wps, 0, settings, seeding=True)
@@ -171,6 +173,8 @@ def chained_seeds(wps: Waypoints, ik: WaypointIK, settings: PathSettings) -> Ite
                 continue
             reached.append((failed[0], cand.q))
     if not found:  # no candidate chains: best effort from the one that got furthest
+        if before_best_effort is not None:
+            before_best_effort()
         q_first = (max(reached, key=lambda t: t[0])[1] if reached else
                    ik.solve(first, np.array(ik.robot.home)).q)
         yield seed(*_chain(ik, poses, wps, settings, q_first, stop_at_failure=False))
