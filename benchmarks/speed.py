@@ -10,7 +10,8 @@ tar -x -C SRC``), in the same run, alternating before and after.
 
 Cases: ``random_25`` (seeded random 25-hole jobs, seeds 1-3, fast, optimize; written by
 coordplan.bench.cases.random_holes), ``paper_close_even`` (paper mode, and ``coordplan check``
-of the same job), ``scale_1000`` (fast).
+of the same job), ``scale_1000`` (fast), ``refusals`` (one-hole jobs the cell cannot drill, one per
+refusal kind: ``plan`` and ``check``, both refused; the check's line is kept).
 """
 
 from __future__ import annotations
@@ -72,6 +73,21 @@ def run(src: Path, args: list[str]) -> dict[str, Any]:
     return {"rc": r.returncode, "wall_s": wall, "cpu_s": cpu, "err": r.stderr.strip().splitlines()[-1:] or [""]}
 
 
+#: One-hole jobs the cell cannot drill, one per refusal kind (as tests/test_reliability.py's), on a
+#: 2700 x 2400 mm sheet: x, y of the hole [mm].
+REFUSALS = {"FAR": (2500.0, 2250.0), "TILT": (2400.0, 900.0), "LOW": (2300.0, 1100.0)}
+
+
+def refusal_job(hid: str, folder: Path) -> Path:
+    """A one-hole job refused for ``hid``'s reason (REFUSALS)."""
+    x, y = REFUSALS[hid]
+    path = folder / f"refuse_{hid}.toml"
+    path.write_text(f'name = "refuse_{hid}"\nworkcell = "{PROBLEMS / "workcell_default.toml"}"\n[sheet]\n'
+                    'outline_mm = [[0.0, 0.0], [2700.0, 0.0], [2700.0, 2400.0], [0.0, 2400.0]]\n'
+                    f'height_mm = 1570.0\nthickness_mm = 1.6\n[[holes]]\nid = "{hid}"\nx_mm = {x}\ny_mm = {y}\n')
+    return path
+
+
 def plan_case(src: Path, job: Path, mode: str, out: Path, extra: list[str]) -> dict[str, Any]:
     """Plan ``job`` with SRC's code; the run's figures and the plan's makespan and stage times."""
     row = run(src, ["plan", str(job), "--out", str(out), "--mode", mode, "--quiet", *extra])
@@ -94,7 +110,7 @@ def median(rows: list[dict[str, Any]], key: str) -> float | None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", nargs="+", default=["random_25", "paper_close_even"],
-                    choices=["random_25", "paper_close_even", "scale_1000"])
+                    choices=["random_25", "paper_close_even", "scale_1000", "refusals"])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seeds", type=int, nargs="+", default=list(RANDOM_SEEDS), help="seeds of the random jobs")
     ap.add_argument("--time-limit", default=None, help="passed to coordplan plan of the code after (default: its own)")
@@ -112,6 +128,8 @@ def main() -> int:
             jobs.append(("paper_close_even", PROBLEMS / "paper_close_even.toml", "paper"))
         if "scale_1000" in a.cases:
             jobs.append(("scale_1000", scale_job(1000, folder), "fast"))
+        if "refusals" in a.cases:
+            jobs += [(f"refuse_{hid}", refusal_job(hid, folder), "fast") for hid in REFUSALS]
         for name, job, mode in jobs:
             for label, src in srcs:
                 extra = ["--time-limit", a.time_limit] if label == "after" and a.time_limit is not None else []
@@ -119,10 +137,11 @@ def main() -> int:
                 res = {"case": name, "code": label, "mode": mode, "runs": rows,
                        "wall_s": median(rows, "wall_s"), "cpu_s": median(rows, "cpu_s"),
                        "makespan_s": median(rows, "makespan_s"), "failed": [r["err"] for r in rows if r["rc"]]}
-                if name == "paper_close_even":
+                if name == "paper_close_even" or name.startswith("refuse_"):
                     checks = [run(src, ["check", str(job)]) for _ in range(a.repeats)]
                     res["check_wall_s"] = median(checks, "wall_s")
                     res["check_cpu_s"] = median(checks, "cpu_s")
+                    res["check_lines"] = sorted({c["err"][0].split(": ", 2)[-1] for c in checks if c["rc"]})
                 results.append(res)
                 print(json.dumps({k: v for k, v in res.items() if k != "runs"}), flush=True)
     print("\n| case | code | mode | wall s | CPU s | makespan s | check wall s | failed |")
