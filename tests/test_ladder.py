@@ -156,3 +156,38 @@ def test_a_point_beyond_reach_is_refused_without_a_pose_solve(monkeypatch: pytes
         lines.append(exc.value.one_line())
     assert lines[0] == lines[1] and lines[0].startswith("hole FAR: out of the robot's reach")
     assert calls[0] == 0
+
+
+def test_check_keeps_the_planners_joint_margin(tmp_path: Path) -> None:
+    """A hole whose only clear poses put J2 at its very limit (issue 28's moved-base benchmark,
+    variant 1's r004: the base 135 mm lower): check used to accept it, since it solved without
+    the planner's joint margin, and plan then refused it. Both now refuse it in the same line."""
+    import tomllib
+
+    import tomli_w
+
+    from coordplan.manipulator.ik import IKTarget
+    from coordplan.manipulator.path import path_floor
+    from coordplan.manipulator.pose import PoseSolver
+    from coordplan.manipulator.settings import PathSettings
+    from coordplan.pipeline import make_plan
+    from coordplan.pipeline.screen import screen
+
+    data = tomllib.loads((PROBLEMS / "workcell_default.toml").read_text())
+    data["robot"]["base_position_mm"] = [1250.6, 543.6, 2765.1]
+    cell = tmp_path / "cell.toml"
+    cell.write_text(tomli_w.dumps(data))
+    job = tmp_path / "job.toml"
+    job.write_text(f'name = "j"\nworkcell = "{cell}"\n[[holes]]\nid = "R11"\nx_mm = 779.0\ny_mm = 761.1\n')
+    pr = load_problem(job)
+    s = PathSettings()
+    lax = PoseSolver(pr.workcell.robot, path_floor(pr, s)).multistart(
+        IKTarget(np.array([779.0, 761.1, 1575.0]), np.array([0.0, 0.0, -1.0]), 0.0), 40, 0, stop_after=1)
+    upper = np.array(pr.workcell.robot.upper)
+    assert lax and (lax[0].q > upper - s.limit_margin).any()  # within the margin of a limit: lax only
+    lines = []
+    for run in (screen, make_plan):
+        with pytest.raises(InfeasibleError) as exc:
+            run(pr)
+        lines.append(exc.value.one_line())
+    assert lines[0] == lines[1] and lines[0].startswith("hole R11: ")

@@ -183,7 +183,8 @@ def _probe(ik: WaypointIK, wps: Waypoints, settings: PathSettings, w: int, q_gue
     ``q_guess``: a configuration near it (the failed start's or the NLP's), from which one damped
     least-squares solve settles most waypoints before any random start."""
     target = target_for(wps, w, settings)
-    if q_guess is not None and ik.floor is not None and ik.solve(target, q_guess).converged:
+    if (q_guess is not None and ik.floor is not None and bool(np.all(np.isfinite(q_guess)))
+            and ik.solve(target, q_guess).converged):
         return None
     if ik.floor is None:
         return None if ik.multistart(target, PROBE_STARTS, settings.seed + w, stop_after=1) else "out of reach"

@@ -31,17 +31,20 @@ def screen(problem: Problem, settings: FixtureSettings = FixtureSettings(),
 
     A hole's approach and bottom points must each have a pose with the drill along the hole's
     normal and every arm body clear of the sheet (the planner's floor: the clearance plus its
-    margin): first a warm start from the previous point (damped least squares with the clearance
-    residual), then the pose solver from seeded random starts. Failing that, the message says why:
+    margin) and every joint within its limits less the planner's margin: first a warm start from
+    the previous point (damped least squares with the clearance residual), then the pose solver
+    from seeded random starts. Failing that, the message says why:
     no collision-free pose (naming the body that stays too low), the drill cannot be normal, or
     out of reach.
     """
     wc = problem.workcell
     proc = wc.process
     floor = path_floor(problem, path_settings)
-    ik = WaypointIK(wc.robot, floor)
+    # The planner's own joint limits, its margin included (a pose at a joint's very limit, which
+    # the planner keeps clear of by PathSettings.limit_margin, would pass here and fail there).
+    ik = WaypointIK(wc.robot, floor, path_settings.limit_margin)
     failing: list[tuple[int, str, np.ndarray]] = []
-    poses = PoseSolver(wc.robot, floor)
+    poses = PoseSolver(wc.robot, floor, path_settings.limit_margin)
     q_prev: np.ndarray | None = None
     for i, h in enumerate(problem.job.holes):
         surface = np.array([h.x, h.y, problem.hole_z(h)])
@@ -65,8 +68,7 @@ def screen(problem: Problem, settings: FixtureSettings = FixtureSettings(),
         # refused here in the same line; the screen's own line where the ladder finds one.
         from coordplan.manipulator.ladder import hole_refusals, ladder_rungs
 
-        lik = WaypointIK(wc.robot, floor, path_settings.limit_margin)
-        hole_refusals(problem, ladder_rungs(problem, lik, path_settings, only={i for i, _, _ in failing}), lik,
+        hole_refusals(problem, ladder_rungs(problem, ik, path_settings, only={i for i, _, _ in failing}), ik,
                       path_settings)
         i, what, p = failing[0]
         raise _refusal(problem, i, what, p, ik, poses, floor)
