@@ -93,6 +93,19 @@ def test_check_and_plan_refuse_an_unreachable_hole_in_the_same_line(unreachable_
     assert by_plan.value.one_line() == line
 
 
+def _refusal_lines(pr) -> list[str]:
+    """``check``'s (the screen's) and ``plan``'s refusal of ``pr``, each in its one line."""
+    from coordplan.pipeline import make_plan
+    from coordplan.pipeline.screen import screen
+
+    lines = []
+    for run in (screen, make_plan):
+        with pytest.raises(InfeasibleError) as exc:
+            run(pr)
+        lines.append(exc.value.one_line())
+    return lines
+
+
 def _count_pose_solves(monkeypatch: pytest.MonkeyPatch) -> list[int]:
     """Counts the pose solver's IPOPT solves (not the calls answered without one)."""
     from coordplan.manipulator.pose import PoseSolver
@@ -140,8 +153,6 @@ def test_a_refused_hole_is_searched_once(unreachable_job, monkeypatch: pytest.Mo
 def test_a_point_beyond_reach_is_refused_without_a_pose_solve(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     """A hole beyond the reach bound (coordplan/kinematics/dh.py) is refused as out of reach by
     check and plan alike, and neither runs a pose solve for it."""
-    from coordplan.pipeline import make_plan
-    from coordplan.pipeline.screen import screen
 
     job = tmp_path / "far.toml"
     job.write_text(f'name = "far"\nworkcell = "{PROBLEMS / "workcell_default.toml"}"\n[sheet]\n'
@@ -149,11 +160,7 @@ def test_a_point_beyond_reach_is_refused_without_a_pose_solve(monkeypatch: pytes
                    'height_mm = 1570.0\nthickness_mm = 1.6\n[[holes]]\nid = "FAR"\nx_mm = 2500.0\ny_mm = 2250.0\n')
     pr = load_problem(job)
     calls = _count_pose_solves(monkeypatch)
-    lines = []
-    for run in (screen, make_plan):
-        with pytest.raises(InfeasibleError) as exc:
-            run(pr)
-        lines.append(exc.value.one_line())
+    lines = _refusal_lines(pr)
     assert lines[0] == lines[1] and lines[0].startswith("hole FAR: out of the robot's reach")
     assert calls[0] == 0
 
@@ -170,8 +177,6 @@ def test_check_keeps_the_planners_joint_margin(tmp_path: Path) -> None:
     from coordplan.manipulator.path import path_floor
     from coordplan.manipulator.pose import PoseSolver
     from coordplan.manipulator.settings import PathSettings
-    from coordplan.pipeline import make_plan
-    from coordplan.pipeline.screen import screen
 
     data = tomllib.loads((PROBLEMS / "workcell_default.toml").read_text())
     data["robot"]["base_position_mm"] = [1250.6, 543.6, 2765.1]
@@ -185,9 +190,5 @@ def test_check_keeps_the_planners_joint_margin(tmp_path: Path) -> None:
         IKTarget(np.array([779.0, 761.1, 1575.0]), np.array([0.0, 0.0, -1.0]), 0.0), 40, 0, stop_after=1)
     upper = np.array(pr.workcell.robot.upper)
     assert lax and (lax[0].q > upper - s.limit_margin).any()  # within the margin of a limit: lax only
-    lines = []
-    for run in (screen, make_plan):
-        with pytest.raises(InfeasibleError) as exc:
-            run(pr)
-        lines.append(exc.value.one_line())
+    lines = _refusal_lines(pr)
     assert lines[0] == lines[1] and lines[0].startswith("hole R11: ")
