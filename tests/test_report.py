@@ -503,3 +503,31 @@ def test_least_clearance_moment_prefers_the_record_unless_the_curve_is_lower(m3_
     above["clearance"].update(min_mm=g + 5.0, time_s=0.0)
     m = C.least_clearance(PlanFile.model_validate(above), curve)
     assert m["source"] == "independent" and m["time_s"] == tg and m["body"] == bg
+
+
+def test_animation_is_the_gif_matplotlib_would_write(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The report's GIF draws each frame once (coordplan/report/animation.py); the file is the one
+    matplotlib's FuncAnimation with its PillowWriter writes from the same figure and frames, byte
+    for byte (4 frames of paper_close_even's shared plan)."""
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    import coordplan.report.animation as A
+
+    monkeypatch.setattr(A, "FRAMES", 4)
+    plan = plans.model("paper_close_even")
+    draws = [0]
+    real_draw = FigureCanvasAgg.draw
+
+    def counted(self, *a, **k):
+        draws[0] += 1
+        return real_draw(self, *a, **k)
+
+    monkeypatch.setattr(FigureCanvasAgg, "draw", counted)
+    ours = A.animate(plan, tmp_path / "ours.gif").read_bytes()
+    assert draws[0] == A.FRAMES  # one draw a frame (matplotlib's save draws each twice)
+    fig, frame = A.scene(plan)
+    FuncAnimation(fig, frame, frames=A.FRAMES, blit=False).save(tmp_path / "theirs.gif", writer=PillowWriter(fps=A.FPS))
+    plt.close(fig)
+    assert ours == (tmp_path / "theirs.gif").read_bytes()

@@ -158,4 +158,5 @@ class PoseSolver:
         the first clear one (None when the TCP and axis rows never hold)."""
         return self.search(target, starts, seed, stop_after=1)[1]
 
+
 __all__ = ["PoseResult", "PoseSolver", "pose_solver"]

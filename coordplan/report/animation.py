@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -11,7 +12,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
 from coordplan.report.figures import AGENT_COLOURS, tcp_path  # noqa: E402
@@ -40,8 +40,8 @@ def _base_at(plan: PlanFile, agent: int, t: float) -> list[tuple[int, int]]:
     return pins or []
 
 
-def animate(plan: PlanFile, out: Path) -> Path:
-    """Write the animation to ``out`` (GIF)."""
+def scene(plan: PlanFile) -> tuple[Any, Callable[[int], list[Any]]]:
+    """The animation's figure and its frame function (frame ``i`` of FRAMES: the artists it moved)."""
     pins = {(p.row, p.col): np.array(p.xy) for p in plan.bench.pins}
     tt, P = tcp_path(plan, 2000)
     T = plan.makespan_s
@@ -86,7 +86,25 @@ def animate(plan: PlanFile, out: Path) -> Path:
         title.set_text(f"{plan.problem.name}  t = {t:6.1f} s")
         return [tcp_dot, trail, title, *heads, *bases]
 
-    anim = FuncAnimation(fig, frame, frames=FRAMES, blit=False)
-    anim.save(out, writer=PillowWriter(fps=FPS))
+    return fig, frame
+
+
+def animate(plan: PlanFile, out: Path) -> Path:
+    """Write the animation to ``out`` (GIF)."""
+    fig, frame = scene(plan)
+    # Each frame drawn once: matplotlib's FuncAnimation.save draws every frame twice on Agg (once
+    # for the frame, once more to grab it; measured: 10.6 of an 80-frame GIF's 12.8 s). The frames
+    # and the file are what PillowWriter makes (RGBA frames at the figure's dpi, one GIF).
+    from PIL import Image
+
+    images = []
+    for i in range(FRAMES):
+        frame(i)
+        fig.canvas.draw()
+        w, h = fig.canvas.get_width_height()
+        im = Image.frombuffer("RGBA", (w, h), bytes(fig.canvas.buffer_rgba()), "raw", "RGBA", 0, 1)
+        alpha_min = int(np.asarray(im.getchannel("A")).min())
+        images.append(im if alpha_min < 255 else im.convert("RGB"))  # as PillowWriter does
+    images[0].save(out, save_all=True, append_images=images[1:], duration=int(1000 / FPS), loop=0)
     plt.close(fig)
     return out
