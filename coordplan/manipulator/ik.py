@@ -286,3 +286,13 @@ def _towards(z: np.ndarray, a: np.ndarray, cone: float) -> np.ndarray:
     if n < 1e-12:
         return a
     return math.cos(cone) * a + math.sin(cone) * perp / n
+
+
+def worst_body(ik: WaypointIK, q: np.ndarray, floor: Floor) -> str:
+    """Which body is lowest against the floor at ``q``, and how far it is from the sheet."""
+    d = ik.deficits(q, floor)
+    k = int(np.argmax(d))
+    above = floor.offset - float(d[k])
+    body = ik.points[k].body.replace("_", " ")
+    where = f"{-above:.0f} mm below the sheet" if above < 0 else f"only {above:.0f} mm above the sheet"
+    return f"the {body} would be {where} (clearance {floor.offset:g} mm)"

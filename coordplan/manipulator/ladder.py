@@ -35,7 +35,7 @@ import numpy as np
 
 from coordplan.errors import InfeasibleError
 from coordplan.manipulator.branches import branch_solutions
-from coordplan.manipulator.ik import IKTarget, WaypointIK
+from coordplan.manipulator.ik import IKTarget, WaypointIK, worst_body
 from coordplan.manipulator.nlp import _tangent_basis
 from coordplan.manipulator.pose import PoseResult, PoseSolver
 from coordplan.manipulator.seed import SEED_JUMP_ETA, Seed, target_for
@@ -169,27 +169,20 @@ def _approach_points(problem: Problem) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def point_reason(ik: WaypointIK, p: np.ndarray, normal: np.ndarray, seed: int,
-                 searched: tuple[PoseResult | None] | None = None) -> tuple[str, str] | None:
+def point_reason(ik: WaypointIK, p: np.ndarray, normal: np.ndarray, seed: int, searched: bool = False,
+                 best: PoseResult | None = None) -> tuple[str, str] | None:
     """Why no pose puts the drill at ``p`` [mm] along -``normal`` with every body clear (None: one
     does): the pose solver's best effort names the body that stays too low; failing any solved pose,
     whether the point is reachable with some other axis. ``(reason, constraint)``. ``searched``:
-    the best effort of a search already made at ``p`` (in a 1-tuple), instead of a new one."""
+    the random starts ran at ``p`` already and ``best`` is their best effort (no new search)."""
     assert ik.floor is not None
-    if searched is not None:
-        best = searched[0]
-    else:
+    if not searched:
         poses = PoseSolver(ik.robot, ik.floor, ik.limit_margin)
         best = poses.best_effort(IKTarget(p, -normal, 0.0), FALLBACK_STARTS, seed + 1)
     if best is not None and best.clear:
         return None
     if best is not None:
-        d = ik.deficits(best.q)
-        k = int(np.argmax(d))
-        above = ik.floor.offset - float(d[k])
-        body = ik.points[k].body.replace("_", " ")
-        where = f"{-above:.0f} mm below the sheet" if above < 0 else f"only {above:.0f} mm above the sheet"
-        return f"no collision-free pose: the {body} would be {where} (clearance {ik.floor.offset:g} mm)", "clearance"
+        return f"no collision-free pose: {worst_body(ik, best.q, ik.floor)}", "clearance"
     if WaypointIK(ik.robot).multistart(IKTarget(p), FALLBACK_STARTS, seed, 1):
         return "drill cannot be normal to the sheet there", "drill cannot be normal to the sheet there"
     return "out of the robot's reach", "out of the robot's reach"
@@ -237,7 +230,8 @@ def hole_refusals(problem: Problem, rungs: list[Rung], ik: WaypointIK, path_sett
         p, n = _approach_points(problem)[r.hole]
         seed = hole_seed(problem, r.hole, path_settings)
         for what, point in (("approach", p), ("bottom", p - depth * n)):
-            why = point_reason(ik, point, n, seed, (r.best,) if what == "approach" and r.searched else None)
+            searched = what == "approach" and r.searched
+            why = point_reason(ik, point, n, seed, searched, r.best if searched else None)
             if why is None:
                 continue
             ids = [problem.job.holes[x.hole].id for x in empty]

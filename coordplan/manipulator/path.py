@@ -14,7 +14,7 @@ from coordplan.errors import InfeasibleError
 from coordplan.kinematics.clearance import lowest_points, wrist_bend_limit
 from coordplan.manipulator.checks import check_path, failures
 from coordplan.manipulator.home import JointMove, plan_home_move
-from coordplan.manipulator.ik import Floor, WaypointIK
+from coordplan.manipulator.ik import Floor, WaypointIK, worst_body
 from coordplan.manipulator.nlp import build_nlp, nlp_arguments, options_key, pair_weights, surface_key
 from coordplan.manipulator.pose import PoseSolver
 from coordplan.manipulator.result import PathResult
@@ -165,16 +165,6 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings(), free_t
     if not status.ok:
         diagnose(problem, wps, ik, settings, result=result)
     return result
-
-
-def worst_body(ik: WaypointIK, q: np.ndarray, floor: Floor) -> str:
-    """Which body is lowest against the floor at ``q``, and how far it is from the sheet."""
-    d = ik.deficits(q, floor)
-    k = int(np.argmax(d))
-    above = floor.offset - float(d[k])
-    body = ik.points[k].body.replace("_", " ")
-    where = f"{-above:.0f} mm below the sheet" if above < 0 else f"only {above:.0f} mm above the sheet"
-    return f"the {body} would be {where} (clearance {floor.offset:g} mm)"
 
 
 def _probe(ik: WaypointIK, wps: Waypoints, settings: PathSettings, w: int, q_guess: np.ndarray | None = None

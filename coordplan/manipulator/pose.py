@@ -130,13 +130,10 @@ class PoseSolver:
         """Clear poses from ``starts`` seeded random starts within the limits (nearest ``q_ref``,
         else nearest each start), stopping once ``stop_after`` are found, and the solved pose with
         the least clearance slack among all of them (None when the TCP and axis rows never held);
-        neither, without a solve, for a point beyond the arm's reach
-        (:func:`~coordplan.kinematics.dh.beyond_reach`)."""
+        neither for a point beyond the arm's reach, which :meth:`solve` answers without IPOPT."""
         rng = np.random.default_rng(seed)
         out: list[PoseResult] = []
         best: PoseResult | None = None
-        if beyond_reach(self.robot.chain, target.position) > 0.0:
-            return out, best
         for _ in range(starts):
             q0 = rng.uniform(self.start_lower, self.start_upper)
             r = self.solve(target, q0, q_ref)

@@ -13,8 +13,8 @@ import numpy as np
 from coordplan.errors import InfeasibleError
 from coordplan.fixture import FixtureSettings, lattice_for
 from coordplan.fixture.placement import unsupported_holes
-from coordplan.manipulator.ik import Floor, IKTarget, WaypointIK
-from coordplan.manipulator.path import path_floor, worst_body
+from coordplan.manipulator.ik import Floor, IKTarget, WaypointIK, worst_body
+from coordplan.manipulator.path import path_floor
 from coordplan.manipulator.pose import PoseSolver
 from coordplan.manipulator.settings import PathSettings
 from coordplan.problem.job import Problem
