@@ -38,6 +38,7 @@ from coordplan.manipulator.nlp import (
     surface_key,
     waypoint_constraint,
 )
+from coordplan.manipulator.sampling import ClearTest, plan_joint_move
 from coordplan.manipulator.settings import PathSettings
 from coordplan.problem.surface import monomials
 from coordplan.problem.workcell import Robot
@@ -53,6 +54,8 @@ HOME_MOVE_RETRY_FACTOR = 2
 HOME_CLEARANCE_TOL_MM = 1e-6
 #: ``JointMove.status`` of a move that is the straight joint line (clear there: no NLP solved).
 STRAIGHT_LINE_STATUS = "straight joint line clear"
+#: ``JointMove.status`` of a move that is OMPL's path itself (the NLP did not settle from it).
+SAMPLED_STATUS = "OMPL RRTConnect path (clear)"
 
 
 @dataclass(frozen=True)
@@ -200,6 +203,27 @@ def _seed(home: np.ndarray, q_path: np.ndarray, order: tuple[tuple[int, ...], ..
     return np.array(out)
 
 
+def _sampled_seed(robot: Robot, floor: Floor, home: np.ndarray, q_path: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  settings: PathSettings, self_clearance: float, bit_clearance: float) -> np.ndarray | None:
+    """The free configurations (HOME_MOVE_POINTS, or its retry multiple when the path is longer)
+    of OMPL's clear path from ``home`` to ``q_path``, evenly along it; None when OMPL finds none."""
+    rows = home_row_function(robot, surface_key(floor.surface))
+    test = ClearTest(robot, floor, rows, lo, hi, self_clearance, bit_clearance, settings.clearance_margin,
+                     (home, q_path))
+    P = plan_joint_move(test, home, q_path, settings.home_step_fraction * settings.eta)
+    if P is None:
+        return None
+    length = float(np.abs(np.diff(P, axis=0)).max(axis=1).sum())
+    K = next((K for K in (HOME_MOVE_POINTS, HOME_MOVE_RETRY_FACTOR * HOME_MOVE_POINTS)
+              if length <= (K + 1) * settings.eta), None)
+    if K is None:
+        return None
+    seg = np.abs(np.diff(P, axis=0)).max(axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    u = np.linspace(0.0, s[-1], K + 2)[1:-1]
+    return np.column_stack([np.interp(u, s, P[:, j]) for j in range(6)])
+
+
 def plan_home_move(robot: Robot, floor: Floor, home: np.ndarray, q_path: np.ndarray, settings: PathSettings,
                    name: str, towards: str, self_clearance: float, bit_clearance: float) -> JointMove:
     """The move from ``home`` to ``q_path`` (``name`` ``in``) or back (``out``, walked backwards).
@@ -249,12 +273,22 @@ def plan_home_move(robot: Robot, floor: Floor, home: np.ndarray, q_path: np.ndar
         Q, d, own, top, bit, steps = shortfalls(line)
         if clear(d, own, top, bit, steps):
             return JointMove(Q[::-1].copy() if name == "out" else Q, name, 0, STRAIGHT_LINE_STATUS)
-    attempts = [(K, order) for K in (HOME_MOVE_POINTS, HOME_MOVE_RETRY_FACTOR * HOME_MOVE_POINTS)
-                for order in SEED_ORDERS]
+    attempts: list[tuple[int, tuple[tuple[int, ...], ...] | None]] = [
+        (K, order) for K in (HOME_MOVE_POINTS, HOME_MOVE_RETRY_FACTOR * HOME_MOVE_POINTS) for order in SEED_ORDERS]
+    # After the first start: OMPL's RRTConnect (coordplan.manipulator.sampling) finds a clear way
+    # round where the hand-made starts lie in the wrong homotopy class (under the sheet).
+    attempts.insert(1, (0, None))
     for K, order in attempts:
+        if order is None:
+            sampled = _sampled_seed(robot, floor, home, q_path, lo, hi, settings, self_clearance, bit_clearance)
+            if sampled is None:
+                continue
+            x0 = np.clip(sampled, lo, hi)  # the bounds held the ends (home's J1 is at its limit, past the margin)
+            K = len(x0)
+        else:
+            x0 = _seed(home, q_path, order, K)
         solver = home_move_solver(robot, surface_key(floor.surface), settings.eta, K)
         lb_rows = np.tile([floor.offset, own_floor + margin, self_clearance + margin, bit_clearance + margin], K)
-        x0 = _seed(home, q_path, order, K)
         sol = solver(x0=np.clip(x0, lo, hi).ravel(), p=np.concatenate([home, q_path, floor.surface.coefficients]),
                      lbx=np.tile(lo, K), ubx=np.tile(hi, K),
                      lbg=np.concatenate([lb_rows, np.full(6 * (K + 1), -settings.eta)]),
@@ -263,6 +297,11 @@ def plan_home_move(robot: Robot, floor: Floor, home: np.ndarray, q_path: np.ndar
         Q, d, own, top, bit, steps = shortfalls(np.asarray(sol["x"]).reshape(K, 6))
         if clear(d, own, top, bit, steps):
             break
+        if order is None:  # the NLP did not settle from the sampled path: the path itself, when it passes
+            Q, d, own, top, bit, steps = shortfalls(x0)
+            if clear(d, own, top, bit, steps):
+                stats = {"iter_count": 0, "return_status": SAMPLED_STATUS}
+                break
         if not why:  # the first (default) start's reason is the one reported
             k = int(np.argmax(d))
             body = ik.points[int(np.argmax(ik.deficits(Q[k])))].body.replace("_", " ")

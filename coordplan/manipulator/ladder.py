@@ -48,6 +48,12 @@ if TYPE_CHECKING:
 #: Cost added to an edge whose joint change the transfer's waypoints cannot take within eta [s]
 #: (assumption: far above any real move, so such an edge is taken only where no other exists).
 INFEASIBLE_EDGE_S = 1e3
+#: Too-low candidates of an empty rung the pose solver repairs, the least low first [-]
+#: (assumption: measured on a moved cell's hole 340 mm from the base axis, 88 too low: the 16
+#: least low gave 12 clear poses in 0.2 s, on two shoulder branches).
+REPAIR_CANDIDATES = 16
+#: Two repaired candidates closer than this (largest joint) count as one [rad] (assumption: 1 deg).
+REPAIR_DISTINCT_RAD = math.radians(1.0)
 #: Random starts of the pose solver at a hole the roll samples left without a candidate [-] (as
 #: ``coordplan check``'s screen: the pose solver finds a clear pose from about one start in four).
 FALLBACK_STARTS = 40
@@ -79,10 +85,13 @@ class Rung:
         out_of_limits: Of those, outside the joint limits (with margin, Eq. 3).
         wrist_bend: Outside the wrist-bend limit.
         too_low: A body below the clearance (``lowest``: the worst of these, its body and height).
-        fallback: The candidate came from the pose solver's random starts, not the roll samples.
+        fallback: The candidates came from the pose solver (repairing the too-low samples, else
+            from random starts), not the roll samples.
         searched: The pose solver's random starts ran at the approach point (the roll samples left
             the rung empty); ``best``: their solved pose with the least clearance slack (None:
             none solved), which :func:`hole_refusals` names the hole by without searching again.
+        low: (m, 6) the too-low candidates, the least deficit first [rad] (the pose solver's
+            starts when the rung is left empty).
     """
 
     hole: int
@@ -95,6 +104,7 @@ class Rung:
     fallback: bool = False
     searched: bool = False
     best: PoseResult | None = None
+    low: np.ndarray = dataclasses.field(default_factory=lambda: np.empty((0, 6)))
 
 
 def _tool_pose(p: np.ndarray, normal: np.ndarray, roll: float) -> np.ndarray:
@@ -119,6 +129,7 @@ def rung(ik: WaypointIK, hole: int, p: np.ndarray, normal: np.ndarray, settings:
     lo_j, hi_j = np.array(robot.lower_effective) + ik.limit_margin, np.array(robot.upper) - ik.limit_margin
     wrist = ik.floor.wrist_bend if ik.floor is not None else math.inf
     kept: list[np.ndarray] = []
+    low: list[tuple[float, np.ndarray]] = []
     n_sol = n_lim = n_wrist = n_low = 0
     lowest: tuple[str, float] | None = None
     for k in range(settings.rolls):
@@ -140,6 +151,7 @@ def rung(ik: WaypointIK, hole: int, p: np.ndarray, normal: np.ndarray, settings:
             d = np.max([ik.deficits(e) for e in ends], axis=0)
             if d.max() > 0.0:
                 n_low += 1
+                low.append((float(d.max()), q))
                 j = int(np.argmax(d))
                 above = (ik.floor.offset if ik.floor is not None else 0.0) - float(d[j])
                 if lowest is None or above < lowest[1]:
@@ -147,7 +159,35 @@ def rung(ik: WaypointIK, hole: int, p: np.ndarray, normal: np.ndarray, settings:
                 continue
             kept.append(q)
     Q = np.array(kept).reshape(-1, 6)
-    return Rung(hole, Q, n_sol, n_lim, n_wrist, n_low, lowest)
+    L = np.array([q for _, q in sorted(low, key=lambda t: t[0])]).reshape(-1, 6)
+    return Rung(hole, Q, n_sol, n_lim, n_wrist, n_low, lowest, low=L)
+
+
+def _turns(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, wrapping: tuple[int, ...]) -> list[np.ndarray]:
+    """``q`` and every copy of it with its wrapping joints a whole turn round, within the bounds."""
+    q = np.asarray(q, dtype=float)
+    out = [q]
+    for j in wrapping:
+        out += [c + k * 2.0 * math.pi * np.eye(6)[j] for c in out for k in (-1, 1)]
+    return [q] + [c for c in out[1:] if (c >= lower).all() and (c <= upper).all()]
+
+
+def _repaired(poses: PoseSolver, rung_: Rung, p: np.ndarray, n: np.ndarray, depth: float, lift: float,
+              count: int) -> list[np.ndarray]:
+    """Clear candidates near the ``count`` least-low candidates of an empty rung: the pose solver
+    from each (nearest it), at the approach point, then the stroke's bottom and (first and last
+    holes) the lift point from there, every one clear; distinct ones, with their whole-turn copies."""
+    found: list[np.ndarray] = []
+    for q in rung_.low[:count]:
+        r = poses.solve(IKTarget(p, -n, 0.0), q)
+        if not r.clear:
+            continue
+        if not all(poses.solve(IKTarget(p - off * n, -n, 0.0), r.q).clear for off in (depth, -lift) if off != 0.0):
+            continue
+        if all(float(np.abs(r.q - f).max()) > REPAIR_DISTINCT_RAD for f in found):
+            found.append(r.q)
+    wrapping = tuple(poses.robot.wrapping_joints)
+    return [c for f in found for c in _turns(f, poses.lower, poses.upper, wrapping)]
 
 
 def _natural(hole_id: str) -> tuple[object, ...]:
@@ -200,13 +240,19 @@ def ladder_rungs(problem: Problem, ik: WaypointIK, path_settings: PathSettings,
         ends = i == 0 or i == len(problem.job.holes) - 1
         r = rung(ik, i, p, n, settings, _depth(problem), path_settings.waypoints.lift if ends else 0.0)
         if len(r.q) == 0 and poses is not None:
+            lift = path_settings.waypoints.lift if ends else 0.0
+            repaired = _repaired(poses, r, p, n, _depth(problem), lift, REPAIR_CANDIDATES)
+            if repaired:
+                out.append(dataclasses.replace(r, q=np.array(repaired), fallback=True))
+                continue
             found, best = poses.search(IKTarget(p, -n, 0.0), FALLBACK_STARTS, hole_seed(problem, i, path_settings),
                                        stop_after=1)
             # The stroke's bottom must be clear from that pose too (as the sampled candidates' is).
             found = [f for f in found if poses.solve(IKTarget(p - _depth(problem) * n, -n, 0.0), f.q).clear]
             r = dataclasses.replace(r, searched=True, best=best)
             if found:
-                r = dataclasses.replace(r, q=found[0].q.reshape(1, 6), fallback=True)
+                turns = _turns(found[0].q, poses.lower, poses.upper, tuple(poses.robot.wrapping_joints))
+                r = dataclasses.replace(r, q=np.array(turns), fallback=True)
         out.append(r)
     return out
 

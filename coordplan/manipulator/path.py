@@ -42,6 +42,49 @@ def path_floor(problem: Problem, settings: PathSettings) -> Floor:
 
 
 def solve_path(problem: Problem, settings: PathSettings = PathSettings(), free_transfers: bool = False) -> PathResult:
+    """Solve the whole-path NLP for ``problem`` and check the result; add the home moves
+    (:func:`_solve_path`). Where that is refused for the path's own reasons (not a hole's
+    candidates), a hole walled off from home (:mod:`coordplan.manipulator.reach`) is named instead,
+    in ``coordplan check``'s line.
+
+    Raises:
+        InfeasibleError: as :func:`_solve_path`, or the walled-off hole's refusal.
+    """
+    from coordplan.manipulator.ladder import JobRungs
+
+    floor = path_floor(problem, settings)
+    ik = WaypointIK(problem.workcell.robot, floor, settings.limit_margin)
+    rungs = JobRungs(problem, ik, settings)
+    try:
+        return _solve_path(problem, settings, free_transfers, floor, ik, rungs)
+    except InfeasibleError as exc:
+        if exc.details.get("any_order"):
+            raise
+        try:
+            made = rungs()  # made already where the ladder's start was asked for
+        except InfeasibleError:
+            raise exc from None  # a hole with no candidate: the path's own refusal stands
+        _refuse_walled_off(problem, settings, floor, made)
+        raise
+
+
+def _refuse_walled_off(problem: Problem, settings: PathSettings, floor: Floor, rungs: list[Any]) -> None:
+    """Raise the refusal of the first hole (in the path's order) whose candidates no clear way joins
+    to home or to the holes before it, when every candidate arm of it is walled off from home."""
+    from coordplan.manipulator.reach import Reach, refuse_unreachable, walled_off
+
+    reach = Reach(problem, settings, floor)
+    Q: list[np.ndarray] = []
+    last = reach.home
+    for r in rungs:  # each hole's candidate nearest the one before
+        last = r.q[int(np.argmin(np.abs(r.q - last).max(axis=1)))]
+        Q.append(last)
+    for i in walled_off(reach, Q):
+        refuse_unreachable(reach, rungs[i])
+
+
+def _solve_path(problem: Problem, settings: PathSettings, free_transfers: bool, floor: Floor, ik: WaypointIK,
+                rungs: Any) -> PathResult:
     """Solve the whole-path NLP for ``problem`` and check the result; add the home moves.
 
     The start: chained IK along the drill path (lift point to lift point, every body clear of the
@@ -59,7 +102,6 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings(), free_t
             constraint responsible (found by probing each waypoint on its own).
     """
     robot = problem.workcell.robot
-    floor = path_floor(problem, settings)
     home = np.array(robot.home)
     low, pts = lowest_points(robot.chain, home, prune=False)
     d = floor.deficits(low[0])
@@ -68,29 +110,46 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings(), free_t
         raise InfeasibleError(
             f"robot.home_deg: the home pose is not clear of the sheet: the {pts[k].body.replace('_', ' ')} is "
             f"{floor.offset - float(d[k]):.0f} mm from its surface (needs {floor.offset:g} mm)",
-            culprits=["robot.home_deg"], constraint="clearance")
+            culprits=["robot.home_deg"], constraint="clearance", details={"any_order": True})
     drill = build_waypoints(problem, settings.waypoints)
-    ik = WaypointIK(robot, floor, settings.limit_margin)
     # Issue 28, item 2: the ladder graph's start beside the chained one; the better starts the NLP.
     # Its rungs (and the refusal of a hole with none) come before the chained start's best effort.
-    from coordplan.manipulator.ladder import JobRungs, pick_start
+    from coordplan.manipulator.ladder import pick_start
 
-    rungs = JobRungs(problem, ik, settings)
     seeds = chained_seeds(drill, ik, settings, before_best_effort=rungs)
     seed, seeds = pick_start(problem, drill, ik, settings, seeds, rungs=rungs)
+    line_refusal: InfeasibleError | None = None
+    early = None
     if seed.failed:
-        diagnose(problem, drill, ik, settings, seed_failed=seed.failed, q_guess=seed.q)
+        try:
+            diagnose(problem, drill, ik, settings, seed_failed=seed.failed, q_guess=seed.q)
+        except InfeasibleError as exc:
+            # A transfer's straight TCP line with no clear pose on it: in fast mode the transfers go
+            # in joint space instead (a hole's own refusal stands).
+            if not (free_transfers and "transfer" in exc.details):
+                raise
+            line_refusal = exc
+    if line_refusal is not None:
+        from coordplan.manipulator.transfers import solve_free_transfers
+
+        early = solve_free_transfers(problem, settings, ik, floor)
+        if early.fails:
+            raise InfeasibleError(
+                f"{line_refusal.one_line()}; the joint-space transfers failed too ({'; '.join(early.fails[:2])}) "
+                "(coordplan check screens each hole alone and cannot see a transfer)",
+                culprits=line_refusal.culprits, constraint=line_refusal.constraint, details=line_refusal.details)
     wps = drill
     surface = problem.sheet.surface
     t0 = time.perf_counter()
     cache_before = build_nlp.cache_info().hits
-    built = build_nlp(robot, surface_key(surface), wps.count, wps.prev, options_key(settings),
-                      pair_weights(wps, settings))
+    if line_refusal is None:
+        built = build_nlp(robot, surface_key(surface), wps.count, wps.prev, options_key(settings),
+                          pair_weights(wps, settings))
     build_time = (time.perf_counter() - t0) if build_nlp.cache_info().hits == cache_before else 0.0
     solve_time = seed_time = 0.0
     first: tuple[Any, dict[str, Any], np.ndarray, Any, list[str], Any] | None = None
     restarts = 0
-    while True:
+    while line_refusal is None:
         seed_time += seed.time
         args = nlp_arguments(robot, wps, settings, seed.q, surface, floor.offset, floor.wrist_bend)
         t1 = time.perf_counter()
@@ -111,7 +170,12 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings(), free_t
         restarts += 1
         seed = nxt
     free: tuple[int, ...] = ()
-    if fails and free_transfers:  # issue 28, item 3: the transfers in joint space (a hole's refusal propagates)
+    if early is not None and line_refusal is not None:  # the straight transfer lines refused: joint-space ones
+        seed_time, solve_time = early.seed.time, early.solve_time
+        wps, Q, sol, stats, checks, fails, free = (early.waypoints, early.q, early.sol, early.stats, early.checks,
+                                                   early.fails, early.free_holes)
+        seed = dataclasses.replace(early.seed, method=early.seed.method + f" ({line_refusal.one_line()})")
+    elif fails and free_transfers:  # issue 28, item 3: the transfers in joint space (a hole's refusal propagates)
         from coordplan.manipulator.transfers import solve_free_transfers
 
         alt = solve_free_transfers(problem, settings, ik, floor)
@@ -240,7 +304,7 @@ def diagnose(problem: Problem, wps: Waypoints, ik: WaypointIK, settings: PathSet
                 f"transfer {between}: {reason} ({wps.label(w)}, target "
                 f"{np.round(wps.positions[w], 3).tolist()} mm)",
                 culprits=[wps.hole_ids[j] for j in (i, i + 1) if 0 <= j < len(wps.hole_ids)],
-                constraint=reason, details={"waypoint": w},
+                constraint=reason, details={"waypoint": w, "transfer": between},
             )
     if result is not None:
         a, b = result.checks.worst_step_pair

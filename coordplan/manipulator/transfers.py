@@ -20,8 +20,12 @@ In fast mode the transfers are then planned in joint space:
    later check compares the path with itself; timing moves such a transfer as a joint-space move (Ruckig along the straight
    joint line when every sample is clear, else TOPP-RA through the NLP's configurations).
 
-Not done (said in the report): OMPL's RRTConnect for a straight joint-space transfer that is not
-clear; the NLP's clearance rows push the seed's blocked stretch clear, or the path is refused.
+Where the straight joint line of a transfer is not clear, OMPL's RRTConnect
+(:mod:`coordplan.manipulator.sampling`) finds a clear joint-space path that seeds the transfer's
+free waypoints; failing that, the home-move NLP; failing both, a hole none of whose candidate arm
+configurations OMPL reaches from home is refused (in any order: no order can drill it), else the
+straight line seeds the NLP, whose clearance rows push it clear or the path is refused. The seed's
+method line (the report's) names the transfers that needed a planner and which.
 """
 
 from __future__ import annotations
@@ -35,9 +39,9 @@ import numpy as np
 
 from coordplan.errors import InfeasibleError
 from coordplan.manipulator.checks import check_path, failures, tcp_and_axis
-from coordplan.manipulator.home import plan_home_move
+from coordplan.manipulator.home import home_row_function, plan_home_move
 from coordplan.manipulator.ik import Floor, WaypointIK
-from coordplan.manipulator.ladder import LadderSettings, choose, describe, solve_from
+from coordplan.manipulator.ladder import LadderSettings, Rung, choose, describe, solve_from
 from coordplan.manipulator.nlp import (
     build_nlp,
     nlp_arguments,
@@ -46,13 +50,20 @@ from coordplan.manipulator.nlp import (
     rows_per_waypoint,
     surface_key,
 )
+from coordplan.manipulator.reach import Reach, refuse_unreachable
 from coordplan.manipulator.result import PathChecks
+from coordplan.manipulator.sampling import ClearTest, SamplingSettings, plan_joint_move
 from coordplan.manipulator.seed import Seed
 from coordplan.manipulator.settings import PathSettings
 from coordplan.manipulator.waypoints import Kind, SegmentKind, Waypoints, build_waypoints, segment_waypoints
 
 if TYPE_CHECKING:
     from coordplan.problem.job import Problem
+
+
+#: Which planner found a transfer round the sheet (the report's words).
+SAMPLED = "OMPL's RRTConnect"
+HOME_NLP = "the home-move planner"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,17 +100,23 @@ def _resample(P: np.ndarray, count: int) -> np.ndarray:
 
 
 def _transfer_paths(problem: Problem, settings: PathSettings, floor: Floor, ik: WaypointIK,
-                    chosen: list[np.ndarray], step: float) -> tuple[dict[int, np.ndarray], list[int]]:
+                    chosen: list[np.ndarray], rungs: list[Rung], step: float,
+                    sampling: SamplingSettings = SamplingSettings()) -> tuple[dict[int, np.ndarray], dict[int, str]]:
     """Each transfer's joint-space path (from hole i: configurations from its choice to the next
     hole's, both included, no joint step over ``step``): the straight joint line where every
-    configuration on it is clear; else the home-move planner's clear move between the two
-    (manipulator/home.py: the same clearance, self-clearance, ceiling and bit rows), when it finds
-    one (else the straight line, which the NLP then bends). Returns the paths and the transfers
-    that needed the planner."""
+    configuration on it is clear; else OMPL's RRTConnect (:mod:`coordplan.manipulator.sampling`:
+    the same clearance, self-clearance, ceiling and bit tests as the home-move NLP); else the
+    home-move planner's clear move between the two (manipulator/home.py), when it finds one (else
+    the straight line, which the NLP then bends). Returns the paths and, per transfer that needed a
+    planner, which one."""
     robot = problem.workcell.robot
     own, bit = problem.workcell.collision.self_clearance, problem.workcell.collision.bit_clearance
+    lo, hi = floor.bounds(np.array(robot.lower_effective) + settings.limit_margin,
+                          np.array(robot.upper) - settings.limit_margin)
+    rows = home_row_function(robot, surface_key(floor.surface))
+    reach = Reach(problem, settings, floor, sampling)
     paths: dict[int, np.ndarray] = {}
-    planned: list[int] = []
+    planned: dict[int, str] = {}
     for i in range(len(chosen) - 1):
         a, b = chosen[i], chosen[i + 1]
         m = max(2, math.ceil(float(np.abs(b - a).max()) / step) + 1)
@@ -107,6 +124,14 @@ def _transfer_paths(problem: Problem, settings: PathSettings, floor: Floor, ik: 
         if max(float(ik.deficits(q).max()) for q in line) <= 0.0:
             paths[i] = line
             continue
+        test = ClearTest(robot, floor, rows, lo, hi, own, bit, settings.clearance_margin, (a, b))
+        sampled = plan_joint_move(test, a, b, step, sampling)
+        if sampled is not None:
+            paths[i] = sampled
+            planned[i] = SAMPLED
+            continue
+        for h in (i, i + 1):  # a hole whose every pose is walled off from home cannot be drilled in any order
+            refuse_unreachable(reach, rungs[h])
         try:
             mv = plan_home_move(robot, floor, a, b, settings, "in", f"hole {problem.job.holes[i + 1].id}", own, bit)
         except InfeasibleError:
@@ -115,7 +140,7 @@ def _transfer_paths(problem: Problem, settings: PathSettings, floor: Floor, ik: 
         P = mv.q[::-1] if np.abs(mv.q[0] - a).max() > np.abs(mv.q[-1] - a).max() else mv.q
         m = max(len(P), math.ceil(float(np.abs(np.diff(P, axis=0)).max(axis=1).sum()) / step) + 1)
         paths[i] = _resample(P, m)
-        planned.append(i)
+        planned[i] = HOME_NLP
     return paths, planned
 
 
@@ -124,7 +149,8 @@ def solve_free_transfers(problem: Problem, settings: PathSettings, ik: WaypointI
     """Plan the path with joint-space transfers (module docstring).
 
     Raises:
-        InfeasibleError: a hole with no candidate configuration (the ladder's refusal).
+        InfeasibleError: a hole with no candidate configuration (the ladder's refusal), or one
+            walled off from home (``details["any_order"]``: no order can drill it).
     """
     t0 = time.perf_counter()
     robot = problem.workcell.robot
@@ -132,7 +158,7 @@ def solve_free_transfers(problem: Problem, settings: PathSettings, ik: WaypointI
     base = build_waypoints(problem, settings.waypoints)
     chosen, rungs, cost, bad = choose(problem, base, ik, settings, ladder, free=True)
     step = ladder.step_fraction * settings.eta
-    paths, planned = _transfer_paths(problem, settings, floor, ik, chosen, step)
+    paths, planned = _transfer_paths(problem, settings, floor, ik, chosen, rungs, step)
     need = {i + 1: len(P) - 2 for i, P in paths.items()}
     wps = build_waypoints(problem, settings.waypoints, need)
     free = _free_waypoints(wps, n)
@@ -142,9 +168,12 @@ def solve_free_transfers(problem: Problem, settings: PathSettings, ik: WaypointI
             idx = segment_waypoints(wps, s)
             Q0[idx[1:-1]] = _resample(paths[s.hole], len(idx))[1:-1]
     ids = problem.job.holes
-    note = (f"; {len(free)} joint-space transfer waypoints"
-            + (f"; transfers to {', '.join(ids[i + 1].id for i in planned)} planned round the sheet by the "
-               "home-move planner (the straight joint line was not clear)" if planned else ""))
+    by: dict[str, list[str]] = {}
+    for i, who in planned.items():
+        by.setdefault(who, []).append(ids[i + 1].id)
+    note = f"; {len(free)} joint-space transfer waypoints" + "".join(
+        f"; transfers to {', '.join(h)} planned round the sheet by {who} (the straight joint line was not clear)"
+        for who, h in by.items())
     seed = Seed(Q0, describe(rungs, ladder, cost, bad, failed) + note, tuple(failed), time.perf_counter() - t0)
     surface = problem.sheet.surface
     built = build_nlp(robot, surface_key(surface), wps.count, wps.prev, options_key(settings),

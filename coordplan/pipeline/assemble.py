@@ -304,7 +304,10 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
         except InfeasibleError as exc:
             # An optimised order the arm or the fixture cannot follow: the next order is tried
             # (the tour without the support clusters, then the table's own order); when none
-            # plans, the first order's refusal is the one reported.
+            # plans, the first order's refusal is the one reported. A refusal that holds in any
+            # order (a hole walled off from home) ends it.
+            if exc.details.get("any_order"):
+                raise
             first = first or exc
             refused.append(f"{_order_name(candidate)}: {exc.one_line()}")
             # Its whole-path NLP (built for that order's structure) will not be solved again: a

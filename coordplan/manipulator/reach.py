@@ -1,0 +1,139 @@
+"""Can the arm get there? A hole whose every clear pose is walled off from home (issue 28, item 5).
+
+A hole can have clear drill poses and still be out of the arm's way: close under the base, its
+only clear poses can sit on a shoulder branch that no collision-free joint-space motion joins to
+home (the sheet in the way of every turn between the branches). No order drills such a hole, and
+``coordplan check``'s pose screen, hole by hole, does not see it (asking it there costs seconds a
+job: measured 2.3-4.6 s on the 25-hole random jobs, most of it RRTConnect's time on holes it then
+does reach). ``plan`` asks it where the path is refused, with OMPL's RRTConnect
+(:mod:`coordplan.manipulator.sampling`, the home-move NLP's tests less the drill bit's: the arm's
+and the spindle's way is the question), and names the hole instead, saying why ``check`` could not:
+
+- :func:`walled_off`: the holes whose configuration (one per hole, lifted along the drill axis
+  by the lift height, where the drill's tip is off the bit row's bound) no clear way reaches from
+  the configurations reached before it, home first: a straight joint line from one of the
+  nearest reached ones where that is clear (milliseconds), else RRTConnect from the nearest;
+- :func:`refuse_unreachable`: for one such hole, every distinct arm configuration of its ladder
+  rung (J1-J3 apart by ``DISTINCT_ARM_RAD``) tried from home; when RRTConnect reaches none, an
+  InfeasibleError in one line, marked ``any_order`` (no other order is tried).
+
+RRTConnect's failure within its time is evidence, not proof: a way it misses would be refused.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from coordplan.errors import InfeasibleError
+from coordplan.manipulator.home import home_row_function
+from coordplan.manipulator.ik import Floor, IKTarget, WaypointIK
+from coordplan.manipulator.nlp import surface_key
+from coordplan.manipulator.sampling import ClearTest, SamplingSettings, plan_joint_move
+from coordplan.manipulator.settings import PathSettings
+
+if TYPE_CHECKING:
+    from coordplan.manipulator.ladder import Rung
+    from coordplan.problem.job import Problem
+
+#: Two candidate configurations of a hole count as one arm when J1-J3 agree within this [rad]
+#: (assumption: 5 deg; the roll samples are 15 deg apart).
+DISTINCT_ARM_RAD = math.radians(5.0)
+#: Reached configurations a hole's straight joint line is tried from, the nearest first [-]
+#: (assumption: neighbouring holes' poses are near each other; more lines cost milliseconds each).
+LINE_TRIES = 3
+
+
+class Reach:
+    """The tests of one problem's joint-space moves (the bounds, rows and clearances its home moves keep)."""
+
+    def __init__(self, problem: Problem, settings: PathSettings, floor: Floor,
+                 sampling: SamplingSettings = SamplingSettings()) -> None:
+        robot = problem.workcell.robot
+        self.ik = WaypointIK(robot, floor, settings.limit_margin)
+        self.problem, self.settings, self.floor, self.sampling = problem, settings, floor, sampling
+        self.robot = robot
+        self.home = np.array(robot.home)
+        self.rows = home_row_function(robot, surface_key(floor.surface))
+        self.lower, self.upper = floor.bounds(np.array(robot.lower_effective) + settings.limit_margin,
+                                              np.array(robot.upper) - settings.limit_margin)
+        self.step = settings.home_step_fraction * settings.eta
+
+    def lifted(self, hole: int, q: np.ndarray) -> np.ndarray:
+        """Hole ``hole``'s configuration ``q`` [rad] at its approach point, moved to the point the
+        lift height above it along the drill axis (the same branch: damped least squares from
+        ``q``); ``q`` itself where that does not converge. At the approach point the drill's tip is
+        on the bit row's bound, and every joint-space line between two approach points dips it below;
+        the question here is the arm's way, asked from where the tip is free."""
+        h = self.problem.job.holes[hole]
+        n = self.problem.hole_normal(h)
+        p = np.array([h.x, h.y, self.problem.hole_z(h)]) + (self.problem.workcell.process.clearance
+                                                           + self.settings.waypoints.lift) * n
+        r = self.ik.solve(IKTarget(p, -n, 0.0), q)
+        return r.q if r.converged else q
+
+    def test(self, a: np.ndarray, b: np.ndarray) -> ClearTest:
+        """The test of a move from ``a`` to ``b`` [rad], less the drill bit's row: the way of the
+        arm and the spindle is the question, and near an approach point the tip sits on that row's
+        bound, where almost every motion dips it (the plan's own moves keep it)."""
+        col = self.problem.workcell.collision
+        return ClearTest(self.robot, self.floor, self.rows, self.lower, self.upper, col.self_clearance,
+                         -math.inf, self.settings.clearance_margin, (a, b))
+
+    def line_clear(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether the straight joint line from ``a`` to ``b`` passes every test (at OMPL's check step)."""
+        m = max(1, math.ceil(float(np.abs(b - a).max()) / self.sampling.check_step))
+        line = a + np.outer(np.arange(0, m + 1) / m, b - a)
+        return bool(self.test(a, b).batch(line, all_or_none=True).all())
+
+    def joins(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether a clear joint-space way from ``a`` to ``b`` is found (the line, else RRTConnect)."""
+        return self.line_clear(a, b) or plan_joint_move(self.test(a, b), a, b, self.step, self.sampling) is not None
+
+
+def walled_off(reach: Reach, Q: list[np.ndarray]) -> list[int]:
+    """The indices of the configurations of ``Q`` [rad] (one per hole, in order, at its approach
+    point) that no clear way joins to home or to a configuration of ``Q`` joined before it, each
+    lifted (:meth:`Reach.lifted`; module docstring)."""
+    reached = [reach.home]
+    out: list[int] = []
+    if not reach.test(reach.home, reach.home)(reach.home):
+        return out  # a home that fails the tests itself is refused as such (path.solve_path)
+    for i, q in enumerate(Q):
+        q = reach.lifted(i, q)
+        near = sorted(reached, key=lambda r: float(np.abs(r - q).max()))
+        if any(reach.line_clear(r, q) for r in near[:LINE_TRIES]) or \
+                plan_joint_move(reach.test(near[0], q), near[0], q, reach.step, reach.sampling) is not None:
+            reached.append(q)
+        else:
+            out.append(i)
+    return out
+
+
+def distinct_arms(Q: np.ndarray, apart: float = DISTINCT_ARM_RAD) -> list[np.ndarray]:
+    """The configurations of ``Q`` (n, 6) whose arm joints (J1-J3) differ from every earlier kept
+    one by more than ``apart`` [rad] (whole-turn copies of the wrist's joints count as one)."""
+    kept: list[np.ndarray] = []
+    for q in Q:
+        if all(float(np.abs(q[:3] - k[:3]).max()) > apart for k in kept):
+            kept.append(q)
+    return kept
+
+
+def refuse_unreachable(reach: Reach, rung: Rung) -> None:
+    """Raise InfeasibleError (``details["any_order"]``) when no clear way from home is found to any
+    of the hole's distinct candidate arm configurations; nothing when one is reached."""
+    arms = distinct_arms(rung.q)
+    if not arms or not reach.test(reach.home, reach.home)(reach.home) or any(reach.joins(reach.home, reach.lifted(rung.hole, q)) for q in arms):
+        return
+    hid = reach.problem.job.holes[rung.hole].id
+    raise InfeasibleError(
+        f"hole {hid}: no collision-free joint-space way from home found to any of its {len(arms)} clear arm "
+        f"configurations (OMPL's RRTConnect, {reach.sampling.time_limit:g} s each); coordplan check screens "
+        "each hole's poses alone, not the way to them",
+        culprits=[hid], constraint="clearance", details={"any_order": True})
+
+
+__all__ = ["DISTINCT_ARM_RAD", "Reach", "distinct_arms", "refuse_unreachable", "walled_off"]

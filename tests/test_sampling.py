@@ -1,0 +1,104 @@
+"""OMPL's joint-space moves (coordplan/manipulator/sampling.py): a way round the sheet where the
+straight joint line dips into it, every configuration on it clear, no joint step over the asked
+one, the same path from the same seed."""
+
+from __future__ import annotations
+
+import numpy as np
+import plans
+import tolerances as tol
+
+from coordplan.manipulator.home import home_row_function
+from coordplan.manipulator.ik import WaypointIK
+from coordplan.manipulator.nlp import surface_key
+from coordplan.manipulator.path import path_floor
+from coordplan.manipulator.sampling import ClearTest, SamplingSettings, plan_joint_move
+from coordplan.manipulator.settings import PathSettings
+
+
+def _case() -> tuple[ClearTest, np.ndarray, np.ndarray, WaypointIK, PathSettings]:
+    """mrroc_m3's home and its first lift point's configuration (the straight line between them
+    goes more than 1 mm below the floor: test_home_move)."""
+    problem = plans.problem("mrroc_m3")
+    path = plans.path("mrroc_m3")
+    s = PathSettings()
+    robot = problem.workcell.robot
+    floor = path_floor(problem, s)
+    lo, hi = floor.bounds(np.array(robot.lower_effective) + s.limit_margin, np.array(robot.upper) - s.limit_margin)
+    home, q = np.array(robot.home), path.q[0]
+    col = problem.workcell.collision
+    test = ClearTest(robot, floor, home_row_function(robot, surface_key(floor.surface)), lo, hi,
+                     col.self_clearance, col.bit_clearance, s.clearance_margin, (home, q))
+    return test, home, q, WaypointIK(robot, floor), s
+
+
+def test_rrtconnect_finds_a_clear_way_where_the_straight_line_is_blocked() -> None:
+    test, home, q, ik, s = _case()
+    line = home + np.outer(np.linspace(0.0, 1.0, 200), q - home)
+    assert max(float(ik.deficits(c).max()) for c in line) > 1.0  # the line is blocked
+    step = s.home_step_fraction * s.eta
+    P = plan_joint_move(test, home, q, step)
+    assert P is not None
+    np.testing.assert_array_equal(P[0], home)
+    np.testing.assert_array_equal(P[-1], q)
+    assert float(np.abs(np.diff(P, axis=0)).max()) <= step * (1 + 1e-9)
+    # Every configuration, and the chords between them at a tenth of the step, keep the floor
+    # (the planner's check discs) and the other rows.
+    fine = np.vstack([a + np.outer(np.linspace(0.0, 1.0, 11), b - a) for a, b in zip(P[:-1], P[1:])])
+    assert max(float(ik.deficits(c).max()) for c in fine) <= tol.CLEARANCE_MM
+    assert all(test(c) for c in P)
+
+
+def test_the_same_seed_gives_the_same_path_and_an_impossible_end_gives_none() -> None:
+    test, home, q, _, s = _case()
+    step = s.home_step_fraction * s.eta
+    a = plan_joint_move(test, home, q, step, SamplingSettings(seed=3))
+    b = plan_joint_move(test, home, q, step, SamplingSettings(seed=3))
+    assert a is not None and b is not None
+    np.testing.assert_array_equal(a, b)
+    below = q.copy()
+    below[1] += 0.3  # J2 down: the arm into the sheet
+    assert not test(below)
+    assert plan_joint_move(test, home, below, step) is None
+
+
+def _moved_job(tmp_path, holes: list[tuple[str, float, float]]):
+    """The default cell with its base moved (+1, -6, -135) mm (random_jobs.py's variant 1, seed
+    28), with ``holes`` in their order."""
+    import re
+
+    from coordplan.problem import load_problem
+
+    text = (plans.PROBLEMS / "workcell_default.toml").read_text()
+    text = re.sub(r"base_position_mm = \[([-\d.]+), ([-\d.]+), ([-\d.]+)\]",
+                  lambda m: f"base_position_mm = [{float(m[1]) + 1.0}, {float(m[2]) - 6.0}, {float(m[3]) - 135.0}]",
+                  text, count=1)
+    (tmp_path / "wc.toml").write_text(text)
+    (tmp_path / "job.toml").write_text('name = "walled"\nworkcell = "wc.toml"\norder = "keep"\n\n' + "".join(
+        f'[[holes]]\nid = "{i}"\nx_mm = {x}\ny_mm = {y}\n\n' for i, x, y in holes))
+    return load_problem(tmp_path / "job.toml")
+
+
+def test_a_hole_walled_off_from_home_is_refused_by_name_and_a_neighbour_is_not(tmp_path) -> None:
+    """R6 of variant 1's r003 lies 410 mm from the lowered base's axis: its only clear poses (the
+    pose solver's, every roll sample too low) are on a shoulder branch that RRTConnect joins to
+    home from none of them; R9, 170 mm further out, is joined. The refusal names R6, says why
+    ``check`` does not see it, and holds for any order."""
+    import pytest
+
+    from coordplan.errors import InfeasibleError
+    from coordplan.manipulator.ladder import ladder_rungs
+    from coordplan.manipulator.reach import Reach, refuse_unreachable
+
+    problem = _moved_job(tmp_path, [("R6", 1432.9, 915.1), ("R9", 1479.3, 1078.7)])
+    s = PathSettings()
+    floor = path_floor(problem, s)
+    rungs = ladder_rungs(problem, WaypointIK(problem.workcell.robot, floor, s.limit_margin), s)
+    assert rungs[0].fallback and len(rungs[0].q) > 0 and len(rungs[1].q) > 0
+    reach = Reach(problem, s, floor)
+    refuse_unreachable(reach, rungs[1])  # R9: reached, no refusal
+    with pytest.raises(InfeasibleError) as exc:
+        refuse_unreachable(reach, rungs[0])
+    line = exc.value.one_line()
+    assert line.startswith("hole R6: no collision-free joint-space way from home") and "check" in line
+    assert exc.value.details["any_order"] is True
