@@ -79,7 +79,7 @@ def _moved_job(tmp_path, holes: list[tuple[str, float, float]]):
     return load_problem(tmp_path / "job.toml")
 
 
-def test_a_hole_walled_off_from_home_is_refused_by_name_and_a_neighbour_is_not(tmp_path) -> None:
+def test_a_hole_walled_off_from_home_is_refused_by_name_and_a_neighbour_is_not(tmp_path, monkeypatch) -> None:
     """R6 of variant 1's r003 lies 410 mm from the lowered base's axis: its only clear poses (the
     pose solver's, every roll sample too low) are on a shoulder branch that RRTConnect joins to
     home from none of them; R9, 170 mm further out, is joined. The refusal names R6, says why
@@ -95,6 +95,9 @@ def test_a_hole_walled_off_from_home_is_refused_by_name_and_a_neighbour_is_not(t
     floor = path_floor(problem, s)
     rungs = ladder_rungs(problem, WaypointIK(problem.workcell.robot, floor, s.limit_margin), s)
     assert rungs[0].fallback and len(rungs[0].q) > 0 and len(rungs[1].q) > 0
+    # RRTConnect's budget before a refusal, 2 s here instead of 10 (the test's time: R6 is not
+    # reached in 30 s, docs/ladder.md).
+    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 2.0)
     reach = Reach(problem, s, floor)
     refuse_unreachable(reach, rungs[1])  # R9: reached, no refusal
     with pytest.raises(InfeasibleError) as exc:

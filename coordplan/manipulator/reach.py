@@ -14,7 +14,8 @@ and the spindle's way is the question), and names the hole instead, saying why `
   the configurations reached before it, home first: a straight joint line from one of the
   nearest reached ones where that is clear (milliseconds), else RRTConnect from the nearest;
 - :func:`refuse_unreachable`: for one such hole, every distinct arm configuration of its ladder
-  rung (J1-J3 apart by ``DISTINCT_ARM_RAD``) tried from home; when RRTConnect reaches none, an
+  rung (J1-J3 apart by ``DISTINCT_ARM_RAD``) tried from home (``REFUSE_TIME_LIMIT_S`` each);
+  when RRTConnect reaches none, an
   InfeasibleError in one line, marked ``any_order`` (no other order is tried).
 
 RRTConnect's failure within its time is evidence, not proof: a way it misses would be refused.
@@ -22,6 +23,7 @@ RRTConnect's failure within its time is evidence, not proof: a way it misses wou
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import TYPE_CHECKING
 
@@ -41,6 +43,10 @@ if TYPE_CHECKING:
 #: Two candidate configurations of a hole count as one arm when J1-J3 agree within this [rad]
 #: (assumption: 5 deg; the roll samples are 15 deg apart).
 DISTINCT_ARM_RAD = math.radians(5.0)
+#: RRTConnect's time per arm configuration before a hole is refused [s] (assumption: measured in
+#: the default cell, one of hole R14's two arms took 6.1 s from home, the other 1.0 s; in the moved
+#: cell where it is refused, neither was reached in 30 s).
+REFUSE_TIME_LIMIT_S = 10.0
 #: Reached configurations a hole's straight joint line is tried from, the nearest first [-]
 #: (assumption: neighbouring holes' poses are near each other; more lines cost milliseconds each).
 LINE_TRIES = 3
@@ -88,9 +94,11 @@ class Reach:
         line = a + np.outer(np.arange(0, m + 1) / m, b - a)
         return bool(self.test(a, b).batch(line, all_or_none=True).all())
 
-    def joins(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Whether a clear joint-space way from ``a`` to ``b`` is found (the line, else RRTConnect)."""
-        return self.line_clear(a, b) or plan_joint_move(self.test(a, b), a, b, self.step, self.sampling) is not None
+    def joins(self, a: np.ndarray, b: np.ndarray, sampling: SamplingSettings | None = None) -> bool:
+        """Whether a clear joint-space way from ``a`` to ``b`` is found (the line, else RRTConnect
+        with ``sampling``, default this test's)."""
+        return self.line_clear(a, b) or plan_joint_move(self.test(a, b), a, b, self.step,
+                                                        sampling or self.sampling) is not None
 
 
 def walled_off(reach: Reach, Q: list[np.ndarray]) -> list[int]:
@@ -126,14 +134,16 @@ def refuse_unreachable(reach: Reach, rung: Rung) -> None:
     """Raise InfeasibleError (``details["any_order"]``) when no clear way from home is found to any
     of the hole's distinct candidate arm configurations; nothing when one is reached."""
     arms = distinct_arms(rung.q)
-    if not arms or not reach.test(reach.home, reach.home)(reach.home) or any(reach.joins(reach.home, reach.lifted(rung.hole, q)) for q in arms):
+    confirm = dataclasses.replace(reach.sampling, time_limit=max(reach.sampling.time_limit, REFUSE_TIME_LIMIT_S))
+    if not arms or not reach.test(reach.home, reach.home)(reach.home) or any(
+            reach.joins(reach.home, reach.lifted(rung.hole, q), confirm) for q in arms):
         return
     hid = reach.problem.job.holes[rung.hole].id
     raise InfeasibleError(
         f"hole {hid}: no collision-free joint-space way from home found to any of its {len(arms)} clear arm "
-        f"configurations (OMPL's RRTConnect, {reach.sampling.time_limit:g} s each); coordplan check screens "
+        f"configurations (OMPL's RRTConnect, {confirm.time_limit:g} s each); coordplan check screens "
         "each hole's poses alone, not the way to them",
         culprits=[hid], constraint="clearance", details={"any_order": True})
 
 
-__all__ = ["DISTINCT_ARM_RAD", "Reach", "distinct_arms", "refuse_unreachable", "walled_off"]
+__all__ = ["DISTINCT_ARM_RAD", "REFUSE_TIME_LIMIT_S", "Reach", "distinct_arms", "refuse_unreachable", "walled_off"]
