@@ -192,3 +192,35 @@ def test_check_keeps_the_planners_joint_margin(tmp_path: Path) -> None:
     assert lax and (lax[0].q > upper - s.limit_margin).any()  # within the margin of a limit: lax only
     lines = _refusal_lines(pr)
     assert lines[0] == lines[1] and lines[0].startswith("hole R11: ")
+
+
+def test_an_empty_rung_is_refused_in_one_line_and_the_chained_start_goes_on() -> None:
+    """A rung the screen left empty while its points have clear poses alone (a moved cell's hole
+    whose approach and bottom lie on different branches) used to crash the shortest path (numpy's
+    argmin of nothing); now ``choose`` refuses it naming the hole, and ``pick_start`` keeps the
+    chained starts."""
+    import plans
+
+    from coordplan.manipulator.ladder import choose, pick_start
+    from coordplan.manipulator.path import path_floor
+    from coordplan.manipulator.seed import Seed
+    from coordplan.manipulator.settings import PathSettings
+    from coordplan.manipulator.waypoints import build_waypoints
+
+    problem = plans.problem("paper_sparse")
+    s = PathSettings()
+    from coordplan.manipulator.ik import WaypointIK
+
+    ik = WaypointIK(problem.workcell.robot, path_floor(problem, s), s.limit_margin)
+    wps = build_waypoints(problem, s.waypoints)
+    n = len(problem.job.holes)
+    rungs = [Rung(i, np.zeros((1 if i != 2 else 0, 6)), 0, 0, 0, 0) for i in range(n)]
+    with pytest.raises(InfeasibleError) as exc:
+        choose(problem, wps, ik, s, rungs=lambda: rungs)  # type: ignore[arg-type]
+    assert exc.value.one_line().startswith(f"hole {problem.job.holes[2].id}: ")
+    assert exc.value.details["empty_rung"] == problem.job.holes[2].id
+    good, bad = (Seed(np.zeros((wps.count, 6)), m, f, 0.0) for m, f in (("ok", ()), ("next", (3,))))
+    first, rest = pick_start(problem, wps, ik, s, iter([good, bad]), rungs=lambda: rungs)  # type: ignore[arg-type]
+    assert first is good and [x.method for x in rest] == ["next"]
+    first, rest = pick_start(problem, wps, ik, s, iter([bad, good]), rungs=lambda: rungs)  # type: ignore[arg-type]
+    assert first is bad and next(rest) is good

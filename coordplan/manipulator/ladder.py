@@ -353,9 +353,19 @@ def choose(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: Path
     (:mod:`coordplan.manipulator.transfers`), so no edge is beyond them.
 
     Raises:
-        InfeasibleError: a hole with no candidate (:func:`hole_refusals`).
+        InfeasibleError: a hole with no candidate (:func:`hole_refusals`), or one whose rung the
+            screen left empty while its points each have a clear pose alone
+            (``details["empty_rung"]``: no ladder start; the chained start may still do).
     """
     rung_list = (rungs or JobRungs(problem, ik, path_settings, settings))()
+    empty = [r for r in rung_list if len(r.q) == 0]
+    if empty:  # its points each have a clear pose alone (hole_refusals), on no one screened branch
+        hid = problem.job.holes[empty[0].hole].id
+        raise InfeasibleError(
+            f"hole {hid}: no configuration keeps every body clear at its approach point and the stroke's bottom "
+            "on one IK branch (each has a clear pose alone); the ladder graph has no candidate for it",
+            culprits=[problem.job.holes[r.hole].id for r in empty], constraint="clearance",
+            details={"empty_rung": hid})
     robot = ik.robot
     home, v_max = np.array(robot.home), np.array(robot.velocity)
     transfers = [s for s in wps.segments if s.kind == SegmentKind.TRANSFER and 0 <= s.hole < len(rung_list) - 1]
@@ -448,11 +458,21 @@ def pick_start(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: 
     first = next(chained)
     if not first.failed:
         def ladder_next() -> Iterator[Seed]:
-            lad, _ = ladder_seed(problem, wps, ik, path_settings, settings, rungs)
+            try:
+                lad, _ = ladder_seed(problem, wps, ik, path_settings, settings, rungs)
+            except InfeasibleError as exc:
+                if "empty_rung" not in exc.details:
+                    raise
+                return  # no ladder start: the chained ones go on
             if not lad.failed:
                 yield dataclasses.replace(lad, method=lad.method + " (after the chained start's NLP failed)")
         return first, itertools.chain(ladder_next(), chained)
-    lad, _ = ladder_seed(problem, wps, ik, path_settings, settings, rungs)
+    try:
+        lad, _ = ladder_seed(problem, wps, ik, path_settings, settings, rungs)
+    except InfeasibleError as exc:
+        if "empty_rung" not in exc.details:
+            raise
+        return first, chained  # no ladder start: the chained one, as it is
     if len(lad.failed) < len(first.failed):
         note = f"; the chained start left {len(first.failed)} waypoints unconverged"
         return dataclasses.replace(lad, method=lad.method + note), chained

@@ -45,7 +45,7 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings(), free_t
     """Solve the whole-path NLP for ``problem`` and check the result; add the home moves
     (:func:`_solve_path`). Where that is refused for the path's own reasons (not a hole's
     candidates), a hole walled off from home (:mod:`coordplan.manipulator.reach`) is named instead,
-    in ``coordplan check``'s line.
+    the line saying that ``coordplan check``, which screens poses alone, does not see it.
 
     Raises:
         InfeasibleError: as :func:`_solve_path`, or the walled-off hole's refusal.
@@ -76,11 +76,12 @@ def _refuse_walled_off(problem: Problem, settings: PathSettings, floor: Floor, r
     reach = Reach(problem, settings, floor)
     Q: list[np.ndarray] = []
     last = reach.home
-    for r in rungs:  # each hole's candidate nearest the one before
+    asked = [r for r in rungs if len(r.q)]  # a rung left empty (its points clear on their own) is the NLP's
+    for r in asked:  # each hole's candidate nearest the one before
         last = r.q[int(np.argmin(np.abs(r.q - last).max(axis=1)))]
         Q.append(last)
-    for i in walled_off(reach, Q):
-        refuse_unreachable(reach, rungs[i])
+    for k in walled_off(reach, Q, [r.hole for r in asked]):
+        refuse_unreachable(reach, asked[k])
 
 
 def _solve_path(problem: Problem, settings: PathSettings, free_transfers: bool, floor: Floor, ik: WaypointIK,

@@ -101,16 +101,16 @@ class Reach:
                                                         sampling or self.sampling) is not None
 
 
-def walled_off(reach: Reach, Q: list[np.ndarray]) -> list[int]:
-    """The indices of the configurations of ``Q`` [rad] (one per hole, in order, at its approach
-    point) that no clear way joins to home or to a configuration of ``Q`` joined before it, each
-    lifted (:meth:`Reach.lifted`; module docstring)."""
+def walled_off(reach: Reach, Q: list[np.ndarray], holes: list[int]) -> list[int]:
+    """The indices of the configurations of ``Q`` [rad] (one per hole of ``holes``, in order, at its
+    approach point) that no clear way joins to home or to a configuration of ``Q`` joined before
+    it, each lifted (:meth:`Reach.lifted`; module docstring)."""
     reached = [reach.home]
     out: list[int] = []
     if not reach.test(reach.home, reach.home)(reach.home):
         return out  # a home that fails the tests itself is refused as such (path.solve_path)
-    for i, q in enumerate(Q):
-        q = reach.lifted(i, q)
+    for i, (q, hole) in enumerate(zip(Q, holes)):
+        q = reach.lifted(hole, q)
         near = sorted(reached, key=lambda r: float(np.abs(r - q).max()))
         if any(reach.line_clear(r, q) for r in near[:LINE_TRIES]) or \
                 plan_joint_move(reach.test(near[0], q), near[0], q, reach.step, reach.sampling) is not None:
