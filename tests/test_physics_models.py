@@ -131,6 +131,22 @@ def test_a_plans_holes_are_evaluated_and_a_tight_tolerance_refuses_by_name(probl
     assert "hole A" in bad.one_line() and "physics.tolerances.sheet_deflection_mm" in bad.one_line()
 
 
+def test_a_head_released_a_nanosecond_before_the_stroke_ends_still_holds_it(problem) -> None:
+    """The plan's times are each rounded to 1e-9 s from their own sums: a head released as its
+    stroke ends can read 1 ns before it (a 4-hole random job's R4 then read 9.86 mm, the sheet on
+    its edge alone, and was refused). A head released a millisecond early does not hold it."""
+    from coordplan.physics.evaluate import ENGAGED_SLACK_S, engaged_patches
+
+    plan = _fake_plan(problem.workcell, [("A", 1000.0, 1000.0, 10.0)], [(0, 1050.0, 1000.0, 0.0, 13.0 - 1e-9)])
+    assert [p.support for p in engaged_patches(plan, plan.holes[0], 40.0)] == [0]
+    late = _fake_plan(problem.workcell, [("A", 1000.0, 1000.0, 10.0)], [(0, 1050.0, 1000.0, 10.0 + 1e-9, 13.0)])
+    assert [p.support for p in engaged_patches(late, late.holes[0], 40.0)] == [0]
+    early = _fake_plan(problem.workcell, [("A", 1000.0, 1000.0, 10.0)], [(0, 1050.0, 1000.0, 0.0, 13.0 - 1e-3)])
+    assert engaged_patches(early, early.holes[0], 40.0) == () and 1e-3 > 10 * ENGAGED_SLACK_S
+    held, bare = evaluate_plan(problem, plan).holes[0], evaluate_plan(problem, early).holes[0]
+    assert held.deflection < 2.0 < bare.deflection
+
+
 def test_a_cup_that_cannot_hold_is_a_violation(problem) -> None:
     import dataclasses
 

@@ -269,7 +269,10 @@ def test_trajectory_file_is_lossless_and_checked(tmp_path: Path, models) -> None
         want = np.round(np.asarray(getattr(planned, k)), 9)
         assert np.abs(tr[k] - want).max() <= QUANTUM * 1e-3, k  # integers in 1e-9 units: exact
     x = np.random.default_rng(7).normal(scale=3.0, size=(250_001, 6)).round(9)  # 3 encoding chunks
-    assert np.abs(decode_column(encode_column(x)) - x).max() < 1e-12
+    assert np.array_equal(decode_column(encode_column(x)), x)  # the same doubles, bit for bit
+    # 25029427139 x 1e-9 is 25.029427139000003: read back by dividing, as np.round divides (a
+    # plan's end_s once wrote 25.029427139 and its re-written copy 25.029427139000003).
+    assert decode_column(encode_column(np.array([25.029427139])))[0] == 25.029427139
     # Members are streamed into the zip a chunk at a time: the same bytes as whole arrays written
     # with numpy's own npy writer (int32 for smooth motion, int64 for the noise's steps, too large for it).
     t = np.arange(len(x)) * 0.004

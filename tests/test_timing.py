@@ -101,6 +101,32 @@ def test_a_broken_trajectory_is_caught(paths) -> None:
     assert any("J1: velocity" in str(v) for v in checks.violations)
 
 
+def test_jerk_is_not_read_over_two_samples_a_nanosecond_apart(paths) -> None:
+    """Where one segment's rounded end falls a nanosecond after the next one's start, the two
+    samples carry round-off alone (a 4-hole job's Ruckig transfer read 1.003 x its jerk limit and
+    the plan was refused); the check reads jerk over wider pairs only, and still catches a real
+    jump in acceleration there."""
+    from coordplan.timing.checks import JERK_MIN_DT_S
+
+    pr, r = paths["paper_close_uneven"]
+    s = TimingSettings(mode=Mode.FAST)
+    timing = time_robot(pr, r, s)
+    k = next(i for i, sg in enumerate(timing.segments) if sg.method == "ruckig" and i > 0)
+    starts, t = [], 0.0
+    for i, sg in enumerate(timing.segments):
+        starts.append(t - (0.8e-9 if i == k else 0.0))  # begins 0.8 ns before the one before it ends
+        t = starts[-1] + sg.duration
+    traj = sample_trajectory(timing, s.period, starts)
+    m = np.where(traj.segment_of == k)[0]
+    assert np.diff(traj.t[m]).min() < JERK_MIN_DT_S  # the nanosecond pair is there
+    checks = check_trajectory(pr, r, timing, traj, s)
+    assert checks.ok, checks.violations
+    assert checks.max_jerk_ratio <= 1.0 + 1e-3
+    qdd = traj.qdd.copy()
+    qdd[m[len(m) // 2], 0] += 50.0  # rad/s^2: a step no jerk limit allows over one period
+    assert any("jerk" in str(v) for v in check_trajectory(pr, r, timing, dataclasses.replace(traj, qdd=qdd), s).violations)
+
+
 def test_waits_hold_still(paths) -> None:
     pr, r = paths["paper_close_even"]
     s = TimingSettings(mode=Mode.FAST)

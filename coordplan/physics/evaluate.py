@@ -33,6 +33,10 @@ from coordplan.violation import Violation
 
 #: Decimal places of the figures in the plan file (as coordplan.pipeline.assemble's DIGITS) [-].
 DIGITS = 9
+#: Slack on a head's engage and release times against a stroke's [s] (assumption: the plan's times
+#: are each rounded to 1e-9 s from their own sums, so a head released as the stroke ends can read
+#: 1 ns before it, as the validator's TIME_SLACK_S allows).
+ENGAGED_SLACK_S = 1e-6
 #: Spacing of the nodes fitted to a cup, a fraction of the mesh size [-] (ASSUMPTION, from the
 #: refinement study in docs/physics.md).
 CUP_SPACING = 0.5
@@ -134,9 +138,11 @@ def _bottom_time(plan: M.PlanFile, hole: M.HoleResult) -> float:
 
 
 def engaged_patches(plan: M.PlanFile, hole: M.HoleResult, side: float) -> tuple[Patch, ...]:
-    """The heads engaged through the whole of the hole's stroke, as cup patches."""
+    """The heads engaged through the whole of the hole's stroke (to ``ENGAGED_SLACK_S``), as cup
+    patches."""
     return tuple(Patch(s.index, (float(s.head_position[0]), float(s.head_position[1])), side, float(s.head_yaw_rad))
-                 for s in plan.supports if s.engaged_s <= hole.drill_start_s and s.released_s >= hole.drill_end_s)
+                 for s in plan.supports if s.engaged_s <= hole.drill_start_s + ENGAGED_SLACK_S
+                 and s.released_s >= hole.drill_end_s - ENGAGED_SLACK_S)
 
 
 def evaluate_plan(problem: Problem, plan: M.PlanFile, plate: Plate | None = None) -> PhysicsResult:

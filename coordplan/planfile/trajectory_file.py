@@ -32,6 +32,8 @@ TRAJECTORY_FILE = "trajectory.npz"
 ENCODING = "integers in 1e-9 units (int32 or int64), second differences, npz (deflate)"
 #: Quantum of every stored number [s, rad, rad/s, rad/s^2]: the plan's resolution (assemble.DIGITS).
 QUANTUM = 1e-9
+#: Stored units per unit [1/s, 1/rad, ...]: 1e9 exactly (1.0 / QUANTUM is 999999999.9999999).
+SCALE = 1e9
 #: The columns, their shapes per sample and units (plan.json robot.trajectory.columns).
 COLUMNS: dict[str, tuple[int, str]] = {"t": (1, "s"), "q": (6, "rad"), "qd": (6, "rad/s"), "qdd": (6, "rad/s^2")}
 #: Columns a trajectory must have; qd and qdd are optional (hand-made plans may lack them).
@@ -49,7 +51,7 @@ def _second_differences(x: np.ndarray) -> Iterator[np.ndarray]:
     int64 chunks of ENCODE_CHUNK_ROWS rows (the temporaries stay small on long trajectories)."""
     prev = np.zeros((2, *x.shape[1:]), dtype=np.int64)  # n[i-2], n[i-1] (zero before the start)
     for a in range(0, len(x), ENCODE_CHUNK_ROWS):
-        n = np.rint(x[a:a + ENCODE_CHUNK_ROWS] * (1.0 / QUANTUM)).astype(np.int64)
+        n = np.rint(x[a:a + ENCODE_CHUNK_ROWS] * SCALE).astype(np.int64)
         ext = np.concatenate([prev, n])
         yield ext[2:] - 2 * ext[1:-1] + ext[:-2]
         prev = ext[-2:]
@@ -74,11 +76,14 @@ def encode_column(x: np.ndarray) -> np.ndarray:
 
 
 def decode_column(e: np.ndarray) -> np.ndarray:
-    """The inverse of ``encode_column`` (exact in int64, then scaled to float)."""
+    """The inverse of ``encode_column`` (exact in int64, then scaled to float: divided by 1e9, as
+    ``np.round(x, 9)`` divides, so a value the planner rounded reads back as the same double;
+    multiplied by 1e-9 it can be one unit in the last place off, 25.029427139000003 for
+    25.029427139)."""
     e = np.asarray(e).astype(np.int64)
     np.cumsum(e, axis=0, out=e)
     np.cumsum(e, axis=0, out=e)
-    return e * QUANTUM
+    return e / SCALE
 
 
 def _write_member(zf: zipfile.ZipFile, name: str, x: np.ndarray) -> None:
@@ -170,5 +175,5 @@ def read_trajectory(plan_path: Path, ref: dict[str, Any]) -> dict[str, np.ndarra
     return cols
 
 
-__all__ = ["COLUMNS", "ENCODING", "QUANTUM", "TRAJECTORY_FILE", "TrajectoryFile", "decode_column",
+__all__ = ["COLUMNS", "ENCODING", "QUANTUM", "SCALE", "TRAJECTORY_FILE", "TrajectoryFile", "decode_column",
            "encode_column", "pack_trajectory", "read_trajectory", "trajectory_bytes"]

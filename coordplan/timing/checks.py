@@ -25,6 +25,11 @@ if TYPE_CHECKING:
 LIMIT_SLACK = 1e-6
 #: Slack on joint position limits [rad] (IPOPT meets bounds to its constraint tolerance).
 POSITION_SLACK_RAD = 1e-8
+#: Shortest sample interval a jerk is read over [s] (assumption: the samples' times and
+#: accelerations are rounded to 1e-9, so over 1e-5 s a finite difference errs by at most 1e-4 of
+#: itself; two samples a nanosecond apart, where one segment's rounded end meets the next's
+#: start, carry round-off alone and read 1.003 x the limit on a Ruckig move that keeps it).
+JERK_MIN_DT_S = 1e-5
 #: Slack on clearances [mm] (IPOPT meets its rows to 1e-8; the samples between waypoints keep
 #: the planner's margin).
 CLEARANCE_SLACK_MM = 1e-6
@@ -110,7 +115,11 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
             m = m[traj.segment_of[m] == k]
             if len(m) < 3:
                 continue
-            jerk = np.abs(np.diff(traj.qdd[m], axis=0) / np.diff(traj.t[m])[:, None])
+            dt = np.diff(traj.t[m])
+            wide = dt >= JERK_MIN_DT_S
+            if not wide.any():
+                continue
+            jerk = np.abs(np.diff(traj.qdd[m], axis=0)[wide] / dt[wide][:, None])
             # Ruckig's jerk is piecewise constant: the finite difference between samples is exact
             # inside a phase; a sample pair straddling a phase switch averages two phases.
             r = float((jerk / jmax).max())
