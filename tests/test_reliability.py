@@ -206,6 +206,35 @@ def test_random_jobs_plan_validly_or_refuse_cleanly(holes) -> None:
     event("planned")
 
 
+@given(st.integers(0, 2**32 - 1), st.integers(1, 6), st.sampled_from([Mode.FAST, Mode.PAPER]))
+def test_random_jobs_over_the_whole_sheet_plan_where_check_accepts_them(seed: int, n: int, mode: Mode) -> None:
+    """Issue 28, items 5 and 6: a job as a user brings it (benchmarks/random_jobs.py's tables: 1-6
+    holes uniform over the whole default sheet less its edge margin, 40 mm or more apart, in the
+    order drawn) that ``coordplan check`` accepts is planned, in either mode, and the plan passes
+    the independent validator; a job check refuses is refused by plan too, naming a hole check
+    names. (In the default cell check accepts every such job: docs/conventions.md, the reach
+    study; so this asserts that they plan.)"""
+    from coordplan.bench.cases import RANDOM_MIN_SPACING_MM, random_holes
+    from coordplan.pipeline.screen import screen
+
+    wc = load_workcell(WORKCELL)
+    holes = tuple(random_holes(seed, n, wc.sheet.outline, RANDOM_MIN_SPACING_MM, wc.process.edge_margin))
+    problem = Problem(wc, Job("random", holes))
+    settings = PlanSettings(timing=TimingSettings(mode=mode, period=0.008))
+    try:
+        screen(problem)
+    except CoordplanError as exc:
+        named = set(getattr(exc, "culprits", []))
+        with pytest.raises(CoordplanError) as refused:
+            make_plan(problem, settings)
+        assert named & set(getattr(refused.value, "culprits", [])), (exc.one_line(), refused.value.one_line())
+        event("check refused it, and plan")
+        return
+    plan, _ = split_timings(make_plan(problem, settings).plan)  # any refusal fails the test
+    assert validate_plan(plan) == []
+    event(f"planned ({mode.value})")
+
+
 # -- determinism -----------------------------------------------------------------------------
 
 def test_same_input_same_bytes(tmp_path: Path) -> None:
