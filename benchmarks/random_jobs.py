@@ -68,6 +68,7 @@ REASONS = (
      r"no collision-free joint-space way from home"),
     ("no pose for a hole (the cell's reach)",
      r"no collision-free pose|cannot be normal|out of the robot's reach|no pose"),
+    ("the process physics (deflection, normality, a cup)", r"physics\.tolerances|cup cannot hold|the sheet deflects"),
     ("no support for a hole", r"support|head"),
 )
 
