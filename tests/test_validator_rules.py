@@ -234,3 +234,42 @@ def test_a_segment_table_with_holes_in_it_is_refused() -> None:
     p = _plan()
     p["segments"][3]["end_s"] = p["segments"][3]["start_s"]
     assert any("of no duration" in str(v) for v in validate_plan(p))
+
+
+def test_the_bottom_ramps_window_holds_wherever_the_samples_fall() -> None:
+    """A stroke whose feed ramps at the bottom (a 60-hole job's m45 at the sheet's far corner, a
+    2.9 ms ramp): the validator finds the bottom at the deepest sample, which can be most of a
+    sample period from the true turn. Resampled so that it is 1.9 ms after it, the chord before
+    the turn overlaps the ramp; it was refused (``TCP speed 4.936 mm/s during the stroke, off the
+    tool feed 5 mm/s by more than 1 %``); the window now spans the samples either side of the
+    deepest. The same samples with the feed slowed 3 % outside the ramps are still refused."""
+    import numpy as np
+    import plans
+    from conftest import WORKCELL
+
+    from coordplan.pipeline import make_plan
+    from coordplan.problem import Hole, Job, Problem, load_workcell
+    from coordplan.timing.motion import rebuild
+    from coordplan.validator.chain import model_from_plan, tool_positions
+    from coordplan.validator.strokes import check_strokes
+
+    problem = Problem(load_workcell(WORKCELL), Job("m45", (Hole("m45", 1741.224, 1531.258),)))
+    m = make_plan(problem, plans.settings("fast")).plan
+    h = m.holes[0]
+    assert h.ramps_s is not None and h.ramps_s.bottom > 2.5e-3  # a ramp longer than the 1.9 ms offset
+    seg = next(s for s in m.segments if s.kind.value == "stroke")
+    piece = rebuild(seg.motion.model_dump() if hasattr(seg.motion, "model_dump") else seg.motion)
+    t0, t1 = h.drill_start_s, h.drill_end_s
+    model, fid = model_from_plan(m.robot)
+    dense = np.linspace(t0, t1, 20001)
+    P, _ = tool_positions(model, fid, piece.sample(dense - seg.start_s)[0])
+    tb = float(dense[int(np.argmin(P[:, 2]))])  # the true turn (the sheet is flat: depth is -z)
+    period = 0.004
+    t = np.unique(np.r_[t0, np.arange(tb + 1.9e-3 - period * int((tb - t0) / period), t1, period), t1])
+    t = t[(t >= t0) & (t <= t1)]
+    Q = piece.sample(t - seg.start_s)[0]
+    feed = [v for v in check_strokes(m, t, Q, model, fid) if "TCP speed" in str(v)]
+    assert feed == [], feed
+    slow = t0 + (t - t0) * 1.03  # the same path 3 % slower: every chord 3 % under the feed
+    late = m.model_copy(update={"holes": [h.model_copy(update={"drill_end_s": float(slow[-1])})]})
+    assert any("off the tool feed" in str(v) for v in check_strokes(late, slow, Q, model, fid))

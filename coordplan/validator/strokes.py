@@ -25,10 +25,10 @@ MIN_CHORD_DT_S = 1e-3
 FEED_CHORD_ROUNDING_MM = 1.2e-5
 
 
-#: Chords this close to a declared ramp are not held to the feed [s] (assumption: the bottom's ramp
-#: is centred on the sample nearest the bottom, up to half a sample interval from the true turn;
-#: measured: a 0.8 ms plan of mrroc_m3 had chords beside its bottom ramps' windows at 4.72-4.78 mm/s
-#: for a 5 mm/s feed; with this pad it is valid).
+#: Chords this close to a declared ramp are not held to the feed [s] (assumption; measured: a 0.8 ms
+#: plan of mrroc_m3 had chords beside its bottom ramps' windows at 4.72-4.78 mm/s for a 5 mm/s
+#: feed; with this pad it is valid). The bottom's window is also widened to the samples either
+#: side of the deepest one, which can be most of a period from the true turn (check_strokes).
 RAMP_PAD_S = 1e-3
 
 
@@ -111,10 +111,14 @@ def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model
         same_dir = np.r_[True, np.sign(dz[1:]) == np.sign(dz[:-1])] & np.r_[np.sign(dz[:-1]) == np.sign(dz[1:]), True]
         ramps = h.ramps_s
         r0, rb, r1 = (0.0, 0.0, 0.0) if ramps is None else (ramps.start, ramps.bottom, ramps.end)
-        t_bottom = float(t[m][int(np.argmin(along))])
+        # The bottom lies between the samples either side of the deepest one (the deepest sample
+        # can be most of a period from it: 1.6 ms on a 60-hole job's m45, more than RAMP_PAD_S),
+        # so the bottom ramp's window is widened to them.
+        ib = int(np.argmin(along))
+        b_lo, b_hi = float(t[m][max(ib - 1, 0)]), float(t[m][min(ib + 1, len(m) - 1)])
         lo_t, hi_t = t[m][:-1], t[m][1:]
         in_ramp = np.zeros(len(lo_t), dtype=bool)
-        for w0, w1, on in ((t0, t0 + r0, r0 > 0), (t_bottom - rb, t_bottom + rb, rb > 0), (t1 - r1, t1, r1 > 0)):
+        for w0, w1, on in ((t0, t0 + r0, r0 > 0), (b_lo - rb, b_hi + rb, rb > 0), (t1 - r1, t1, r1 > 0)):
             if on:  # a chord that overlaps the ramp, or ends within RAMP_PAD_S of it, is not at the constant feed
                 in_ramp |= (hi_t > w0 - RAMP_PAD_S) & (lo_t < w1 + RAMP_PAD_S)
         dt_min = min(MIN_CHORD_DT_S, FEED_CHORD_ROUNDING_MM / (0.5 * ftol * v))  # chords longer than round-off
