@@ -93,3 +93,37 @@ def test_a_stroke_no_ramp_can_save_is_refused_naming_it(robot) -> None:
     # J3 at 40 rad/mm x 5 mm/s = 200 rad/s: over its speed limit at the feed itself.
     with pytest.raises(InfeasibleError, match="stroke of hole H9"):
         retime(robot, _stroke(robot, 40.0), PERIOD_S, STEP_PERIODS, 4, 0.98, "stroke of hole H9")
+
+
+def test_a_transfer_ending_at_speed_is_slowed_until_its_end_step_keeps_the_trajectorys_rule(robot) -> None:
+    """A paper-mode transfer at a 20 mm/s tool feed stops dead at its end: J3 at 0.0524 rad/s, 1.25
+    x what the acceleration reaches in two periods (0.0419 rad/s). The chord rule allowed the
+    step the time between chord midpoints as well, so it passed, and the trajectory's check (the
+    end sample and the next segment's start a nanosecond apart) refused the whole plan. Now the
+    piece check sees the end step and the retiming slows the transfer until it keeps it."""
+    from coordplan.timing.pieces import Stretched
+
+    q0 = np.array(robot.home, dtype=float)
+    s = np.linspace(0.0, 40.0, 9)
+    q = np.tile(q0, (len(s), 1))
+    q[:, 2] += 0.0524 / 20.0 * s  # J3 rad per mm: 0.0524 rad/s at 20 mm/s
+    piece = ConstantFeed(JointPath(s, q, ta.SplineInterpolator(s, q, bc_type="not-a-knot"), ()), 20.0)
+    allowed = robot.acceleration[2] * PERIOD_S * STEP_PERIODS
+    first = check_piece(robot, piece, PERIOD_S, STEP_PERIODS)
+    assert first.rule == "velocity step" and first.joint == 2
+    assert first.ratio == pytest.approx(0.0524 / allowed, rel=1e-3)
+    r = retime(robot, piece, PERIOD_S, STEP_PERIODS, 4, 0.98, "transfer between holes K3 and K2")
+    assert isinstance(r.piece, Stretched) and r.rounds >= 1 and check_piece(robot, r.piece, PERIOD_S, STEP_PERIODS).ok
+    _, qd, _ = r.piece.sample(np.array([0.0, r.piece.duration]))
+    assert np.abs(qd[:, 2]).max() <= allowed * (1 + 1e-6)
+    # Its law is one the plan file holds (a stretched feed: the plan model refused it, a traceback
+    # of pydantic's) and rebuilds to the same motion.
+    from pydantic import TypeAdapter
+
+    from coordplan.planfile.laws import MotionLaw
+    from coordplan.timing.motion import describe, rebuild
+
+    law = TypeAdapter(MotionLaw).validate_python(describe(r.piece))
+    again = rebuild(law.model_dump())
+    tt = np.linspace(0.0, r.piece.duration, 50)
+    assert np.abs(again.sample(tt)[0] - r.piece.sample(tt)[0]).max() < 1e-9

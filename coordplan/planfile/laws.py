@@ -107,19 +107,21 @@ class RuckigLaw(Block):
     ruckig_version: str | None = None
 
 
-class StretchedLaw(Block):
-    """``inner`` slowed down uniformly to ``duration_s``."""
-
-    law: Literal["stretched"]
-    inner: Annotated[ToppraLaw | RuckigLaw, Field(discriminator="law")]
-    duration_s: Annotated[float, Field(ge=MIN_LAW_STRETCHED_S, le=MAX_LAW_DURATION_S)]
-
-
 class ChainLaw(Block):
     """``parts`` one after the other (a stroke: down, dwell, up)."""
 
     law: Literal["chain"]
     parts: Annotated[list[Annotated[FeedLaw | HoldLaw, Field(discriminator="law")]], Len(1)]
+
+
+class StretchedLaw(Block):
+    """``inner`` slowed down uniformly to ``duration_s`` (the retiming's last resort for a piece of
+    no other kind: a paper-mode transfer or home move at the tool feed, a stroke's chain, as well
+    as TOPP-RA and Ruckig pieces)."""
+
+    law: Literal["stretched"]
+    inner: Annotated[FeedLaw | ChainLaw | ToppraLaw | RuckigLaw, Field(discriminator="law")]
+    duration_s: Annotated[float, Field(ge=MIN_LAW_STRETCHED_S, le=MAX_LAW_DURATION_S)]
 
 
 #: A segment's motion law (coordplan/timing/motion.py rebuilds it).

@@ -8,6 +8,8 @@ boundaries). On those samples, the rules a controller needs (the planner's own s
 not the validator's code, which shares nothing with the planner):
 
 * the velocities and accelerations of the law within the joints' limits;
+* its speeds at its two ends (rest either side: velocity steps) within what the acceleration
+  limit reaches in ``velocity_step_periods`` periods, the trajectory check's own rule;
 * chord speeds ``(q[i+1] - q[i]) / dt`` over windows of 1, 4, 16 and 64 intervals change by no
   more than the acceleration limit times the time between the chords' midpoints, plus the step a
   controller follows within ``velocity_step_periods`` periods where the window holds one of the
@@ -126,6 +128,15 @@ def check_piece(robot: Robot, piece: Any, period: float, step_periods: float,
             worst = PieceCheck(rule, int(j), float(r[i, j]), float(every[i]))
     at = 2
     allowance = period * step_periods
+    # The robot rests before 0 and after T: the law's speeds at its ends are steps, which a sample
+    # at the boundary sees whole (the trajectory's samples at a segment's end and the next one's
+    # start can be a nanosecond apart). The chord rule below allows them the time between chord
+    # midpoints as well (up to a period more): a 20 mm/s paper transfer ended at J3 0.0524 rad/s,
+    # 1.25 x this rule, and passed it, to be refused whole by the trajectory's check.
+    step = np.abs(qd_all[:2]) / (amax * allowance)
+    i, j = np.unravel_index(int(np.argmax(step)), step.shape)
+    if step[i, j] > 1.0 + settings.slack and step[i, j] > worst.ratio:
+        worst = PieceCheck("velocity step", int(j), float(step[i, j]), float(every[i]))
     for t in phases:
         inside = (t >= 0.0) & (t <= T)
         n_in = int(inside.sum())
