@@ -222,3 +222,29 @@ def test_a_law_that_computes_nan_is_as_far_off_as_can_be() -> None:
     t = np.linspace(0.0, 1.0, 11)
     err, _ = reproduction_error(MotionSampler([TimedLaw(0.0, 1.0, NanPiece())]), t, *(np.zeros((11, 6)),) * 3)
     assert err[0] == np.inf
+
+
+def test_qdd_is_reproduced_to_a_share_of_itself_beside_the_absolute_tolerance() -> None:
+    """TOPP-RA's path accelerations come from path speeds rounded to 1e-9, so a large qdd is
+    reproduced to a share of itself (a rotated sheet's transfer: 1.04e-4 rad/s^2 at 2.58 rad/s^2
+    was refused as 'plan invalid'). A law 5e-5 of 10 rad/s^2 off passes; 3e-4 of it does not; a
+    small qdd is still held to the absolute 1e-4 rad/s^2."""
+    from coordplan.timing.motion import REPRODUCE_QDD_REL, REPRODUCE_TOL, MotionSampler, TimedLaw
+
+    class Piece:
+        duration = 1.0
+
+        def __init__(self, qdd: float) -> None:
+            self.qdd = qdd
+
+        def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            z = np.zeros((len(t), 6))
+            return z, z, np.full((len(t), 6), self.qdd)
+
+    t = np.linspace(0.1, 0.9, 9)
+    z = np.zeros((9, 6))
+    for stored, law, ok in ((10.0, 10.0 * (1 + 5e-5), True), (10.0, 10.0 * (1 + 3e-4), False),
+                            (0.01, 0.01 + 5e-5, True), (0.01, 0.01 + 2e-4, False)):
+        err, _ = reproduction_error(MotionSampler([TimedLaw(0.0, 1.0, Piece(law))]), t, z, z, np.full((9, 6), stored))
+        assert (err[2] <= REPRODUCE_TOL[2]) == ok, (stored, law, err[2])
+    assert REPRODUCE_QDD_REL * 10.0 > 5e-5 * 10.0

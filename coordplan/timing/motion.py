@@ -53,6 +53,11 @@ LAW_DIGITS = 9
 #: [rad/s^2]) (assumption: 1000x the file's 1e-9 rounding, which the laws' numbers share;
 #: measured on the reference jobs: below 1e-8 rad, 1e-7 rad/s; see REPRODUCE_SWITCH_S for qdd).
 REPRODUCE_TOL = (1e-6, 1e-6, 1e-4)
+#: Beyond REPRODUCE_TOL's, qdd may differ by this share of itself [-] (assumption: TOPP-RA's path
+#: acceleration between grid points du apart is (v1^2 - v0^2) / (2 du) of path speeds rounded to
+#: 1e-9, so its relative round-off grows as 1e-9 / (v du); measured: a transfer of a rotated sheet
+#: with grid points 1.3 ms apart reproduced J1's 2.58 rad/s^2 to 1.04e-4 rad/s^2, 4e-5 of it).
+REPRODUCE_QDD_REL = 1e-4
 #: A sample within this of a segment boundary, where the velocity may jump, may hold either side's
 #: velocity: qd is not compared there [s] (assumption: 10x the file's 1e-9 s rounding of times).
 REPRODUCE_SWITCH_S = 1e-8
@@ -310,9 +315,10 @@ def _near(t: np.ndarray, times: np.ndarray, tol: float) -> np.ndarray:
 
 def reproduction_error(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
                        chunk: int = REPRODUCE_CHUNK_SAMPLES) -> tuple[tuple[float, float, float], tuple[int, int, int]]:
-    """Largest |difference| between the sampler and stored samples, for q, qd and qdd, and the
-    sample index of each. At an instant where a quantity may jump the stored sample may hold
-    either side's value (times are rounded to 1e-9 s): qd is not compared within
+    """Largest |difference| between the sampler and stored samples, for q, qd and qdd (qdd's less
+    ``REPRODUCE_QDD_REL`` of the stored value's size), and the sample index of each. At an
+    instant where a quantity may jump the stored sample may hold either side's value (times are
+    rounded to 1e-9 s): qd is not compared within
     REPRODUCE_SWITCH_S of a segment boundary, qdd not within REPRODUCE_ACCEL_SWITCH_S of any
     switch time. ``chunk`` samples at a time (memory)."""
     boundaries, switches = sampler.boundaries(), sampler.switches()
@@ -326,7 +332,10 @@ def reproduction_error(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd:
         keep = (np.ones(len(tt), dtype=bool), ~_near(tt, boundaries, REPRODUCE_SWITCH_S),
                 ~_near(tt, switches, REPRODUCE_ACCEL_SWITCH_S))
         for k, (a, b) in enumerate(zip(got, (q[sl], qd[sl], qdd[sl]))):
-            d = np.abs(a - b).max(axis=1)
+            diff = np.abs(a - b)
+            if k == 2:  # qdd: what is left beyond its share of itself (REPRODUCE_QDD_REL)
+                diff = np.maximum(diff - REPRODUCE_QDD_REL * np.abs(b), 0.0)  # NaN stays NaN
+            d = diff.max(axis=1)
             e = np.where(keep[k], np.where(np.isnan(d), np.inf, d), 0.0)  # NaN: as far off as can be
             i = int(np.argmax(e))
             if e[i] > worst[k]:
@@ -358,5 +367,5 @@ def departures(sampler: MotionSampler, t: np.ndarray, q: np.ndarray, qd: np.ndar
 
 
 __all__ = ["Departure", "departures", "ConstAccelPath", "LAW_DIGITS", "MotionError", "MotionSampler", "REPRODUCE_ACCEL_SWITCH_S",
-           "REPRODUCE_SWITCH_S", "REPRODUCE_TOL", "RUCKIG_VERSION",
+           "REPRODUCE_QDD_REL", "REPRODUCE_SWITCH_S", "REPRODUCE_TOL", "RUCKIG_VERSION",
            "TimedLaw", "describe", "motion_sampler", "rebuild", "reproduction_error", "switch_times"]
