@@ -273,3 +273,24 @@ def test_the_bottom_ramps_window_holds_wherever_the_samples_fall() -> None:
     slow = t0 + (t - t0) * 1.03  # the same path 3 % slower: every chord 3 % under the feed
     late = m.model_copy(update={"holes": [h.model_copy(update={"drill_end_s": float(slow[-1])})]})
     assert any("off the tool feed" in str(v) for v in check_strokes(late, slow, Q, model, fid))
+
+
+def test_a_stroke_with_a_dwell_and_ramps_is_valid() -> None:
+    """With a dwell at the bottom (process.dwell_s = 1.5 s) the stroke rests at its deepest for
+    the dwell and its way up ramps from the dwell's end: the bottom ramp's window spans every
+    deepest sample (a far-corner hole, K3, was refused 'TCP speed 4.348 mm/s during the stroke')."""
+    import dataclasses
+
+    import plans
+    from conftest import WORKCELL
+
+    from coordplan.pipeline import make_plan
+    from coordplan.problem import Hole, Job, Problem, load_workcell
+
+    wc = load_workcell(WORKCELL)
+    wc = dataclasses.replace(wc, process=dataclasses.replace(wc.process, dwell=1.5))
+    m = make_plan(Problem(wc, Job("dwell", (Hole("K3", 712.0, 1558.0),))), plans.settings("fast")).plan
+    h = m.holes[0]
+    assert h.ramps_s is not None and h.ramps_s.bottom > 0.0
+    assert h.drill_end_s - h.drill_start_s > 1.5 + 2 * wc.process.drill_depth / wc.process.tool_feed
+    assert validate_plan(m) == []

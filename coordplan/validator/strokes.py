@@ -32,6 +32,12 @@ FEED_CHORD_ROUNDING_MM = 1.2e-5
 RAMP_PAD_S = 1e-3
 
 
+#: Samples this close to the stroke's deepest are at its bottom (a dwell's) [mm] (assumption: far
+#: above the TCP's round-off from 1e-9 rad joints, ~1e-6 mm; the feed covers it in 20 us at 5 mm/s,
+#: a small share of a sample period).
+BOTTOM_DEPTH_SLACK_MM = 1e-4
+
+
 #: The feed tolerance of a plan whose process block gives none [-].
 DEFAULT_FEED_TOLERANCE = 0.01
 
@@ -111,11 +117,12 @@ def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model
         same_dir = np.r_[True, np.sign(dz[1:]) == np.sign(dz[:-1])] & np.r_[np.sign(dz[:-1]) == np.sign(dz[1:]), True]
         ramps = h.ramps_s
         r0, rb, r1 = (0.0, 0.0, 0.0) if ramps is None else (ramps.start, ramps.bottom, ramps.end)
-        # The bottom lies between the samples either side of the deepest one (the deepest sample
-        # can be most of a period from it: 1.6 ms on a 60-hole job's m45, more than RAMP_PAD_S),
-        # so the bottom ramp's window is widened to them.
-        ib = int(np.argmin(along))
-        b_lo, b_hi = float(t[m][max(ib - 1, 0)]), float(t[m][min(ib + 1, len(m) - 1)])
+        # The bottom lies between the samples either side of the deepest ones (the deepest sample
+        # can be most of a period from it: 1.6 ms on a 60-hole job's m45, more than RAMP_PAD_S;
+        # with a dwell the stroke rests there, and its way up ramps from the dwell's end), so
+        # the bottom ramp's window is widened to them.
+        deep = np.flatnonzero(along <= along.min() + BOTTOM_DEPTH_SLACK_MM)
+        b_lo, b_hi = float(t[m][max(int(deep[0]) - 1, 0)]), float(t[m][min(int(deep[-1]) + 1, len(m) - 1)])
         lo_t, hi_t = t[m][:-1], t[m][1:]
         in_ramp = np.zeros(len(lo_t), dtype=bool)
         for w0, w1, on in ((t0, t0 + r0, r0 > 0), (b_lo - rb, b_hi + rb, rb > 0), (t1 - r1, t1, r1 > 0)):
