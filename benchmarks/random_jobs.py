@@ -64,7 +64,7 @@ REASONS = (
     ("eta too tight (the planner's own)", r"eta = .* too tight"),
     ("NLP infeasible (the planner's own)", r"infeasib|ipopt|restoration"),
     ("transfer not clear (the planner's own)", r"^transfer between"),
-    ("a hole walled off from home (plan's reach test; check screens poses alone)",
+    ("a hole walled off from home (the reach walk, check's and plan's)",
      r"no collision-free joint-space way from home"),
     ("no pose for a hole (the cell's reach)",
      r"no collision-free pose|cannot be normal|out of the robot's reach|no pose"),

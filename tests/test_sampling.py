@@ -82,8 +82,8 @@ def _moved_job(tmp_path, holes: list[tuple[str, float, float]]):
 def test_a_hole_walled_off_from_home_is_refused_by_name_and_a_neighbour_is_not(tmp_path, monkeypatch) -> None:
     """R6 of variant 1's r003 lies 410 mm from the lowered base's axis: its only clear poses (the
     pose solver's, every roll sample too low) are on a shoulder branch that RRTConnect joins to
-    home from none of them; R9, 170 mm further out, is joined. The refusal names R6, says why
-    ``check`` does not see it, and holds for any order."""
+    home from none of them; R9, 170 mm further out, is joined. The refusal names R6, holds for
+    any order, and ``check`` prints it too."""
     import pytest
 
     from coordplan.errors import InfeasibleError
@@ -103,5 +103,12 @@ def test_a_hole_walled_off_from_home_is_refused_by_name_and_a_neighbour_is_not(t
     with pytest.raises(InfeasibleError) as exc:
         refuse_unreachable(reach, rungs[0])
     line = exc.value.one_line()
-    assert line.startswith("hole R6: no collision-free joint-space way from home") and "check" in line
+    assert line.startswith("hole R6: no collision-free joint-space way from home") and "RRTConnect" in line
     assert exc.value.details["any_order"] is True
+    # coordplan check's screen walks its own poses from home and refuses R6 in the same line
+    # (issue 28, item 5: a job plan refuses is one check names).
+    from coordplan.pipeline.screen import screen
+
+    with pytest.raises(InfeasibleError) as checked:
+        screen(problem)
+    assert checked.value.one_line() == line and checked.value.culprits == ["R6"]

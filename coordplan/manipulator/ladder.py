@@ -190,7 +190,7 @@ def _repaired(poses: PoseSolver, rung_: Rung, p: np.ndarray, n: np.ndarray, dept
     return [c for f in found for c in _turns(f, poses.lower, poses.upper, wrapping)]
 
 
-def _natural(hole_id: str) -> tuple[object, ...]:
+def natural_key(hole_id: str) -> tuple[object, ...]:
     """Sort key of a hole id: its digit runs as numbers (R2 before R10)."""
     return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", hole_id))
 
@@ -268,7 +268,7 @@ def hole_refusals(problem: Problem, rungs: list[Rung], ik: WaypointIK, path_sett
     whatever the planned order, so ``check`` and ``plan`` name the same one) in the line ``check``
     has always printed (:func:`point_reason` at its approach point, else its bottom), the others
     counted."""
-    empty = sorted((r for r in rungs if len(r.q) == 0), key=lambda r: _natural(problem.job.holes[r.hole].id))
+    empty = sorted((r for r in rungs if len(r.q) == 0), key=lambda r: natural_key(problem.job.holes[r.hole].id))
     if not empty:
         return
     depth = _depth(problem)
@@ -479,4 +479,4 @@ def pick_start(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: 
     return first, chained
 
 
-__all__ = ["JobRungs", "LadderSettings", "pick_start", "Rung", "hole_refusals", "ladder_rungs", "ladder_seed", "seed_cost", "shortest_path"]
+__all__ = ["natural_key", "JobRungs", "LadderSettings", "pick_start", "Rung", "hole_refusals", "ladder_rungs", "ladder_seed", "seed_cost", "shortest_path"]

@@ -45,7 +45,7 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings(), free_t
     """Solve the whole-path NLP for ``problem`` and check the result; add the home moves
     (:func:`_solve_path`). Where that is refused for the path's own reasons (not a hole's
     candidates), a hole walled off from home (:mod:`coordplan.manipulator.reach`) is named instead,
-    the line saying that ``coordplan check``, which screens poses alone, does not see it.
+    in the line ``coordplan check`` prints for it (its screen walks the same question, pipeline/screen.py).
 
     Raises:
         InfeasibleError: as :func:`_solve_path`, or the walled-off hole's refusal.

@@ -1,13 +1,13 @@
 """Can the arm get there? A hole whose every clear pose is walled off from home (issue 28, item 5).
 
 A hole can have clear drill poses and still be out of the arm's way: close under the base, its
-only clear poses can sit on a shoulder branch that no collision-free joint-space motion joins to
-home (the sheet in the way of every turn between the branches). No order drills such a hole, and
-``coordplan check``'s pose screen, hole by hole, does not see it (asking it there costs seconds a
-job: measured 2.3-4.6 s on the 25-hole random jobs, most of it RRTConnect's time on holes it then
-does reach). ``plan`` asks it where the path is refused, with OMPL's RRTConnect
-(:mod:`coordplan.manipulator.sampling`, the home-move NLP's tests less the drill bit's: the arm's
-and the spindle's way is the question), and names the hole instead, saying why ``check`` could not:
+only clear poses can sit on an elbow branch that no collision-free joint-space motion joins to
+home (a base 65-150 mm lower than the default's: the forearm would sweep through the sheet's
+plane, and J2's range and the ceiling leave no room above it). No order drills such a hole.
+``coordplan check`` walks the poses of its screen (pipeline/screen.py: about a second on a 25-hole
+job of the default cell) and ``plan`` its candidates where the path is refused, with OMPL's
+RRTConnect (:mod:`coordplan.manipulator.sampling`, the home-move NLP's tests less the drill
+bit's: the arm's and the spindle's way is the question); both name the hole in the same line:
 
 - :func:`walled_off`: the holes whose configuration (one per hole, lifted along the drill axis
   by the lift height, where the drill's tip is off the bit row's bound) no clear way reaches from
@@ -141,8 +141,7 @@ def refuse_unreachable(reach: Reach, rung: Rung) -> None:
     hid = reach.problem.job.holes[rung.hole].id
     raise InfeasibleError(
         f"hole {hid}: no collision-free joint-space way from home found to any of its {len(arms)} clear arm "
-        f"configurations (OMPL's RRTConnect, {confirm.time_limit:g} s each); coordplan check screens "
-        "each hole's poses alone, not the way to them",
+        f"configurations (OMPL's RRTConnect, {confirm.time_limit:g} s each)",
         culprits=[hid], constraint="clearance", details={"any_order": True})
 
 
