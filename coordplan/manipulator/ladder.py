@@ -163,7 +163,7 @@ def rung(ik: WaypointIK, hole: int, p: np.ndarray, normal: np.ndarray, settings:
     return Rung(hole, Q, n_sol, n_lim, n_wrist, n_low, lowest, low=L)
 
 
-def _turns(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, wrapping: tuple[int, ...]) -> list[np.ndarray]:
+def whole_turns(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, wrapping: tuple[int, ...]) -> list[np.ndarray]:
     """``q`` and every copy of it with its wrapping joints a whole turn round, within the bounds."""
     q = np.asarray(q, dtype=float)
     out = [q]
@@ -187,7 +187,7 @@ def _repaired(poses: PoseSolver, rung_: Rung, p: np.ndarray, n: np.ndarray, dept
         if all(float(np.abs(r.q - f).max()) > REPAIR_DISTINCT_RAD for f in found):
             found.append(r.q)
     wrapping = tuple(poses.robot.wrapping_joints)
-    return [c for f in found for c in _turns(f, poses.lower, poses.upper, wrapping)]
+    return [c for f in found for c in whole_turns(f, poses.lower, poses.upper, wrapping)]
 
 
 def natural_key(hole_id: str) -> tuple[object, ...]:
@@ -251,7 +251,7 @@ def ladder_rungs(problem: Problem, ik: WaypointIK, path_settings: PathSettings,
             found = [f for f in found if poses.solve(IKTarget(p - _depth(problem) * n, -n, 0.0), f.q).clear]
             r = dataclasses.replace(r, searched=True, best=best)
             if found:
-                turns = _turns(found[0].q, poses.lower, poses.upper, tuple(poses.robot.wrapping_joints))
+                turns = whole_turns(found[0].q, poses.lower, poses.upper, tuple(poses.robot.wrapping_joints))
                 r = dataclasses.replace(r, q=np.array(turns), fallback=True)
         out.append(r)
     return out
@@ -479,4 +479,4 @@ def pick_start(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: 
     return first, chained
 
 
-__all__ = ["natural_key", "JobRungs", "LadderSettings", "pick_start", "Rung", "hole_refusals", "ladder_rungs", "ladder_seed", "seed_cost", "shortest_path"]
+__all__ = ["natural_key", "whole_turns", "JobRungs", "LadderSettings", "pick_start", "Rung", "hole_refusals", "ladder_rungs", "ladder_seed", "seed_cost", "shortest_path"]

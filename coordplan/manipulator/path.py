@@ -33,6 +33,11 @@ PROBE_STARTS = 40
 TRANSFER_PROBES = 200
 
 
+#: Times the path is planned again with arms reached from home in place of walled-off
+#: candidates [-] (assumption: each round gives every hole found so far its reached arm).
+ARM_ROUNDS = 2
+
+
 def path_floor(problem: Problem, settings: PathSettings) -> Floor:
     """The floor the arm's bodies keep above: the sheet's surface, raised by the workcell's
     clearance plus the planner's margin."""
@@ -50,27 +55,59 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings(), free_t
     Raises:
         InfeasibleError: as :func:`_solve_path`, or the walled-off hole's refusal.
     """
-    from coordplan.manipulator.ladder import JobRungs
+    from coordplan.manipulator.ladder import JobRungs, whole_turns
 
     floor = path_floor(problem, settings)
     ik = WaypointIK(problem.workcell.robot, floor, settings.limit_margin)
-    rungs = JobRungs(problem, ik, settings)
-    try:
-        return _solve_path(problem, settings, free_transfers, floor, ik, rungs)
-    except InfeasibleError as exc:
-        if exc.details.get("any_order"):
-            raise
+    rungs: Any = JobRungs(problem, ik, settings)
+    robot = problem.workcell.robot
+    lower, upper = floor.bounds(np.array(robot.lower_effective) + settings.limit_margin,
+                                np.array(robot.upper) - settings.limit_margin)
+    first: InfeasibleError | None = None  # the path's own refusal, before any arm was given
+    last: InfeasibleError | None = None
+    for _ in range(ARM_ROUNDS + 1):
         try:
-            made = rungs()  # made already where the ladder's start was asked for
-        except InfeasibleError:
-            raise exc from None  # a hole with no candidate: the path's own refusal stands
-        _refuse_walled_off(problem, settings, floor, made)
-        raise
+            return _solve_path(problem, settings, free_transfers, floor, ik, rungs)
+        except InfeasibleError as exc:
+            if exc.details.get("any_order"):
+                raise
+            last = exc
+            try:
+                made = rungs()  # made already where the ladder's start was asked for
+            except InfeasibleError:
+                raise exc from None  # a hole with no candidate: the path's own refusal stands
+            reached = dict(exc.details.get("reached_arms", {}))  # found by the joint-space transfers
+            if not reached:
+                first = first or exc
+                reached = _refuse_walled_off(problem, settings, floor, made)
+            if not reached:
+                raise (first or exc) from None
+        # Holes whose candidates were all walled off, reached on another arm: planned again, their
+        # rungs that arm alone (with its whole-turn copies).
+        given = [dataclasses.replace(r, q=np.array(whole_turns(reached[r.hole], lower, upper, robot.wrapping_joints)),
+                                     fallback=True) if r.hole in reached else r for r in made]
+        rungs = _Given(given)
+    assert last is not None
+    raise first or last
 
 
-def _refuse_walled_off(problem: Problem, settings: PathSettings, floor: Floor, rungs: list[Any]) -> None:
+class _Given:
+    """Rungs given (a hole's walled-off candidates replaced by the arm reached instead), asked for as
+    :class:`~coordplan.manipulator.ladder.JobRungs` is."""
+
+    def __init__(self, rungs: list[Any]) -> None:
+        self.rungs = rungs
+
+    def __call__(self) -> list[Any]:
+        return self.rungs
+
+
+def _refuse_walled_off(problem: Problem, settings: PathSettings, floor: Floor, rungs: list[Any]
+                       ) -> dict[int, np.ndarray]:
     """Raise the refusal of the first hole (in the path's order) whose candidates no clear way joins
-    to home or to the holes before it, when every candidate arm of it is walled off from home."""
+    to home or to the holes before it, when every candidate arm of it is walled off from home;
+    else the holes whose candidates all are, each with the other arm reached instead [rad]
+    (:func:`~coordplan.manipulator.reach.refuse_unreachable`)."""
     from coordplan.manipulator.reach import Reach, refuse_unreachable, walled_off
 
     reach = Reach(problem, settings, floor)
@@ -80,8 +117,12 @@ def _refuse_walled_off(problem: Problem, settings: PathSettings, floor: Floor, r
     for r in asked:  # each hole's candidate nearest the one before
         last = r.q[int(np.argmin(np.abs(r.q - last).max(axis=1)))]
         Q.append(last)
+    reached: dict[int, np.ndarray] = {}
     for k in walled_off(reach, Q, [r.hole for r in asked]):
-        refuse_unreachable(reach, asked[k])
+        q = refuse_unreachable(reach, asked[k])
+        if q is not None:
+            reached[asked[k].hole] = q
+    return reached
 
 
 def _solve_path(problem: Problem, settings: PathSettings, free_transfers: bool, floor: Floor, ik: WaypointIK,
@@ -133,7 +174,7 @@ def _solve_path(problem: Problem, settings: PathSettings, free_transfers: bool, 
     if line_refusal is not None:
         from coordplan.manipulator.transfers import solve_free_transfers
 
-        early = solve_free_transfers(problem, settings, ik, floor)
+        early = solve_free_transfers(problem, settings, ik, floor, rungs=rungs)
         if early.fails:
             raise InfeasibleError(
                 f"{line_refusal.one_line()}; the joint-space transfers failed too ({'; '.join(early.fails[:2])}) "
@@ -179,7 +220,7 @@ def _solve_path(problem: Problem, settings: PathSettings, free_transfers: bool, 
     elif fails and free_transfers:  # issue 28, item 3: the transfers in joint space (a hole's refusal propagates)
         from coordplan.manipulator.transfers import solve_free_transfers
 
-        alt = solve_free_transfers(problem, settings, ik, floor)
+        alt = solve_free_transfers(problem, settings, ik, floor, rungs=rungs)
         seed_time += alt.seed.time
         solve_time += alt.solve_time
         if not alt.fails:

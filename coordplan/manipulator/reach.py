@@ -47,6 +47,13 @@ DISTINCT_ARM_RAD = math.radians(5.0)
 #: the default cell, one of hole R14's two arms took 6.1 s from home, the other 1.0 s; in the moved
 #: cell where it is refused, neither was reached in 30 s).
 REFUSE_TIME_LIMIT_S = 10.0
+#: Random pose-solver starts searched for arms beyond a rung's before a hole is refused [-]
+#: (assumption: the ladder's fallback's 40; the screen's pose of a 65 mm lower cell's hole was
+#: reached from home where its rung's one arm was not).
+EXTRA_STARTS = 40
+#: Arms beyond the rung's tried from home before a refusal [-] (assumption: each costs
+#: REFUSE_TIME_LIMIT_S when it is not reached).
+EXTRA_ARMS = 2
 #: Reached configurations a hole's straight joint line is tried from, the nearest first [-]
 #: (assumption: neighbouring holes' poses are near each other; more lines cost milliseconds each).
 LINE_TRIES = 3
@@ -130,19 +137,51 @@ def distinct_arms(Q: np.ndarray, apart: float = DISTINCT_ARM_RAD) -> list[np.nda
     return kept
 
 
-def refuse_unreachable(reach: Reach, rung: Rung) -> None:
+def other_arms(reach: Reach, rung: Rung, have: list[np.ndarray]) -> list[np.ndarray]:
+    """Clear poses of the rung's hole at its approach point, the stroke's bottom clear from them too,
+    on arms (J1-J3) apart from every one of ``have`` [rad]: the pose solver from ``EXTRA_STARTS``
+    seeded random starts (the hole's own seed, as the ladder's fallback), at most ``EXTRA_ARMS``."""
+    from coordplan.manipulator.ladder import hole_seed
+    from coordplan.manipulator.pose import PoseSolver
+
+    problem = reach.problem
+    h = problem.job.holes[rung.hole]
+    n = problem.hole_normal(h)
+    proc = problem.workcell.process
+    p = np.array([h.x, h.y, problem.hole_z(h)]) + proc.clearance * n
+    poses = PoseSolver(reach.robot, reach.floor, reach.settings.limit_margin)
+    found, _ = poses.search(IKTarget(p, -n, 0.0), EXTRA_STARTS, hole_seed(problem, rung.hole, reach.settings) + 2)
+    bottom = IKTarget(p - (proc.clearance + proc.drill_depth) * n, -n, 0.0)
+    out: list[np.ndarray] = []
+    for f in found:
+        if all(float(np.abs(f.q[:3] - a[:3]).max()) > DISTINCT_ARM_RAD for a in [*have, *out]) and \
+                poses.solve(bottom, f.q).clear:
+            out.append(f.q)
+            if len(out) >= EXTRA_ARMS:
+                break
+    return out
+
+
+def refuse_unreachable(reach: Reach, rung: Rung) -> np.ndarray | None:
     """Raise InfeasibleError (``details["any_order"]``) when no clear way from home is found to any
-    of the hole's distinct candidate arm configurations; nothing when one is reached."""
+    of the hole's distinct candidate arm configurations, nor to the arms the pose solver finds
+    beside them (:func:`other_arms`); None when a candidate is reached; the reached configuration
+    [rad] when it is one of the others (a rung to be given it: ``plan`` plans again with it)."""
     arms = distinct_arms(rung.q)
     confirm = dataclasses.replace(reach.sampling, time_limit=max(reach.sampling.time_limit, REFUSE_TIME_LIMIT_S))
     if not arms or not reach.test(reach.home, reach.home)(reach.home) or any(
             reach.joins(reach.home, reach.lifted(rung.hole, q), confirm) for q in arms):
-        return
+        return None
+    extra = other_arms(reach, rung, arms)
+    for q in extra:
+        if reach.joins(reach.home, reach.lifted(rung.hole, q), confirm):
+            return q
     hid = reach.problem.job.holes[rung.hole].id
     raise InfeasibleError(
-        f"hole {hid}: no collision-free joint-space way from home found to any of its {len(arms)} clear arm "
-        f"configurations (OMPL's RRTConnect, {confirm.time_limit:g} s each)",
+        f"hole {hid}: no collision-free joint-space way from home found to any of its {len(arms) + len(extra)} "
+        f"clear arm configurations (OMPL's RRTConnect, {confirm.time_limit:g} s each)",
         culprits=[hid], constraint="clearance", details={"any_order": True})
 
 
-__all__ = ["DISTINCT_ARM_RAD", "REFUSE_TIME_LIMIT_S", "Reach", "distinct_arms", "refuse_unreachable", "walled_off"]
+__all__ = ["DISTINCT_ARM_RAD", "EXTRA_ARMS", "EXTRA_STARTS", "REFUSE_TIME_LIMIT_S", "Reach", "distinct_arms",
+           "other_arms", "refuse_unreachable", "walled_off"]

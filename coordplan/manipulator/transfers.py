@@ -131,7 +131,12 @@ def _transfer_paths(problem: Problem, settings: PathSettings, floor: Floor, ik: 
             planned[i] = SAMPLED
             continue
         for h in (i, i + 1):  # a hole whose every pose is walled off from home cannot be drilled in any order
-            refuse_unreachable(reach, rungs[h])
+            other = refuse_unreachable(reach, rungs[h])
+            if other is not None:  # its candidates are, another arm is not: planned again with that one
+                hid = problem.job.holes[h].id
+                raise InfeasibleError(f"hole {hid}: every candidate configuration is walled off from home; "
+                                      "another arm is reached from home", culprits=[hid], constraint="clearance",
+                                      details={"reached_arms": {rungs[h].hole: other}})
         try:
             mv = plan_home_move(robot, floor, a, b, settings, "in", f"hole {problem.job.holes[i + 1].id}", own, bit)
         except InfeasibleError:
@@ -145,20 +150,23 @@ def _transfer_paths(problem: Problem, settings: PathSettings, floor: Floor, ik: 
 
 
 def solve_free_transfers(problem: Problem, settings: PathSettings, ik: WaypointIK, floor: Floor,
-                         ladder: LadderSettings = LadderSettings()) -> FreeSolve:
-    """Plan the path with joint-space transfers (module docstring).
+                         ladder: LadderSettings = LadderSettings(), rungs: Any = None) -> FreeSolve:
+    """Plan the path with joint-space transfers (module docstring); ``rungs``: the job's rungs (a
+    callable, :class:`~coordplan.manipulator.ladder.JobRungs`; None: made here).
 
     Raises:
         InfeasibleError: a hole with no candidate configuration (the ladder's refusal), or one
-            walled off from home (``details["any_order"]``: no order can drill it).
+            walled off from home (``details["any_order"]``: no order can drill it), or one whose
+            candidates are walled off but another arm is reached (``details["reached_arms"]``:
+            hole -> that configuration [rad]; manipulator/path.py plans again with it).
     """
     t0 = time.perf_counter()
     robot = problem.workcell.robot
     n = len(problem.job.holes)
     base = build_waypoints(problem, settings.waypoints)
-    chosen, rungs, cost, bad = choose(problem, base, ik, settings, ladder, free=True)
+    chosen, rung_list, cost, bad = choose(problem, base, ik, settings, ladder, free=True, rungs=rungs)
     step = ladder.step_fraction * settings.eta
-    paths, planned = _transfer_paths(problem, settings, floor, ik, chosen, rungs, step)
+    paths, planned = _transfer_paths(problem, settings, floor, ik, chosen, rung_list, step)
     need = {i + 1: len(P) - 2 for i, P in paths.items()}
     wps = build_waypoints(problem, settings.waypoints, need)
     free = _free_waypoints(wps, n)
@@ -174,7 +182,7 @@ def solve_free_transfers(problem: Problem, settings: PathSettings, ik: WaypointI
     note = f"; {len(free)} joint-space transfer waypoints" + "".join(
         f"; transfers to {', '.join(h)} planned round the sheet by {who} (the straight joint line was not clear)"
         for who, h in by.items())
-    seed = Seed(Q0, describe(rungs, ladder, cost, bad, failed) + note, tuple(failed), time.perf_counter() - t0)
+    seed = Seed(Q0, describe(rung_list, ladder, cost, bad, failed) + note, tuple(failed), time.perf_counter() - t0)
     surface = problem.sheet.surface
     built = build_nlp(robot, surface_key(surface), wps.count, wps.prev, options_key(settings),
                       pair_weights(wps, settings))
