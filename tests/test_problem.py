@@ -64,6 +64,16 @@ def test_csv_positional_uses_workcell_beside_it() -> None:
     assert len(holes) == 19 and holes[0].id == "H1" and holes[0].z == pytest.approx(1574.0)
 
 
+def test_a_csv_saved_with_a_byte_order_mark_reads_as_without(tmp_path) -> None:
+    """Spreadsheets save "CSV UTF-8" with a byte-order mark; it was read into the first column's
+    name and the table refused (header.\ufeffid: unknown column)."""
+    plain = tmp_path / "plain.csv"
+    plain.write_text("id,x_mm,y_mm\nA,1200,1100\n", encoding="utf-8")
+    marked = tmp_path / "marked.csv"
+    marked.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    assert load_holes_csv(marked) == load_holes_csv(plain) and load_holes_csv(marked)[0].id == "A"
+
+
 def test_reference_problem_sizes() -> None:
     sizes = {p.stem: len(load_problem(p).job.holes) for p in JOBS}
     assert sizes["mrroc_m3"] == 19

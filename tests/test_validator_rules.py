@@ -257,8 +257,10 @@ def test_the_bottom_ramps_window_holds_wherever_the_samples_fall() -> None:
     m = make_plan(problem, plans.settings("fast")).plan
     h = m.holes[0]
     assert h.ramps_s is not None and h.ramps_s.bottom > 2.5e-3  # a ramp longer than the 1.9 ms offset
+    assert m.segments is not None
     seg = next(s for s in m.segments if s.kind.value == "stroke")
-    piece = rebuild(seg.motion.model_dump() if hasattr(seg.motion, "model_dump") else seg.motion)
+    assert seg.motion is not None
+    piece = rebuild(seg.motion.model_dump())
     t0, t1 = h.drill_start_s, h.drill_end_s
     model, fid = model_from_plan(m.robot)
     dense = np.linspace(t0, t1, 20001)

@@ -239,7 +239,9 @@ def load_holes_csv(path: str | Path) -> tuple[Hole, ...]:
     """
     path = Path(path)
     try:
-        with path.open(newline="") as f:
+        # utf-8-sig: a table saved by a spreadsheet as "CSV UTF-8" begins with a byte-order mark,
+        # which would otherwise be read as part of the first column's name ("\ufeffid").
+        with path.open(newline="", encoding="utf-8-sig") as f:
             rows = list(csv.reader(f))
     except FileNotFoundError:
         raise ProblemError("file", str(path), "not found", str(path)) from None
