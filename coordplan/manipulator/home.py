@@ -232,8 +232,7 @@ def plan_home_move(robot: Robot, floor: Floor, home: np.ndarray, q_path: np.ndar
         InfeasibleError: when no clear move is found, naming ``towards`` (e.g. ``hole H1``) and the
             body that stays too low.
     """
-    lo, hi = floor.bounds(np.array(robot.lower_effective) + settings.limit_margin,
-                          np.array(robot.upper) - settings.limit_margin)
+    lo, hi = floor.joint_bounds(robot, settings.limit_margin)
     need = float(np.max(np.abs(q_path - home)))  # the straight line in joint space
     if need > (HOME_MOVE_POINTS + 1) * settings.eta:
         raise InfeasibleError(f"home move to {towards}: needs {math.degrees(need):.0f} deg of joint travel, more than "

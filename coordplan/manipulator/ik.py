@@ -69,6 +69,11 @@ class Floor:
         lo[4], hi[4] = max(lo[4], -self.wrist_bend), min(hi[4], self.wrist_bend)
         return lo, hi
 
+    def joint_bounds(self, robot: Robot, margin: float) -> tuple[np.ndarray, np.ndarray]:
+        """The planner's joint bounds [rad]: ``robot``'s effective range less ``margin`` [rad] at each
+        end, narrowed to the wrist bend (:meth:`bounds`)."""
+        return self.bounds(np.array(robot.lower_effective) + margin, np.array(robot.upper) - margin)
+
     def deficits(self, low: np.ndarray, raise_by: np.ndarray | float = 0.0) -> np.ndarray:
         """How far each lowest point (3 x P) is below the floor, raised by ``raise_by`` [mm]
         (negative: clear)."""

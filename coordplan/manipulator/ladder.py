@@ -195,12 +195,13 @@ def natural_key(hole_id: str) -> tuple[object, ...]:
     return tuple(int(t) if t.isdigit() else t for t in re.split(r"(\d+)", hole_id))
 
 
-def _depth(problem: Problem) -> float:
+def stroke_depth(problem: Problem) -> float:
     """From a hole's approach point down to its stroke's bottom [mm]."""
     return problem.workcell.process.clearance + problem.workcell.process.drill_depth
 
 
-def _approach_points(problem: Problem) -> list[tuple[np.ndarray, np.ndarray]]:
+def approach_points(problem: Problem) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Each hole's approach point [mm] (the clearance above it along its normal) and its normal."""
     proc = problem.workcell.process
     out = []
     for h in problem.job.holes:
@@ -234,21 +235,21 @@ def ladder_rungs(problem: Problem, ik: WaypointIK, path_settings: PathSettings,
     the roll samples gets the pose solver's clear pose when its random starts find one."""
     poses = PoseSolver(ik.robot, ik.floor, ik.limit_margin) if ik.floor is not None else None
     out = []
-    for i, (p, n) in enumerate(_approach_points(problem)):
+    for i, (p, n) in enumerate(approach_points(problem)):
         if only is not None and i not in only:
             continue
         ends = i == 0 or i == len(problem.job.holes) - 1
-        r = rung(ik, i, p, n, settings, _depth(problem), path_settings.waypoints.lift if ends else 0.0)
+        r = rung(ik, i, p, n, settings, stroke_depth(problem), path_settings.waypoints.lift if ends else 0.0)
         if len(r.q) == 0 and poses is not None:
             lift = path_settings.waypoints.lift if ends else 0.0
-            repaired = _repaired(poses, r, p, n, _depth(problem), lift, REPAIR_CANDIDATES)
+            repaired = _repaired(poses, r, p, n, stroke_depth(problem), lift, REPAIR_CANDIDATES)
             if repaired:
                 out.append(dataclasses.replace(r, q=np.array(repaired), fallback=True))
                 continue
             found, best = poses.search(IKTarget(p, -n, 0.0), FALLBACK_STARTS, hole_seed(problem, i, path_settings),
                                        stop_after=1)
             # The stroke's bottom must be clear from that pose too (as the sampled candidates' is).
-            found = [f for f in found if poses.solve(IKTarget(p - _depth(problem) * n, -n, 0.0), f.q).clear]
+            found = [f for f in found if poses.solve(IKTarget(p - stroke_depth(problem) * n, -n, 0.0), f.q).clear]
             r = dataclasses.replace(r, searched=True, best=best)
             if found:
                 turns = whole_turns(found[0].q, poses.lower, poses.upper, tuple(poses.robot.wrapping_joints))
@@ -271,9 +272,9 @@ def hole_refusals(problem: Problem, rungs: list[Rung], ik: WaypointIK, path_sett
     empty = sorted((r for r in rungs if len(r.q) == 0), key=lambda r: natural_key(problem.job.holes[r.hole].id))
     if not empty:
         return
-    depth = _depth(problem)
+    depth = stroke_depth(problem)
     for r in empty:
-        p, n = _approach_points(problem)[r.hole]
+        p, n = approach_points(problem)[r.hole]
         seed = hole_seed(problem, r.hole, path_settings)
         for what, point in (("approach", p), ("bottom", p - depth * n)):
             searched = what == "approach" and r.searched
@@ -479,4 +480,4 @@ def pick_start(problem: Problem, wps: Waypoints, ik: WaypointIK, path_settings: 
     return first, chained
 
 
-__all__ = ["natural_key", "whole_turns", "JobRungs", "LadderSettings", "pick_start", "Rung", "hole_refusals", "ladder_rungs", "ladder_seed", "seed_cost", "shortest_path"]
+__all__ = ["approach_points", "natural_key", "stroke_depth", "whole_turns", "JobRungs", "LadderSettings", "pick_start", "Rung", "hole_refusals", "ladder_rungs", "ladder_seed", "seed_cost", "shortest_path"]

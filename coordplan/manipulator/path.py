@@ -61,8 +61,7 @@ def solve_path(problem: Problem, settings: PathSettings = PathSettings(), free_t
     ik = WaypointIK(problem.workcell.robot, floor, settings.limit_margin)
     rungs: Any = JobRungs(problem, ik, settings)
     robot = problem.workcell.robot
-    lower, upper = floor.bounds(np.array(robot.lower_effective) + settings.limit_margin,
-                                np.array(robot.upper) - settings.limit_margin)
+    lower, upper = floor.joint_bounds(robot, settings.limit_margin)
     first: InfeasibleError | None = None  # the path's own refusal, before any arm was given
     last: InfeasibleError | None = None
     for _ in range(ARM_ROUNDS + 1):

@@ -87,8 +87,7 @@ class PoseSolver:
         self.skey = surface_key(floor.surface)
         self.solver = pose_solver(robot, self.skey)
         self.rows = rows_per_waypoint(robot)
-        self.lower, self.upper = floor.bounds(np.array(robot.lower_effective) + limit_margin,
-                                              np.array(robot.upper) - limit_margin)
+        self.lower, self.upper = floor.joint_bounds(robot, limit_margin)
         # Random starts need one turn of a wrapping joint only (the rest repeats it).
         self.start_lower = self.lower.copy()
         self.start_upper = self.upper.copy()

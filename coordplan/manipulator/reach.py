@@ -70,8 +70,7 @@ class Reach:
         self.robot = robot
         self.home = np.array(robot.home)
         self.rows = home_row_function(robot, surface_key(floor.surface))
-        self.lower, self.upper = floor.bounds(np.array(robot.lower_effective) + settings.limit_margin,
-                                              np.array(robot.upper) - settings.limit_margin)
+        self.lower, self.upper = floor.joint_bounds(robot, settings.limit_margin)
         self.step = settings.home_step_fraction * settings.eta
 
     def lifted(self, hole: int, q: np.ndarray) -> np.ndarray:
@@ -141,25 +140,16 @@ def other_arms(reach: Reach, rung: Rung, have: list[np.ndarray]) -> list[np.ndar
     """Clear poses of the rung's hole at its approach point, the stroke's bottom clear from them too,
     on arms (J1-J3) apart from every one of ``have`` [rad]: the pose solver from ``EXTRA_STARTS``
     seeded random starts (the hole's own seed, as the ladder's fallback), at most ``EXTRA_ARMS``."""
-    from coordplan.manipulator.ladder import hole_seed
+    from coordplan.manipulator.ladder import approach_points, hole_seed, stroke_depth
     from coordplan.manipulator.pose import PoseSolver
 
     problem = reach.problem
-    h = problem.job.holes[rung.hole]
-    n = problem.hole_normal(h)
-    proc = problem.workcell.process
-    p = np.array([h.x, h.y, problem.hole_z(h)]) + proc.clearance * n
+    p, n = approach_points(problem)[rung.hole]
     poses = PoseSolver(reach.robot, reach.floor, reach.settings.limit_margin)
     found, _ = poses.search(IKTarget(p, -n, 0.0), EXTRA_STARTS, hole_seed(problem, rung.hole, reach.settings) + 2)
-    bottom = IKTarget(p - (proc.clearance + proc.drill_depth) * n, -n, 0.0)
-    out: list[np.ndarray] = []
-    for f in found:
-        if all(float(np.abs(f.q[:3] - a[:3]).max()) > DISTINCT_ARM_RAD for a in [*have, *out]) and \
-                poses.solve(bottom, f.q).clear:
-            out.append(f.q)
-            if len(out) >= EXTRA_ARMS:
-                break
-    return out
+    bottom = IKTarget(p - stroke_depth(problem) * n, -n, 0.0)
+    clear = [f.q for f in found if poses.solve(bottom, f.q).clear]
+    return distinct_arms(np.array([*have, *clear]).reshape(-1, 6))[len(have):][:EXTRA_ARMS]
 
 
 def refuse_unreachable(reach: Reach, rung: Rung) -> np.ndarray | None:

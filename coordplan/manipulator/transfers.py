@@ -39,7 +39,7 @@ import numpy as np
 
 from coordplan.errors import InfeasibleError
 from coordplan.manipulator.checks import check_path, failures, tcp_and_axis
-from coordplan.manipulator.home import home_row_function, plan_home_move
+from coordplan.manipulator.home import plan_home_move
 from coordplan.manipulator.ik import Floor, WaypointIK
 from coordplan.manipulator.ladder import LadderSettings, Rung, choose, describe, solve_from
 from coordplan.manipulator.nlp import (
@@ -111,10 +111,7 @@ def _transfer_paths(problem: Problem, settings: PathSettings, floor: Floor, ik: 
     planner, which one."""
     robot = problem.workcell.robot
     own, bit = problem.workcell.collision.self_clearance, problem.workcell.collision.bit_clearance
-    lo, hi = floor.bounds(np.array(robot.lower_effective) + settings.limit_margin,
-                          np.array(robot.upper) - settings.limit_margin)
-    rows = home_row_function(robot, surface_key(floor.surface))
-    reach = Reach(problem, settings, floor, sampling)
+    reach = Reach(problem, settings, floor, sampling)  # its bounds and rows are the transfers' tests' too
     paths: dict[int, np.ndarray] = {}
     planned: dict[int, str] = {}
     for i in range(len(chosen) - 1):
@@ -124,7 +121,7 @@ def _transfer_paths(problem: Problem, settings: PathSettings, floor: Floor, ik: 
         if max(float(ik.deficits(q).max()) for q in line) <= 0.0:
             paths[i] = line
             continue
-        test = ClearTest(robot, floor, rows, lo, hi, own, bit, settings.clearance_margin, (a, b))
+        test = ClearTest(robot, floor, reach.rows, reach.lower, reach.upper, own, bit, settings.clearance_margin, (a, b))
         sampled = plan_joint_move(test, a, b, step, sampling)
         if sampled is not None:
             paths[i] = sampled
