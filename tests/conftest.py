@@ -56,6 +56,14 @@ def pytest_configure(config: pytest.Config) -> None:
     settings.load_profile("slow" if config.getoption("--slow") else "ci")
 
 
+def ci_examples(n: int) -> Any:
+    """A property test's own example count in the CI profile (its jobs plan whole: 5-6 s each);
+    the slow profile's count with --slow. Use as a decorator under ``@given``."""
+    from hypothesis import settings
+
+    return settings(max_examples=n) if settings.get_current_profile_name() == "ci" else settings()
+
+
 #: make test runs ``pytest -n 2 --dist loadgroup --no-loadscope-reorder`` (docs/testing.md): each
 #: xdist_group runs whole on one worker, each test outside a group is a unit of its own, and the
 #: units go to the workers in collection order. Every file is one group (as ``--dist loadfile``:

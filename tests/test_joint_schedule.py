@@ -223,3 +223,55 @@ def test_solve_makespan_matches_brute_force_and_its_start_is_legal(m3) -> None: 
     assert status == Status.OPTIMAL and value is not None and bound is not None
     assert value == pytest.approx(best * TIME_UNIT_S, abs=tol.SCHEDULE_MODEL_S)
     assert evaluate(data, choice) == best
+
+
+#: mrroc_m3 and paper_sparse: pin-sharing and meeting heads; paper_close_uneven: heads under other
+#: supports' holes (the gates before and after a stroke: 93 and 98 entries).
+@pytest.mark.parametrize("stem", ["mrroc_m3", "paper_sparse", "paper_close_uneven"])
+def test_extended_forward_pass_equals_the_whole_pass(stem: str) -> None:
+    """The beam search's one-support extension (extend_state, issue 27) gives every prefix's
+    forward pass to the integer: releases, stroke ends, engages, stroke starts, step chain, on
+    200 seeded random choices (legal or not: the arithmetic is the same) of the job's own model."""
+    from dataclasses import astuple
+
+    from coordplan.schedule.joint_data import _State, extend_state, forward_state
+
+    pr = load_problem(PROBLEMS / f"{stem}.toml")
+    placement = place_supports(pr)
+    # The synthetic robot, and one whose transfers (0.1 s) are shorter than a head's release and
+    # whose strokes (20 s) outlast an agent's relocation, so that a stroke waits for the head
+    # before it to leave from under its hole.
+    quick = [RobotSeg(s.kind, s.hole, {SegmentKind.TRANSFER: 0.1, SegmentKind.STROKE: 20.0}.get(s.kind, s.duration))
+             for s in _robot(pr)]
+    for robot in (_robot(pr), quick):
+        data = joint_data(pr, robot, placement, FixtureSettings(), JointSettings())
+        rng = np.random.default_rng(27)
+        M = len(data.cands)
+        assert M >= 4
+        for _ in range(200):
+            choice = [int(rng.integers(len(c))) for c in data.cands]
+            st = _State([], {}, 0, 0)
+            for m in range(M):
+                st = extend_state(data, st, choice, m)
+                assert astuple(st) == astuple(forward_state(data, choice, m + 1))
+
+
+def test_relaxed_bound_is_below_every_choice(m3) -> None:  # noqa: ANN001
+    """The model's relaxed bound (the order search skips CP-SAT on an order it rules out, issue 27)
+    is at or below the forward pass of every legal choice of the brute-forced instance (3125
+    choices), so at or below the optimum; with a robot quicker than the agents (1 s strokes,
+    0.1 s transfers) it is above the robot's own time (the bound is not the trivial one)."""
+    from coordplan.schedule.joint_data import relaxed_bound
+
+    pr, robot, _base, _, placement = m3
+    quick = [RobotSeg(s.kind, s.hole, {SegmentKind.TRANSFER: 0.1, SegmentKind.STROKE: 1.0}.get(s.kind, s.duration))
+             for s in robot]
+    for segs in (robot, quick):
+        data = joint_data(pr, segs, placement, FixtureSettings(), JointSettings(candidates=5))
+        low = relaxed_bound(data)
+        values = [evaluate(data, list(c)) for c in itertools.product(*(range(len(c)) for c in data.cands))]
+        legal = [v for v in values if v is not None]
+        assert low is not None and legal
+        assert low <= min(legal)
+    robot_alone = sum(lead + dur for row in data.strokes for lead, dur in row) + data.tail
+    assert low > robot_alone

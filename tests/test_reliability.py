@@ -12,7 +12,7 @@ from pathlib import Path
 
 import plans
 import pytest
-from conftest import PROBLEMS, WORKCELL, main_cli, run_cli
+from conftest import PROBLEMS, WORKCELL, ci_examples, main_cli, run_cli
 from hypothesis import event, given
 from hypothesis import strategies as st
 
@@ -187,7 +187,10 @@ def random_jobs(draw) -> tuple[Hole, ...]:
     return tuple(holes)
 
 
+#: CI: 4 jobs (issue 27: the suite under 5 minutes; the agreement test below plans whole-sheet jobs in both
+#: modes), --slow: the slow profile's 1000.
 @given(random_jobs())
+@ci_examples(4)
 def test_random_jobs_plan_validly_or_refuse_cleanly(holes) -> None:
     wc = load_workcell(WORKCELL)
     try:
@@ -206,7 +209,9 @@ def test_random_jobs_plan_validly_or_refuse_cleanly(holes) -> None:
     event("planned")
 
 
+#: CI: 5 jobs (issue 27's suite budget; 8 before: 43 s of one worker), --slow: the slow profile's 1000.
 @given(st.integers(0, 2**32 - 1), st.integers(1, 6), st.sampled_from([Mode.FAST, Mode.PAPER]))
+@ci_examples(5)
 def test_random_jobs_over_the_whole_sheet_plan_where_check_accepts_them(seed: int, n: int, mode: Mode) -> None:
     """Issue 28, items 5 and 6: a job as a user brings it (benchmarks/random_jobs.py's tables: 1-6
     holes uniform over the whole default sheet less its edge margin, 40 mm or more apart, in the

@@ -77,9 +77,10 @@ class Candidate:
         estimate_s: The joint model's estimate, calibrated to the first plan [s] (None: not
             estimated).
         bound_s: The robot-alone bound of that order [s].
-        model_bound_s: CP-SAT's bound on the joint fixture model of that order, calibrated like
-            the estimate [s] (None: not solved): a lower bound on its plans from these supports'
-            candidates with agents in turn, on the estimated robot times.
+        model_bound_s: A lower bound on the joint fixture model of that order (CP-SAT's, or the
+            model's relaxed bound where that ruled CP-SAT out), calibrated like the estimate [s]
+            (None: not solved): a lower bound on its plans from these supports' candidates with
+            agents in turn, on the estimated robot times.
     """
 
     name: str
@@ -150,7 +151,7 @@ def plan_alternatives(first: Planned, first_name: str, candidates: list[Candidat
         if c.model_bound_s is not None and c.model_bound_s >= incumbent - ROUND_OFF_S:
             row["model_bound_s"] = _r(c.model_bound_s)
             row["why"] = (f"cannot be shorter: the joint fixture model of this order needs at least "
-                          f"{c.model_bound_s:.2f} s (CP-SAT's bound), the best plan {incumbent:.2f} s")
+                          f"{c.model_bound_s:.2f} s (its lower bound), the best plan {incumbent:.2f} s")
             continue
         if c.estimate_s is not None and c.estimate_s > incumbent * (1 - min_gain):
             row["why"] = (f"estimated {c.estimate_s:.2f} s, not {min_gain:.0%} shorter than the best plan's "
@@ -182,7 +183,7 @@ def fixture_search(problem: Problem, settings: PlanSettings, first: Planned, bud
     what the budget leaves after one more exact plan: its diagnostics block (None when the job is
     outside its scope), the order it found as an Ordering to plan (None: nothing better than the
     tour) and the search itself (its estimates; None when it did not run)."""
-    from coordplan.pipeline.fixture_order import plan_goals, search_order
+    from coordplan.pipeline.fixture_order import plan_goals, search_order, start_from_plan
     from coordplan.pipeline.order import in_order
     from coordplan.sequence import OPTIMAL_RTOL, clusters_contiguous, gap
     from coordplan.status import Status
@@ -201,9 +202,11 @@ def fixture_search(problem: Problem, settings: PlanSettings, first: Planned, bud
     say("fixture-aware order search")
     t0 = time.perf_counter()
     segs = [RobotSeg(s.kind, s.hole, s.duration) for s in first.timing.segments]
-    found = search_order(problem, ordering.order, segs, ordering.costs, settings.fixture, fs,
-                         hint=plan_goals(ordering.problem, first.fixture), deadline=budget.deadline() - plan_cost_s,
-                         threads=settings.threads)
+    hint = plan_goals(ordering.problem, first.fixture)
+    found = search_order(problem, ordering.order, segs, ordering.costs, settings.fixture, fs, hint=hint,
+                         deadline=budget.deadline() - plan_cost_s, threads=settings.threads,
+                         start=start_from_plan(ordering.order, first.joint_info, problem.workcell.fixture.agents,
+                                               hint))
     times["fixture_order_s"] = time.perf_counter() - t0
     budget.charge("fixture-aware order search", times["fixture_order_s"])
     if found.stopped == "time limit":
@@ -225,12 +228,13 @@ def fixture_search(problem: Problem, settings: PlanSettings, first: Planned, bud
 
 def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, candidates: list[Candidate]) -> None:
     """Where the order search did not estimate the hole table's order: its estimate by the joint
-    model solved by CP-SAT (pipeline/fixture_order.py), calibrated by the first order's on the
+    model solved by CP-SAT (pipeline/fixture_order.py; or the model's relaxed bound alone where
+    that rules it out), calibrated by the first order's on the
     first plan's own supports, set on its candidate in ``candidates`` (when its bound lets it win
     at all; about two CP-SAT seconds against one more exact plan). Not the forward pass alone: the
     table's supports hold other holes than the tour's, so the start is a beam search's, and on
     a 4-hole random job that start put the table's order at 31.0 s where its plan is 18.6 s."""
-    from coordplan.pipeline.fixture_order import estimate, plan_goals, robot_times
+    from coordplan.pipeline.fixture_order import estimate, plan_goals, robot_times, start_from_plan
     from coordplan.schedule.joint import JointSettings
     from coordplan.schedule.joint_data import JointMemo
 
@@ -243,9 +247,12 @@ def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, can
     fs, js, memo = settings.ordering.fixture_search, JointSettings(), JointMemo()
     stroke, arcs = robot_times(ordering.order, segs, ordering.costs)
     # (estimate() answers a refused placement or model with an estimate that has no makespan.)
-    e0 = estimate(problem, ordering.order, stroke, arcs, settings.fixture, fs, js,
-                  plan_goals(ordering.problem, first.fixture), memo)
-    et = estimate(problem, table, stroke, arcs, settings.fixture, fs, js, e0.goals, memo)
+    # The first order's from its own global schedule where it has one (no CP-SAT), and the
+    # table's only where the model's relaxed bound leaves it a chance (issue 27).
+    goals = plan_goals(ordering.problem, first.fixture)
+    e0 = (start_from_plan(ordering.order, first.joint_info, problem.workcell.fixture.agents, goals)
+          or estimate(problem, ordering.order, stroke, arcs, settings.fixture, fs, js, goals, memo))
+    et = estimate(problem, table, stroke, arcs, settings.fixture, fs, js, e0.goals, memo, above=e0.makespan_s)
     if e0.makespan_s:
         ratio = first.sched.makespan / e0.makespan_s
         candidates[k] = dataclasses.replace(

@@ -15,8 +15,9 @@ orders by the global fixture schedule's model (schedule/joint.py):
   each support that holds the same holes (a beam search where that start breaks a pin rule).
   The **forward pass** of that start (:func:`forward_makespan`, the earliest times of one
   candidate per support) is the order's estimate during the search; **CP-SAT**
-  (:func:`solve_makespan`, from the same start, so never worse) solves the tour's model, the
-  table's order and its reverse (their supports hold other holes than the tour's, so they start
+  (:func:`solve_makespan`, from the same start, so never worse) solves the tour's model (or
+  the plan's own global schedule, which solved it with a 30 times longer limit, is read back:
+  :func:`start_from_plan`), the table's order and its reverse (their supports hold other holes than the tour's, so they start
   from a beam search's choice, whose forward pass can be far above the optimum), and, after each
   local search, the ``finalists`` orders whose forward pass is within ``finalist_share`` of
   the best estimate. Either is a makespan of the model (a relaxation of the LP's for the goals
@@ -27,7 +28,8 @@ orders of a 25-hole random job and on 29 of 30 of paper_sparse's shuffled copy; 
 (50.0 -> 44.9 s, the order the search kept) had a forward pass equal to the incumbent's, so it is
 a finalist. CP-SAT and its model's build were 55 % of an estimate's time.
 
-The search: the tour, then the table's order and both reversed; then first-improvement local
+The search: the tour, then the table's order and both reversed (one batch, side by side, each
+from the tour's supports); then first-improvement local
 search over 2-opt reversals and Or-opt moves (a run of 1 to ``max_run`` holes moved elsewhere),
 tried in order of the robot's estimated tour time (cheapest first, ties by the move), an order
 taken when its estimate is at least ``min_gain_s`` shorter. It stops at a local optimum or after
@@ -56,8 +58,15 @@ from coordplan.fixture.settings import FixtureSettings
 from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.pipeline.order import FixtureSearchSettings, in_order
 from coordplan.problem.job import Problem
-from coordplan.schedule.joint import JointSettings, candidate_index, forward_makespan, joint_data, solve_makespan
-from coordplan.schedule.joint_data import JointMemo
+from coordplan.schedule.joint import (
+    TIME_UNIT_S,
+    JointSettings,
+    candidate_index,
+    forward_makespan,
+    joint_data,
+    solve_makespan,
+)
+from coordplan.schedule.joint_data import JointMemo, relaxed_bound
 from coordplan.schedule.timeplan import RobotSeg
 from coordplan.sequence import CostMatrix
 
@@ -66,6 +75,8 @@ from coordplan.sequence import CostMatrix
 ESTIMATES_AT_ONCE = 2
 #: An estimate's status when it is the start's forward pass alone (no CP-SAT).
 FORWARD = "forward pass"
+#: An estimate's status when the model's relaxed bound rules the order out (no CP-SAT).
+RULED_OUT = "cannot be shorter"
 
 
 @dataclass(frozen=True)
@@ -128,6 +139,7 @@ class FixtureSearch:
                 "best_order": [ids[i] for i in self.best.order], "best_estimate_s": r(self.best.makespan_s),
                 "best_model_bound_s": r(self.best.bound_s), "best_status": self.best.status,
                 "table_order_estimate_s": r(self.table.makespan_s) if self.table is not None else None,
+                "table_order_bound_s": r(self.table.bound_s) if self.table is not None else None,
                 "orders_scored": self.scored, "orders_solved_by_cp_sat": self.solved,
                 "improvements": self.improvements, "stopped": self.stopped,
                 "taken": [{"move": how, "estimate_s": r(v), "orders_scored": k} for how, v, k in self.trace],
@@ -187,17 +199,24 @@ def robot_segments(order: Sequence[int], stroke: np.ndarray, arcs: np.ndarray) -
 def estimate(problem: Problem, order: tuple[int, ...], stroke: np.ndarray, arcs: np.ndarray,
              fixture: FixtureSettings, settings: FixtureSearchSettings, js: JointSettings,
              hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None,
-             memo: JointMemo | None = None, solve: bool = True) -> Estimate:
+             memo: JointMemo | None = None, solve: bool = True, above: float | None = None) -> Estimate:
     """The joint model's makespan of ``order`` (module docstring); ``hint``: the incumbent's
     (head, pose) by the holes a support holds; ``memo``: the per-candidate data of earlier
     estimates of the same job (schedule/joint_data.py); ``solve``: CP-SAT from the start (else
-    the start's forward pass alone, status ``forward pass``: an upper bound of the solved one)."""
+    the start's forward pass alone, status ``forward pass``: an upper bound of the solved one);
+    ``above``: the incumbent's estimate [s]: where the model's relaxed bound
+    (schedule/joint_data.relaxed_bound) is already at or above it, CP-SAT is not run and the
+    estimate is that bound alone (no makespan, status ``cannot be shorter``; issue 27)."""
     p = in_order(problem, order)
     try:
         placement = place_supports(p, fixture)
         data = joint_data(p, robot_segments(order, stroke, arcs), placement, fixture, js, memo=memo)
     except CoordplanError as exc:
         return Estimate(order, None, None, f"refused: {exc.one_line()}", {})
+    if solve and above is not None:
+        low = relaxed_bound(data)
+        if low is not None and low * TIME_UNIT_S >= above:
+            return Estimate(order, None, low * TIME_UNIT_S, f"{RULED_OUT} (the model's relaxed bound)", {})
     ids = [h.id for h in p.job.holes]
     keys = [frozenset(ids[i] for i in spec.holes) for spec in placement.supports]
     h0: list[int] | None = None
@@ -256,11 +275,29 @@ def plan_goals(problem: Problem, plan: FixturePlan) -> dict[frozenset[str], tupl
             for s in plan.supports}
 
 
+def start_from_plan(planned: tuple[int, ...], joint_info: dict[str, Any] | None, agents: int,
+                    goals: dict[frozenset[str], tuple[tuple[float, float], int]]) -> Estimate | None:
+    """The planned order's estimate from its own plan, when the plan's fixture schedule is the
+    global one over every agent in turn (``joint_info``: the plan's ``fixture_schedule`` block;
+    ``goals``: :func:`plan_goals` of its fixture plan): the joint model the search would solve for
+    that order is the one the global schedule solved, from the same placement and robot times,
+    with 30 times the search's CP-SAT limit (issue 27: one CP-SAT solve saved per search). None
+    where the plan kept turn by turn or fewer agents: the search solves the start itself."""
+    if not joint_info or joint_info.get("used") != "global" or joint_info.get("agents_in_turn") != agents:
+        return None
+    tried = [t for t in joint_info.get("tried", []) if t.get("agents_in_turn") == agents]
+    value = tried[0].get("model_makespan_s") if tried else None
+    if value is None:
+        return None
+    return Estimate(planned, float(value), tried[0].get("bound_s"), str(tried[0].get("status")), goals)
+
+
 def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[RobotSeg], costs: CostMatrix,
                  fixture: FixtureSettings, settings: FixtureSearchSettings = FixtureSearchSettings(),
                  js: JointSettings = JointSettings(),
                  hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None,
-                 deadline: float = math.inf, threads: int = ESTIMATES_AT_ONCE) -> FixtureSearch:
+                 deadline: float = math.inf, threads: int = ESTIMATES_AT_ONCE,
+                 start: Estimate | None = None) -> FixtureSearch:
     """The bounded fixture-aware local search from ``planned`` (module docstring).
 
     Args:
@@ -276,6 +313,8 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
             pipeline/budget.py): no estimate starts unless the average one so far fits before it.
         threads: Estimates run side by side [-] (PlanSettings.threads); the result does not
             depend on it.
+        start: The planned order's estimate when the plan already solved its joint model (the
+            global schedule: :func:`start_from_plan`); None: CP-SAT solves it here.
     """
     t0 = time.perf_counter()
     stroke, arcs = robot_times(planned, segments, costs)
@@ -291,19 +330,23 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         each = max(batch_s) if batch_s else (time.perf_counter() - t0) / max(len(scored), 1)
         return time.perf_counter() + each > deadline
 
-    def run(orders: list[tuple[int, ...]], hints: list[Estimate], solve: bool) -> list[Estimate]:
+    def run(orders: list[tuple[int, ...]], hints: list[Estimate], solve: bool | list[bool],
+            above: float | None = None) -> list[Estimate]:
         # Both cores: CP-SAT frees the GIL while it solves, numpy in part. The batch is fixed by the
         # list's order, and the first improvement in that order is taken, so the result does not
-        # depend on which estimate finishes first.
-        def one(order: tuple[int, ...], h: Estimate) -> Estimate:
-            return estimate(problem, order, stroke, arcs, fixture, settings, js, h.goals, memo, solve)
+        # depend on which estimate finishes first. ``solve``: CP-SAT for every order, or per order;
+        # ``above``: estimate()'s.
+        solves = solve if isinstance(solve, list) else [solve] * len(orders)
+
+        def one(order: tuple[int, ...], h: Estimate, by_cp_sat: bool) -> Estimate:
+            return estimate(problem, order, stroke, arcs, fixture, settings, js, h.goals, memo, by_cp_sat, above)
 
         tb = time.perf_counter()
-        if len(orders) > 1:
-            with ThreadPoolExecutor(max_workers=len(orders)) as pool:
-                found = list(pool.map(one, orders, hints))
+        if len(orders) > 1 and threads > 1:
+            with ThreadPoolExecutor(max_workers=min(len(orders), threads)) as pool:
+                found = list(pool.map(one, orders, hints, solves))
         else:
-            found = [one(o, h) for o, h in zip(orders, hints)]
+            found = [one(o, h, b) for o, h, b in zip(orders, hints, solves)]
         batch_s.append(time.perf_counter() - tb)
         return found
 
@@ -311,7 +354,8 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         return e is not None and e.makespan_s is not None and (
             than.makespan_s is None or e.makespan_s < than.makespan_s - settings.min_gain_s)
 
-    start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint, memo)
+    if start is None:
+        start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint, memo)
     scored[planned] = solved[planned] = start
     cur = start
     trace: list[tuple[str, float, int]] = []
@@ -319,19 +363,25 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
     # The seeds far from the tour (the table's order and its reverse: their supports hold other
     # holes, so the incumbent's supports do not start them and the forward pass of a beam search's
     # start can be far above the model's optimum) are solved by CP-SAT; the tour reversed keeps
-    # the tour's supports.
+    # the tour's supports. The three are one batch (issue 27: side by side, each from the start's
+    # supports), taken in this order.
+    seeds: list[tuple[str, tuple[int, ...], bool]] = []
     for how, seed, solve in (("the table's order", table, True), ("the tour reversed", planned[::-1], False),
                              ("the table's order reversed", table[::-1], True)):
-        if seed in scored or len(scored) >= settings.max_estimates or out_of_time():
-            continue
-        e = run([seed], [cur], solve)[0]
-        scored[seed] = e
-        if solve:
-            solved[seed] = e
-        if better(e, cur):
-            assert e.makespan_s is not None
-            cur = e
-            trace.append((how, e.makespan_s, len(scored)))
+        if seed not in scored and seed not in (o for _h, o, _s in seeds):
+            seeds.append((how, seed, solve))
+    seeds = seeds[:max(settings.max_estimates - len(scored), 0)]
+    if seeds and not out_of_time():
+        # (CP-SAT only where the model's relaxed bound leaves the seed a chance against the start)
+        found = run([o for _h, o, _s in seeds], [start] * len(seeds), [b for _h, _o, b in seeds], start.makespan_s)
+        for (how, seed, solve), e in zip(seeds, found):
+            scored[seed] = e
+            if solve and not e.status.startswith(RULED_OUT):
+                solved[seed] = e
+            if better(e, cur):
+                assert e.makespan_s is not None
+                cur = e
+                trace.append((how, e.makespan_s, len(scored)))
     stopped = "estimate limit"
     while True:
         # Local search on forward passes, first improvement.
@@ -397,4 +447,4 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
 
 
 __all__ = ["Estimate", "FixtureSearch", "estimate", "in_order", "neighbours",
-           "plan_goals", "robot_segments", "robot_times", "search_order"]
+           "plan_goals", "robot_segments", "robot_times", "search_order", "start_from_plan"]

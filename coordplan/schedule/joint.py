@@ -118,12 +118,17 @@ def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int]
     def end(w: tuple[int, int]) -> Any:
         return pre.end[w] if w[0] < lo else S[w[0]][w[1]] + data.strokes[w[0]][w[1]][1]
 
-    def table(vars_: list[Any], tuples: list[tuple[int, ...]]) -> None:
-        """Allowed tuples over ``vars_``, constants (prefix candidates) filtered out."""
+    def table(vars_: list[Any], tuples: np.ndarray) -> None:
+        """Allowed tuples over ``vars_`` (one row each), constants (prefix candidates) filtered
+        out; the distinct rows in sorted order (as ``sorted(set(...))``, by numpy: issue 27)."""
         keep = [i for i, v in enumerate(vars_) if not isinstance(v, int)]
-        rows = sorted({tuple(t[i] for i in keep) for t in tuples
-                       if all(t[i] == v for i, v in enumerate(vars_) if isinstance(v, int))})
-        md.add_allowed_assignments([vars_[i] for i in keep], rows)
+        ok = np.ones(len(tuples), dtype=bool)
+        for i, v in enumerate(vars_):
+            if isinstance(v, int):
+                ok &= tuples[:, i] == v
+        rows = tuples[ok][:, keep]
+        rows = np.unique(rows, axis=0) if len(rows) else rows
+        md.add_allowed_assignments([vars_[i] for i in keep], [tuple(r) for r in rows.tolist()])
 
     def chose(m: int, k: int) -> Any:
         """True when support m takes candidate k (a literal; constant for the prefix)."""
@@ -150,13 +155,13 @@ def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int]
         if m < n:
             md.add(E[m] >= data.first)
             continue
-        Ka, Kb = data.move[m].shape
         mv = md.new_int_var(0, int(data.move[m].max()), f"mv{m}")
         st = md.new_int_var(0, int(data.steps[m].max()), f"st{m}")
         moving = md.new_bool_var(f"moving{m}")
+        I, J = np.nonzero(data.move[m] >= 0)
+        sm = data.steps[m][I, J].astype(np.int64)
         table([P[m - n], P[m], mv, st, moving],
-              [(i, j, int(data.move[m][i, j]), int(data.steps[m][i, j]), int(data.steps[m][i, j] > 0))
-               for i in range(Ka) for j in range(Kb) if data.move[m][i, j] >= 0])
+              np.column_stack([I, J, data.move[m][I, J].astype(np.int64), sm, (sm > 0).astype(np.int64)]))
         md.add(E[m] >= R[m - n] + mv)
         ss = md.new_int_var(0, horizon, f"ss{m}")
         md.add(ss >= R[m - n] + rp)
@@ -177,8 +182,8 @@ def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int]
             continue
         Fm = data.meet[(s, t)]
         f = md.new_bool_var(f"f{s}_{t}")
-        table([P[s], P[t], f], [(i, j, int(Fm[i, j])) for i in range(Pn.shape[0]) for j in range(Pn.shape[1])
-                                if not Pn[i, j]])
+        I, J = np.nonzero(~Pn)
+        table([P[s], P[t], f], np.column_stack([I, J, Fm[I, J].astype(np.int64)]))
         md.add(E[t] >= R[s] + rp + ae).only_enforce_if(f)
         if full is not None:
             hints.append((f, int(Fm[full_choice[s], full_choice[t]])))

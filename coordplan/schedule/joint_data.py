@@ -143,6 +143,7 @@ class JointMemo:
         meets: (the two bodies' keys) -> whether they meet.
         under: (head x, head y, cup yaw) -> the ids of the job's holes within safe_d of the head
             or under its cup.
+        distances: The bench's all-pairs base-step times (:func:`_pose_distances`), once.
     """
 
     cups: dict[tuple[Any, ...], tuple[float, float] | None] = field(default_factory=dict)
@@ -150,6 +151,7 @@ class JointMemo:
     bodies: dict[tuple[Any, ...], Pose] = field(default_factory=dict)
     meets: dict[tuple[Any, ...], bool] = field(default_factory=dict)
     under: dict[tuple[float, float, float], tuple[str, ...]] = field(default_factory=dict)
+    distances: np.ndarray | None = None
 
 
 def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResult, settings: FixtureSettings,
@@ -163,7 +165,9 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResu
     fx, tim = wc.fixture, wc.fixture.timing
     lat: Lattice = lattice_for(wc.bench)
     tr = transitions(lat, fx.max_steps, tim)
-    dist = _pose_distances(tr)
+    if memo.distances is None:
+        memo.distances = _pose_distances(tr)
+    dist = memo.distances
     holes = problem.job.holes
     hole_xy = np.array([[h.x, h.y] for h in holes])
     cup_need = wc.cup_need
@@ -343,6 +347,83 @@ def forward_state(data: JointData, choice: list[int], upto: int) -> _State:
     return out
 
 
+def extend_state(data: JointData, st: _State, choice: list[int], m: int) -> _State:
+    """The forward pass one support further: the state after support ``m`` (candidate
+    ``choice[m]``) from ``st``, the state after the first ``m`` supports of ``choice``
+    (:func:`forward_state`'s arithmetic for that support, so ``forward_state(data, choice, m + 1)``
+    to the integer; ``st`` is not changed). The beam search of :func:`start_choice` extends its
+    prefixes by it instead of passing over each one again (issue 27)."""
+    n = data.agents
+    rp, ae = data.free
+    k = choice[m]
+    R = [*st.R, 0]
+    end = dict(st.end)
+    chain = st.chain
+    e = data.first
+    ss = 0
+    if m >= n:
+        p = choice[m - n]
+        e = R[m - n] + int(data.move[m][p, k])
+        steps = int(data.steps[m][p, k])
+        ss = R[m - n] + rp
+        if steps > 0:
+            ss = max(ss, chain)
+            chain = ss + steps
+            e = max(e, ss + steps + ae)
+    for s in range(max(0, m - n + 1), m):
+        if data.meet[(s, m)][choice[s], k]:
+            e = max(e, R[s] + rp + ae)
+    for w in data.under_before[m][k]:
+        e = max(e, end[w] + ae)
+    gate: dict[int, list[int]] = {}
+    for s in range(m):
+        for w in data.under_after[s][choice[s]]:
+            if w[0] == m:
+                gate.setdefault(w[1], []).append(s)
+    t = st.robot_end
+    starts = []
+    for i, (lead, dur) in enumerate(data.strokes[m]):
+        start = t + lead
+        if i == 0:
+            start = max(start, e)
+        for s in gate.get(i, ()):
+            start = max(start, R[s] + rp)
+        starts.append(start)
+        t = end[(m, i)] = start + dur
+    R[m] = t
+    return _State(R, end, t, chain, [*st.E, e], [*st.S, starts], [*st.ss, ss], [*st.chains, chain])
+
+
+def relaxed_bound(data: JointData) -> int | None:
+    """A lower bound on the model's makespan over every choice of candidates [time units], or
+    None when some agent has no possible move at all: the forward pass with each support's move
+    from the agent's support before at its least over the candidate pairs that have one, and no
+    base-step chain, pin, meeting or head-under-hole wait (each of those only delays). Every
+    legal choice's earliest times are at or above these, support by support, and CP-SAT's model
+    holds the same move, stroke and release constraints (schedule/joint.py), so its optimum is
+    too. The fixture-aware order search skips CP-SAT on an order this rules out (issue 27)."""
+    n = data.agents
+    R: list[int] = []
+    robot_end = 0
+    for m, row in enumerate(data.strokes):
+        e = data.first
+        if m >= n:
+            mv = data.move[m]
+            legal = mv[mv >= 0]
+            if legal.size == 0:
+                return None
+            e = R[m - n] + int(legal.min())
+        t = robot_end
+        for i, (lead, dur) in enumerate(row):
+            start = t + lead
+            if i == 0:
+                start = max(start, e)
+            t = start + dur
+        R.append(t)
+        robot_end = t
+    return robot_end + data.tail
+
+
 def choice_is_legal(data: JointData, choice: list[int], upto: int) -> bool:
     """Whether the first ``upto`` supports of ``choice`` keep the pin rules and every move exists."""
     for (s, t), P in data.pins.items():
@@ -379,20 +460,20 @@ def start_choice(data: JointData, prefer: list[int] | None, width: int) -> list[
     robot ends earliest (:func:`forward_state`), the ``prefer``'d candidate first among equals
     (``prefer[m]`` -1: none for support m)."""
     n = data.agents
-    nodes: list[list[int]] = [[]]
+    nodes: list[tuple[list[int], _State]] = [([], _State([], {}, 0, 0))]
     for m in range(len(data.cands)):
-        ext: list[tuple[int, int, int, list[int]]] = []
-        for pre in nodes:
+        ext: list[tuple[int, int, int, list[int], _State]] = []  # (the sort key, ..., its state)
+        for pre, pst in nodes:
             for k in range(len(data.cands[m])):
                 if m >= n and data.move[m][pre[m - n], k] < 0:
                     continue
                 if any(data.pins[(s, m)][pre[s], k] for s in range(max(0, m - n + 1), m)):
                     continue
                 ch = [*pre, k]
-                st = forward_state(data, ch, m + 1)
-                ext.append((st.robot_end, int(prefer is None or prefer[m] != k), st.chain, ch))
+                st = extend_state(data, pst, ch, m)
+                ext.append((st.robot_end, int(prefer is None or prefer[m] != k), st.chain, ch, st))
         if not ext:
             return None
-        ext.sort()
-        nodes = [e[3] for e in ext[:width]]
-    return nodes[0]
+        ext.sort(key=lambda e: (e[0], e[1], e[2], e[3]))
+        nodes = [(e[3], e[4]) for e in ext[:width]]
+    return nodes[0][0]
