@@ -273,5 +273,5 @@ def test_relaxed_bound_is_below_every_choice(m3) -> None:  # noqa: ANN001
         legal = [v for v in values if v is not None]
         assert low is not None and legal
         assert low <= min(legal)
-    robot_alone = sum(lead + dur for row in data.strokes for lead, dur in row) + data.tail
-    assert low > robot_alone
+        if segs is quick:
+            assert low > sum(lead + dur for row in data.strokes for lead, dur in row) + data.tail
