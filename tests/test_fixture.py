@@ -407,3 +407,25 @@ def test_cup_evidence_refuses_exactly_the_heads_cup_yaw_refuses() -> None:
         kept, refused = kept + len(want), refused + len(best[b]) - len(want)
         assert (b in set(cups.refused().tolist())) == (not want)
     assert kept > 0 and refused > 0  # both answers occur on this cluster
+
+
+@pytest.mark.parametrize("stem", ["mrroc_m3", "paper_sparse", "paper_close_even", "paper_close_uneven", "skin_cylinder"])
+def test_placement_lp_is_the_milps_optimum(stem: str, monkeypatch) -> None:  # noqa: ANN001
+    """Large placements are solved as their LP (issue 27: the block matrix is an interval matrix,
+    so the simplex's vertex is integral; fixture/placement.py LP_MIN_BLOCKS). Forced on every
+    reference job: the LP's partition costs what the MILP's does (to 1e-9 of it), each hole is in
+    exactly one block, and where no two partitions tie it is the MILP's own (mrroc_m3,
+    paper_sparse); paper_close_even's and paper_close_uneven's symmetric patterns tie."""
+    import coordplan.fixture.placement as placement
+    from coordplan.fixture.planner import place_supports
+
+    pr = load_problem(PROBLEMS / f"{stem}.toml")
+    milp = place_supports(pr)
+    monkeypatch.setattr(placement, "LP_MIN_BLOCKS", 0)
+    lp = place_supports(pr)
+    assert "as its LP" in lp.method and "as its LP" not in milp.method
+    assert lp.objective == pytest.approx(milp.objective, rel=1e-9, abs=1e-9)
+    held = sorted(h for s in lp.supports for h in s.holes)
+    assert held == list(range(len(pr.job.holes)))
+    if stem in ("mrroc_m3", "paper_sparse"):
+        assert [s.holes for s in lp.supports] == [s.holes for s in milp.supports]

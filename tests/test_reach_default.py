@@ -65,9 +65,10 @@ def test_the_margin_corners_plan(mode):
     _plan_and_validate(_corners(), mode, f"corners-{mode.value}")
 
 
-#: CI: one small seeded job (5 holes) per mode (34 s and 142 s on the loaded 2-core machine, load
-#: about 9; the corners and the large jobs run with --slow); --slow: jobs of 4-30 holes (issue 28's
-#: draw).
+#: Two small seeded jobs (5 holes), one per mode, and jobs of 4-30 holes (issue 28's draw): all with
+#: --slow since stop 38 (issue 27's suite budget: 16.5 s of one worker). make test's whole-sheet
+#: random jobs are tests/test_reliability.py's agreement property test (1-6 holes, the job's
+#: default ``optimize`` order, both modes, check and plan agree).
 CI_JOBS = [(280, 5, Mode.FAST), (281, 5, Mode.PAPER)]
 SLOW_JOBS = [(2800 + k, int(n), m) for k, (n, m) in
              enumerate(zip(np.random.default_rng(28).integers(4, 31, size=8), [Mode.FAST, Mode.PAPER] * 4))]
@@ -79,6 +80,7 @@ def _random_job(seed: int, n: int, mode: Mode) -> None:
     _plan_and_validate(holes, mode, f"random-{seed}")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("seed", "n", "mode"), CI_JOBS)
 def test_random_jobs_plan(seed, n, mode):
     _random_job(seed, n, mode)

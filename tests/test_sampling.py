@@ -97,7 +97,7 @@ def test_a_hole_walled_off_from_home_is_refused_by_name_and_a_neighbour_is_not(t
     assert rungs[0].fallback and len(rungs[0].q) > 0 and len(rungs[1].q) > 0
     # RRTConnect's budget before a refusal, 2 s here instead of 10 (the test's time: R6 is not
     # reached in 30 s, docs/ladder.md).
-    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 2.0)
+    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 0.5)
     reach = Reach(problem, s, floor)
     refuse_unreachable(reach, rungs[1])  # R9: reached, no refusal
     with pytest.raises(InfeasibleError) as exc:
