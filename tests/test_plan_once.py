@@ -167,3 +167,12 @@ def test_the_order_search_stops_at_its_deadline() -> None:
     full = search_order(pr, ordering.order, segs, ordering.costs, PlanSettings().fixture,
                         FixtureSearchSettings(max_estimates=3))
     assert full.stopped != "time limit" and full.scored == 3 and full.table is not None
+    # The start read from the plan (as make_plan passes it, issue 27): no estimate is timed before
+    # the seeds, and a deadline 50 ms ahead still stops the search before its CP-SAT seeds (it once
+    # ran them, 0.7-1.1 s, scoring 3 orders).
+    for threads in (1, 2):
+        t0 = time.perf_counter()
+        given = search_order(pr, ordering.order, segs, ordering.costs, PlanSettings().fixture,
+                             FixtureSearchSettings(max_estimates=3), deadline=t0 + 0.05, threads=threads,
+                             start=full.start)
+        assert given.stopped == "time limit" and given.scored == 1 and given.solved == 0  # no estimate ran

@@ -28,8 +28,8 @@ orders of a 25-hole random job and on 29 of 30 of paper_sparse's shuffled copy; 
 (50.0 -> 44.9 s, the order the search kept) had a forward pass equal to the incumbent's, so it is
 a finalist. CP-SAT and its model's build were 55 % of an estimate's time.
 
-The search: the tour, then the table's order and both reversed (one batch, side by side, each
-from the tour's supports); then first-improvement local
+The search: the tour, then the table's order and both reversed (side by side, each from the
+tour's supports); then first-improvement local
 search over 2-opt reversals and Or-opt moves (a run of 1 to ``max_run`` holes moved elsewhere),
 tried in order of the robot's estimated tour time (cheapest first, ties by the move), an order
 taken when its estimate is at least ``min_gain_s`` shorter. It stops at a local optimum or after
@@ -113,7 +113,8 @@ class FixtureSearch:
         time_s: Wall time of the search [s].
         table: The estimate of the hole table's order (None: not estimated, the time limit came
             first).
-        solved: Orders CP-SAT solved (the start and the finalists) [-].
+        solved: Orders CP-SAT solved in the search (the start unless it was read from the plan,
+            the seeds it did not rule out, the finalists) [-].
     """
 
     start: Estimate
@@ -324,10 +325,19 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
 
     batch_s: list[float] = []  # wall time of each batch of estimates side by side [s]
 
+    given = start is not None  # the start read from the plan: no estimate timed yet
+
     def out_of_time() -> bool:
         # The next step's cost: the longest batch so far (a batch of two can take longer than the
-        # average estimate), else the average estimate.
-        each = max(batch_s) if batch_s else (time.perf_counter() - t0) / max(len(scored), 1)
+        # average estimate), else the average estimate; before any, where the start was read from
+        # the plan, a CP-SAT limit's worth of seconds (an estimate took 0.5-1.2 s per deterministic
+        # second on this machine).
+        if batch_s:
+            each = max(batch_s)
+        elif given:
+            each = settings.deterministic_time
+        else:
+            each = (time.perf_counter() - t0) / max(len(scored), 1)
         return time.perf_counter() + each > deadline
 
     def run(orders: list[tuple[int, ...]], hints: list[Estimate], solve: bool | list[bool],
@@ -363,18 +373,24 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
     # The seeds far from the tour (the table's order and its reverse: their supports hold other
     # holes, so the incumbent's supports do not start them and the forward pass of a beam search's
     # start can be far above the model's optimum) are solved by CP-SAT; the tour reversed keeps
-    # the tour's supports. The three are one batch (issue 27: side by side, each from the start's
-    # supports), taken in this order.
+    # the tour's supports. Each is estimated from the start's supports (issue 27: so that they can
+    # run side by side) and taken, when better, in the order below.
     seeds: list[tuple[str, tuple[int, ...], bool]] = []
     for how, seed, solve in (("the table's order", table, True), ("the tour reversed", planned[::-1], False),
                              ("the table's order reversed", table[::-1], True)):
         if seed not in scored and seed not in (o for _h, o, _s in seeds):
             seeds.append((how, seed, solve))
     seeds = seeds[:max(settings.max_estimates - len(scored), 0)]
-    if seeds and not out_of_time():
+    # CP-SAT's seeds first, so that two cores solve them side by side; a batch of ``threads`` at a
+    # time, each only while the time limit allows it.
+    seeds.sort(key=lambda sd: not sd[2])
+    for k in range(0, len(seeds), max(threads, 1)):
+        if out_of_time():
+            break
+        chunk = seeds[k:k + max(threads, 1)]
         # (CP-SAT only where the model's relaxed bound leaves the seed a chance against the start)
-        found = run([o for _h, o, _s in seeds], [start] * len(seeds), [b for _h, _o, b in seeds], start.makespan_s)
-        for (how, seed, solve), e in zip(seeds, found):
+        found = run([o for _h, o, _s in chunk], [start] * len(chunk), [b for _h, _o, b in chunk], start.makespan_s)
+        for (how, seed, solve), e in zip(chunk, found):
             scored[seed] = e
             if solve and not e.status.startswith(RULED_OUT):
                 solved[seed] = e
@@ -442,8 +458,10 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
                     trace.append(("CP-SAT on a close order", e.makespan_s, len(scored)))
         if not improved or stopped == "time limit" or len(scored) >= settings.max_estimates:
             break
+    # (the start stays in ``solved``, so that it is never a finalist, but a start read from the plan
+    # was not solved by this search)
     return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0,
-                         scored.get(table), len(solved))
+                         scored.get(table), len(solved) - int(given))
 
 
 __all__ = ["Estimate", "FixtureSearch", "estimate", "in_order", "neighbours",
