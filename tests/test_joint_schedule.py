@@ -82,6 +82,41 @@ def test_cp_sat_optimum_equals_brute_force(m3) -> None:  # noqa: ANN001
     assert res.model_makespan_s == pytest.approx(min(legal) * TIME_UNIT_S, abs=tol.SCHEDULE_MODEL_S)
 
 
+def test_ties_are_distinct_legal_and_as_short(m3) -> None:  # noqa: ANN001
+    """The model's ties (planned exactly beside its answer by the global schedule) are each a
+    legal choice, distinct from the answer and from one another, with the answer's model
+    makespan and no more base stepping; and CP-SAT's probing settings do not change the optimum."""
+    pr, robot, base, _, placement = m3
+    js = JointSettings(candidates=5, ties=4)
+    data = joint_data(pr, robot, placement, FixtureSettings(), js)
+    res = solve_joint(pr, robot, placement, FixtureSettings(), js=js)
+    assert res.status == Status.OPTIMAL and res.find_ties is not None
+    ties = res.find_ties()
+    assert len(ties) >= 1
+
+    def index(goals) -> list[int]:  # noqa: ANN001
+        return [next(k for k, c in enumerate(data.cands[m]) if c.pose == g[1] and np.allclose(c.head, g[0]))
+                for m, g in enumerate(goals)]
+
+    answer = index(res.goals)
+    choices = [index(t) for t in ties]
+    assert len({tuple(c) for c in [answer, *choices]}) == 1 + len(choices)
+    n = data.agents
+
+    def steps(c: list[int]) -> int:
+        return sum(int(data.steps[m][c[m - n], c[m]]) for m in range(n, len(c)))
+
+    for c in choices:
+        value = evaluate(data, c)
+        assert value is not None
+        assert value * TIME_UNIT_S <= res.model_makespan_s + tol.SCHEDULE_MODEL_S
+        assert steps(c) <= steps(answer)
+    probed = solve_joint(pr, robot, placement, FixtureSettings(),
+                         js=JointSettings(candidates=5, probing_level=2, inprocessing=True))
+    assert probed.status == Status.OPTIMAL
+    assert probed.model_makespan_s == pytest.approx(res.model_makespan_s, abs=tol.SCHEDULE_MODEL_S)
+
+
 def test_global_goals_plan_exactly_and_bound_holds(m3) -> None:  # noqa: ANN001
     """The chosen goals re-plan through the fixture planner (SARSA, pins blocked) and the LP; the
     model's makespan and its bound lie at or below that exact makespan and below turn by turn's."""

@@ -231,6 +231,12 @@ def test_validator_checks_the_hole_table_normal_not_the_planners_copy(cylinder_f
     row["normal"] = (R @ n).tolist()
     v = [str(x) for x in validate_plan(bad)]
     assert any(f"hole {row['id']}" in s and "hole table's normal" in s for s in v), v[:5]
+    # The planner's copy tilted instead (the table untouched): the 3D view and the exports read
+    # it, so the validator holds it to the table's normal too.
+    bad = copy.deepcopy(plan)
+    bad["holes"][7]["normal"] = (R @ np.asarray(bad["holes"][7]["normal"])).tolist()
+    v = [str(x) for x in validate_plan(bad)]
+    assert any(f"hole {bad['holes'][7]['id']}" in s and "holes[].normal is 1.000 deg off" in s for s in v), v[:5]
     bad = copy.deepcopy(plan)
     bad["problem"]["hole_table"][3]["x_mm"] += 0.5
     v = [str(x) for x in validate_plan(bad)]

@@ -79,6 +79,12 @@ FORWARD = "forward pass"
 RULED_OUT = "cannot be shorter"
 
 
+#: Wall seconds a CP-SAT deterministic second may take here [s/deterministic s] (measured, stop 39,
+#: with probing and in-processing off: 3-4 on the hard models of random_25_s2's seed orders; an
+#: over-estimate only stops the search earlier under a --time-limit).
+WALL_PER_DETERMINISTIC_S = 4.0
+
+
 @dataclass(frozen=True)
 class Estimate:
     """One order's estimated makespan.
@@ -330,12 +336,11 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
     def out_of_time() -> bool:
         # The next step's cost: the longest batch so far (a batch of two can take longer than the
         # average estimate), else the average estimate; before any, where the start was read from
-        # the plan, a CP-SAT limit's worth of seconds (an estimate took 0.5-1.2 s per deterministic
-        # second on this machine).
+        # the plan, a CP-SAT limit's worth of seconds (WALL_PER_DETERMINISTIC_S).
         if batch_s:
             each = max(batch_s)
         elif given:
-            each = settings.deterministic_time
+            each = settings.deterministic_time * WALL_PER_DETERMINISTIC_S
         else:
             each = (time.perf_counter() - t0) / max(len(scored), 1)
         return time.perf_counter() + each > deadline

@@ -80,16 +80,32 @@ def global_schedule(problem: Problem, robot: list[RobotSeg], settings: FixtureSe
         if not res.goals:
             row["why"] = f"no schedule ({res.method})"
             continue
-        try:
-            alt = plan_fixture(problem, settings, assignment=[m % k for m in range(len(res.goals))],
-                               placement=placement, goals=[(g[0], g[1]) for g in res.goals])
-            alt_sched = plan_time(problem, robot, alt, settings.head_separation)
-        except CoordplanError as exc:
-            row["why"] = f"its goals could not be planned exactly: {exc.one_line()}"
-            continue
-        row["exact_makespan_s"] = _r(alt_sched.makespan)
-        if best is None or alt_sched.makespan < best[1].makespan - MIN_GAIN_S:
-            best = (alt, alt_sched, k)
+        # The answer, then (when its exact plan lies above the model's bound by more than
+        # tie_gap_s: the model is a relaxation) the model's ties, each planned exactly.
+        exact: list[float | None] = []
+        queue = [res.goals]
+        while queue:
+            goals = queue.pop(0)
+            try:
+                alt = plan_fixture(problem, settings, assignment=[m % k for m in range(len(goals))],
+                                   placement=placement, goals=[(g[0], g[1]) for g in goals])
+                alt_sched = plan_time(problem, robot, alt, settings.head_separation)
+            except CoordplanError as exc:
+                exact.append(None)
+                if goals is res.goals:
+                    row["why"] = f"its goals could not be planned exactly: {exc.one_line()}"
+                continue
+            exact.append(_r(alt_sched.makespan))
+            if best is None or alt_sched.makespan < best[1].makespan - MIN_GAIN_S:
+                best = (alt, alt_sched, k)
+            if (goals is res.goals and res.find_ties is not None and res.bound_s is not None
+                    and alt_sched.makespan > res.bound_s + js.tie_gap_s):
+                queue = res.find_ties()
+        planned = [v for v in exact if v is not None]
+        if planned:
+            row["exact_makespan_s"] = min(planned)
+        if len(exact) > 1:
+            row["ties_exact_makespans_s"] = exact
     assert first is not None
     info.update({"method": first.method, "status": first.status.value, "model_makespan_s": _r(first.model_makespan_s),
                  "models_solved": first.windows, "solve_time_s": _r(first.solve_time_s),

@@ -60,7 +60,11 @@ class FixtureSearchSettings:
         deterministic_time: CP-SAT's deterministic limit per estimate [CP-SAT deterministic s]
             (measured on paper_sparse's shuffled copy, 30 estimates: 0.5 finds an order
             estimated 49.8 s, 1.0 one of 44.9 s (planned: 48.0 s); 2.0 with 20 estimates, 49.4 s.
-            An estimate is CP-SAT's best schedule in that limit, an upper bound of the model's).
+            An estimate is CP-SAT's best schedule in that limit, an upper bound of the model's.
+            Stop 39 turned CP-SAT's probing and in-processing off (JointSettings): a
+            deterministic second then lasts 3-4 wall s on a model far from its optimum (random_25_s2's
+            table order) where it lasted ~0.5, and a near-optimal order's model proves optimal in
+            0.01; so 0.15, about the old limit's wall time).
         min_gain_s: An order replaces the incumbent only when its estimate is this much shorter
             [s] (assumption: 50 times the joint model's 1 ms time unit, above its rounding).
         max_run: Longest run of consecutive holes an Or-opt move relocates [-] (as the sequencer's
@@ -83,7 +87,7 @@ class FixtureSearchSettings:
 
     max_holes: int = 40
     max_estimates: int = 30
-    deterministic_time: float = 1.0
+    deterministic_time: float = 0.15
     min_gain_s: float = 0.05
     max_run: int = 3
     start_width: int = 8

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -75,6 +76,9 @@ class JointResult:
         goals: Per support: (head position [mm], base pose index, cup yaw [rad]), or empty.
         model_makespan_s: The model's makespan [s] (a relaxation of the LP's for these goals).
         bound_s: A valid lower bound (one model only), else None [s].
+        find_ties: One model only: finds other choices at the same model makespan, at most
+            ``JointSettings.ties`` (the second solve's solutions, the newest first, the first
+            solve's, then more by no-good constraints); called only when they may plan shorter.
         method: How it was solved (for the plan's diagnostics).
         windows: Number of models solved.
         solve_time_s: Seconds in CP-SAT; build_time_s: seconds building the data and models.
@@ -89,10 +93,29 @@ class JointResult:
     solve_time_s: float
     build_time_s: float
     candidates: list[int] = field(default_factory=list)
+    find_ties: Callable[[], list[list[tuple[np.ndarray, int, float]]]] | None = None
+
+
+class _Choices:
+    """CP-SAT's solutions' choices, distinct, in the order found (a solution callback)."""
+
+    def __init__(self, P: list[Any]) -> None:
+        from ortools.sat.python import cp_model
+
+        outer = self
+
+        class _CB(cp_model.CpSolverSolutionCallback):
+            def on_solution_callback(self) -> None:
+                c = [int(self.value(p)) for p in P]
+                if c not in outer.found:
+                    outer.found.append(c)
+
+        self.found: list[list[int]] = []
+        self.callback = _CB()
 
 
 def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int] | None,
-           objective_bound: int | None = None) -> tuple[Any, list[Any], Any, Any]:  # (model, P vars, T, locomotion)
+           objective_bound: int | None = None) -> tuple[Any, list[Any], Any, Any, list[Any]]:  # (model, P, T, loco, E)
     """The CP-SAT model over supports [lo, hi); the supports before ``lo`` take ``prefix``'s
     candidates and enter as constants (their earliest times, :func:`forward_state`)."""
     from ortools.sat.python import cp_model
@@ -215,10 +238,10 @@ def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int]
             md.add_hint(P[m], hint[m])
     if objective_bound is not None:
         md.add(T <= objective_bound)
-    return md, [P[m] for m in range(lo, hi)], T, loco
+    return md, [P[m] for m in range(lo, hi)], T, loco, [E[m] for m in range(lo, hi)]
 
 
-def _solve(md: Any, js: JointSettings, limit: float) -> tuple[Any, Any]:  # (CpSolver, its status)
+def _solve(md: Any, js: JointSettings, limit: float, callback: Any = None) -> tuple[Any, Any]:  # (CpSolver, status)
     from ortools.sat.python import cp_model
 
     solver = cp_model.CpSolver()
@@ -226,7 +249,9 @@ def _solve(md: Any, js: JointSettings, limit: float) -> tuple[Any, Any]:  # (CpS
     solver.parameters.random_seed = js.seed
     solver.parameters.max_deterministic_time = limit
     solver.parameters.cp_model_presolve = js.presolve
-    status = solver.solve(md)
+    solver.parameters.cp_model_probing_level = js.probing_level
+    solver.parameters.use_sat_inprocessing = js.inprocessing
+    status = solver.solve(md, callback)
     return solver, status
 
 
@@ -258,6 +283,38 @@ def forward_makespan(data: JointData, prefer: list[int] | None, width: int
     return Status.FEASIBLE, start, value * TIME_UNIT_S
 
 
+def _more_ties(data: JointData, choice: list[int], known: list[list[int]], T1: int, js: JointSettings) -> list[list[int]]:
+    """Up to ``js.ties - len(known)`` more choices of model makespan T1 or less and no more base
+    stepping than ``choice``'s, each unlike ``choice``, ``known`` and one another (one model, a
+    no-good constraint per choice found, re-solved)."""
+    from ortools.sat.python import cp_model
+
+    M = len(data.cands)
+    md, P, _T, loco, _E = _build(data, 0, M, [], choice, objective_bound=T1)
+    if loco:
+        md.add(sum(loco) <= sum(int(data.steps[m][choice[m - data.agents], choice[m]]) for m in range(data.agents, M)))
+
+    def forbid(c: list[int]) -> None:
+        differs: list[Any] = []
+        for m, k in enumerate(c):
+            b = md.new_bool_var(f"differs{len(differs)}_{m}")
+            md.add(P[m] != k).only_enforce_if(b)
+            differs.append(b)
+        md.add_bool_or(differs)
+
+    for c in [choice, *known]:
+        forbid(c)
+    out: list[list[int]] = []
+    while len(known) + len(out) < js.ties:
+        solver, st = _solve(md, js, js.deterministic_time / 4)
+        if st not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+            break
+        c = [int(solver.value(p)) for p in P]
+        out.append(c)
+        forbid(c)
+    return out
+
+
 def solve_makespan(data: JointData, prefer: list[int] | None, js: JointSettings, deterministic_time: float,
                    width: int) -> tuple[Status, list[int], float | None, float | None]:
     """One CP-SAT model over every support of ``data``, the makespan only (no base-step objective,
@@ -284,7 +341,7 @@ def solve_makespan(data: JointData, prefer: list[int] | None, js: JointSettings,
     if M == 0 or min(len(c) for c in data.cands) == 0:
         return Status.INFEASIBLE, [], None, None
     start = first_choice(data, prefer, width)
-    md, P, T, _loco = _build(data, 0, M, [], start)
+    md, P, T, _loco, _E = _build(data, 0, M, [], start)
     md.minimize(T)
     solver, st = _solve(md, js, deterministic_time)
     if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
@@ -328,7 +385,7 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
     solve_t = 0.0
     windows = 0
     if M <= js.exact_supports:
-        md, P, T, loco = _build(data, 0, M, [], h0)
+        md, P, T, loco, _E = _build(data, 0, M, [], h0)
         md.minimize(T)
         tb = time.perf_counter()
         solver, st = _solve(md, js, js.deterministic_time)
@@ -341,14 +398,19 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         bound = int(math.floor(solver.best_objective_bound))
         optimal = st == cp_model.OPTIMAL
         choice = [int(solver.value(p)) for p in P]
-        # Then the least base stepping at that makespan.
-        md2, P2, T2, loco2 = _build(data, 0, M, [], choice, objective_bound=T1)
+        # Then the least base stepping at that makespan. Every solution of it keeps the makespan
+        # T1, so each is a tie of the model's (with the first solve's choice): the model is a
+        # relaxation, and the ties can differ when planned exactly (global_schedule plans them).
+        tied = [choice]
+        md2, P2, T2, loco2, _E2 = _build(data, 0, M, [], choice, objective_bound=T1)
         if loco2:
             md2.minimize(sum(loco2))
-            solver2, st2 = _solve(md2, js, js.deterministic_time / 2)
+            found = _Choices(P2)
+            solver2, st2 = _solve(md2, js, js.deterministic_time / 2, found.callback)
             windows += 1
             if st2 in (cp_model.OPTIMAL, cp_model.FEASIBLE):
                 choice = [int(solver2.value(p)) for p in P2]
+                tied = [c for c in found.found[::-1] + tied if c != choice]
         solve_t += time.perf_counter() - tb
         method = (f"CP-SAT, one model over {M} supports (agents in turn; 1 worker, seed {js.seed}, "
                   f"deterministic limit {js.deterministic_time:g})")
@@ -364,7 +426,7 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         tb = time.perf_counter()
         while lo < M:
             hi = min(M, lo + js.window)
-            md, P, T, loco = _build(data, lo, hi, choice[:lo], choice)
+            md, P, T, loco, _E = _build(data, lo, hi, choice[:lo], choice)
             md.minimize(T)  # the window's end (measured on scale_1000: a locomotion term cost 3 % makespan in the limit)
             solver, st = _solve(md, js, js.window_deterministic_time)
             windows += 1
@@ -388,9 +450,20 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         status = Status.FEASIBLE
         bound_s = None
     value = evaluate(data, choice)
-    goals = [(data.cands[m][k].head, data.cands[m][k].pose, data.cands[m][k].yaw) for m, k in enumerate(choice)]
-    return JointResult(status, goals, math.nan if value is None else value * TIME_UNIT_S, bound_s, method, windows,
-                       solve_t, build, counts)
+
+    def goals_of(c: list[int]) -> list[tuple[np.ndarray, int, float]]:
+        return [(data.cands[m][k].head, data.cands[m][k].pose, data.cands[m][k].yaw) for m, k in enumerate(c)]
+
+    find_ties = None
+    if M <= js.exact_supports:
+        answer, T_best = list(choice), T1
+
+        def find_ties() -> list[list[tuple[np.ndarray, int, float]]]:
+            more = _more_ties(data, answer, tied, T_best, js) if js.ties > len(tied) else []
+            return [goals_of(c) for c in (tied + more)[:js.ties]]
+
+    return JointResult(status, goals_of(choice), math.nan if value is None else value * TIME_UNIT_S, bound_s, method,
+                       windows, solve_t, build, counts, find_ties)
 
 
 __all__ = ["TIME_UNIT_S", "JointData", "JointResult", "JointSettings", "candidate_index", "evaluate", "first_choice",

@@ -44,24 +44,43 @@ class JointSettings:
         window: Supports per window above that [-].
         overlap: Supports of a window re-decided by the next one [-].
         deterministic_time: CP-SAT's deterministic time limit of the one model [CP-SAT's
-            deterministic seconds] (assumption: measured about 0.4 wall s each on this machine;
-            paper_sparse's 8 supports need ~6 to prove optimality).
-        window_deterministic_time: The same, per window [deterministic s] (measured on
-            scale_1000's 13 windows: 2 gives 3381.7 s, 5 gives 3275.5 s in 33 s of CP-SAT).
+            deterministic seconds] (assumption; stop 39, with probing and in-processing off:
+            every reference job's model proves optimal in 0.003-0.11, and a deterministic second
+            can last 3-4 wall s on a model far from its optimum, so 5 caps the wall time about
+            where 30 did with them on).
+        window_deterministic_time: The same, per window [deterministic s] (stop 39: scale_1000's
+            8 windows each prove optimal in 0.003-0.006, 0.4-0.5 wall s each; 1 caps a hard
+            window near the old limit of 5 with probing on).
         seed: CP-SAT's random seed.
         presolve: CP-SAT's presolve (measured: off, a 12-support window of scale_100 solves to
             optimality in 0.6 s; on, its presolve alone spends 2 deterministic seconds on the
             tables).
+        probing_level: CP-SAT's ``cp_model_probing_level`` (measured, stop 39: at its default 2
+            the one model of random_25_s1-s3 proves optimal in 1.7-2.1 wall s, nearly all of it
+            probing and in-processing before the first improvement; at 0 with ``inprocessing``
+            off, in 0.22-0.30 s, the same optimum).
+        inprocessing: CP-SAT's ``use_sat_inprocessing`` (the same measurement).
+        ties: Most of the one model's other optimal choices planned exactly beside its answer
+            [-] (the model is a relaxation: it does not see, e.g., a PKM turned the long way round
+            its range, so choices it ties differ when planned; assumption: 3, measured on
+            paper_sparse and mrroc_m3, each exact plan ~0.1-0.2 s).
+        tie_gap_s: The ties are planned only when the answer's exact makespan lies more than this
+            above the model's bound [s] (assumption: the model's times are floored to 1 ms per
+            duration; random_25_s1-s3 plan within 0.013 s of it, where no tie can be shorter).
     """
 
     candidates: int = 40
     exact_supports: int = 40
     window: int = 12
     overlap: int = 4
-    deterministic_time: float = 30.0
-    window_deterministic_time: float = 5.0
+    deterministic_time: float = 5.0
+    window_deterministic_time: float = 1.0
     seed: int = 0
     presolve: bool = False
+    probing_level: int = 0
+    inprocessing: bool = False
+    ties: int = 3
+    tie_gap_s: float = 0.05
 
 
 @dataclass(frozen=True)

@@ -88,6 +88,14 @@ def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model
         if not math.isfinite(z_s) or not np.all(np.isfinite(n)):
             out.append(Violation(None, f"hole {hid}", "lies off the sheet's surface mesh"))
             continue
+        # The planner's copy of the normal is what readers of the file (the 3D view, an export)
+        # draw and drill along: it must be the normal checked here.
+        copy_n = np.asarray(h.normal, dtype=float)
+        copy_len = float(np.linalg.norm(copy_n))
+        copy_ang = math.acos(float(np.clip(copy_n @ n / copy_len, -1.0, 1.0))) if copy_len > 0 else math.pi
+        if copy_ang > tol_a:
+            out.append(Violation(None, f"hole {hid}", f"holes[].normal is {math.degrees(copy_ang):.3f} deg off the "
+                                 f"{normal_from} (tolerance {math.degrees(tol_a):.3f} deg)"))
         if abs(z_s - pos[2]) > tol_p:
             out.append(Violation(None, f"hole {hid}", f"lies {pos[2] - z_s:+.3f} mm off the sheet's surface "
                                  f"(tolerance {tol_p:g} mm)"))
