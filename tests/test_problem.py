@@ -121,6 +121,16 @@ def test_duplicate_and_empty_holes(workcell) -> None:
         Job("j", ())
 
 
+def test_a_sheet_the_drill_does_not_pass_through_is_refused(workcell) -> None:
+    """The stroke ends process.drill_depth_mm (2.5) below the top: a 4 mm sheet would get blind
+    holes, so the problem is refused naming the depth and the thickness."""
+    thick = dataclasses.replace(workcell.sheet, thickness=4.0)
+    with pytest.raises(ProblemError, match=r"process.drill_depth_mm = 2.5: does not drill through the sheet: "
+                                           r"its thickness \(sheet.thickness_mm\) is 4 mm") as e:
+        Problem(dataclasses.replace(workcell, sheet=thick), Job("j", (Hole("A", 1200.0, 1100.0),)))
+    assert "\n" not in e.value.one_line()
+
+
 def test_hole_off_sheet_and_too_close(workcell) -> None:
     with pytest.raises(ProblemError, match=r"holes\[F\] = \(5000.0, 1100.0\): lies off the sheet outline"):
         Problem(workcell, Job("j", (Hole("F", 5000.0, 1100.0),)))

@@ -114,6 +114,12 @@ class Problem:
     def __post_init__(self) -> None:
         p = self.workcell.process
         sheet = self.sheet
+        if p.drill_depth <= sheet.thickness:
+            # A stroke ends drill_depth below the top surface: not past the underside, the hole is
+            # blind (stop 39: a 4 mm sheet with the default 2.5 mm depth was planned and validated).
+            raise ProblemError("process.drill_depth_mm", p.drill_depth,
+                               f"does not drill through the sheet: its thickness (sheet.thickness_mm) is "
+                               f"{sheet.thickness:g} mm; the stroke must end below the underside")
         for h in self.job.holes:
             if not sheet.contains(h.x, h.y):
                 raise ProblemError(f"holes[{h.id}]", (h.x, h.y), "lies off the sheet outline")

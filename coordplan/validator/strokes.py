@@ -113,6 +113,9 @@ def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model
                                  f"{normal_from} (tolerance {math.degrees(tol_a):.3f} deg)"))
         if along.min() > -depth + tol_p:
             out.append(Violation(t0, f"hole {hid}", f"drill reaches only {-along.min():.3f} mm deep, not {depth:g} mm"))
+        if along.min() > -sheet.thickness_mm:
+            out.append(Violation(t0, f"hole {hid}", f"drill reaches {-along.min():.3f} mm deep, not through the "
+                                 f"{sheet.thickness_mm:g} mm sheet"))
         if abs(along[0] - clearance) > tol_p or abs(along[-1] - clearance) > tol_p:
             out.append(Violation(t0, f"hole {hid}", "stroke does not start and end at the approach point"))
         # Feed: chord speeds between samples, except the pairs around the turn at the bottom, and
