@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import tolerances as TOL
 
+from coordplan.errors import InfeasibleError
 from coordplan.kinematics.casadi_fk import tool_pose
 from coordplan.physics.compliance import arm_give, compliance_matrix
 from coordplan.physics.cup import cup_area, cup_hold
@@ -220,3 +221,89 @@ def test_the_planner_writes_every_holes_physics_and_refuses_beyond_the_tolerance
     strict = dataclasses.replace(problem, workcell=dataclasses.replace(problem.workcell, physics=tight))
     with pytest.raises(InfeasibleError, match=r"^hole \S+: the sheet deflects .* mm under the 94 N thrust"):
         with_physics(strict, plan.model_copy(update={"physics": None}))
+
+
+def _give_refusal(d: float) -> InfeasibleError:
+    line = f"hole P1: the sheet deflects {d:.3f} mm under the 94 N thrust, more than 2 mm"
+    return InfeasibleError(line, ["P1"], "process physics", {"physics": [f"t = 1.000 s: {line} [rule: physics]"]})
+
+
+def test_a_sheet_give_refusal_is_planned_again_with_closer_heads(monkeypatch: pytest.MonkeyPatch) -> None:
+    """make_plan's repair loop (the stages stubbed): a deflection refusal is planned again with
+    max_support_d cut by the factor until it passes; an arm or cup refusal is not; when the
+    repairs run out the first refusal stands, naming what was tried, in one line."""
+    import dataclasses
+
+    import plans
+
+    from coordplan.pipeline import assemble
+    from coordplan.pipeline.settings import PlanSettings
+
+    problem = plans.problem("mrroc_m3")
+    d0 = problem.workcell.process.max_support_d
+    seen: list[float] = []
+    @dataclasses.dataclass
+    class Bundle:
+        plan: object
+
+    bundle = Bundle(plans.model("mrroc_m3"))
+
+    def stub(limit: float, error=_give_refusal):  # noqa: ANN001, ANN202
+        def once(pr, settings, say):  # noqa: ANN001, ANN202
+            seen.append(pr.workcell.process.max_support_d)
+            if pr.workcell.process.max_support_d > limit:
+                raise error(2.1)
+            return bundle
+        return once
+
+    monkeypatch.setattr(assemble, "_make_plan_once", stub(0.8 * d0))
+    out = assemble.make_plan(problem, PlanSettings(physics_repair_factor=0.85))
+    assert seen == pytest.approx([d0, 0.85 * d0, 0.85 ** 2 * d0])
+    tries = out.plan.diagnostics.physics_repair
+    assert tries is not None
+    assert [t["max_support_d_mm"] for t in tries] == pytest.approx(seen)
+    assert tries[-1]["refused"] is None and "the sheet deflects 2.100 mm" in tries[0]["refused"]
+
+    seen.clear()
+    monkeypatch.setattr(assemble, "_make_plan_once", stub(0.0))
+    with pytest.raises(InfeasibleError) as e:
+        assemble.make_plan(problem, PlanSettings(physics_repairs=2))
+    assert len(seen) == 3 and "\n" not in str(e.value)
+    assert str(e.value).startswith("hole P1: the sheet deflects 2.100 mm") and "heads held closer: " in str(e.value)
+
+    def arm(_d: float) -> InfeasibleError:
+        line = "hole P1: the arm gives 0.600 mm across the drill axis under the thrust, more than 0.5 mm"
+        return InfeasibleError(line, ["P1"], "process physics", {"physics": [line]})
+
+    seen.clear()
+    monkeypatch.setattr(assemble, "_make_plan_once", stub(0.0, arm))
+    with pytest.raises(InfeasibleError, match="the arm gives"):
+        assemble.make_plan(problem, PlanSettings())
+    assert len(seen) == 1
+
+
+@pytest.mark.slow
+def test_a_wide_support_distance_plans_with_the_heads_held_closer(tmp_path) -> None:  # noqa: ANN001
+    """A user's workcell with max_support_d_mm = 150 (paper_sparse): refused at 2.136 mm of
+    deflection before the repair loop; now planned, valid, within the tolerance, its heads
+    within the distance it says it was planned with."""
+    from conftest import PROBLEMS, WORKCELL
+
+    from coordplan.pipeline.assemble import make_plan
+    from coordplan.problem import load_problem
+    from coordplan.validator import validate_plan
+
+    wc = tmp_path / "wc.toml"
+    wc.write_text(WORKCELL.read_text().replace("max_support_d_mm = 90.0", "max_support_d_mm = 150.0"))
+    job = tmp_path / "job.toml"
+    job.write_text((PROBLEMS / "paper_sparse.toml").read_text().replace(
+        'workcell = "workcell_default.toml"', f'workcell = "{wc}"'))
+    problem = load_problem(job)
+    assert problem.workcell.process.max_support_d == 150.0
+    plan = make_plan(problem).plan
+    tries = plan.diagnostics.physics_repair
+    assert tries is not None and len(tries) >= 2 and tries[-1]["refused"] is None
+    assert plan.process.max_support_d_mm == pytest.approx(tries[-1]["max_support_d_mm"]) and plan.process.max_support_d_mm < 150.0
+    assert plan.physics is not None
+    assert plan.physics.worst.sheet_deflection_mm <= problem.workcell.physics.tolerances.sheet_deflection
+    assert validate_plan(plan) == []

@@ -271,15 +271,68 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
     return path, timing, fixture, sched, None
 
 
+#: The process physics' refusals that heads held closer to the hole can mend (the sheet's give;
+#: not the arm's, nor a cup's hold), by the start of their reasons (physics/evaluate.py).
+SHEET_GIVE_REASONS = ("the sheet deflects", "normality error")
+
+
+def _sheet_give(exc: InfeasibleError) -> bool:
+    """Whether ``exc`` is a physics refusal whose every violation is of the sheet's give."""
+    found = [v.split(": ", 2)[-1] for v in exc.details.get("physics", [])]
+    return (exc.constraint == "process physics" and bool(found)
+            and all(any(r in v for r in SHEET_GIVE_REASONS) for v in found))
+
+
 def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
               progress: Callable[[str], None] | None = None) -> PlanBundle:
     """Plan ``problem`` end to end and validate the result.
+
+    A plan the process physics refuses for the sheet's give at a hole (its deflection or normality
+    error: the heads too far from it) is planned again with ``process.max_support_d_mm`` cut by
+    ``settings.physics_repair_factor``, up to ``settings.physics_repairs`` times; the plan then
+    says so in ``diagnostics.physics_repair`` and carries the distance it was planned with.
 
     Raises:
         InfeasibleError, SolverError: a stage cannot plan it (naming holes and constraints).
         ValidationError: the assembled plan failed the independent checks (a planner bug).
     """
     say = progress or (lambda _m: None)
+    tries: list[dict[str, Any]] = []
+    current, first = problem, None
+    while True:
+        try:
+            bundle = _make_plan_once(current, settings, say)
+        except InfeasibleError as exc:
+            if first is None and not _sheet_give(exc):
+                raise
+            first = first or exc
+            proc = current.workcell.process
+            d = proc.max_support_d
+            # The placement's ring needs room between safe_d and max_support_d (Process refuses
+            # equality); a tenth of safe_d is the least step kept.
+            nd = max(d * settings.physics_repair_factor, proc.safe_d * 1.1)
+            tries.append({"max_support_d_mm": _r(d), "refused": exc.one_line()})
+            if not _sheet_give(exc) or len(tries) > settings.physics_repairs or nd >= d - 1e-9:
+                # Closer heads do not help, cannot be placed, or the repairs are spent: the first
+                # refusal stands, with what was tried.
+                closer = "; ".join(f"{t['max_support_d_mm']:g} mm: {t['refused']}" for t in tries[1:])
+                raise InfeasibleError(f"{first}" + (f" (heads held closer: {closer})" if closer else ""),
+                                      first.culprits, first.constraint,
+                                      {**first.details, "physics_repair": tries}) from None
+            say(f"process physics: heads within {nd:.0f} mm")
+            wc = dataclasses.replace(current.workcell, process=dataclasses.replace(proc, max_support_d=nd))
+            current = dataclasses.replace(current, workcell=wc)
+            continue
+        if tries:
+            tries.append({"max_support_d_mm": _r(current.workcell.process.max_support_d), "refused": None})
+            plan = bundle.plan
+            bundle = dataclasses.replace(bundle, plan=plan.model_copy(update={
+                "diagnostics": plan.diagnostics.model_copy(update={"physics_repair": tries})}))
+        return bundle
+
+
+def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str], None]) -> PlanBundle:
+    """:func:`make_plan` with the problem's own support distance."""
     # The plan's samples are its finest waypoints: no joint may move more than eta between two.
     v_max = max(problem.workcell.robot.velocity)
     if settings.timing.period * v_max > settings.path.eta:

@@ -45,6 +45,13 @@ class PlanSettings:
             The plan is the same either way (tests/test_threads.py); its timings differ, and so may
             the count of orders the search estimated (two at a time estimates one more order
             when an improvement is the first of its pair).
+        physics_repairs: How many times a plan the process physics refuses for the sheet's give
+            (its deflection or normality error at a hole: the heads too far from it) is planned
+            again with the heads held closer [-] (assumption: 4 takes the default's 90 mm down to
+            the 40 mm safe_d's neighbourhood; issue 28: a user's 150 mm was refused at 2.1 mm
+            for a 2 mm limit, although closer heads were allowed).
+        physics_repair_factor: Each repair's ``process.max_support_d_mm`` as a share of the one
+            before [-] (assumption: 0.85; never below safe_d plus the placement's ring step).
     """
 
     path: PathSettings = field(default_factory=PathSettings)
@@ -56,23 +63,25 @@ class PlanSettings:
     ordering: OrderSettings = field(default_factory=OrderSettings)
     time_limit_s: float | None = None
     threads: int = 2
+    physics_repairs: int = 4
+    physics_repair_factor: float = 0.85
 
     def __post_init__(self) -> None:
         if self.time_limit_s is not None:
             from coordplan.problem import checks
 
             checks.positive("--time-limit", self.time_limit_s)
-        if self.threads not in (1, 2):
-            from coordplan.errors import ProblemError
+        from coordplan.errors import ProblemError
 
+        if not (isinstance(self.physics_repairs, int) and self.physics_repairs >= 0):
+            raise ProblemError("physics_repairs", self.physics_repairs, "must be an integer >= 0")
+        if not 0.0 < self.physics_repair_factor < 1.0:
+            raise ProblemError("physics_repair_factor", self.physics_repair_factor, "must lie in (0, 1)")
+        if self.threads not in (1, 2):
             raise ProblemError("threads", self.threads, "must be 1 or 2")
         if self.assignment not in ("round-robin", "milp"):
-            from coordplan.errors import ProblemError
-
             raise ProblemError("--assignment", self.assignment, "must be 'round-robin' or 'milp'")
         if self.schedule not in ("global", "turn"):
-            from coordplan.errors import ProblemError
-
             raise ProblemError("--schedule", self.schedule, "must be 'global' or 'turn'")
 
     @property

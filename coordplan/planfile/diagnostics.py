@@ -196,3 +196,4 @@ class Diagnostics(Block):
     collision_pass: dict[str, Any] | None = None
     home_tcp_mm: Vec3 | None = None
     stage_times_s: dict[str, float] | None = None
+    physics_repair: list[dict[str, Any]] | None = None
