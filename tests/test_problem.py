@@ -126,9 +126,13 @@ def test_a_sheet_the_drill_does_not_pass_through_is_refused(workcell) -> None:
     holes, so the problem is refused naming the depth and the thickness."""
     thick = dataclasses.replace(workcell.sheet, thickness=4.0)
     with pytest.raises(ProblemError, match=r"process.drill_depth_mm = 2.5: does not drill through the sheet: "
-                                           r"its thickness \(sheet.thickness_mm\) is 4 mm") as e:
+                                           r"the workcell's sheet.thickness_mm is 4 mm") as e:
         Problem(dataclasses.replace(workcell, sheet=thick), Job("j", (Hole("A", 1200.0, 1100.0),)))
     assert "\n" not in e.value.one_line()
+    # Within the position tolerance below the depth (a stroke may stop 0.1 mm short): refused too.
+    near = dataclasses.replace(workcell.sheet, thickness=2.45)
+    with pytest.raises(ProblemError, match=r"sheet.thickness_mm is 2.45 mm; the stroke must end more than"):
+        Problem(workcell, Job("j", (Hole("A", 1200.0, 1100.0),), sheet=near))
 
 
 def test_hole_off_sheet_and_too_close(workcell) -> None:

@@ -127,3 +127,28 @@ def test_a_transfer_ending_at_speed_is_slowed_until_its_end_step_keeps_the_traje
     again = rebuild(law.model_dump())
     tt = np.linspace(0.0, r.piece.duration, 50)
     assert np.abs(again.sample(tt)[0] - r.piece.sample(tt)[0]).max() < 1e-9
+
+
+def test_a_toppra_piece_is_checked_between_the_controller_phases(robot) -> None:
+    """The piece check sees a TOPP-RA piece's acceleration peak wherever it falls: its samples
+    (four controller phases, each grid interval's ends and inside, the path's knots) reach the peak of a 50 us
+    sampling within 0.2 %, where the four phases alone fall short of it on some of these paths
+    (stop 39: a home move's J3 peaked at 1.005 x its limit between them, and the trajectory's
+    check refused the whole plan)."""
+    from coordplan.timing.paths import configuration_path
+    from coordplan.timing.pieces import toppra_move
+    from coordplan.timing.retime import _grid_times
+
+    rng = np.random.default_rng(39)
+    amax = np.array(robot.acceleration)
+    short = 0
+    for _ in range(3):
+        Q = np.array(robot.home) + np.cumsum(rng.normal(0.0, 0.08, size=(40, 6)), axis=0)
+        piece = toppra_move(robot, configuration_path(Q), 4, 0.98)
+        T = piece.duration
+        dense = np.abs(piece.sample(np.linspace(0.0, T, int(T / 5e-5) + 1))[2]) / amax
+        phases = np.concatenate([np.arange(k * PERIOD_S / 4, T, PERIOD_S) for k in range(4)])
+        seen = np.abs(piece.sample(np.concatenate([phases, _grid_times(piece)]))[2]) / amax
+        assert seen.max() >= dense.max() * (1 - 2e-3)
+        short += int(np.abs(piece.sample(phases)[2]).max() < (dense * amax).max() * (1 - 2e-3))
+    assert short >= 1  # the grid's own samples are what catches the peak on some path

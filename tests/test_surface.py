@@ -237,6 +237,10 @@ def test_validator_checks_the_hole_table_normal_not_the_planners_copy(cylinder_f
     bad["holes"][7]["normal"] = (R @ np.asarray(bad["holes"][7]["normal"])).tolist()
     v = [str(x) for x in validate_plan(bad)]
     assert any(f"hole {bad['holes'][7]['id']}" in s and "holes[].normal is 1.000 deg off" in s for s in v), v[:5]
+    bad = copy.deepcopy(plan)
+    bad["holes"][7]["normal"] = [2.0 * c for c in bad["holes"][7]["normal"]]
+    v = [str(x) for x in validate_plan(bad)]
+    assert any("holes[].normal has length 2.000000, not a unit vector" in s for s in v), v[:5]
     # A sheet thicker than the stroke is deep: the holes would be blind.
     bad = copy.deepcopy(plan)
     bad["sheet"]["thickness_mm"] = bad["process"]["drill_depth_mm"] + 0.5

@@ -83,6 +83,10 @@ RULED_OUT = "cannot be shorter"
 #: with probing and in-processing off: 3-4 on the hard models of random_25_s2's seed orders; an
 #: over-estimate only stops the search earlier under a --time-limit).
 WALL_PER_DETERMINISTIC_S = 4.0
+#: An estimate's own Python beside its CP-SAT solve (the joint model's data, the placement) [s]
+#: (measured, stop 39: a review's first batch of two seeds took 1.96 s at 0.15 deterministic s
+#: each; two estimates hold the GIL one after the other).
+ESTIMATE_PYTHON_S = 0.4
 
 
 @dataclass(frozen=True)
@@ -288,7 +292,7 @@ def start_from_plan(planned: tuple[int, ...], joint_info: dict[str, Any] | None,
     global one over every agent in turn (``joint_info``: the plan's ``fixture_schedule`` block;
     ``goals``: :func:`plan_goals` of its fixture plan): the joint model the search would solve for
     that order is the one the global schedule solved, from the same placement and robot times,
-    with 30 times the search's CP-SAT limit (issue 27: one CP-SAT solve saved per search). None
+    with a larger CP-SAT limit (issue 27: one CP-SAT solve saved per search). None
     where the plan kept turn by turn or fewer agents: the search solves the start itself."""
     if not joint_info or joint_info.get("used") != "global" or joint_info.get("agents_in_turn") != agents:
         return None
@@ -340,7 +344,7 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         if batch_s:
             each = max(batch_s)
         elif given:
-            each = settings.deterministic_time * WALL_PER_DETERMINISTIC_S
+            each = max(1, threads) * (settings.deterministic_time * WALL_PER_DETERMINISTIC_S + ESTIMATE_PYTHON_S)
         else:
             each = (time.perf_counter() - t0) / max(len(scored), 1)
         return time.perf_counter() + each > deadline

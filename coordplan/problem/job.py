@@ -114,12 +114,15 @@ class Problem:
     def __post_init__(self) -> None:
         p = self.workcell.process
         sheet = self.sheet
-        if p.drill_depth <= sheet.thickness:
-            # A stroke ends drill_depth below the top surface: not past the underside, the hole is
-            # blind (stop 39: a 4 mm sheet with the default 2.5 mm depth was planned and validated).
+        if p.drill_depth <= sheet.thickness + p.position_tolerance:
+            # A stroke ends drill_depth below the top surface, within the position tolerance: not
+            # past the underside, the hole is blind (stop 39: a 4 mm sheet with the default 2.5 mm
+            # depth was planned and validated).
+            where = "the job's" if self.job.sheet is not None else "the workcell's"
             raise ProblemError("process.drill_depth_mm", p.drill_depth,
-                               f"does not drill through the sheet: its thickness (sheet.thickness_mm) is "
-                               f"{sheet.thickness:g} mm; the stroke must end below the underside")
+                               f"does not drill through the sheet: {where} sheet.thickness_mm is "
+                               f"{sheet.thickness:g} mm; the stroke must end more than "
+                               f"process.position_tolerance_mm ({p.position_tolerance:g}) below the underside")
         for h in self.job.holes:
             if not sheet.contains(h.x, h.y):
                 raise ProblemError(f"holes[{h.id}]", (h.x, h.y), "lies off the sheet outline")

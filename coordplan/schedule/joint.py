@@ -38,6 +38,7 @@ constraint of the model is a relaxation of the plan's). Windows give no bound.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -76,9 +77,12 @@ class JointResult:
         goals: Per support: (head position [mm], base pose index, cup yaw [rad]), or empty.
         model_makespan_s: The model's makespan [s] (a relaxation of the LP's for these goals).
         bound_s: A valid lower bound (one model only), else None [s].
-        find_ties: One model only: finds other choices at the same model makespan, at most
-            ``JointSettings.ties`` (the second solve's solutions, the newest first, the first
-            solve's, then more by no-good constraints); called only when they may plan shorter.
+        find_ties: One model only (else None): other choices to plan exactly beside the answer,
+            at most ``JointSettings.ties``, distinct. Proved optimal: ties at the same model
+            makespan (the base-stepping solve's earlier solutions, which step more, the newest
+            first, and the first solve's; then more by no-good constraints, stepping no more than
+            the answer). Not proved: the quick solve's answer, where the solve with probing on
+            gave another. Called only when they may plan shorter.
         method: How it was solved (for the plan's diagnostics).
         windows: Number of models solved.
         solve_time_s: Seconds in CP-SAT; build_time_s: seconds building the data and models.
@@ -283,6 +287,26 @@ def forward_makespan(data: JointData, prefer: list[int] | None, width: int
     return Status.FEASIBLE, start, value * TIME_UNIT_S
 
 
+def _solve_end(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int] | None, js: JointSettings,
+               limit: float, probing: bool = False) -> tuple[Any, list[int] | None, int | None, float]:
+    """Minimise the end of supports [lo, hi) (the makespan for the one model) from ``hint``, with
+    probing and in-processing off (``js``'s) or, with ``probing``, CP-SAT's own.
+
+    Returns:
+        CP-SAT's status, the choice over [lo, hi) (None when it found none), the end [ms units]
+        and CP-SAT's best bound.
+    """
+    from ortools.sat.python import cp_model
+
+    params = dataclasses.replace(js, probing_level=2, inprocessing=True) if probing else js
+    md, P, T, _loco, _E = _build(data, lo, hi, prefix, hint)
+    md.minimize(T)
+    solver, st = _solve(md, params, limit)
+    if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        return st, [int(solver.value(p)) for p in P], int(solver.value(T)), float(solver.best_objective_bound)
+    return st, None, None, float(solver.best_objective_bound)
+
+
 def _more_ties(data: JointData, choice: list[int], known: list[list[int]], T1: int, js: JointSettings) -> list[list[int]]:
     """Up to ``js.ties - len(known)`` more choices of model makespan T1 or less and no more base
     stepping than ``choice``'s, each unlike ``choice``, ``known`` and one another (one model, a
@@ -306,7 +330,7 @@ def _more_ties(data: JointData, choice: list[int], known: list[list[int]], T1: i
         forbid(c)
     out: list[list[int]] = []
     while len(known) + len(out) < js.ties:
-        solver, st = _solve(md, js, js.deterministic_time / 4)
+        solver, st = _solve(md, js, js.fast_deterministic_time)
         if st not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
             break
         c = [int(solver.value(p)) for p in P]
@@ -384,36 +408,60 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
             h0.append(0 if k is None else k)
     solve_t = 0.0
     windows = 0
+    tied: list[list[int]] = []
+    optimal = False
+    T1 = 0
     if M <= js.exact_supports:
-        md, P, T, loco, _E = _build(data, 0, M, [], h0)
-        md.minimize(T)
         tb = time.perf_counter()
-        solver, st = _solve(md, js, js.deterministic_time)
+        # First with probing and in-processing off (measured: the reference jobs' models prove
+        # optimal 6-8 times sooner); where that proves no optimum, the solve as before those
+        # settings (CP-SAT's own probing, from the same start and limit) decides, its answer and
+        # the quick one both planned exactly by the global schedule (``find_ties``).
+        st, got, T1_or_none, bound_f = _solve_end(data, 0, M, [], h0, js, js.fast_deterministic_time)
         windows = 1
-        if st not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+        optimal = st == cp_model.OPTIMAL
+        quick = got
+        if not optimal and st != cp_model.INFEASIBLE:
+            st2, got2, T2_or_none, bound2 = _solve_end(data, 0, M, [], h0, js, js.deterministic_time, probing=True)
+            windows += 1
+            bound_f = max(bound_f, bound2) if math.isfinite(bound2) else bound_f
+            if got2 is not None and T2_or_none is not None:
+                st, got, T1_or_none, optimal = st2, got2, T2_or_none, st2 == cp_model.OPTIMAL
+        if got is None or T1_or_none is None:
             solve_t += time.perf_counter() - tb
             return JointResult(Status.INFEASIBLE if st == cp_model.INFEASIBLE else Status.ERROR, [], math.nan, None,
-                               f"CP-SAT {solver.status_name(st)}", windows, solve_t, build, counts)
-        T1 = int(solver.value(T))
-        bound = int(math.floor(solver.best_objective_bound))
-        optimal = st == cp_model.OPTIMAL
-        choice = [int(solver.value(p)) for p in P]
-        # Then the least base stepping at that makespan. Every solution of it keeps the makespan
-        # T1, so each is a tie of the model's (with the first solve's choice): the model is a
-        # relaxation, and the ties can differ when planned exactly (global_schedule plans them).
-        tied = [choice]
+                               f"CP-SAT {'INFEASIBLE' if st == cp_model.INFEASIBLE else 'found no schedule'}",
+                               windows, solve_t, build, counts)
+        T1, choice = T1_or_none, got
+        bound = int(math.floor(bound_f + 1e-9)) if math.isfinite(bound_f) else 0
+        # Then the least base stepping at that makespan. At a proved optimum every solution of it
+        # keeps the makespan T1, so each is a tie of the model's (with the first solve's choice):
+        # the model is a relaxation, and the ties can differ when planned exactly (global_schedule
+        # plans them).
         md2, P2, T2, loco2, _E2 = _build(data, 0, M, [], choice, objective_bound=T1)
+        tied = [choice] if optimal else []
         if loco2:
             md2.minimize(sum(loco2))
             found = _Choices(P2)
-            solver2, st2 = _solve(md2, js, js.deterministic_time / 2, found.callback)
+            solver2, st2b = _solve(md2, js if optimal else dataclasses.replace(js, probing_level=2, inprocessing=True),
+                                   js.fast_deterministic_time if optimal else js.deterministic_time / 2, found.callback)
             windows += 1
-            if st2 in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+            if st2b in (cp_model.OPTIMAL, cp_model.FEASIBLE):
                 choice = [int(solver2.value(p)) for p in P2]
-                tied = [c for c in found.found[::-1] + tied if c != choice]
+                if optimal:
+                    tied = found.found[::-1] + tied
+        if not optimal and quick is not None:
+            tied = [quick]
+        seen, distinct = {tuple(choice)}, []
+        for c in tied:
+            if tuple(c) not in seen:
+                seen.add(tuple(c))
+                distinct.append(c)
+        tied = distinct
         solve_t += time.perf_counter() - tb
         method = (f"CP-SAT, one model over {M} supports (agents in turn; 1 worker, seed {js.seed}, "
-                  f"deterministic limit {js.deterministic_time:g})")
+                  f"deterministic limit {js.fast_deterministic_time:g} with probing off, then "
+                  f"{js.deterministic_time:g} with it on where that did not prove the optimum)")
         status = Status.OPTIMAL if optimal else Status.FEASIBLE
         bound_s: float | None = bound * TIME_UNIT_S
     else:
@@ -426,26 +474,35 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         tb = time.perf_counter()
         while lo < M:
             hi = min(M, lo + js.window)
-            md, P, T, loco, _E = _build(data, lo, hi, choice[:lo], choice)
-            md.minimize(T)  # the window's end (measured on scale_1000: a locomotion term cost 3 % makespan in the limit)
-            solver, st = _solve(md, js, js.window_deterministic_time)
+            # The window's end (measured on scale_1000: a locomotion term cost 3 % makespan in the limit).
+            # Probing off first; short of a proof, the solve as before (CP-SAT's own probing, the
+            # same start), the shorter window end kept.
+            st, got, end_, _b = _solve_end(data, lo, hi, choice[:lo], choice, js, js.window_fast_deterministic_time)
             windows += 1
-            if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-                for m in range(lo, hi):
-                    choice[m] = int(solver.value(P[m - lo]))
+            if st != cp_model.OPTIMAL and st != cp_model.INFEASIBLE:
+                st2, got2, end2, _b2 = _solve_end(data, lo, hi, choice[:lo], choice, js, js.window_deterministic_time,
+                                                  probing=True)
+                windows += 1
+                if got2 is not None and end2 is not None and (end_ is None or end2 < end_):
+                    st, got = st2, got2
+            if got is not None:
+                choice[lo:hi] = got
             elif st == cp_model.UNKNOWN and legal:
                 kept += 1  # no solution within the limit: the window keeps its start (turn by turn's goals)
             else:
                 solve_t += time.perf_counter() - tb
                 return JointResult(Status.INFEASIBLE if st == cp_model.INFEASIBLE else Status.ERROR, [], math.nan,
-                                   None, f"CP-SAT {solver.status_name(st)} in the window of supports {lo + 1}-{hi}",
+                                   None, f"CP-SAT {'INFEASIBLE' if st == cp_model.INFEASIBLE else 'found no schedule'} "
+                                   f"in the window of supports {lo + 1}-{hi}",
                                    windows, solve_t, build, counts)
             if hi == M:
                 break
             lo = hi - js.overlap
         solve_t += time.perf_counter() - tb
         method = (f"CP-SAT, rolling horizon: windows of {js.window} supports, {js.overlap} re-decided "
-                  f"(agents in turn; 1 worker, seed {js.seed}, deterministic limit {js.window_deterministic_time:g} each)"
+                  f"(agents in turn; 1 worker, seed {js.seed}, deterministic limit {js.window_fast_deterministic_time:g} "
+                  f"each with probing off, then {js.window_deterministic_time:g} with it on where that did not prove "
+                  "the optimum)"
                   + (f"; {kept} of {windows} windows found nothing better than their start in that limit" if kept else ""))
         status = Status.FEASIBLE
         bound_s = None
@@ -455,11 +512,11 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         return [(data.cands[m][k].head, data.cands[m][k].pose, data.cands[m][k].yaw) for m, k in enumerate(c)]
 
     find_ties = None
-    if M <= js.exact_supports:
-        answer, T_best = list(choice), T1
+    if M <= js.exact_supports and (tied or optimal):
+        answer, T_best, proved = list(choice), T1, optimal
 
         def find_ties() -> list[list[tuple[np.ndarray, int, float]]]:
-            more = _more_ties(data, answer, tied, T_best, js) if js.ties > len(tied) else []
+            more = _more_ties(data, answer, tied, T_best, js) if proved and js.ties > len(tied) else []
             return [goals_of(c) for c in (tied + more)[:js.ties]]
 
     return JointResult(status, goals_of(choice), math.nan if value is None else value * TIME_UNIT_S, bound_s, method,

@@ -43,14 +43,20 @@ class JointSettings:
         exact_supports: Up to this many supports, one model over all of them (with a bound) [-].
         window: Supports per window above that [-].
         overlap: Supports of a window re-decided by the next one [-].
-        deterministic_time: CP-SAT's deterministic time limit of the one model [CP-SAT's
-            deterministic seconds] (assumption; stop 39, with probing and in-processing off:
-            every reference job's model proves optimal in 0.003-0.11, and a deterministic second
-            can last 3-4 wall s on a model far from its optimum, so 5 caps the wall time about
-            where 30 did with them on).
-        window_deterministic_time: The same, per window [deterministic s] (stop 39: scale_1000's
-            8 windows each prove optimal in 0.003-0.006, 0.4-0.5 wall s each; 1 caps a hard
-            window near the old limit of 5 with probing on).
+        deterministic_time: CP-SAT's deterministic time limit of the one model's second solve,
+            with CP-SAT's own probing and in-processing, where the first did not prove the optimum
+            [CP-SAT's deterministic seconds] (assumption: measured about 0.4 wall s each on this
+            machine; paper_sparse's 8 supports need ~6 to prove optimality).
+        fast_deterministic_time: The first solve's limit, with ``probing_level`` and
+            ``inprocessing`` (stop 39: every reference job's model proves optimal in 0.003-0.11;
+            one deterministic second lasts 3-4 wall s on a model far from its optimum; a review's
+            random 25-30-support models were not proved in 5 and planned up to 8 % longer than
+            with probing: hence the second solve) [deterministic s].
+        window_deterministic_time: The second solve's limit per window [deterministic s]
+            (measured on scale_1000's 13 windows: 2 gives 3381.7 s, 5 gives 3275.5 s in 33 s of
+            CP-SAT).
+        window_fast_deterministic_time: The first solve's per window [deterministic s] (stop
+            39: scale_1000's 8 windows each prove optimal in 0.003-0.006, 0.4-0.5 wall s each).
         seed: CP-SAT's random seed.
         presolve: CP-SAT's presolve (measured: off, a 12-support window of scale_100 solves to
             optimality in 0.6 s; on, its presolve alone spends 2 deterministic seconds on the
@@ -73,8 +79,10 @@ class JointSettings:
     exact_supports: int = 40
     window: int = 12
     overlap: int = 4
-    deterministic_time: float = 5.0
-    window_deterministic_time: float = 1.0
+    deterministic_time: float = 30.0
+    fast_deterministic_time: float = 1.0
+    window_deterministic_time: float = 5.0
+    window_fast_deterministic_time: float = 0.5
     seed: int = 0
     presolve: bool = False
     probing_level: int = 0

@@ -109,6 +109,47 @@ def _times(duration: float, period: float, phase: float, pad: int) -> np.ndarray
     return np.concatenate([before, [0.0], grid, [duration], after])
 
 
+#: Sample times inside each TOPP-RA grid interval beside its two ends [-] (assumption: the joint
+#: acceleration there is a low-order polynomial of the path parameter, and jumps at the ends).
+GRID_INTERIOR_SAMPLES = 3
+#: How far inside its interval a grid end is sampled [share of the interval] (assumption: the grid
+#: times are recomputed from the grid's speeds, to ~1e-7 s of TOPP-RA's; 1e-4 of a ~0.05 s
+#: interval stays on the right side of the jump).
+GRID_END_INSIDE = 1e-4
+
+
+def _grid_times(piece: Any) -> np.ndarray:
+    """Times inside a piece at which its acceleration may peak between the controller grid's
+    phases: for a TOPP-RA piece (or one stretched), each grid interval's two ends (just inside),
+    GRID_INTERIOR_SAMPLES points between, and the path's knots (where the acceleration has a
+    corner); empty for other pieces."""
+    if isinstance(piece, ToppraPath) and piece.gridpoints is not None and piece.velocities is not None:
+        u, ud = np.asarray(piece.gridpoints, dtype=float), np.asarray(piece.velocities, dtype=float)
+        if len(u) < 2 or np.any(ud[:-1] + ud[1:] <= 0):
+            return np.zeros(0)
+        t = np.concatenate([[0.0], np.cumsum(2.0 * np.diff(u) / (ud[:-1] + ud[1:]))])
+        t *= float(piece.duration) / t[-1] if t[-1] > 0 else 1.0
+        f = np.concatenate([[GRID_END_INSIDE], np.arange(1, GRID_INTERIOR_SAMPLES + 1) / (GRID_INTERIOR_SAMPLES + 1),
+                            [1 - GRID_END_INSIDE]])
+        inside = (t[:-1, None] + np.diff(t)[:, None] * f[None, :]).ravel()
+        # The path's own knots (its waypoints): the joint acceleration has a corner there.
+        knots = np.zeros(0)
+        if piece.path is not None and piece.path.length > 0:
+            uk = np.asarray(piece.path.s, dtype=float) / float(piece.path.length)
+            uk = uk[(uk > u[0]) & (uk < u[-1])]
+            g = np.clip(np.searchsorted(u, uk, side="right") - 1, 0, len(u) - 2)
+            du, v0 = uk - u[g], ud[g]
+            a = (ud[g + 1] ** 2 - v0 ** 2) / (2.0 * (u[g + 1] - u[g]))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tau = np.where(np.abs(a) > 1e-12, (np.sqrt(np.maximum(v0 ** 2 + 2.0 * a * du, 0.0)) - v0) / a,
+                               du / np.maximum(v0, 1e-300))
+            knots = t[g] + np.clip(tau, 0.0, np.diff(t)[g])
+        return np.concatenate([inside, knots])
+    if isinstance(piece, Stretched) and float(piece.inner.duration) > 0:
+        return _grid_times(piece.inner) * (float(piece.duration) / float(piece.inner.duration))
+    return np.zeros(0)
+
+
 def check_piece(robot: Robot, piece: Any, period: float, step_periods: float,
                 settings: RetimeSettings = RetimeSettings()) -> PieceCheck:
     """Check ``piece`` (a sampler of duration T, at rest before 0 and after T) against the joints'
@@ -121,11 +162,19 @@ def check_piece(robot: Robot, piece: Any, period: float, step_periods: float,
     # One call of the sampler for every phase (and the ends): a call costs more than its samples.
     every = np.concatenate([np.array([0.0, T])] + [t[(t >= 0.0) & (t <= T)] for t in phases])
     q_all, qd_all, qdd_all = piece.sample(every)
-    for rule, x, lim in (("velocity", qd_all, vmax), ("acceleration", qdd_all, amax)):
+    # The limits also between the controller grid's phases: the trajectory's samples fall at any
+    # phase of a piece (its start is where the time plan puts it). A TOPP-RA piece's acceleration
+    # jumps at its grid points and has a corner at its path's knots, so it is sampled at both
+    # (stop 39: a home move's J3 peaked at 1.005 x its limit at a knot between the four phases,
+    # and the plan was refused at its end).
+    extra = _grid_times(piece)
+    qd_x, qdd_x = (piece.sample(extra)[1:] if len(extra) else (qd_all[:0], qdd_all[:0]))
+    for rule, x, lim in (("velocity", np.vstack([qd_all, qd_x]), vmax), ("acceleration", np.vstack([qdd_all, qdd_x]), amax)):
+        every_x = np.concatenate([every, extra])
         r = np.abs(x) / lim
         i, j = np.unravel_index(int(np.argmax(r)), r.shape)
         if r[i, j] > 1.0 + settings.slack and r[i, j] > worst.ratio:
-            worst = PieceCheck(rule, int(j), float(r[i, j]), float(every[i]))
+            worst = PieceCheck(rule, int(j), float(r[i, j]), float(every_x[i]))
     at = 2
     allowance = period * step_periods
     # The robot rests before 0 and after T: the law's speeds at its ends are steps, which a sample
@@ -257,8 +306,10 @@ def retime_segments(robot: Robot, segments: list[Any], period: float, step_perio
     out: list[Any] = []
     lines: list[str] = []
     for k, seg in enumerate(segments):
-        near = f"hole {seg.hole_id}" if seg.hole_id else "the first hole"
-        what = f"{seg.kind} {'of' if str(seg.kind) == 'stroke' else 'near'} {near} (segment {k})"
+        if seg.hole_id:
+            what = f"{seg.kind} {'of' if str(seg.kind) == 'stroke' else 'near'} hole {seg.hole_id} (segment {k})"
+        else:  # a home move: to the first hole, or back from the last
+            what = f"{seg.kind} {'from' if getattr(seg, 'hole', 0) < 0 else 'back'} home (segment {k})"
         r = retime(robot, seg.piece, period, step_periods, gridpoints_per_waypoint, toppra_fraction, what, settings)
         if r.rounds == 0:
             out.append(seg)

@@ -38,6 +38,11 @@ RAMP_PAD_S = 1e-3
 BOTTOM_DEPTH_SLACK_MM = 1e-4
 
 
+#: How far the plan's holes[].normal may be from unit length [-] (assumption: the planner writes
+#: them to 1e-9; far above that round-off, far below any tilt the axis tolerance allows).
+UNIT_NORMAL_TOL = 1e-6
+
+
 #: The feed tolerance of a plan whose process block gives none [-].
 DEFAULT_FEED_TOLERANCE = 0.01
 
@@ -92,8 +97,9 @@ def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model
         # draw and drill along: it must be the normal checked here.
         copy_n = np.asarray(h.normal, dtype=float)
         copy_len = float(np.linalg.norm(copy_n))
-        copy_ang = math.acos(float(np.clip(copy_n @ n / copy_len, -1.0, 1.0))) if copy_len > 0 else math.pi
-        if copy_ang > tol_a:
+        if abs(copy_len - 1.0) > UNIT_NORMAL_TOL:
+            out.append(Violation(None, f"hole {hid}", f"holes[].normal has length {copy_len:.6f}, not a unit vector"))
+        elif (copy_ang := math.acos(float(np.clip(copy_n @ n / copy_len, -1.0, 1.0)))) > tol_a:
             out.append(Violation(None, f"hole {hid}", f"holes[].normal is {math.degrees(copy_ang):.3f} deg off the "
                                  f"{normal_from} (tolerance {math.degrees(tol_a):.3f} deg)"))
         if abs(z_s - pos[2]) > tol_p:
