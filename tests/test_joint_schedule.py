@@ -85,7 +85,8 @@ def test_cp_sat_optimum_equals_brute_force(m3) -> None:  # noqa: ANN001
 def test_ties_are_distinct_legal_and_as_short(m3) -> None:  # noqa: ANN001
     """The model's ties (planned exactly beside its answer by the global schedule) are each a
     legal choice, distinct from the answer and from one another, with the answer's model
-    makespan and no more base stepping; and CP-SAT's probing settings do not change the optimum."""
+    makespan, none with less base stepping than the answer; and CP-SAT's probing settings do not
+    change the optimum."""
     pr, robot, base, _, placement = m3
     js = JointSettings(candidates=5, ties=4)
     data = joint_data(pr, robot, placement, FixtureSettings(), js)
@@ -106,11 +107,11 @@ def test_ties_are_distinct_legal_and_as_short(m3) -> None:  # noqa: ANN001
     def steps(c: list[int]) -> int:
         return sum(int(data.steps[m][c[m - n], c[m]]) for m in range(n, len(c)))
 
-    for c in choices:
+    for c in choices:  # each at the answer's model makespan (the optimum); some step more
         value = evaluate(data, c)
         assert value is not None
         assert value * TIME_UNIT_S <= res.model_makespan_s + tol.SCHEDULE_MODEL_S
-        assert steps(c) <= steps(answer)
+    assert steps(answer) == min(steps(c) for c in [answer, *choices])
     probed = solve_joint(pr, robot, placement, FixtureSettings(),
                          js=JointSettings(candidates=5, probing_level=2, inprocessing=True))
     assert probed.status == Status.OPTIMAL

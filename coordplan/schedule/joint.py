@@ -79,9 +79,9 @@ class JointResult:
         bound_s: A valid lower bound (one model only), else None [s].
         find_ties: One model only (else None): other choices to plan exactly beside the answer,
             at most ``JointSettings.ties``, distinct. Proved optimal: ties at the same model
-            makespan (the base-stepping solve's earlier solutions, which step more, the newest
-            first, and the first solve's; then more by no-good constraints, stepping no more than
-            the answer). Not proved: the quick solve's answer, where the solve with probing on
+            makespan (the answer of the solve with CP-SAT's own probing from the same start, the
+            base-stepping solve's earlier solutions, which step more, the newest first, and the
+            first solve's; then more by no-good constraints, stepping no more than the answer). Not proved: the quick solve's answer, where the solve with probing on
             gave another. Called only when they may plan shorter.
         method: How it was solved (for the plan's diagnostics).
         windows: Number of models solved.
@@ -307,6 +307,25 @@ def _solve_end(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[
     return st, None, None, float(solver.best_objective_bound)
 
 
+def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings) -> list[int] | None:
+    """The one model's answer with CP-SAT's own probing and in-processing (the schedule as it was
+    before stop 39's quick solve): the makespan from ``hint`` in ``js.deterministic_time``, then
+    the least base stepping at it in half that; None when it finds no schedule."""
+    from ortools.sat.python import cp_model
+
+    M = len(data.cands)
+    st, choice, T1, _b = _solve_end(data, 0, M, [], hint, js, js.deterministic_time, probing=True)
+    if choice is None or T1 is None:
+        return None
+    md, P, _T, loco, _E = _build(data, 0, M, [], choice, objective_bound=T1)
+    if loco:
+        md.minimize(sum(loco))
+        solver, st2 = _solve(md, dataclasses.replace(js, probing_level=2, inprocessing=True), js.deterministic_time / 2)
+        if st2 in (cp_model.OPTIMAL, cp_model.FEASIBLE):
+            choice = [int(solver.value(p)) for p in P]
+    return choice
+
+
 def _more_ties(data: JointData, choice: list[int], known: list[list[int]], T1: int, js: JointSettings) -> list[list[int]]:
     """Up to ``js.ties - len(known)`` more choices of model makespan T1 or less and no more base
     stepping than ``choice``'s, each unlike ``choice``, ``known`` and one another (one model, a
@@ -516,8 +535,20 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         answer, T_best, proved = list(choice), T1, optimal
 
         def find_ties() -> list[list[tuple[np.ndarray, int, float]]]:
-            more = _more_ties(data, answer, tied, T_best, js) if proved and js.ties > len(tied) else []
-            return [goals_of(c) for c in (tied + more)[:js.ties]]
+            out = list(tied)
+            if proved:
+                # First the answer the solve with CP-SAT's own probing gives from the same start
+                # (the schedule before stop 39: never a longer plan than it), then more ties.
+                legacy = _probed_answer(data, h0, js)
+                if legacy is not None:
+                    out = [legacy] + out
+                out += _more_ties(data, answer, out, T_best, js) if js.ties > len(out) else []
+            seen, distinct = {tuple(answer)}, []
+            for c in out:
+                if tuple(c) not in seen:
+                    seen.add(tuple(c))
+                    distinct.append(c)
+            return [goals_of(c) for c in distinct[:js.ties]]
 
     return JointResult(status, goals_of(choice), math.nan if value is None else value * TIME_UNIT_S, bound_s, method,
                        windows, solve_t, build, counts, find_ties)

@@ -66,10 +66,12 @@ class JointSettings:
             probing and in-processing before the first improvement; at 0 with ``inprocessing``
             off, in 0.22-0.30 s, the same optimum).
         inprocessing: CP-SAT's ``use_sat_inprocessing`` (the same measurement).
-        ties: Most of the one model's other optimal choices planned exactly beside its answer
-            [-] (the model is a relaxation: it does not see, e.g., a PKM turned the long way round
-            its range, so choices it ties differ when planned; assumption: 3, measured on
-            paper_sparse and mrroc_m3, each exact plan ~0.1-0.2 s).
+        ties: Most of the one model's other choices planned exactly beside its answer [-] (the
+            model is a relaxation: it does not see, e.g., a PKM turned the long way round its
+            range, so choices it ties differ when planned). The first is the answer of the solve
+            with CP-SAT's own probing (the schedule before stop 39, so never a longer plan than
+            it gave); assumption: 3, measured on paper_sparse (51.686 s answer, 51.488 s that
+            one) and mrroc_m3 (69.620 s, ties 69.576-69.612 s), each exact plan ~0.3 s.
         tie_gap_s: The ties are planned only when the answer's exact makespan lies more than this
             above the model's bound [s] (assumption: the model's times are floored to 1 ms per
             duration; random_25_s1-s3 plan within 0.013 s of it, where no tie can be shorter).
