@@ -297,6 +297,19 @@ def refusal(result: PhysicsResult) -> InfeasibleError | None:
                            {"physics": [str(v) for v in bad[:50]]})
 
 
+#: The reasons of the violations that heads held closer to the hole can mend (the sheet's give;
+#: not the arm's, nor a cup's hold): the starts of the texts :func:`_hole_figures` writes.
+SHEET_GIVE_REASONS = ("the sheet deflects", "normality error")
+
+
+def sheet_give_only(exc: InfeasibleError) -> bool:
+    """Whether ``exc`` is :func:`refusal`'s, every violation of it one of the sheet's give
+    (pipeline/assemble.make_plan then plans again with the heads held closer)."""
+    found = [v.split(": ", 2)[-1] for v in exc.details.get("physics", [])]
+    return (exc.constraint == "process physics" and bool(found)
+            and all(any(r in v for r in SHEET_GIVE_REASONS) for v in found))
+
+
 def with_physics(problem: Problem, plan: M.PlanFile, result: PhysicsResult | None = None) -> M.PlanFile:
     """The plan with its ``physics`` block (unchanged when the workcell turns physics off);
     ``result``: :func:`evaluate_plan` of this plan's supports, holes and samples, when it ran
@@ -316,5 +329,5 @@ def with_physics(problem: Problem, plan: M.PlanFile, result: PhysicsResult | Non
     return plan.model_copy(update={"physics": physics_block(result)})
 
 
-__all__ = ["HoleFigures", "PhysicsResult", "engaged_patches", "evaluate_plan", "physics_block", "refusal", "with_physics",
+__all__ = ["SHEET_GIVE_REASONS", "HoleFigures", "PhysicsResult", "engaged_patches", "evaluate_plan", "physics_block", "refusal", "sheet_give_only", "with_physics",
            "sheet_plate"]

@@ -271,18 +271,6 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
     return path, timing, fixture, sched, None
 
 
-#: The process physics' refusals that heads held closer to the hole can mend (the sheet's give;
-#: not the arm's, nor a cup's hold), by the start of their reasons (physics/evaluate.py).
-SHEET_GIVE_REASONS = ("the sheet deflects", "normality error")
-
-
-def _sheet_give(exc: InfeasibleError) -> bool:
-    """Whether ``exc`` is a physics refusal whose every violation is of the sheet's give."""
-    found = [v.split(": ", 2)[-1] for v in exc.details.get("physics", [])]
-    return (exc.constraint == "process physics" and bool(found)
-            and all(any(r in v for r in SHEET_GIVE_REASONS) for v in found))
-
-
 def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
               progress: Callable[[str], None] | None = None) -> PlanBundle:
     """Plan ``problem`` end to end and validate the result.
@@ -303,7 +291,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
         try:
             bundle = _make_plan_once(current, settings, say)
         except InfeasibleError as exc:
-            if first is None and not _sheet_give(exc):
+            if first is None and not physics.sheet_give_only(exc):
                 raise
             first = first or exc
             proc = current.workcell.process
@@ -312,7 +300,7 @@ def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
             # equality); a tenth of safe_d is the least step kept.
             nd = max(d * settings.physics_repair_factor, proc.safe_d * 1.1)
             tries.append({"max_support_d_mm": _r(d), "refused": exc.one_line()})
-            if not _sheet_give(exc) or len(tries) > settings.physics_repairs or nd >= d - 1e-9:
+            if not physics.sheet_give_only(exc) or len(tries) > settings.physics_repairs or nd >= d - 1e-9:
                 # Closer heads do not help, cannot be placed, or the repairs are spent: the first
                 # refusal stands, with what was tried.
                 closer = "; ".join(f"{t['max_support_d_mm']:g} mm: {t['refused']}" for t in tries[1:])

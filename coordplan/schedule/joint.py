@@ -101,21 +101,26 @@ class JointResult:
 
 
 class _Choices:
-    """CP-SAT's solutions' choices, distinct, in the order found (a solution callback)."""
+    """CP-SAT's solutions' choices, distinct, in the order found (a solution callback over the
+    support variables it is bound to)."""
 
-    def __init__(self, P: list[Any]) -> None:
+    def __init__(self) -> None:
         from ortools.sat.python import cp_model
 
         outer = self
 
         class _CB(cp_model.CpSolverSolutionCallback):
             def on_solution_callback(self) -> None:
-                c = [int(self.value(p)) for p in P]
+                c = [int(self.value(p)) for p in outer.bound_to]
                 if c not in outer.found:
                     outer.found.append(c)
 
         self.found: list[list[int]] = []
+        self.bound_to: list[Any] = []
         self.callback = _CB()
+
+    def bind(self, P: list[Any]) -> None:
+        self.bound_to = P
 
 
 def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int] | None,
@@ -298,7 +303,7 @@ def _solve_end(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[
     """
     from ortools.sat.python import cp_model
 
-    params = dataclasses.replace(js, probing_level=2, inprocessing=True) if probing else js
+    params = _probed(js) if probing else js
     md, P, T, _loco, _E = _build(data, lo, hi, prefix, hint)
     md.minimize(T)
     solver, st = _solve(md, params, limit)
@@ -307,23 +312,45 @@ def _solve_end(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[
     return st, None, None, float(solver.best_objective_bound)
 
 
+def _probed(js: JointSettings) -> JointSettings:
+    """``js`` with CP-SAT's own probing and in-processing (its defaults: the solve before stop 39)."""
+    return dataclasses.replace(js, probing_level=2, inprocessing=True)
+
+
+def _distinct(choices: list[list[int]], exclude: list[int]) -> list[list[int]]:
+    """``choices`` without repeats and without ``exclude``, in order."""
+    seen, out = {tuple(exclude)}, []
+    for c in choices:
+        if tuple(c) not in seen:
+            seen.add(tuple(c))
+            out.append(c)
+    return out
+
+
+def _least_stepping(data: JointData, choice: list[int], T1: int, js: JointSettings, limit: float,
+                    found: _Choices | None = None) -> list[int] | None:
+    """The least base stepping at model makespan T1 or less, from ``choice`` (None when there are
+    no base steps to choose or CP-SAT found no solution; ``found`` collects its solutions)."""
+    from ortools.sat.python import cp_model
+
+    md, P, _T, loco, _E = _build(data, 0, len(data.cands), [], choice, objective_bound=T1)
+    if not loco:
+        return None
+    md.minimize(sum(loco))
+    if found is not None:
+        found.bind(P)
+    solver, st = _solve(md, js, limit, None if found is None else found.callback)
+    return [int(solver.value(p)) for p in P] if st in (cp_model.OPTIMAL, cp_model.FEASIBLE) else None
+
+
 def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings) -> list[int] | None:
     """The one model's answer with CP-SAT's own probing and in-processing (the schedule as it was
     before stop 39's quick solve): the makespan from ``hint`` in ``js.deterministic_time``, then
     the least base stepping at it in half that; None when it finds no schedule."""
-    from ortools.sat.python import cp_model
-
-    M = len(data.cands)
-    st, choice, T1, _b = _solve_end(data, 0, M, [], hint, js, js.deterministic_time, probing=True)
+    _st, choice, T1, _b = _solve_end(data, 0, len(data.cands), [], hint, js, js.deterministic_time, probing=True)
     if choice is None or T1 is None:
         return None
-    md, P, _T, loco, _E = _build(data, 0, M, [], choice, objective_bound=T1)
-    if loco:
-        md.minimize(sum(loco))
-        solver, st2 = _solve(md, dataclasses.replace(js, probing_level=2, inprocessing=True), js.deterministic_time / 2)
-        if st2 in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-            choice = [int(solver.value(p)) for p in P]
-    return choice
+    return _least_stepping(data, choice, T1, _probed(js), js.deterministic_time / 2) or choice
 
 
 def _more_ties(data: JointData, choice: list[int], known: list[list[int]], T1: int, js: JointSettings) -> list[list[int]]:
@@ -457,26 +484,14 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         # keeps the makespan T1, so each is a tie of the model's (with the first solve's choice):
         # the model is a relaxation, and the ties can differ when planned exactly (global_schedule
         # plans them).
-        md2, P2, T2, loco2, _E2 = _build(data, 0, M, [], choice, objective_bound=T1)
-        tied = [choice] if optimal else []
-        if loco2:
-            md2.minimize(sum(loco2))
-            found = _Choices(P2)
-            solver2, st2b = _solve(md2, js if optimal else dataclasses.replace(js, probing_level=2, inprocessing=True),
-                                   js.fast_deterministic_time if optimal else js.deterministic_time / 2, found.callback)
-            windows += 1
-            if st2b in (cp_model.OPTIMAL, cp_model.FEASIBLE):
-                choice = [int(solver2.value(p)) for p in P2]
-                if optimal:
-                    tied = found.found[::-1] + tied
-        if not optimal and quick is not None:
-            tied = [quick]
-        seen, distinct = {tuple(choice)}, []
-        for c in tied:
-            if tuple(c) not in seen:
-                seen.add(tuple(c))
-                distinct.append(c)
-        tied = distinct
+        found = _Choices()
+        fewer = _least_stepping(data, choice, T1, js if optimal else _probed(js),
+                                js.fast_deterministic_time if optimal else js.deterministic_time / 2, found)
+        windows += 1 if found.bound_to else 0
+        before_stepping = choice
+        choice = fewer or choice
+        tied = (found.found[::-1] + [before_stepping]) if optimal else ([quick] if quick is not None else [])
+        tied = _distinct(tied, choice)
         solve_t += time.perf_counter() - tb
         method = (f"CP-SAT, one model over {M} supports (agents in turn; 1 worker, seed {js.seed}, "
                   f"deterministic limit {js.fast_deterministic_time:g} with probing off, then "
@@ -543,12 +558,7 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
                 if legacy is not None:
                     out = [legacy] + out
                 out += _more_ties(data, answer, out, T_best, js) if js.ties > len(out) else []
-            seen, distinct = {tuple(answer)}, []
-            for c in out:
-                if tuple(c) not in seen:
-                    seen.add(tuple(c))
-                    distinct.append(c)
-            return [goals_of(c) for c in distinct[:js.ties]]
+            return [goals_of(c) for c in _distinct(out, answer)[:js.ties]]
 
     return JointResult(status, goals_of(choice), math.nan if value is None else value * TIME_UNIT_S, bound_s, method,
                        windows, solve_t, build, counts, find_ties)

@@ -328,66 +328,15 @@ class _State:
     chains: list[int] = field(default_factory=list)
 
 
-def forward_state(data: JointData, choice: list[int], upto: int) -> _State:
-    n = data.agents
-    rp, ae = data.free
-    gate: dict[tuple[int, int], list[int]] = {}
-    for s in range(upto):
-        for w in data.under_after[s][choice[s]]:
-            gate.setdefault(w, []).append(s)
-    out = _State([0] * upto, {}, 0, 0)
-    R, end = out.R, out.end
-    robot_end = 0
-    chain = 0  # end of the base steps so far (support order)
-    for m in range(upto):
-        k = choice[m]
-        e = data.first
-        ss = 0
-        if m >= n:
-            p = choice[m - n]
-            e = R[m - n] + int(data.move[m][p, k])
-            st = int(data.steps[m][p, k])
-            ss = R[m - n] + rp
-            if st > 0:
-                ss = max(ss, chain)
-                chain = ss + st
-                e = max(e, ss + st + ae)
-        for s in range(max(0, m - n + 1), m):
-            if data.meet[(s, m)][choice[s], k]:
-                e = max(e, R[s] + rp + ae)
-        for w in data.under_before[m][k]:
-            e = max(e, end[w] + ae)
-        t = robot_end
-        starts = []
-        for i, (lead, dur) in enumerate(data.strokes[m]):
-            start = t + lead
-            if i == 0:
-                start = max(start, e)
-            for s in gate.get((m, i), ()):
-                start = max(start, R[s] + rp)
-            starts.append(start)
-            t = end[(m, i)] = start + dur
-        R[m] = robot_end = t
-        out.E.append(e)
-        out.S.append(starts)
-        out.ss.append(ss)
-        out.chains.append(chain)
-    out.robot_end, out.chain = robot_end, chain
-    return out
-
-
-def extend_state(data: JointData, st: _State, choice: list[int], m: int) -> _State:
-    """The forward pass one support further: the state after support ``m`` (candidate
-    ``choice[m]``) from ``st``, the state after the first ``m`` supports of ``choice``
-    (:func:`forward_state`'s arithmetic for that support, so ``forward_state(data, choice, m + 1)``
-    to the integer; ``st`` is not changed). The beam search of :func:`start_choice` extends its
-    prefixes by it instead of passing over each one again (issue 27)."""
+def _advance(data: JointData, choice: list[int], m: int, R: list[int], end: dict[tuple[int, int], int],
+             chain: int, robot_end: int, gate: dict[int, list[int]]) -> tuple[int, list[int], int, int]:
+    """Support ``m``'s earliest times given those of the supports before it (``R`` and ``end``,
+    which it extends in place with support m's release and stroke ends; ``gate``: stroke index
+    -> the earlier supports whose heads lie under it). Returns its engage, stroke starts, step
+    start and the base steps' chain after it."""
     n = data.agents
     rp, ae = data.free
     k = choice[m]
-    R = [*st.R, 0]
-    end = dict(st.end)
-    chain = st.chain
     e = data.first
     ss = 0
     if m >= n:
@@ -404,12 +353,7 @@ def extend_state(data: JointData, st: _State, choice: list[int], m: int) -> _Sta
             e = max(e, R[s] + rp + ae)
     for w in data.under_before[m][k]:
         e = max(e, end[w] + ae)
-    gate: dict[int, list[int]] = {}
-    for s in range(m):
-        for w in data.under_after[s][choice[s]]:
-            if w[0] == m:
-                gate.setdefault(w[1], []).append(s)
-    t = st.robot_end
+    t = robot_end
     starts = []
     for i, (lead, dur) in enumerate(data.strokes[m]):
         start = t + lead
@@ -420,7 +364,40 @@ def extend_state(data: JointData, st: _State, choice: list[int], m: int) -> _Sta
         starts.append(start)
         t = end[(m, i)] = start + dur
     R[m] = t
-    return _State(R, end, t, chain, [*st.E, e], [*st.S, starts], [*st.ss, ss], [*st.chains, chain])
+    return e, starts, ss, chain
+
+
+def forward_state(data: JointData, choice: list[int], upto: int) -> _State:
+    gate: dict[int, dict[int, list[int]]] = {}
+    for s in range(upto):
+        for w in data.under_after[s][choice[s]]:
+            gate.setdefault(w[0], {}).setdefault(w[1], []).append(s)
+    out = _State([0] * upto, {}, 0, 0)
+    for m in range(upto):
+        e, starts, ss, out.chain = _advance(data, choice, m, out.R, out.end, out.chain, out.robot_end,
+                                            gate.get(m, {}))
+        out.robot_end = out.R[m]
+        out.E.append(e)
+        out.S.append(starts)
+        out.ss.append(ss)
+        out.chains.append(out.chain)
+    return out
+
+
+def extend_state(data: JointData, st: _State, choice: list[int], m: int) -> _State:
+    """The forward pass one support further: the state after support ``m`` (candidate
+    ``choice[m]``) from ``st``, the state after the first ``m`` supports of ``choice``
+    (:func:`forward_state`'s own step, :func:`_advance`, so ``forward_state(data, choice, m + 1)``
+    to the integer; ``st`` is not changed). The beam search of :func:`start_choice` extends its
+    prefixes by it instead of passing over each one again (issue 27)."""
+    gate: dict[int, list[int]] = {}
+    for s in range(m):
+        for w in data.under_after[s][choice[s]]:
+            if w[0] == m:
+                gate.setdefault(w[1], []).append(s)
+    R, end = [*st.R, 0], dict(st.end)
+    e, starts, ss, chain = _advance(data, choice, m, R, end, st.chain, st.robot_end, gate)
+    return _State(R, end, R[m], chain, [*st.E, e], [*st.S, starts], [*st.ss, ss], [*st.chains, chain])
 
 
 def relaxed_bound(data: JointData) -> int | None:
