@@ -184,7 +184,7 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
         spline = seg.piece.parts[0].path if seg.kind == SegmentKind.STROKE else getattr(seg.piece, "path", None)  # type: ignore[attr-defined]
         if spline is None:  # TOPP-RA: the spline through the waypoints is the path it times
             continue
-        qs = spline.spline(spline.s)
+        qs = spline.spline(spline.at_waypoints())
         p = tcp_positions(robot, qs)
         worst = max(worst, float(np.linalg.norm(p - wps.positions[list(spline.waypoints)], axis=1).max()))
     res.max_waypoint_error = worst

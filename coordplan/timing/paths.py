@@ -27,12 +27,19 @@ class JointPath:
         q: (n, 6) configurations [rad].
         spline: TOPP-RA cubic spline interpolator q(s).
         waypoints: The waypoint indices, in order.
+        waypoint_s: Arc length at each of those waypoints, where the path has points between them
+            (a stroke made straight, :mod:`coordplan.timing.straight`); None: ``s`` itself.
     """
 
     s: np.ndarray
     q: np.ndarray
     spline: ta.SplineInterpolator
     waypoints: tuple[int, ...]
+    waypoint_s: np.ndarray | None = None
+
+    def at_waypoints(self) -> np.ndarray:
+        """Arc length at each NLP waypoint of the path [mm]."""
+        return self.s if self.waypoint_s is None else self.waypoint_s
 
     @property
     def length(self) -> float:

@@ -27,6 +27,7 @@ from coordplan.timing.pieces import (
     toppra_move,
 )
 from coordplan.timing.settings import Mode, TimingSettings
+from coordplan.timing.straight import reversed_path, speed_error, straight_stroke
 from coordplan.timing.stroke import FeedLimit, StrokeRamps, check_feed, stroke_ramps
 
 if TYPE_CHECKING:
@@ -185,9 +186,16 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
         if seg.kind == SegmentKind.STROKE:
             t0 = time.perf_counter()
             down = joint_path(wps, Q, seg)
+            up = joint_path(wps, Q, seg, reverse=True)
+            made = straight_stroke(robot, down, wps.positions[list(down.waypoints)], settings.feed_tolerance)
+            if made is not down:  # configurations added on the line (timing/straight.py)
+                timing.notes.append(f"stroke of hole {ids[seg.hole]}: {len(made.s) - len(down.s)} configurations "
+                                    f"added on its line, the spline's TCP speed off by "
+                                    f"{100 * float(speed_error(robot, down).max()):.2f} % before, "
+                                    f"{100 * float(speed_error(robot, made).max()):.2f} % after")
+                down, up = made, reversed_path(made)
             lim = check_feed(robot, down, v, ids[seg.hole], settings.toppra_gridpoints_per_waypoint)
             timing.feed_time += time.perf_counter() - t0
-            up = joint_path(wps, Q, seg, reverse=True)
             allowed = np.array(robot.acceleration) * settings.period * settings.velocity_step_periods
             ramps = stroke_ramps(robot, down, v, allowed)
             parts: list[Any] = [RampedFeed(down, v, ramps.a, ramps.start, ramps.bottom) if ramps.any
