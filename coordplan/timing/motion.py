@@ -36,6 +36,7 @@ from coordplan.errors import CoordplanError
 from coordplan.timing.paths import JointPath, spline_end_condition
 from coordplan.timing.pieces import (
     Chain,
+    ConstAccelPath,
     ConstantFeed,
     Hold,
     RampedFeed,
@@ -125,36 +126,6 @@ def describe(piece: object) -> dict[str, Any]:
     if isinstance(piece, Stretched):
         return {"law": "stretched", "inner": describe(piece.inner), "duration_s": _r(piece.duration)}
     raise MotionError(f"a piece of kind {type(piece).__name__} has no motion law")
-
-
-class ConstAccelPath:
-    """TOPP-RA's ``ParametrizeConstAccel`` evaluated with numpy: q(u(t)) with u'' constant between
-    grid points (same formulas; TOPP-RA's evaluates one time at a time in Python).
-
-    Attributes:
-        path: q(u), u in [0, 1].
-        u: Grid points [-].
-        ud: Path speed at each [1/s].
-        times: When each grid point is reached [s].
-    """
-
-    def __init__(self, path: ta.SplineInterpolator, u: np.ndarray, ud: np.ndarray):
-        self.path, self.u, self.ud = path, u, ud
-        self.times = grid_times(u, ud)
-        self._udd = 0.5 * np.diff(ud**2) / np.diff(u)
-
-    def __call__(self, t: np.ndarray, order: int = 0) -> np.ndarray:
-        udd = self._udd
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(udd) - 1)
-        dt = t - self.times[k]
-        u = self.u[k] + dt * self.ud[k] + 0.5 * dt**2 * udd[k]
-        if order == 0:
-            return np.asarray(self.path(u))
-        ud = self.ud[k] + dt * udd[k]
-        if order == 1:
-            return np.asarray(self.path(u, 1)) * ud[:, None]
-        return np.asarray(self.path(u, 2)) * (ud**2)[:, None] + np.asarray(self.path(u, 1)) * udd[k][:, None]
 
 
 def _joint_path(d: Mapping[str, Any]) -> JointPath:

@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 import ruckig
+import toppra as ta
 import toppra.algorithm as talgo
 import toppra.constraint as tcon
 
@@ -171,6 +172,39 @@ def grid_times(u: np.ndarray, ud: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(2 * np.diff(u) / (ud[:-1] + ud[1:]))])
 
 
+class ConstAccelPath:
+    """TOPP-RA's ``ParametrizeConstAccel`` evaluated with numpy: q(u(t)) with u'' constant between
+    grid points (same formulas; TOPP-RA's evaluates one time at a time in Python).
+
+    Attributes:
+        path: q(u), u in [0, 1].
+        u: Grid points [-].
+        ud: Path speed at each [1/s].
+        times: When each grid point is reached [s].
+    """
+
+    def __init__(self, path: ta.SplineInterpolator, u: np.ndarray, ud: np.ndarray):
+        self.path, self.u, self.ud = path, u, ud
+        self.times = grid_times(u, ud)
+        self._udd = 0.5 * np.diff(ud**2) / np.diff(u)
+
+    def __call__(self, t: np.ndarray, order: int = 0) -> np.ndarray:
+        """q (order 0), qd (1) or qdd (2) at times ``t`` [s] (TOPP-RA's call)."""
+        return self.states(t)[order]
+
+    def states(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q, qd, qdd at times ``t`` [s] (one search for the three)."""
+        udd = self._udd
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        k = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(udd) - 1)
+        dt = t - self.times[k]
+        u = self.u[k] + dt * self.ud[k] + 0.5 * dt**2 * udd[k]
+        ud = self.ud[k] + dt * udd[k]
+        d1 = np.asarray(self.path(u, 1))
+        return (np.asarray(self.path(u)), d1 * ud[:, None],
+                np.asarray(self.path(u, 2)) * (ud**2)[:, None] + d1 * udd[k][:, None])
+
+
 @dataclass
 class ToppraPath:
     """Time-optimal, rest-to-rest motion along a joint path under velocity and acceleration limits.
@@ -190,11 +224,22 @@ class ToppraPath:
     path: JointPath | None = None
     gridpoints: np.ndarray | None = None
     velocities: np.ndarray | None = None
+    _evaluator: ConstAccelPath | None = field(default=None, repr=False, compare=False)
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.clip(np.atleast_1d(t), 0.0, self.duration)
-        tr = self.traj
-        return tr(t), tr(t, 1), tr(t, 2)  # type: ignore[operator]
+        return self.evaluator().states(t)
+
+    def evaluator(self) -> ConstAccelPath:
+        """``traj`` as a :class:`ConstAccelPath` (TOPP-RA's own evaluates one time at a time in
+        Python: 9 s of mrroc_m3's paper-mode timing went there), built once."""
+        if isinstance(self.traj, ConstAccelPath):
+            return self.traj
+        if self._evaluator is None:
+            if self.path is None or self.gridpoints is None or self.velocities is None:
+                raise SolverError("TOPP-RA", "a piece without its grid cannot be sampled")
+            self._evaluator = ConstAccelPath(self.path.unit_spline(), self.gridpoints, self.velocities)
+        return self._evaluator
 
 
 @dataclass
