@@ -8,6 +8,7 @@ residuals can use it directly, and cheap to evaluate in numpy and CasADi alike.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,6 +17,7 @@ import numpy as np
 from coordplan.errors import ProblemError
 
 
+@functools.lru_cache(maxsize=16)
 def monomials(degree: int) -> tuple[tuple[int, int], ...]:
     """Exponents (i, j) with i + j <= degree, in a fixed order (by total degree, then i)."""
     return tuple((i, d - i) for d in range(degree + 1) for i in range(d, -1, -1))
@@ -60,18 +62,24 @@ class PolySurface:
     def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
         """h(x, y) [mm] (numpy, broadcasting)."""
         u, v = self._uv(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
-        return sum(c * u**i * v**j for c, (i, j) in zip(self.coefficients, monomials(self.degree)))
+        # Each power once (the IK calls this per iteration on a few points: the calls' overhead is
+        # its cost); the same products in the same order as sum(c * u**i * v**j).
+        up = [u**i for i in range(self.degree + 1)]
+        vp = [v**j for j in range(self.degree + 1)]
+        return sum(c * up[i] * vp[j] for c, (i, j) in zip(self.coefficients, monomials(self.degree)))
 
     def gradient(self, x: np.ndarray | float, y: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """(dh/dx, dh/dy) [-] (numpy, broadcasting)."""
         u, v = self._uv(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         gx = np.zeros(np.broadcast(u, v).shape)
         gy = np.zeros_like(gx)
+        up = [u**i for i in range(self.degree + 1)]
+        vp = [v**j for j in range(self.degree + 1)]
         for c, (i, j) in zip(self.coefficients, monomials(self.degree)):
             if i:
-                gx = gx + c * i * u ** (i - 1) * v**j
+                gx = gx + c * i * up[i - 1] * vp[j]
             if j:
-                gy = gy + c * j * u**i * v ** (j - 1)
+                gy = gy + c * j * up[i] * vp[j - 1]
         return gx / self.scale, gy / self.scale
 
     def symbolic(self, x: Any, y: Any, coefficients: Any = None) -> Any:
