@@ -129,3 +129,26 @@ def test_the_mesh_covers_the_outline() -> None:
     areas = 0.5 * np.abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
     assert areas.min() > 0.05 * 25.0**2  # no sliver
     assert float(areas.sum()) == pytest.approx(shapely.Polygon(poly).area, rel=1e-9)
+
+
+def test_a_plate_keeps_a_few_factorisations_and_nothing_keeps_the_plate() -> None:
+    """Its solvers are the plate's own, the last SOLVERS_KEPT sets of heads (a class-wide cache
+    kept every plate and 256 factorisations alive: 1 GB of scale_1000's peak); a plate no one
+    holds is freed, caches and all."""
+    import gc
+    import weakref
+
+    from coordplan.physics.plate import SOLVERS_KEPT
+
+    plate = rect(40.0)
+    sets = [(Patch(k, (150.0 + 15.0 * k, 200.0), 100.0, 0.0),) for k in range(SOLVERS_KEPT + 3)]
+    first = plate.solver(sets[0])
+    assert plate.solver(sets[0]) is first  # kept
+    for s in sets[1:]:
+        plate.solver(s)
+    assert plate.solver(sets[-1]) is plate.solver(sets[-1])
+    assert plate.solver(sets[0]) is not first  # evicted, factorised again
+    ref = weakref.ref(plate)
+    del plate, first
+    gc.collect()
+    assert ref() is None

@@ -25,8 +25,8 @@ every hole drilled while that set is engaged.
 
 from __future__ import annotations
 
-import functools
 import math
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -51,6 +51,10 @@ BOUNDARY_GAP = 0.5
 SINGULAR_RESIDUAL = 1e-6
 #: Fewest mesh nodes a head's patch must hold (else it takes the nearest ones) [-].
 PATCH_MIN_NODES = 3
+#: Factorised sets of heads a plate keeps [-] (assumption: a plan's evaluation takes each set
+#: once, the report a few; each factorisation holds a few MB, and 256 of them, a class-wide cache
+#: before, were 1 GB of scale_1000's 2.2 GB peak).
+SOLVERS_KEPT = 8
 
 
 @dataclass(frozen=True)
@@ -339,9 +343,23 @@ class Plate:
         self.K_free = K[self.free][:, self.free].tocsr()
         self.gravity_free = f[self.free]
         self.is_vertex = np.isin(self.free, self.basis.nodal_dofs.ravel())  # a free DOF is a node's deflection
+        self._caches()
 
-    @functools.lru_cache(maxsize=4096)  # noqa: B019 - one plate per sheet, kept by its evaluation
+    def _caches(self) -> None:
+        # Per plate, not class-wide (functools.lru_cache on a method keeps every plate it saw
+        # alive, with its stiffness matrix and factorisations, in a batch's long-lived process).
+        self._patch_dofs: dict[Patch, np.ndarray] = {}
+        self._probes: dict[tuple[float, float], tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]] = {}
+        self._solvers: OrderedDict[tuple[Patch, ...], PlateSolver] = OrderedDict()
+
     def patch_dofs(self, patch: Patch) -> np.ndarray:
+        """:meth:`patch_dofs_of`, once per patch (do not edit the array it returns)."""
+        out = self._patch_dofs.get(patch)
+        if out is None:
+            out = self._patch_dofs[patch] = self.patch_dofs_of(patch)
+        return out
+
+    def patch_dofs_of(self, patch: Patch) -> np.ndarray:
         """The free DOFs a head's cup holds (indices among :attr:`free`): the deflection at every
         mesh node in the triangle or on its sides, the normal slope of every mesh edge between two
         of them (the sheet clamped flat on the cup); the nearest nodes when the mesh is too coarse
@@ -358,11 +376,13 @@ class Plate:
         idx = self._index[dofs]
         return np.asarray(idx[idx >= 0], dtype=int)
 
-    @functools.lru_cache(maxsize=65536)  # noqa: B019 - one plate per sheet, kept by its evaluation
     def probes(self, xy: tuple[float, float]) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
-        """Matrices giving w, dw/dx, dw/dy at one point [mm] from the free DOFs."""
-        return tuple(m[:, self.free].tocsr()
-                     for m in _probe(self.basis, np.array([[xy[0]], [xy[1]]], dtype=float)))
+        """Matrices giving w, dw/dx, dw/dy at one point [mm] from the free DOFs (once per point)."""
+        out = self._probes.get(xy)
+        if out is None:
+            V, Gx, Gy = (m[:, self.free].tocsr() for m in _probe(self.basis, np.array([[xy[0]], [xy[1]]], dtype=float)))
+            out = self._probes[xy] = (V, Gx, Gy)
+        return out
 
     def probes_many(self, xys: Sequence[tuple[float, float]]) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
         """Matrices giving w, dw/dx, dw/dy at each point (one row each) from the free DOFs."""
@@ -375,10 +395,17 @@ class Plate:
         u[self.free] = u_free
         return -u[self.basis.nodal_dofs[0]]
 
-    @functools.lru_cache(maxsize=256)  # noqa: B019 - a plate's solvers live as long as the plate
     def solver(self, patches: tuple[Patch, ...]) -> PlateSolver:
-        """The plate held by the edge and ``patches``, factorised (cached per set of heads)."""
-        return PlateSolver(self, patches)
+        """The plate held by the edge and ``patches``, factorised (the last SOLVERS_KEPT sets of
+        heads kept, per plate)."""
+        kept = self._solvers
+        if patches in kept:
+            kept.move_to_end(patches)
+            return kept[patches]
+        out = kept[patches] = PlateSolver(self, patches)
+        while len(kept) > SOLVERS_KEPT:
+            kept.popitem(last=False)
+        return out
 
     @property
     def unknowns(self) -> int:
