@@ -10,7 +10,7 @@ tar -x -C SRC``), in the same run, alternating before and after.
 
 Cases: ``random_25`` (seeded random 25-hole jobs, seeds 1-3, fast, optimize; written by
 coordplan.bench.cases.random_holes), ``paper_close_even`` (paper mode, and ``coordplan check``
-of the same job), ``scale_1000`` (fast), ``refusals`` (one-hole jobs the cell cannot drill, one per
+of the same job), ``mrroc_m3_paper`` (the real 19-hole plan, paper mode), ``scale_1000`` (fast), ``refusals`` (one-hole jobs the cell cannot drill, one per
 refusal kind: ``plan`` and ``check``, both refused; the check's line is kept).
 """
 
@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import statistics
 import subprocess
 import sys
@@ -62,15 +61,20 @@ def scale_job(n: int, folder: Path) -> Path:
 
 
 def run(src: Path, args: list[str]) -> dict[str, Any]:
-    """``python -m coordplan ARGS`` with SRC's code: wall and CPU time [s], exit code."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    """``python -m coordplan ARGS`` with SRC's code: wall and CPU time [s], peak resident memory
+    [GB] (the child's own, ``os.wait4``), exit code."""
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "coordplan", *args], cwd=src, capture_output=True, text=True,
-                       env={**os.environ, "PYTHONPATH": str(src)})
-    wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return {"rc": r.returncode, "wall_s": wall, "cpu_s": cpu, "err": r.stderr.strip().splitlines()[-1:] or [""]}
+    with tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "coordplan", *args], cwd=src, stdout=subprocess.DEVNULL,
+                                stderr=err, text=True, env={**os.environ, "PYTHONPATH": str(src)})
+        _pid, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        text = err.read()
+    cpu = usage.ru_utime + usage.ru_stime
+    return {"rc": proc.returncode, "wall_s": wall, "cpu_s": cpu, "peak_gb": usage.ru_maxrss / 1e6,
+            "err": text.strip().splitlines()[-1:] or [""]}
 
 
 #: One-hole jobs the cell cannot drill, one per refusal kind (as tests/test_reliability.py's), on a
@@ -110,7 +114,7 @@ def median(rows: list[dict[str, Any]], key: str) -> float | None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", nargs="+", default=["random_25", "paper_close_even"],
-                    choices=["random_25", "paper_close_even", "scale_1000", "refusals"])
+                    choices=["random_25", "paper_close_even", "mrroc_m3_paper", "scale_1000", "refusals"])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seeds", type=int, nargs="+", default=list(RANDOM_SEEDS), help="seeds of the random jobs")
     ap.add_argument("--time-limit", default=None, help="passed to coordplan plan of the code after (default: its own)")
@@ -126,6 +130,8 @@ def main() -> int:
             jobs += [(f"random_25_s{s}", random_job(s, folder), "fast") for s in a.seeds]
         if "paper_close_even" in a.cases:
             jobs.append(("paper_close_even", PROBLEMS / "paper_close_even.toml", "paper"))
+        if "mrroc_m3_paper" in a.cases:
+            jobs.append(("mrroc_m3_paper", PROBLEMS / "mrroc_m3.toml", "paper"))
         if "scale_1000" in a.cases:
             jobs.append(("scale_1000", scale_job(1000, folder), "fast"))
         if "refusals" in a.cases:
@@ -136,7 +142,7 @@ def main() -> int:
                 rows = [plan_case(src, job, mode, folder / f"{name}_{label}_{k}", extra) for k in range(a.repeats)]
                 res = {"case": name, "code": label, "mode": mode, "runs": rows,
                        "wall_s": median(rows, "wall_s"), "cpu_s": median(rows, "cpu_s"),
-                       "makespan_s": median(rows, "makespan_s"), "failed": [r["err"] for r in rows if r["rc"]]}
+                       "makespan_s": median(rows, "makespan_s"), "peak_gb": median(rows, "peak_gb"), "failed": [r["err"] for r in rows if r["rc"]]}
                 if name == "paper_close_even" or name.startswith("refuse_"):
                     checks = [run(src, ["check", str(job)]) for _ in range(a.repeats)]
                     res["check_wall_s"] = median(checks, "wall_s")
@@ -144,13 +150,13 @@ def main() -> int:
                     res["check_lines"] = sorted({c["err"][0].split(": ", 2)[-1] for c in checks if c["rc"]})
                 results.append(res)
                 print(json.dumps({k: v for k, v in res.items() if k != "runs"}), flush=True)
-    print("\n| case | code | mode | wall s | CPU s | makespan s | check wall s | failed |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n| case | code | mode | wall s | CPU s | peak GB | makespan s | check wall s | failed |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for r in results:
         def f(x: float | None) -> str:
             return "" if x is None else f"{x:.2f}"
         print(f"| {r['case']} | {r['code']} | {r['mode']} | {f(r['wall_s'])} | {f(r['cpu_s'])} | "
-              f"{f(r['makespan_s'])} | {f(r.get('check_wall_s'))} | {len(r['failed'])} |")
+              f"{f(r['peak_gb'])} | {f(r['makespan_s'])} | {f(r.get('check_wall_s'))} | {len(r['failed'])} |")
     if a.out is not None:
         a.out.write_text(json.dumps(results, indent=1))
     return 0
