@@ -91,6 +91,16 @@ def test_const_accel_path_is_toppras_parametrisation(workcell) -> None:
         assert np.abs(mine(t, order) - traj(t, order)).max() <= SAME_FORMULAS * 10 ** order, order
 
 
+def test_a_toppra_piece_samples_as_toppra_would(workcell) -> None:
+    """ToppraPath.sample evaluates TOPP-RA's parametrisation with numpy (stop 40: toppra's own
+    loops over the times in Python); against toppra's own trajectory object, every order."""
+    piece = toppra_move(workcell.robot, _path(4), 20, 0.98)
+    t = np.linspace(-0.1, piece.duration + 0.1, 911)  # the ends clipped, as the piece rests there
+    tc = np.clip(t, 0.0, piece.duration)
+    for order, x in enumerate(piece.sample(t)):
+        assert np.abs(x - piece.traj(tc, order)).max() <= SAME_FORMULAS * 10 ** order, order
+
+
 def test_rebuilt_derivatives_match_finite_differences(workcell) -> None:
     """qd and qdd of every rebuilt piece against central differences of q and qd, away from the
     instants where the law's acceleration jumps (TOPP-RA's grid points, ramp ends, part joins)."""

@@ -243,22 +243,16 @@ def test_random_jobs_over_the_whole_sheet_plan_where_check_accepts_them(seed: in
 # -- determinism -----------------------------------------------------------------------------
 
 def test_same_input_same_bytes(tmp_path: Path) -> None:
-    """`coordplan plan` in a fresh process and make_plan in this one (another process, its hash
-    seed and its caches warm from the other tests) write the same bytes. (Two fresh processes of
-    an ``optimize`` job: tests/test_order.py.)"""
-    outs = []
+    """`coordplan plan` in a fresh process and the run's shared plan of the same job (made by
+    make_plan in another process of this run, its hash seed and its caches warm from the other
+    tests: tests/plans.py) write the same bytes. (Two fresh processes of an ``optimize`` job:
+    tests/test_order.py.)"""
     d = tmp_path / "o0"
-    r = run_cli("plan", str(PROBLEMS / "mrroc_m3.toml"), "--out", str(d), "--mode", "fast", "--seed", "3", "--quiet")
+    r = run_cli("plan", str(PROBLEMS / "mrroc_m3.toml"), "--out", str(d), "--mode", "fast", "--quiet")
     assert r.returncode == 0, r.stderr
-    outs.append((d / "plan.json").read_bytes() + (d / "trajectory.npz").read_bytes())
-    # and in-process, against the subprocess
-    from coordplan.fixture import FixtureSettings
-    from coordplan.problem import load_problem
-
-    b = make_plan(load_problem(PROBLEMS / "mrroc_m3.toml"),
-                  PlanSettings(timing=TimingSettings(mode=Mode.FAST), fixture=FixtureSettings(seed=3)))
-    write_plan(tmp_path / "o2", b.plan)
-    assert (tmp_path / "o2" / "plan.json").read_bytes() + (tmp_path / "o2" / "trajectory.npz").read_bytes() == outs[0]
+    write_plan(tmp_path / "o2", plans.model("mrroc_m3", plans.settings("fast")))
+    assert (tmp_path / "o2" / "plan.json").read_bytes() == (d / "plan.json").read_bytes()
+    assert (tmp_path / "o2" / "trajectory.npz").read_bytes() == (d / "trajectory.npz").read_bytes()
 
 
 # -- solver failures become clean refusals ---------------------------------------------------

@@ -33,7 +33,9 @@ def reports(tmp_path_factory):
     def make(stem: str) -> Path:
         d = tmp_path_factory.mktemp(stem)
         write_plan(d, plans.model(stem))  # fast mode, shared (tests/plans.py)
-        write_report(d / "plan.json", animation=stem in ("paper_sparse", "mrroc_m3"))
+        # The animation for the one report whose page is rendered in Chromium (its GIF counted
+        # there); drawing mrroc_m3's too cost 6.5 s that no test looked at.
+        write_report(d / "plan.json", animation=stem == "paper_sparse")
         return d
 
     return Lazy(make)
