@@ -146,3 +146,40 @@ def test_wrist_scan_skips_only_steps_that_cannot_fail(workcell) -> None:
     j5s = np.arange(0.0, 2.1, C.WRIST_BEND_STEP_RAD)
     for clearance in (workcell.collision.self_clearance, 40.0, 120.0, 400.0):
         assert C.wrist_scan(f, j5s, clearance, lever) == C.wrist_scan(f, j5s, clearance, math.inf)
+
+
+def test_numeric_evaluation_is_casadis_own_to_the_bit(workcell) -> None:
+    """kinematics.casadi_fk.evaluate (CasADi's FunctionBuffer, numpy in and out) gives the very
+    doubles of a DM call: one configuration, a thread map of many (rows of any memory layout), a
+    sparse output (the IK's FK-axis column), a map's shared argument given once; and from two
+    threads at once."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import casadi as ca
+
+    from coordplan.kinematics.casadi_fk import evaluate, mapped, tcp_velocity_function
+    from coordplan.manipulator.ik import fk_axis_flat
+
+    robot = workcell.robot
+    Q = _random_q(robot, 257, seed=5)
+    fk = fk_function(robot.chain)
+    for mine, theirs in zip(evaluate(fk, Q[0]), fk(Q[0])):
+        assert np.array_equal(mine, np.asarray(theirs))
+    F = mapped(fk, len(Q))
+    for layout in (Q, np.asfortranarray(Q), Q[::-1][::-1]):
+        for mine, theirs in zip(evaluate(F, layout.T), F(Q.T)):
+            assert mine.shape == theirs.shape and np.array_equal(mine, np.asarray(theirs))
+    flat = fk_axis_flat(robot)
+    assert not flat.sparsity_out(0).is_dense()
+    assert np.array_equal(evaluate(flat, Q[3])[0], np.asarray(flat(Q[3])))
+    x, c = ca.SX.sym("x", 2), ca.SX.sym("c", 1)
+    shared = ca.Function("shared", [x, c], [x * c]).map(7)
+    X = np.arange(14.0).reshape(7, 2).T
+    assert np.array_equal(evaluate(shared, X, 3.0)[0], np.asarray(shared(X, 3.0)))
+    V = mapped(tcp_velocity_function(robot.chain), 64)
+    rng = np.random.default_rng(6)
+    cases = [(Q[k:k + 64], rng.normal(size=(64, 6))) for k in range(0, 192, 64)] * 4
+    with ThreadPoolExecutor(2) as pool:
+        got = list(pool.map(lambda a: evaluate(V, a[0].T, a[1].T)[0], cases))
+    for (q, qd), g in zip(cases, got):
+        assert np.array_equal(g, np.asarray(V(q.T, qd.T)))

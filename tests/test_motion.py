@@ -98,7 +98,7 @@ def test_a_toppra_piece_samples_as_toppra_would(workcell) -> None:
     t = np.linspace(-0.1, piece.duration + 0.1, 911)  # the ends clipped, as the piece rests there
     tc = np.clip(t, 0.0, piece.duration)
     for order, x in enumerate(piece.sample(t)):
-        assert np.abs(x - piece.traj(tc, order)).max() <= SAME_FORMULAS * 10 ** order, order
+        assert np.abs(x - piece.traj(tc, order)).max() <= SAME_FORMULAS * 10 ** order, order  # type: ignore[operator]
 
 
 def test_rebuilt_derivatives_match_finite_differences(workcell) -> None:

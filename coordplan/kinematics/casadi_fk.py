@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import functools
 import os
+import threading
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -26,6 +28,78 @@ def frames_symbolic(chain: Chain, q: ca.SX) -> list[ca.SX]:
 #: Threads a mapped numeric evaluation uses (assumption: the machine's two cores; CasADi's
 #: "thread" map evaluates the columns in parallel).
 MAP_THREADS = max(1, min(2, os.cpu_count() or 1))
+
+
+class Numeric:
+    """``f`` evaluated straight into numpy arrays through CasADi's ``FunctionBuffer``: numpy in,
+    numpy out, no DM on either side. The results are the same doubles as ``f(...)`` gives; the
+    call costs less (measured on this machine: the IK's 294-row FK-axis function 82 -> 16 us per
+    call; a 50 000-column map of 60 rows 0.66 -> 0.08 s, the DM conversions of its arguments and
+    results being the rest). One buffer per thread (a buffer holds its own work memory).
+
+    Every input must be dense; outputs may be sparse (their nonzeros are scattered into dense
+    arrays, structural zeros 0).
+    """
+
+    def __init__(self, f: ca.Function) -> None:
+        self.f = f
+        self.shapes_in = [(int(f.size1_in(i)), int(f.size2_in(i))) for i in range(f.n_in())]
+        if not all(f.sparsity_in(i).is_dense() for i in range(f.n_in())):
+            raise ValueError(f"{f.name()}: a sparse input")
+        self.shapes_out = [(int(f.size1_out(i)), int(f.size2_out(i))) for i in range(f.n_out())]
+        # Each output's nonzeros in column-major order, as indices into its dense column-major vector.
+        self.where = []
+        for i in range(f.n_out()):
+            sp = f.sparsity_out(i)
+            r, c = self.shapes_out[i]
+            self.where.append(None if sp.is_dense() else np.asarray(sp.row(), dtype=np.int64)
+                              + r * np.asarray(sp.get_col(), dtype=np.int64))
+        self.nnz_out = [int(f.nnz_out(i)) for i in range(f.n_out())]
+        self._local = threading.local()
+
+    def __call__(self, *args: Any) -> list[np.ndarray]:
+        """The outputs, as (rows, cols) arrays, for arguments of the inputs' shapes (or their sizes;
+        or one column where the input has several: repeated, as a map's call repeats it)."""
+        local = self._local
+        if not hasattr(local, "buf"):
+            local.buf, local.ev = self.f.buffer()
+        buf = local.buf
+        keep = []
+        for i, a in enumerate(args):
+            r, c = self.shapes_in[i]
+            x = np.asarray(a, dtype=float)
+            if x.size == r * c:
+                flat = np.ascontiguousarray(x.reshape(r, c).T).ravel() if x.ndim == 2 and c > 1 else x.ravel().copy()
+            elif x.size == r and c > 1:  # one column for every column (a map's shared argument)
+                flat = np.tile(x.ravel(), c)
+            else:
+                raise ValueError(f"{self.f.name()}: input {i} has {x.size} values, expected {r} x {c}")
+            keep.append(flat)
+            buf.set_arg(i, memoryview(flat))  # type: ignore[arg-type]
+        outs = [np.empty(n) for n in self.nnz_out]
+        for i, o in enumerate(outs):
+            buf.set_res(i, memoryview(o))  # type: ignore[arg-type]
+        local.ev()
+        res = []
+        for (r, c), o, w in zip(self.shapes_out, outs, self.where):
+            if w is not None:
+                d = np.zeros(r * c)
+                d[w] = o
+                o = d
+            res.append(o.reshape(c, r).T)
+        del keep
+        return res
+
+
+@functools.lru_cache(maxsize=128)
+def numeric(f: ca.Function) -> Numeric:
+    """:class:`Numeric` of ``f``, built once per function."""
+    return Numeric(f)
+
+
+def evaluate(f: ca.Function, *args: Any) -> list[np.ndarray]:
+    """``f``'s outputs at numpy ``args`` as numpy arrays (:class:`Numeric`)."""
+    return numeric(f)(*args)
 
 
 @functools.lru_cache(maxsize=64)
@@ -89,5 +163,5 @@ def tool_pose(chain: Chain, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def map_fk(chain: Chain, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tool positions (K, 3) [mm] and drill axes (K, 3) for configurations Q (K, 6) in one call."""
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
-    p, R = mapped(fk_function(chain), Q.shape[0])(Q.T)
-    return np.asarray(p).T, np.asarray(R)[:, 2::3].T
+    p, R = evaluate(mapped(fk_function(chain), Q.shape[0]), Q.T)
+    return p.T, R[:, 2::3].T

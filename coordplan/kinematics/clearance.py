@@ -155,9 +155,9 @@ def lowest_points(chain: Chain, Q: np.ndarray, spacing: float | None = None, pru
     """(K, 3, P) lowest points for configurations Q (K, 6), evaluated in one mapped call."""
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     f, pts = lowest_points_function(chain, spacing, prune)
-    from coordplan.kinematics.casadi_fk import mapped
+    from coordplan.kinematics.casadi_fk import evaluate, mapped
 
-    out = np.asarray(mapped(f, Q.shape[0])(Q.T))  # 3 x (P K)
+    out = evaluate(mapped(f, Q.shape[0]), Q.T)[0]  # 3 x (P K)
     P = len(pts)
     return out.reshape(3, Q.shape[0], P).transpose(1, 0, 2), pts
 

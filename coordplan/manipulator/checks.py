@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from coordplan.kinematics.casadi_fk import fk_function, mapped
+from coordplan.kinematics.casadi_fk import evaluate, fk_function, mapped
 from coordplan.kinematics.clearance import lowest_points
 from coordplan.manipulator.ik import Floor
 from coordplan.manipulator.result import PathChecks
@@ -17,10 +17,8 @@ from coordplan.problem.workcell import Robot
 
 def tcp_and_axis(robot: Robot, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """TCP positions (W, 3) [mm] and drill axes (W, 3) for joint rows Q (W, 6)."""
-    fk = mapped(fk_function(robot.chain), Q.shape[0])
-    p, R = fk(Q.T)
-    p = np.asarray(p).T
-    R = np.asarray(R)  # 3 x 3W, blocks of 3 columns
+    p, R = evaluate(mapped(fk_function(robot.chain), Q.shape[0]), Q.T)
+    p = p.T  # R: 3 x 3W, blocks of 3 columns
     z = R[:, 2::3].T
     return p, z
 

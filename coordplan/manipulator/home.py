@@ -26,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from coordplan.errors import InfeasibleError
-from coordplan.kinematics.casadi_fk import MAP_THREADS, frames_symbolic
+from coordplan.kinematics.casadi_fk import MAP_THREADS, evaluate, frames_symbolic
 from coordplan.kinematics.clearance import ceiling, highest_points_symbolic, self_gaps_symbolic, upper_points
 from coordplan.manipulator.ik import Floor, WaypointIK
 from coordplan.manipulator.nlp import (
@@ -255,7 +255,7 @@ def plan_home_move(robot: Robot, floor: Floor, home: np.ndarray, q_path: np.ndar
         Q = np.vstack([home, X, q_path])
         d = np.array([ik.deficits(q).max() for q in Q])
         f = rows_f if len(X) == HOME_MOVE_POINTS else home_row_function(robot, surface_key(floor.surface)).map(len(X))
-        rows = np.asarray(f(X.T, floor.surface.coefficients))
+        rows = evaluate(f, X.T, floor.surface.coefficients)[0]
         return (Q, d, float(rows[1].min()) - own_floor, float(rows[2].min()) - self_clearance,
                 float(rows[3].min()) - bit_clearance, float(np.abs(np.diff(Q, axis=0)).max()))
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from coordplan.kinematics.casadi_fk import fk_function
+from coordplan.kinematics.casadi_fk import evaluate, fk_function
 from coordplan.kinematics.chain import TOOL_FRAME_INDEX
 from coordplan.kinematics.clearance import CheckPoint, lowest_points_function
 from coordplan.kinematics.dh import beyond_reach
@@ -150,7 +150,7 @@ class WaypointIK:
 
     def _all(self, q: np.ndarray) -> list[np.ndarray]:
         """Every output of the FK-axis function at ``q``, as numpy arrays of their shapes."""
-        flat = np.asarray(self._flat(q)).ravel()
+        flat = evaluate(self._flat, q)[0].ravel()
         out, k = [], 0
         for r, c in self._shapes:
             out.append(flat[k:k + r * c].reshape(c, r).T)  # CasADi stores column-major

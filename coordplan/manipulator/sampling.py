@@ -35,6 +35,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from coordplan.kinematics.casadi_fk import evaluate
 from coordplan.kinematics.clearance import lowest_points_function
 from coordplan.manipulator.ik import Floor
 from coordplan.problem.workcell import Robot
@@ -95,12 +96,12 @@ class ClearTest:
 
     def _deficits(self, Q: np.ndarray) -> np.ndarray:
         """(n,) the largest check-disc deficit below the floor of each configuration of Q (n, 6) [mm]."""
-        low = np.asarray(_mapped(self.low, len(Q))(Q.T)).reshape(3, len(Q), self.points)  # 3 x (n P)
+        low = evaluate(_mapped(self.low, len(Q)), Q.T)[0].reshape(3, len(Q), self.points)  # 3 x (n P)
         return np.asarray(self.floor.deficits(low).max(axis=1))
 
     def _rows(self, Q: np.ndarray) -> np.ndarray:
         """(4, n) home-move rows of the configurations Q (n, 6)."""
-        return np.asarray(_mapped(self.rows, len(Q))(Q.T, self.c))
+        return evaluate(_mapped(self.rows, len(Q)), Q.T, self.c)[0]
 
     def batch(self, Q: np.ndarray, all_or_none: bool = False) -> np.ndarray:
         """Whether each configuration of ``Q`` (n, 6) [rad] is within the bounds and passes every

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from coordplan.kinematics.casadi_fk import fk_function, mapped, tcp_velocity_function
+from coordplan.kinematics.casadi_fk import evaluate, fk_function, mapped, tcp_velocity_function
 from coordplan.manipulator.result import PathResult
 from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.problem.job import Problem
@@ -57,7 +57,7 @@ class TrajectoryChecks:
 
 def tcp_positions(robot: Robot, q: np.ndarray) -> np.ndarray:
     """TCP positions (N, 3) [mm] for joint rows q (N, 6)."""
-    return np.asarray(mapped(fk_function(robot.chain), q.shape[0])(q.T)[0]).T
+    return evaluate(mapped(fk_function(robot.chain), q.shape[0]), q.T)[0].T
 
 
 def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, traj: Trajectory,
@@ -137,7 +137,7 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
     m = np.where(cruise & (np.abs(traj.qd).max(axis=1) > 0))[0]
     if len(m):
         f = tcp_velocity_function(robot.chain)
-        vel = np.concatenate([np.asarray(mapped(f, len(c))(traj.q[c].T, traj.qd[c].T))
+        vel = np.concatenate([evaluate(mapped(f, len(c)), traj.q[c].T, traj.qd[c].T)[0]
                               for c in np.array_split(m, -(-len(m) // CHUNK_SAMPLES))], axis=1)
         spd = np.linalg.norm(vel, axis=0)
         err = np.abs(spd - v) / v

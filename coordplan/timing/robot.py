@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from coordplan.kinematics.casadi_fk import fk_function, mapped
+from coordplan.kinematics.casadi_fk import evaluate, fk_function, mapped
 from coordplan.manipulator.home import JointMove
 from coordplan.manipulator.result import PathResult
 from coordplan.manipulator.waypoints import SegmentKind, segment_waypoints
@@ -99,10 +99,9 @@ class RobotTiming:
 
 def _line_deviation(robot: Robot, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """Largest TCP distance from segment a-b [mm] and largest drill-axis tilt from -z [rad]."""
-    fk = mapped(fk_function(robot.chain), q.shape[0])
-    p, R = fk(q.T)
-    p = np.asarray(p).T
-    z = np.asarray(R)[:, 2::3].T
+    p, R = evaluate(mapped(fk_function(robot.chain), q.shape[0]), q.T)
+    p = p.T
+    z = R[:, 2::3].T
     ab = b - a
     L2 = float(ab @ ab)
     t = np.clip(((p - a) @ ab) / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(p))

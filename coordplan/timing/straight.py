@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import toppra as ta
 
-from coordplan.kinematics.casadi_fk import mapped, tcp_velocity_function
+from coordplan.kinematics.casadi_fk import evaluate, mapped, tcp_velocity_function
 from coordplan.manipulator.ik import fk_axis_jacobian
 from coordplan.problem.workcell import Robot
 from coordplan.timing.paths import JointPath, spline_end_condition
@@ -50,7 +50,7 @@ def speed_error(robot: Robot, path: JointPath) -> np.ndarray:
     frac = (np.arange(k) + 0.5) / k
     ss = (s0[:, None] + (s1 - s0)[:, None] * frac[None, :]).ravel()
     q, dq = np.asarray(path.spline(ss)), np.asarray(path.spline(ss, 1))
-    v = np.asarray(mapped(f, len(ss))(q.T, dq.T))
+    v = evaluate(mapped(f, len(ss)), q.T, dq.T)[0]
     err = np.abs(np.linalg.norm(v, axis=0) - 1.0)
     return err.reshape(len(s0), k).max(axis=1)
 
