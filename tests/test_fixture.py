@@ -429,3 +429,38 @@ def test_placement_lp_is_the_milps_optimum(stem: str, monkeypatch) -> None:  # n
     assert held == list(range(len(pr.job.holes)))
     if stem in ("mrroc_m3", "paper_sparse"):
         assert [s.holes for s in lp.supports] == [s.holes for s in milp.supports]
+
+
+def test_two_agents_meet_exactly_when_coal_says_so(workcell) -> None:
+    """fixture.bodies.meets skips a pair of solids whose own boxes lie the clearance apart (stop
+    40); on 3000 seeded pairs of agents standing on random bench poses with random heads, it
+    answers as coal over every pair of solids does, at four clearances (the mutation suite's -1
+    among them), and many answers of both kinds occur."""
+    import dataclasses
+
+    import coal
+
+    from coordplan.fixture.bodies import hold_pose, meets
+
+    wc = workcell
+    lat = lattice_for(wc.bench)
+    rng = np.random.default_rng(40)
+    z = wc.sheet.height - wc.sheet.thickness
+    answers = {True: 0, False: 0}
+    for _ in range(3000):
+        poses = []
+        for _agent in range(2):
+            tri = lat.triangles[int(rng.integers(len(lat.triangles)))]
+            xy = np.array([lat.xy[p] for p in tri])
+            head = np.r_[xy.mean(axis=0) + rng.uniform(-400.0, 400.0, 2), z]
+            poses.append(hold_pose(wc.fixture, wc.bench, xy, head, float(rng.uniform(-math.pi, math.pi))))
+        a, b = poses
+        for clearance in (-1.0, 0.0, 30.0, 120.0):
+            plain = [dataclasses.replace(p, solid_boxes=()) for p in (a, b)]  # coal for every pair
+            every = any(float(coal.distance(ga, ta, gb, tb, coal.DistanceRequest(), coal.DistanceResult()))
+                        < clearance for ga, ta in a.solids for gb, tb in b.solids)
+            gap = max(a.box[0] - b.box[2], b.box[0] - a.box[2], a.box[1] - b.box[3], b.box[1] - a.box[3])
+            expect = every and gap < clearance
+            assert meets(a, b, clearance) == expect == meets(*plain, clearance)
+            answers[expect] += 1
+    assert min(answers.values()) > 500
