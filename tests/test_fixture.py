@@ -461,6 +461,6 @@ def test_two_agents_meet_exactly_when_coal_says_so(workcell) -> None:
                         < clearance for ga, ta in a.solids for gb, tb in b.solids)
             gap = max(a.box[0] - b.box[2], b.box[0] - a.box[2], a.box[1] - b.box[3], b.box[1] - a.box[3])
             expect = every and gap < clearance
-            assert meets(a, b, clearance) == expect == meets(*plain, clearance)
+            assert meets(a, b, clearance) == expect == meets(plain[0], plain[1], clearance)
             answers[expect] += 1
     assert min(answers.values()) > 500
