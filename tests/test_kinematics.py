@@ -176,6 +176,16 @@ def test_numeric_evaluation_is_casadis_own_to_the_bit(workcell) -> None:
     shared = ca.Function("shared", [x, c], [x * c]).map(7)
     X = np.arange(14.0).reshape(7, 2).T
     assert np.array_equal(evaluate(shared, X, 3.0)[0], np.asarray(shared(X, 3.0)))
+    # What CasADi's own call refuses is refused, not read some other way: a missing input (the
+    # buffer would read the last call's freed array), a matrix the wrong way round.
+    import pytest
+
+    with pytest.raises(ValueError, match="inputs given"):
+        evaluate(shared, X)
+    with pytest.raises(ValueError, match="shape"):
+        evaluate(F, Q)
+    with pytest.raises(RuntimeError):
+        F(Q)
     V = mapped(tcp_velocity_function(robot.chain), 64)
     rng = np.random.default_rng(6)
     cases = [(Q[k:k + 64], rng.normal(size=(64, 6))) for k in range(0, 192, 64)] * 4

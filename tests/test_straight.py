@@ -105,3 +105,31 @@ def test_the_reference_strokes_are_left_as_they_are() -> None:
         path = joint_path(wps, r.q, seg)
         assert float(speed_error(robot, path).max()) <= FEED_ERROR_SHARE * FEED_TOL
         assert straight_stroke(robot, path, wps.positions[list(path.waypoints)], FEED_TOL) is path
+
+
+def test_the_timing_makes_the_refused_stroke_straight_and_the_plan_keeps_the_feed(tmp_path) -> None:
+    """The wiring (timing/robot.py): hole R2 alone in variant 2's cell, through the whole-path NLP,
+    the timing and the trajectory checks. Its stroke is made straight (the note says so, with the
+    error before and after), the way up follows the same refined path, and the sampled
+    trajectory keeps the feed within the plan's tolerance at every sample of both ways."""
+    from coordplan.manipulator.path import solve_path
+    from coordplan.problem import load_problem
+    from coordplan.timing import TimingSettings, check_trajectory, sample_trajectory, time_robot
+
+    text = WORKCELL.read_text()
+    assert "base_position_mm = [1250.0, 550.0, 2900.0]" in text
+    (tmp_path / "wc.toml").write_text(text.replace("base_position_mm = [1250.0, 550.0, 2900.0]",
+                                                   f"base_position_mm = [{BASE_MM[0]}, {BASE_MM[1]}, {BASE_MM[2]}]"))
+    (tmp_path / "job.toml").write_text(f'name = "r2"\nworkcell = "wc.toml"\n'
+                                       f'holes = [{{ id = "R2", x_mm = {TOP_MM[0]}, y_mm = {TOP_MM[1]} }}]\n')
+    pr = load_problem(tmp_path / "job.toml")
+    path = solve_path(pr, free_transfers=True)
+    s = TimingSettings(feed_tolerance=FEED_TOL)
+    timing = time_robot(pr, path, s)
+    assert any(n.startswith("stroke of hole R2:") and "added on its line" in n for n in timing.notes), timing.notes
+    stroke = next(seg for seg in timing.segments if str(seg.kind) == "stroke")
+    down, up = stroke.piece.parts[0].path, stroke.piece.parts[-1].path  # type: ignore[attr-defined]
+    assert len(down.s) > len(down.waypoints) and np.allclose(up.q, down.q[::-1])
+    checks = check_trajectory(pr, path, timing, sample_trajectory(timing, s.period), s)
+    assert checks.ok, checks.violations
+    assert checks.max_feed_error <= FEED_ERROR_SHARE * FEED_TOL * 1.05

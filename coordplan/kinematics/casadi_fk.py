@@ -57,26 +57,38 @@ class Numeric:
         self.nnz_out = [int(f.nnz_out(i)) for i in range(f.n_out())]
         self._local = threading.local()
 
+    def _flat(self, i: int, a: Any) -> np.ndarray:
+        """Input ``i`` as CasADi's column-major vector: an (r, c) array; a vector where the input is
+        a row or a column (either way round); or, where it has several columns, one column
+        repeated (a map's shared argument, as a map's own call repeats it)."""
+        r, c = self.shapes_in[i]
+        x = np.asarray(a, dtype=float)
+        if x.shape == (r, c) and r > 1 and c > 1:
+            return np.ascontiguousarray(x.T).ravel()
+        if (r == 1 or c == 1) and x.size == r * c and (x.ndim <= 1 or 1 in x.shape):
+            return x.ravel().copy()
+        if c > 1 and x.size == r and (x.ndim <= 1 or x.shape[-1] == 1 or x.shape[0] == 1):
+            return np.tile(x.ravel(), c)
+        raise ValueError(f"{self.f.name()}: input {i} has shape {x.shape}, expected {r} x {c}")
+
     def __call__(self, *args: Any) -> list[np.ndarray]:
-        """The outputs, as (rows, cols) arrays, for arguments of the inputs' shapes (or their sizes;
-        or one column where the input has several: repeated, as a map's call repeats it)."""
+        """The outputs, as (rows, cols) arrays, for the inputs (see :meth:`_flat`).
+
+        Raises:
+            ValueError: a wrong number of inputs, or one of the wrong shape.
+        """
+        if len(args) != len(self.shapes_in):
+            raise ValueError(f"{self.f.name()}: {len(args)} inputs given, it takes {len(self.shapes_in)}")
         local = self._local
         if not hasattr(local, "buf"):
             local.buf, local.ev = self.f.buffer()
         buf = local.buf
-        keep = []
-        for i, a in enumerate(args):
-            r, c = self.shapes_in[i]
-            x = np.asarray(a, dtype=float)
-            if x.size == r * c:
-                flat = np.ascontiguousarray(x.reshape(r, c).T).ravel() if x.ndim == 2 and c > 1 else x.ravel().copy()
-            elif x.size == r and c > 1:  # one column for every column (a map's shared argument)
-                flat = np.tile(x.ravel(), c)
-            else:
-                raise ValueError(f"{self.f.name()}: input {i} has {x.size} values, expected {r} x {c}")
-            keep.append(flat)
-            buf.set_arg(i, memoryview(flat))  # type: ignore[arg-type]
+        flats = [self._flat(i, a) for i, a in enumerate(args)]
         outs = [np.empty(n) for n in self.nnz_out]
+        # The buffer keeps the pointers until they are set again: the arrays stay alive with it.
+        local.alive = (flats, outs)
+        for i, flat in enumerate(flats):
+            buf.set_arg(i, memoryview(flat))  # type: ignore[arg-type]
         for i, o in enumerate(outs):
             buf.set_res(i, memoryview(o))  # type: ignore[arg-type]
         local.ev()
@@ -87,7 +99,6 @@ class Numeric:
                 d[w] = o
                 o = d
             res.append(o.reshape(c, r).T)
-        del keep
         return res
 
 

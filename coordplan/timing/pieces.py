@@ -174,7 +174,8 @@ def grid_times(u: np.ndarray, ud: np.ndarray) -> np.ndarray:
 
 class ConstAccelPath:
     """TOPP-RA's ``ParametrizeConstAccel`` evaluated with numpy: q(u(t)) with u'' constant between
-    grid points (same formulas; TOPP-RA's evaluates one time at a time in Python).
+    grid points (the same formulas, to 1 ulp: numpy squares an array and a scalar differently;
+    TOPP-RA's evaluates one time at a time in Python).
 
     Attributes:
         path: q(u), u in [0, 1].

@@ -60,11 +60,13 @@ def _onto_line(robot: Robot, q: np.ndarray, p_t: np.ndarray, z_t: np.ndarray, lo
     """Newton (least-norm steps) from ``q`` onto TCP position ``p_t`` [mm] and drill axis ``z_t``;
     None when it does not converge or leaves the joint limits."""
     f = fk_axis_jacobian(robot)
-    for _ in range(NEWTON_STEPS):
+    for step in range(NEWTON_STEPS + 1):
         p, z, Jp, Jz = (np.asarray(x) for x in f(q)[:4])
         dp, dz = p.ravel() - p_t, z.ravel() - z_t
         if np.linalg.norm(dp) < NEWTON_POSITION_TOL_MM and np.linalg.norm(dz) < NEWTON_AXIS_TOL:
             return q if bool(np.all(q >= lo) and np.all(q <= hi)) else None
+        if step == NEWTON_STEPS:
+            break
         J = np.vstack([Jp, Jz])
         q = q - np.linalg.lstsq(J, np.concatenate([dp, dz]), rcond=1e-10)[0]
     return None
@@ -110,6 +112,10 @@ def straight_stroke(robot: Robot, path: JointPath, positions: np.ndarray, tolera
         axes = np.vstack([axes, add_z])[order]
         current = JointPath(s, Q, ta.SplineInterpolator(s, Q, bc_type=spline_end_condition(len(s))),
                             path.waypoints, path.at_waypoints())
+    # Kept only where it helps (a stroke Newton could not put points on stays as it was, and the
+    # plan's own feed check names it).
+    if current is not path and float(speed_error(robot, current).max()) >= float(speed_error(robot, path).max()):
+        return path
     return current
 
 
