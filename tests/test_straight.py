@@ -65,7 +65,7 @@ def test_the_splines_feed_is_off_before_and_kept_after(stroke) -> None:
     feed = 5.0
     before = _tcp_speed(robot, ConstantFeed(path, feed))
     assert np.abs(before / feed - 1).max() > FEED_TOL  # the refused stroke, reproduced
-    made = straight_stroke(robot, path, P, FEED_TOL)
+    made = straight_stroke(robot, path, P, FEED_TOL).path
     assert len(made.s) > len(path.s)
     for piece in (ConstantFeed(made, feed), ConstantFeed(reversed_path(made), feed)):
         after = _tcp_speed(robot, piece)
@@ -77,7 +77,7 @@ def test_the_splines_feed_is_off_before_and_kept_after(stroke) -> None:
 
 def test_the_added_configurations_lie_on_the_line_and_the_waypoints_stay(stroke) -> None:
     robot, path, P, down = stroke
-    made = straight_stroke(robot, path, P, FEED_TOL)
+    made = straight_stroke(robot, path, P, FEED_TOL).path
     f = fk_axis_jacobian(robot)
     for s, q in zip(made.s, made.q):
         p, z = (np.asarray(x).ravel() for x in f(q)[:2])
@@ -104,7 +104,7 @@ def test_the_reference_strokes_are_left_as_they_are() -> None:
     for seg in strokes:
         path = joint_path(wps, r.q, seg)
         assert float(speed_error(robot, path).max()) <= FEED_ERROR_SHARE * FEED_TOL
-        assert straight_stroke(robot, path, wps.positions[list(path.waypoints)], FEED_TOL) is path
+        assert straight_stroke(robot, path, wps.positions[list(path.waypoints)], FEED_TOL).path is path
 
 
 def test_the_timing_makes_the_refused_stroke_straight_and_the_plan_keeps_the_feed(tmp_path) -> None:

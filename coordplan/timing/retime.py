@@ -43,6 +43,7 @@ from coordplan.timing.pieces import (
     RuckigMove,
     Stretched,
     ToppraPath,
+    grid_times,
     ruckig_solve,
     toppra_move,
 )
@@ -127,7 +128,7 @@ def _grid_times(piece: Any) -> np.ndarray:
         u, ud = np.asarray(piece.gridpoints, dtype=float), np.asarray(piece.velocities, dtype=float)
         if len(u) < 2 or np.any(ud[:-1] + ud[1:] <= 0):
             return np.zeros(0)
-        t = np.concatenate([[0.0], np.cumsum(2.0 * np.diff(u) / (ud[:-1] + ud[1:]))])
+        t = grid_times(u, ud)
         t *= float(piece.duration) / t[-1] if t[-1] > 0 else 1.0
         f = np.concatenate([[GRID_END_INSIDE], np.arange(1, GRID_INTERIOR_SAMPLES + 1) / (GRID_INTERIOR_SAMPLES + 1),
                             [1 - GRID_END_INSIDE]])

@@ -27,7 +27,7 @@ from coordplan.timing.pieces import (
     toppra_move,
 )
 from coordplan.timing.settings import Mode, TimingSettings
-from coordplan.timing.straight import FEED_ERROR_SHARE, reversed_path, speed_error, straight_stroke
+from coordplan.timing.straight import FEED_ERROR_SHARE, reversed_path, straight_stroke
 from coordplan.timing.stroke import FeedLimit, StrokeRamps, check_feed, stroke_ramps
 
 if TYPE_CHECKING:
@@ -187,16 +187,15 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
             down = joint_path(wps, Q, seg)
             up = joint_path(wps, Q, seg, reverse=True)
             made = straight_stroke(robot, down, wps.positions[list(down.waypoints)], settings.feed_tolerance)
-            if made is not down:  # configurations added on the line (timing/straight.py)
-                timing.notes.append(f"stroke of hole {ids[seg.hole]}: {len(made.s) - len(down.s)} configurations "
-                                    f"added on its line, the spline's TCP speed off by "
-                                    f"{100 * float(speed_error(robot, down).max()):.2f} % before, "
-                                    f"{100 * float(speed_error(robot, made).max()):.2f} % after")
-                down, up = made, reversed_path(made)
-            elif float(speed_error(robot, down).max()) > FEED_ERROR_SHARE * settings.feed_tolerance:
+            if made.added:  # configurations added on the line (timing/straight.py)
+                timing.notes.append(f"stroke of hole {ids[seg.hole]}: {made.added} configurations added on its "
+                                    f"line, the spline's TCP speed off by {100 * made.before:.2f} % before, "
+                                    f"{100 * made.after:.2f} % after")
+                down, up = made.path, reversed_path(made.path)
+            elif made.before > FEED_ERROR_SHARE * settings.feed_tolerance:
                 timing.notes.append(f"stroke of hole {ids[seg.hole]}: its spline's TCP speed is off by "
-                                    f"{100 * float(speed_error(robot, down).max()):.2f} % and could not be made "
-                                    "straight (no configuration found on its line)")
+                                    f"{100 * made.before:.2f} % and could not be made straight (no configuration "
+                                    "found on its line)")
             lim = check_feed(robot, down, v, ids[seg.hole], settings.toppra_gridpoints_per_waypoint)
             timing.feed_time += time.perf_counter() - t0
             allowed = np.array(robot.acceleration) * settings.period * settings.velocity_step_periods

@@ -18,6 +18,8 @@ waypoints themselves do not move: the plan's check still finds the TCP through e
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import toppra as ta
 
@@ -72,19 +74,40 @@ def _onto_line(robot: Robot, q: np.ndarray, p_t: np.ndarray, z_t: np.ndarray, lo
     return None
 
 
-def straight_stroke(robot: Robot, path: JointPath, positions: np.ndarray, tolerance: float) -> JointPath:
+@dataclass(frozen=True)
+class Straightened:
+    """A stroke's way down after :func:`straight_stroke`.
+
+    Attributes:
+        path: The path (the one given, where nothing was added or nothing helped).
+        before: Largest | |dp/ds| - 1 | of the given path's spline [-].
+        after: The same of ``path`` [-].
+        added: Configurations added on the line [-].
+    """
+
+    path: JointPath
+    before: float
+    after: float
+    added: int
+
+
+def straight_stroke(robot: Robot, path: JointPath, positions: np.ndarray, tolerance: float) -> Straightened:
     """``path`` (a stroke's way down through ``positions`` (n, 3) [mm], its waypoints' TCP points)
     with configurations added on the TCP line until the spline's |dp/ds| keeps within
     FEED_ERROR_SHARE x ``tolerance`` (the relative feed tolerance) of 1, or REFINE_ROUNDS halvings
-    are spent (the plan's own check then names the stroke)."""
+    are spent (the plan's own check then names the stroke); each path's error measured once."""
     limit = FEED_ERROR_SHARE * tolerance
+    err = speed_error(robot, path)
+    before = float(err.max())
+    if before <= limit:
+        return Straightened(path, before, before, 0)
     lo, hi = np.array(robot.lower_effective), np.array(robot.upper)
     s, Q, P = path.s.copy(), path.q.copy(), np.asarray(positions, dtype=float).copy()
     f_axis = fk_axis_jacobian(robot)
     axes = np.array([np.asarray(f_axis(q)[1]).ravel() for q in Q])
     current = path
     for _ in range(REFINE_ROUNDS):
-        bad = np.flatnonzero(speed_error(robot, current) > limit)
+        bad = np.flatnonzero(err > limit)
         if not len(bad):
             break
         add_s: list[float] = []
@@ -112,11 +135,13 @@ def straight_stroke(robot: Robot, path: JointPath, positions: np.ndarray, tolera
         axes = np.vstack([axes, add_z])[order]
         current = JointPath(s, Q, ta.SplineInterpolator(s, Q, bc_type=spline_end_condition(len(s))),
                             path.waypoints, path.at_waypoints())
+        err = speed_error(robot, current)
+    after = float(err.max())
     # Kept only where it helps (a stroke Newton could not put points on stays as it was, and the
     # plan's own feed check names it).
-    if current is not path and float(speed_error(robot, current).max()) >= float(speed_error(robot, path).max()):
-        return path
-    return current
+    if current is path or after >= before:
+        return Straightened(path, before, before, 0)
+    return Straightened(current, before, after, len(current.s) - len(path.s))
 
 
 def reversed_path(path: JointPath) -> JointPath:
