@@ -91,6 +91,7 @@ FILE_WEIGHTS = {
     "test_joint_schedule.py": 53.0, "test_batch.py": 48.0, "test_collision.py": 45.0, "test_fixture.py": 39.0,
     "test_export.py": 34.0, "test_fixture_order.py": 31.0, "test_timing.py": 25.0, "test_validator_rules.py": 22.0,
     "test_view.py": 19.0, "test_validate_fixture.py": 17.0, "test_plan_once.py": 15.0, "test_threads.py": 10.0,
+    "test_sampling.py": 27.0,
 }
 WEIGHTS = {
     "tests/test_order.py::test_optimize_is_never_worse": 80.0,
@@ -106,7 +107,8 @@ WEIGHTS = {
     "tests/test_reach_default.py::test_random_jobs_plan": 25.0,
     "tests/test_reliability.py::test_unplannable": 25.0,
     "tests/test_reliability.py::test_progress": 23.0,
-    "tests/test_examples.py::test_example_runs": 22.0,
+    "tests/test_examples.py::test_the_first": 10.0,
+    "tests/test_examples.py::test_example_runs": 6.0,
     "tests/test_plan.py::test_assignment": 20.0,
     "tests/test_surface.py::test_doubly": 20.0,
     "tests/test_order.py::test_a_shuffled": 18.0,

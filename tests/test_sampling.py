@@ -62,16 +62,17 @@ def test_the_same_seed_gives_the_same_path_and_an_impossible_end_gives_none() ->
     assert plan_joint_move(test, home, below, step) is None
 
 
-def _moved_job(tmp_path, holes: list[tuple[str, float, float]]):
-    """The default cell with its base moved (+1, -6, -135) mm (random_jobs.py's variant 1, seed
-    28), with ``holes`` in their order."""
+def _moved_job(tmp_path, holes: list[tuple[str, float, float]], moved: tuple[float, float, float] = (1.0, -6.0, -135.0)):
+    """The default cell with its base moved by ``moved`` [mm] (default: random_jobs.py's variant 1,
+    seed 28), with ``holes`` in their order."""
     import re
 
     from coordplan.problem import load_problem
 
+    dx, dy, dz = moved
     text = (plans.PROBLEMS / "workcell_default.toml").read_text()
     text = re.sub(r"base_position_mm = \[([-\d.]+), ([-\d.]+), ([-\d.]+)\]",
-                  lambda m: f"base_position_mm = [{float(m[1]) + 1.0}, {float(m[2]) - 6.0}, {float(m[3]) - 135.0}]",
+                  lambda m: f"base_position_mm = [{float(m[1]) + dx}, {float(m[2]) + dy}, {float(m[3]) + dz}]",
                   text, count=1)
     (tmp_path / "wc.toml").write_text(text)
     (tmp_path / "job.toml").write_text('name = "walled"\nworkcell = "wc.toml"\norder = "keep"\n\n' + "".join(
@@ -95,8 +96,8 @@ def test_a_hole_walled_off_from_home_is_refused_by_name_and_a_neighbour_is_not(t
     floor = path_floor(problem, s)
     rungs = ladder_rungs(problem, WaypointIK(problem.workcell.robot, floor, s.limit_margin), s)
     assert rungs[0].fallback and len(rungs[0].q) > 0 and len(rungs[1].q) > 0
-    # RRTConnect's budget before a refusal, 2 s here instead of 10 (the test's time: R6 is not
-    # reached in 30 s, docs/ladder.md).
+    # RRTConnect's budget per arm before a refusal, 0.5 s here instead of 10 (the test's time: R6
+    # is not reached in 30 s, docs/ladder.md).
     monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 0.5)
     reach = Reach(problem, s, floor)
     refuse_unreachable(reach, rungs[1])  # R9: reached, no refusal
@@ -112,3 +113,30 @@ def test_a_hole_walled_off_from_home_is_refused_by_name_and_a_neighbour_is_not(t
     with pytest.raises(InfeasibleError) as checked:
         screen(problem)
     assert checked.value.one_line() == line and checked.value.culprits == ["R6"]
+
+
+def test_check_refuses_a_walled_off_hole_whose_rung_inside_the_table_is_empty(tmp_path, monkeypatch) -> None:
+    """r015 of random_jobs.py's variant 2, seed 40 (the base moved (-24.5, +41.9, -70.8) mm): R4,
+    close under the base, has no clear roll sample where it sits inside the table (check's rung;
+    the plan's tour starts there, and its rung, the lift point asked for too, has one arm). Its
+    clear poses are on the arm's flipped branch (J1 ~180 deg), which no clear way joins to home.
+    Until stop 41 check took the empty rung for a hole the NLP decides and accepted the job that
+    plan refused by name; now it tries the pose solver's arms as plan does and refuses R4 too."""
+    import pytest
+
+    from coordplan.errors import InfeasibleError
+    from coordplan.manipulator.ladder import ladder_rungs
+    from coordplan.pipeline.screen import screen
+
+    problem = _moved_job(tmp_path, [("R3", 1468.0, 1208.4), ("R4", 1113.6, 857.9), ("R5", 1415.9, 1006.6)],
+                         moved=(-24.5, 41.9, -70.8))
+    s = PathSettings()
+    floor = path_floor(problem, s)
+    inside = ladder_rungs(problem, WaypointIK(problem.workcell.robot, floor, s.limit_margin), s, only={1})[0]
+    assert len(inside.q) == 0  # the case: no candidate where R4 is neither first nor last
+    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 0.5)  # the test's time (10 s in use)
+    with pytest.raises(InfeasibleError) as checked:
+        screen(problem)
+    line = checked.value.one_line()
+    assert line.startswith("hole R4: no collision-free joint-space way from home") and "RRTConnect" in line
+    assert checked.value.culprits == ["R4"] and checked.value.details["any_order"] is True

@@ -336,13 +336,21 @@ class JobRungs:
                  settings: LadderSettings = LadderSettings()) -> None:
         self.problem, self.ik, self.path_settings, self.settings = problem, ik, path_settings, settings
         self._rungs: list[Rung] | None = None
+        self._refusal: InfeasibleError | None = None
 
     def __call__(self) -> list[Rung]:
-        """The rungs (raises InfeasibleError for a hole with no candidate)."""
+        """The rungs (raises InfeasibleError for a hole with no candidate: the same refusal at every
+        ask, made once; until stop 41 a refused job's rungs were made again at the second ask, the
+        pose solver's random starts of a hole with no pose, ~2 s, twice)."""
         if self._rungs is None:
-            rungs = ladder_rungs(self.problem, self.ik, self.path_settings, self.settings)
-            hole_refusals(self.problem, rungs, self.ik, self.path_settings)
-            self._rungs = rungs
+            self._rungs = ladder_rungs(self.problem, self.ik, self.path_settings, self.settings)
+            try:
+                hole_refusals(self.problem, self._rungs, self.ik, self.path_settings)
+            except InfeasibleError as exc:
+                self._refusal = exc
+        if self._refusal is not None:
+            raise InfeasibleError(str(self._refusal), self._refusal.culprits, self._refusal.constraint,
+                                  dict(self._refusal.details))
         return self._rungs
 
 

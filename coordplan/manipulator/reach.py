@@ -14,8 +14,9 @@ bit's: the arm's and the spindle's way is the question); both name the hole in t
   the configurations reached before it, home first: a straight joint line from one of the
   nearest reached ones where that is clear (milliseconds), else RRTConnect from the nearest;
 - :func:`refuse_unreachable`: for one such hole, every distinct arm configuration of its ladder
-  rung (J1-J3 apart by ``DISTINCT_ARM_RAD``) tried from home (``REFUSE_TIME_LIMIT_S`` each);
-  when RRTConnect reaches none, an
+  rung (J1-J3 apart by ``DISTINCT_ARM_RAD``) and the pose solver's other arms (an empty rung's
+  too: where the hole sits decides whether its lift point is asked for, so check's rung and the
+  plan's can differ) tried from home (``REFUSE_TIME_LIMIT_S`` each); when RRTConnect reaches none, an
   InfeasibleError in one line, marked ``any_order`` (no other order is tried).
 
 RRTConnect's failure within its time is evidence, not proof: a way it misses would be refused.
@@ -155,14 +156,20 @@ def other_arms(reach: Reach, rung: Rung, have: list[np.ndarray]) -> list[np.ndar
 def refuse_unreachable(reach: Reach, rung: Rung) -> np.ndarray | None:
     """Raise InfeasibleError (``details["any_order"]``) when no clear way from home is found to any
     of the hole's distinct candidate arm configurations, nor to the arms the pose solver finds
-    beside them (:func:`other_arms`); None when a candidate is reached; the reached configuration
-    [rad] when it is one of the others (a rung to be given it: ``plan`` plans again with it)."""
+    beside them (:func:`other_arms`); None when a candidate is reached (or the rung is empty and
+    the pose solver finds no arm either: the NLP's); the reached configuration [rad] when it is one
+    of the others (a rung to be given it: ``plan`` plans again with it)."""
     arms = distinct_arms(rung.q)
-    confirm = dataclasses.replace(reach.sampling, time_limit=max(reach.sampling.time_limit, REFUSE_TIME_LIMIT_S))
-    if not arms or not reach.test(reach.home, reach.home)(reach.home) or any(
+    confirm = dataclasses.replace(reach.sampling, time_limit=REFUSE_TIME_LIMIT_S)
+    if not reach.test(reach.home, reach.home)(reach.home) or any(
             reach.joins(reach.home, reach.lifted(rung.hole, q), confirm) for q in arms):
         return None
+    # A rung left empty (no roll sample clear, as check's rung of a hole inside the table may be
+    # where the plan's tour ends there, its lift point asked for too) is no evidence of a way: the
+    # pose solver's arms are tried all the same (stop 41: check accepted a hole plan refused).
     extra = other_arms(reach, rung, arms)
+    if not arms and not extra:
+        return None  # no clear pose to try: the NLP's (the ladder's refusals name a hole with none)
     for q in extra:
         if reach.joins(reach.home, reach.lifted(rung.hole, q), confirm):
             return q
