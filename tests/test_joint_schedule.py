@@ -4,6 +4,7 @@ fixture makes the robot wait."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -116,6 +117,31 @@ def test_ties_are_distinct_legal_and_as_short(m3) -> None:  # noqa: ANN001
                          js=JointSettings(candidates=5, probing_level=2, inprocessing=True))
     assert probed.status == Status.OPTIMAL
     assert probed.model_makespan_s == pytest.approx(res.model_makespan_s, abs=tol.SCHEDULE_MODEL_S)
+
+
+def test_the_second_solve_reaches_the_probed_optimum(m3, monkeypatch) -> None:  # noqa: ANN001
+    """Where the first, quick solve proves no optimum (its limit cut to nothing here), the second
+    solve with the quick settings and the longer limit (stop 41's default) proves the optimum the
+    solve with CP-SAT's own probing (``fallback_probing``, stop 39's) proves, and says which ran."""
+    from coordplan.schedule import joint
+
+    pr, robot, _base, _sched, placement = m3
+    limits: list[tuple[float, bool]] = []
+    solve_end = joint._solve_end
+
+    def record(data, lo, hi, prefix, hint, js, limit, probing=False):  # noqa: ANN001, ANN202
+        limits.append((limit, probing))
+        return solve_end(data, lo, hi, prefix, hint, js, limit, probing)
+
+    monkeypatch.setattr(joint, "_solve_end", record)
+    cut = JointSettings(candidates=5, fast_deterministic_time=1e-6, deterministic_time=5.0)
+    quick = solve_joint(pr, robot, placement, FixtureSettings(), js=cut)
+    assert limits == [(1e-6, False), (5.0, False)]  # the second solve ran, without probing
+    probed = solve_joint(pr, robot, placement, FixtureSettings(), js=dataclasses.replace(cut, fallback_probing=True))
+    assert limits[2:] == [(1e-6, False), (5.0, True)]
+    assert quick.status == Status.OPTIMAL and probed.status == Status.OPTIMAL
+    assert quick.model_makespan_s == pytest.approx(probed.model_makespan_s, abs=tol.SCHEDULE_MODEL_S)
+    assert "with it on" in probed.method and "with it on" not in quick.method
 
 
 def test_global_goals_plan_exactly_and_bound_holds(m3) -> None:  # noqa: ANN001

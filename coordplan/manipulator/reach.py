@@ -164,9 +164,10 @@ def refuse_unreachable(reach: Reach, rung: Rung) -> np.ndarray | None:
     if not reach.test(reach.home, reach.home)(reach.home) or any(
             reach.joins(reach.home, reach.lifted(rung.hole, q), confirm) for q in arms):
         return None
-    # A rung left empty (no roll sample clear, as check's rung of a hole inside the table may be
-    # where the plan's tour ends there, its lift point asked for too) is no evidence of a way: the
-    # pose solver's arms are tried all the same (stop 41: check accepted a hole plan refused).
+    # A rung left empty is no evidence of a way: the pose solver's arms are tried all the same.
+    # (Stop 41: check's rung of r015's R4, fourth in the table, was empty; plan's tour put R4
+    # first, where its rung, the lift point asked for too, had an arm, so check accepted the hole
+    # that plan refused.)
     extra = other_arms(reach, rung, arms)
     if not arms and not extra:
         return None  # no clear pose to try: the NLP's (the ladder's refusals name a hole with none)

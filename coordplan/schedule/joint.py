@@ -346,11 +346,13 @@ def _least_stepping(data: JointData, choice: list[int], T1: int, js: JointSettin
 def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings) -> list[int] | None:
     """The one model's answer with CP-SAT's own probing and in-processing (the schedule as it was
     before stop 39's quick solve): the makespan from ``hint`` in ``js.deterministic_time``, then
-    the least base stepping at it in half that; None when it finds no schedule."""
+    the least base stepping at it in half that, with the quick settings (stop 41: with probing,
+    that step alone took 67 wall s on a 30-hole job's model; the reference jobs' plans are the
+    same either way); None when it finds no schedule."""
     _st, choice, T1, _b = _solve_end(data, 0, len(data.cands), [], hint, js, js.deterministic_time, probing=True)
     if choice is None or T1 is None:
         return None
-    return _least_stepping(data, choice, T1, _probed(js), js.deterministic_time / 2) or choice
+    return _least_stepping(data, choice, T1, js, js.deterministic_time / 2) or choice
 
 
 def _more_ties(data: JointData, choice: list[int], known: list[list[int]], T1: int, js: JointSettings) -> list[list[int]]:
@@ -460,15 +462,18 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
     if M <= js.exact_supports:
         tb = time.perf_counter()
         # First with probing and in-processing off (measured: the reference jobs' models prove
-        # optimal 6-8 times sooner); where that proves no optimum, the solve as before those
-        # settings (CP-SAT's own probing, from the same start and limit) decides, its answer and
-        # the quick one both planned exactly by the global schedule (``find_ties``).
+        # optimal 6-8 times sooner); where that proves no optimum, a second solve from the same
+        # start with the longer limit decides (the same settings, or with ``fallback_probing``
+        # CP-SAT's own probing: the solve before stop 39; stop 41 measured the same objectives in
+        # a fraction of the time without it), its answer and the quick one both planned exactly
+        # by the global schedule (``find_ties``).
         st, got, T1_or_none, bound_f = _solve_end(data, 0, M, [], h0, js, js.fast_deterministic_time)
         windows = 1
         optimal = st == cp_model.OPTIMAL
         quick = got
         if not optimal and st != cp_model.INFEASIBLE:
-            st2, got2, T2_or_none, bound2 = _solve_end(data, 0, M, [], h0, js, js.deterministic_time, probing=True)
+            st2, got2, T2_or_none, bound2 = _solve_end(data, 0, M, [], h0, js, js.deterministic_time,
+                                                       probing=js.fallback_probing)
             windows += 1
             bound_f = max(bound_f, bound2) if math.isfinite(bound2) else bound_f
             if got2 is not None and T2_or_none is not None:
@@ -485,7 +490,7 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         # the model is a relaxation, and the ties can differ when planned exactly (global_schedule
         # plans them).
         found = _Choices()
-        fewer = _least_stepping(data, choice, T1, js if optimal else _probed(js),
+        fewer = _least_stepping(data, choice, T1, js if optimal or not js.fallback_probing else _probed(js),
                                 js.fast_deterministic_time if optimal else js.deterministic_time / 2, found)
         windows += 1 if found.bound_to else 0
         before_stepping = choice
@@ -495,7 +500,8 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         solve_t += time.perf_counter() - tb
         method = (f"CP-SAT, one model over {M} supports (agents in turn; 1 worker, seed {js.seed}, "
                   f"deterministic limit {js.fast_deterministic_time:g} with probing off, then "
-                  f"{js.deterministic_time:g} with it on where that did not prove the optimum)")
+                  f"{js.deterministic_time:g}{' with it on' if js.fallback_probing else ''} where that did not "
+                  "prove the optimum)")
         status = Status.OPTIMAL if optimal else Status.FEASIBLE
         bound_s: float | None = bound * TIME_UNIT_S
     else:

@@ -66,6 +66,13 @@ class JointSettings:
             probing and in-processing before the first improvement; at 0 with ``inprocessing``
             off, in 0.22-0.30 s, the same optimum).
         inprocessing: CP-SAT's ``use_sat_inprocessing`` (the same measurement).
+        fallback_probing: Whether the one model's second solve (where the first proved no
+            optimum) uses CP-SAT's own probing and in-processing (True: stop 39's fallback) or
+            ``probing_level`` and ``inprocessing`` again with the longer limit (measured, stop 41:
+            on nine such models of random 24-30-hole jobs, tours and table orders, the same
+            objective every time, proved where the probed solve proved; wall 0.7-26.6 s against
+            2.0-67.4 s, e.g. 2.4 against 67.4 s where probing level 2 found the optimum only after
+            62 s; docs/speed.md section 10).
         ties: Most of the one model's other choices planned exactly beside its answer [-] (the
             model is a relaxation: it does not see, e.g., a PKM turned the long way round its
             range, so choices it ties differ when planned). The first is the answer of the solve
@@ -89,6 +96,7 @@ class JointSettings:
     presolve: bool = False
     probing_level: int = 0
     inprocessing: bool = False
+    fallback_probing: bool = False
     ties: int = 3
     tie_gap_s: float = 0.05
 
