@@ -33,4 +33,6 @@ def test_example_runs_from_another_folder(script: Path, tmp_path: Path, monkeypa
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(sys, "argv", [str(script), str(tmp_path / "out")])
     runpy.run_path(str(script), run_name="__main__")  # an exception (an example's own assert too) fails it
-    assert capsys.readouterr().out.strip()  # each example reports what it did
+    out = capsys.readouterr()
+    assert out.out.strip()  # each example reports what it did
+    assert "Traceback" not in out.err

@@ -127,18 +127,27 @@ def test_the_second_solve_reaches_the_probed_optimum(m3, monkeypatch) -> None:  
 
     pr, robot, _base, _sched, placement = m3
     limits: list[tuple[float, bool]] = []
-    solve_end = joint._solve_end
+    levels: list[int] = []  # every CP-SAT solve's probing level (the least stepping's too)
+    solve_end, solve = joint._solve_end, joint._solve
 
     def record(data, lo, hi, prefix, hint, js, limit, probing=False):  # noqa: ANN001, ANN202
         limits.append((limit, probing))
         return solve_end(data, lo, hi, prefix, hint, js, limit, probing)
 
+    def record_solve(md, js, limit, callback=None):  # noqa: ANN001, ANN202
+        levels.append(js.probing_level)
+        return solve(md, js, limit, callback)
+
     monkeypatch.setattr(joint, "_solve_end", record)
+    monkeypatch.setattr(joint, "_solve", record_solve)
     cut = JointSettings(candidates=5, fast_deterministic_time=1e-6, deterministic_time=5.0)
     quick = solve_joint(pr, robot, placement, FixtureSettings(), js=cut)
     assert limits == [(1e-6, False), (5.0, False)]  # the second solve ran, without probing
+    assert levels and set(levels) == {0}
+    levels.clear()
     probed = solve_joint(pr, robot, placement, FixtureSettings(), js=dataclasses.replace(cut, fallback_probing=True))
     assert limits[2:] == [(1e-6, False), (5.0, True)]
+    assert 2 in levels
     assert quick.status == Status.OPTIMAL and probed.status == Status.OPTIMAL
     assert quick.model_makespan_s == pytest.approx(probed.model_makespan_s, abs=tol.SCHEDULE_MODEL_S)
     assert "with it on" in probed.method and "with it on" not in quick.method

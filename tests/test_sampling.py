@@ -96,11 +96,13 @@ def test_a_hole_walled_off_from_home_is_refused_by_name_and_a_neighbour_is_not(t
     floor = path_floor(problem, s)
     rungs = ladder_rungs(problem, WaypointIK(problem.workcell.robot, floor, s.limit_margin), s)
     assert rungs[0].fallback and len(rungs[0].q) > 0 and len(rungs[1].q) > 0
-    # RRTConnect's budget per arm before a refusal, 0.5 s here instead of 10 (the test's time: R6
-    # is not reached in 30 s, docs/ladder.md).
-    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 0.5)
+    # RRTConnect's budget per arm: 2 s for R9 (reached in 0.14-0.21 s under load, a review
+    # measured), 0.5 s for the refusal instead of 10 (the test's time: R6 is not reached in 30 s,
+    # docs/ladder.md).
+    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 2.0)
     reach = Reach(problem, s, floor)
     refuse_unreachable(reach, rungs[1])  # R9: reached, no refusal
+    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 0.5)
     with pytest.raises(InfeasibleError) as exc:
         refuse_unreachable(reach, rungs[0])
     line = exc.value.one_line()
@@ -121,7 +123,8 @@ def test_check_refuses_a_walled_off_hole_whose_rung_inside_the_table_is_empty(tm
     the plan's tour starts there, and its rung, the lift point asked for too, has one arm). Its
     clear poses are on the arm's flipped branch (J1 ~180 deg), which no clear way joins to home.
     Until stop 41 check took the empty rung for a hole the NLP decides and accepted the job that
-    plan refused by name; now it tries the pose solver's arms as plan does and refuses R4 too."""
+    plan refused by name; now it tries the pose solver's arms, as plan tries its non-empty rung's
+    and those arms, and refuses R4 too."""
     import pytest
 
     from coordplan.errors import InfeasibleError
@@ -134,7 +137,8 @@ def test_check_refuses_a_walled_off_hole_whose_rung_inside_the_table_is_empty(tm
     floor = path_floor(problem, s)
     inside = ladder_rungs(problem, WaypointIK(problem.workcell.robot, floor, s.limit_margin), s, only={1})[0]
     assert len(inside.q) == 0  # the case: no candidate where R4 is neither first nor last
-    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 0.5)  # the test's time (10 s in use)
+    # The test's time: 0.5 s per arm (10 s in use; a review ran it at 10 s: R4 refused, 2 arms, 21.5 s).
+    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 0.5)
     with pytest.raises(InfeasibleError) as checked:
         screen(problem)
     line = checked.value.one_line()

@@ -342,15 +342,17 @@ class JobRungs:
         """The rungs (raises InfeasibleError for a hole with no candidate: the same refusal at every
         ask, made once; until stop 41 a refused job's rungs were made again at the second ask, the
         pose solver's random starts of a hole with no pose, ~2 s, twice)."""
-        if self._rungs is None:
-            self._rungs = ladder_rungs(self.problem, self.ik, self.path_settings, self.settings)
-            try:
-                hole_refusals(self.problem, self._rungs, self.ik, self.path_settings)
-            except InfeasibleError as exc:
-                self._refusal = exc
-        if self._refusal is not None:
+        if self._refusal is not None:  # a later ask: the same refusal, a fresh exception
             raise InfeasibleError(str(self._refusal), self._refusal.culprits, self._refusal.constraint,
                                   dict(self._refusal.details))
+        if self._rungs is None:
+            rungs = ladder_rungs(self.problem, self.ik, self.path_settings, self.settings)
+            try:
+                hole_refusals(self.problem, rungs, self.ik, self.path_settings)
+            except InfeasibleError as exc:
+                self._refusal = exc
+                raise
+            self._rungs = rungs  # kept only once checked (any other error: made again at the next ask)
         return self._rungs
 
 

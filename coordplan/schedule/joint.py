@@ -81,8 +81,9 @@ class JointResult:
             at most ``JointSettings.ties``, distinct. Proved optimal: ties at the same model
             makespan (the answer of the solve with CP-SAT's own probing from the same start, the
             base-stepping solve's earlier solutions, which step more, the newest first, and the
-            first solve's; then more by no-good constraints, stepping no more than the answer). Not proved: the quick solve's answer, where the solve with probing on
-            gave another. Called only when they may plan shorter.
+            first solve's; then more by no-good constraints, stepping no more than the answer).
+            Not proved: the first solve's answer, where the second gave another (with the same
+            settings, since stop 41, it seldom does). Called only when they may plan shorter.
         method: How it was solved (for the plan's diagnostics).
         windows: Number of models solved.
         solve_time_s: Seconds in CP-SAT; build_time_s: seconds building the data and models.
@@ -559,7 +560,8 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
             out = list(tied)
             if proved:
                 # First the answer the solve with CP-SAT's own probing gives from the same start
-                # (the schedule before stop 39: never a longer plan than it), then more ties.
+                # (the schedule before stop 39; its least stepping quick since stop 41), then
+                # more ties. An unproved model has no probed answer planned since stop 41.
                 legacy = _probed_answer(data, h0, js)
                 if legacy is not None:
                     out = [legacy] + out

@@ -44,14 +44,16 @@ class JointSettings:
         window: Supports per window above that [-].
         overlap: Supports of a window re-decided by the next one [-].
         deterministic_time: CP-SAT's deterministic time limit of the one model's second solve,
-            with CP-SAT's own probing and in-processing, where the first did not prove the optimum
+            where the first did not prove the optimum (the quick settings, or CP-SAT's own probing
+            and in-processing with ``fallback_probing``), and of the ties' probed answer
             [CP-SAT's deterministic seconds] (assumption: measured about 0.4 wall s each on this
-            machine; paper_sparse's 8 supports need ~6 to prove optimality).
+            machine with probing, 0.4-1.3 without (stop 41's models); paper_sparse's 8 supports
+            need ~6 to prove optimality with probing).
         fast_deterministic_time: The first solve's limit, with ``probing_level`` and
             ``inprocessing`` (stop 39: every reference job's model proves optimal in 0.003-0.11;
             one deterministic second lasts 3-4 wall s on a model far from its optimum; a review's
             random 25-30-support models were not proved in 5 and planned up to 8 % longer than
-            with probing: hence the second solve) [deterministic s].
+            with probing: hence a second solve with the longer limit) [deterministic s].
         window_deterministic_time: The second solve's limit per window [deterministic s]
             (measured on scale_1000's 13 windows: 2 gives 3381.7 s, 5 gives 3275.5 s in 33 s of
             CP-SAT).
@@ -75,9 +77,9 @@ class JointSettings:
             62 s; docs/speed.md section 10).
         ties: Most of the one model's other choices planned exactly beside its answer [-] (the
             model is a relaxation: it does not see, e.g., a PKM turned the long way round its
-            range, so choices it ties differ when planned). The first is the answer of the solve
-            with CP-SAT's own probing (the schedule before stop 39, so never a longer plan than
-            it gave); assumption: 3, measured on paper_sparse (51.686 s answer, 51.488 s that
+            range, so choices it ties differ when planned). Where the optimum is proved, the first
+            is the answer of the solve with CP-SAT's own probing (the schedule before stop 39;
+            since stop 41 its least-stepping step runs with the quick settings); assumption: 3, measured on paper_sparse (51.686 s answer, 51.488 s that
             one) and mrroc_m3 (69.620 s, ties 69.576-69.612 s), each exact plan ~0.3 s.
         tie_gap_s: The ties are planned only when the answer's exact makespan lies more than this
             above the model's bound [s] (assumption: the model's times are floored to 1 ms per
