@@ -119,10 +119,11 @@ def test_ties_are_distinct_legal_and_as_short(m3) -> None:  # noqa: ANN001
     assert probed.model_makespan_s == pytest.approx(res.model_makespan_s, abs=tol.SCHEDULE_MODEL_S)
 
 
-def test_the_second_solve_reaches_the_probed_optimum(m3, monkeypatch) -> None:  # noqa: ANN001
-    """Where the first, quick solve proves no optimum (its limit cut to nothing here), the second
-    solve with the quick settings and the longer limit (stop 41's default) proves the optimum the
-    solve with CP-SAT's own probing (``fallback_probing``, stop 39's) proves, and says which ran."""
+def test_the_retry_reaches_the_probed_optimum(m3, monkeypatch) -> None:  # noqa: ANN001
+    """Where the first, quick solve proves no optimum (its limit cut to nothing here), the retry
+    with the quick settings and a longer limit (stop 41) proves the optimum that the solve with
+    CP-SAT's own probing (stop 39's, run alone with ``retry_deterministic_time=0``) proves, and
+    the probed solve is then not run; the method says what ran."""
     from coordplan.schedule import joint
 
     pr, robot, _base, _sched, placement = m3
@@ -140,17 +141,17 @@ def test_the_second_solve_reaches_the_probed_optimum(m3, monkeypatch) -> None:  
 
     monkeypatch.setattr(joint, "_solve_end", record)
     monkeypatch.setattr(joint, "_solve", record_solve)
-    cut = JointSettings(candidates=5, fast_deterministic_time=1e-6, deterministic_time=5.0)
+    cut = JointSettings(candidates=5, fast_deterministic_time=1e-6, retry_deterministic_time=2.0, deterministic_time=5.0)
     quick = solve_joint(pr, robot, placement, FixtureSettings(), js=cut)
-    assert limits == [(1e-6, False), (5.0, False)]  # the second solve ran, without probing
+    assert limits == [(1e-6, False), (2.0, False)]  # the retry ran, proved it, and nothing after it
     assert levels and set(levels) == {0}
     levels.clear()
-    probed = solve_joint(pr, robot, placement, FixtureSettings(), js=dataclasses.replace(cut, fallback_probing=True))
+    probed = solve_joint(pr, robot, placement, FixtureSettings(), js=dataclasses.replace(cut, retry_deterministic_time=0.0))
     assert limits[2:] == [(1e-6, False), (5.0, True)]
     assert 2 in levels
     assert quick.status == Status.OPTIMAL and probed.status == Status.OPTIMAL
     assert quick.model_makespan_s == pytest.approx(probed.model_makespan_s, abs=tol.SCHEDULE_MODEL_S)
-    assert "with it on" in probed.method and "with it on" not in quick.method
+    assert "then 2, then 5 with it on" in quick.method and "then 2," not in probed.method
 
 
 def test_global_goals_plan_exactly_and_bound_holds(m3) -> None:  # noqa: ANN001

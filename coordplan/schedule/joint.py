@@ -463,22 +463,28 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
     if M <= js.exact_supports:
         tb = time.perf_counter()
         # First with probing and in-processing off (measured: the reference jobs' models prove
-        # optimal 6-8 times sooner); where that proves no optimum, a second solve from the same
-        # start with the longer limit decides (the same settings, or with ``fallback_probing``
-        # CP-SAT's own probing: the solve before stop 39; stop 41 measured the same objectives in
-        # a fraction of the time without it), its answer and the quick one both planned exactly
-        # by the global schedule (``find_ties``).
+        # optimal 6-8 times sooner); where that proves no optimum, the same settings again with
+        # ``retry_deterministic_time`` (stop 41: the models that probing took up to a minute to
+        # prove, proved in seconds), and where that proves none either, the solve as before stop
+        # 39 (CP-SAT's own probing, from the same start, ``deterministic_time``), the shorter
+        # answer kept; its answer and the quick one are both planned exactly by the global
+        # schedule (``find_ties``).
         st, got, T1_or_none, bound_f = _solve_end(data, 0, M, [], h0, js, js.fast_deterministic_time)
         windows = 1
         optimal = st == cp_model.OPTIMAL
         quick = got
-        if not optimal and st != cp_model.INFEASIBLE:
-            st2, got2, T2_or_none, bound2 = _solve_end(data, 0, M, [], h0, js, js.deterministic_time,
-                                                       probing=js.fallback_probing)
+        tries = ([(js.retry_deterministic_time, False)] if js.retry_deterministic_time > 0 else []) + \
+            [(js.deterministic_time, True)]
+        for limit, probing in tries:
+            if optimal or st == cp_model.INFEASIBLE:
+                break
+            st2, got2, T2_or_none, bound2 = _solve_end(data, 0, M, [], h0, js, limit, probing=probing)
             windows += 1
             bound_f = max(bound_f, bound2) if math.isfinite(bound2) else bound_f
-            if got2 is not None and T2_or_none is not None:
+            if got2 is not None and T2_or_none is not None and (T1_or_none is None or T2_or_none <= T1_or_none):
                 st, got, T1_or_none, optimal = st2, got2, T2_or_none, st2 == cp_model.OPTIMAL
+            elif st2 == cp_model.OPTIMAL:
+                optimal = True  # proved: the answer kept is as short
         if got is None or T1_or_none is None:
             solve_t += time.perf_counter() - tb
             return JointResult(Status.INFEASIBLE if st == cp_model.INFEASIBLE else Status.ERROR, [], math.nan, None,
@@ -491,7 +497,7 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         # the model is a relaxation, and the ties can differ when planned exactly (global_schedule
         # plans them).
         found = _Choices()
-        fewer = _least_stepping(data, choice, T1, js if optimal or not js.fallback_probing else _probed(js),
+        fewer = _least_stepping(data, choice, T1, js if optimal else _probed(js),
                                 js.fast_deterministic_time if optimal else js.deterministic_time / 2, found)
         windows += 1 if found.bound_to else 0
         before_stepping = choice
@@ -500,9 +506,9 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         tied = _distinct(tied, choice)
         solve_t += time.perf_counter() - tb
         method = (f"CP-SAT, one model over {M} supports (agents in turn; 1 worker, seed {js.seed}, "
-                  f"deterministic limit {js.fast_deterministic_time:g} with probing off, then "
-                  f"{js.deterministic_time:g}{' with it on' if js.fallback_probing else ''} where that did not "
-                  "prove the optimum)")
+                  f"deterministic limit {js.fast_deterministic_time:g} with probing off"
+                  + (f", then {js.retry_deterministic_time:g}" if js.retry_deterministic_time > 0 else "")
+                  + f", then {js.deterministic_time:g} with it on where that did not prove the optimum)")
         status = Status.OPTIMAL if optimal else Status.FEASIBLE
         bound_s: float | None = bound * TIME_UNIT_S
     else:

@@ -43,12 +43,11 @@ class JointSettings:
         exact_supports: Up to this many supports, one model over all of them (with a bound) [-].
         window: Supports per window above that [-].
         overlap: Supports of a window re-decided by the next one [-].
-        deterministic_time: CP-SAT's deterministic time limit of the one model's second solve,
-            where the first did not prove the optimum (the quick settings, or CP-SAT's own probing
-            and in-processing with ``fallback_probing``), and of the ties' probed answer
-            [CP-SAT's deterministic seconds] (assumption: measured about 0.4 wall s each on this
-            machine with probing, 0.4-1.3 without (stop 41's models); paper_sparse's 8 supports
-            need ~6 to prove optimality with probing).
+        deterministic_time: CP-SAT's deterministic time limit of the one model's solve with
+            CP-SAT's own probing and in-processing, where neither the first solve nor the retry
+            proved the optimum, and of the ties' probed answer [CP-SAT's deterministic seconds]
+            (assumption: measured about 0.4 wall s each on this machine; paper_sparse's 8
+            supports need ~6 to prove optimality).
         fast_deterministic_time: The first solve's limit, with ``probing_level`` and
             ``inprocessing`` (stop 39: every reference job's model proves optimal in 0.003-0.11;
             one deterministic second lasts 3-4 wall s on a model far from its optimum; a review's
@@ -68,13 +67,14 @@ class JointSettings:
             probing and in-processing before the first improvement; at 0 with ``inprocessing``
             off, in 0.22-0.30 s, the same optimum).
         inprocessing: CP-SAT's ``use_sat_inprocessing`` (the same measurement).
-        fallback_probing: Whether the one model's second solve (where the first proved no
-            optimum) uses CP-SAT's own probing and in-processing (True: stop 39's fallback) or
-            ``probing_level`` and ``inprocessing`` again with the longer limit (measured, stop 41:
-            on nine such models of random 24-30-hole jobs, tours and table orders, the same
-            objective every time, proved where the probed solve proved; wall 0.7-26.6 s against
-            2.0-67.4 s, e.g. 2.4 against 67.4 s where probing level 2 found the optimum only after
-            62 s; docs/speed.md section 10).
+        retry_deterministic_time: The one model's second solve, with ``probing_level`` and
+            ``inprocessing`` again, where the first proved no optimum; where this one proves none
+            either, the solve with CP-SAT's own probing (``deterministic_time``) runs as before
+            stop 41, the shorter answer kept; 0: no retry [deterministic s] (measured, stop 41:
+            of seven such models of random 24-30-hole jobs, the four the probed solve proved were
+            proved with these settings in 0.16-3.6 deterministic s (0.7-3.7 wall s, against
+            2.0-67.4 s with probing); the three unproved ones, in 30, gave the probed objective
+            on two and 1.4 % more on one: hence a short retry, then the probed solve).
         ties: Most of the one model's other choices planned exactly beside its answer [-] (the
             model is a relaxation: it does not see, e.g., a PKM turned the long way round its
             range, so choices it ties differ when planned). Where the optimum is proved, the first
@@ -98,7 +98,7 @@ class JointSettings:
     presolve: bool = False
     probing_level: int = 0
     inprocessing: bool = False
-    fallback_probing: bool = False
+    retry_deterministic_time: float = 5.0
     ties: int = 3
     tie_gap_s: float = 0.05
 
