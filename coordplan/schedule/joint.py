@@ -82,8 +82,8 @@ class JointResult:
             makespan (the answer of the solve with CP-SAT's own probing from the same start, the
             base-stepping solve's earlier solutions, which step more, the newest first, and the
             first solve's; then more by no-good constraints, stepping no more than the answer).
-            Not proved: the first solve's answer, where the second gave another (with the same
-            settings, since stop 41, it seldom does). Called only when they may plan shorter.
+            Not proved: the first solve's answer, where a later solve gave another. Called only
+            when they may plan shorter.
         method: How it was solved (for the plan's diagnostics).
         windows: Number of models solved.
         solve_time_s: Seconds in CP-SAT; build_time_s: seconds building the data and models.
@@ -483,8 +483,6 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
             bound_f = max(bound_f, bound2) if math.isfinite(bound2) else bound_f
             if got2 is not None and T2_or_none is not None and (T1_or_none is None or T2_or_none <= T1_or_none):
                 st, got, T1_or_none, optimal = st2, got2, T2_or_none, st2 == cp_model.OPTIMAL
-            elif st2 == cp_model.OPTIMAL:
-                optimal = True  # proved: the answer kept is as short
         if got is None or T1_or_none is None:
             solve_t += time.perf_counter() - tb
             return JointResult(Status.INFEASIBLE if st == cp_model.INFEASIBLE else Status.ERROR, [], math.nan, None,
@@ -567,7 +565,8 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
             if proved:
                 # First the answer the solve with CP-SAT's own probing gives from the same start
                 # (the schedule before stop 39; its least stepping quick since stop 41), then
-                # more ties. An unproved model has no probed answer planned since stop 41.
+                # more ties. (Unproved, the probed solve has run and its answer, if shorter, is
+                # the answer already.)
                 legacy = _probed_answer(data, h0, js)
                 if legacy is not None:
                     out = [legacy] + out

@@ -79,8 +79,9 @@ class JointSettings:
             model is a relaxation: it does not see, e.g., a PKM turned the long way round its
             range, so choices it ties differ when planned). Where the optimum is proved, the first
             is the answer of the solve with CP-SAT's own probing (the schedule before stop 39;
-            since stop 41 its least-stepping step runs with the quick settings); assumption: 3, measured on paper_sparse (51.686 s answer, 51.488 s that
-            one) and mrroc_m3 (69.620 s, ties 69.576-69.612 s), each exact plan ~0.3 s.
+            since stop 41 its least-stepping step runs with the quick settings); assumption: 3,
+            measured on paper_sparse (51.686 s answer, 51.488 s that one) and mrroc_m3 (69.620 s,
+            ties 69.576-69.612 s), each exact plan ~0.3 s.
         tie_gap_s: The ties are planned only when the answer's exact makespan lies more than this
             above the model's bound [s] (assumption: the model's times are floored to 1 ms per
             duration; random_25_s1-s3 plan within 0.013 s of it, where no tie can be shorter).
