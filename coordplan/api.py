@@ -151,7 +151,7 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
         progress: Called with each stage's name as it starts.
         time_limit_s: Bounds the whole plan [s]: the first order is planned in full, the order
             search and the exact plans of other orders spend what is left (None: no limit;
-            ``"default"``: pipeline.settings.DEFAULT_TIME_LIMIT_S).
+            ``"default"``: pipeline.defaults.DEFAULT_TIME_LIMIT_S).
 
     Raises:
         ProblemError: a bad input, naming the file and field.
@@ -167,7 +167,7 @@ def plan(problem: Problem | str | Path, mode: str = "fast", order: str | None = 
     timing = TimingSettings(mode=Mode(mode)) if period_s is None else TimingSettings(mode=Mode(mode), period=period_s)
     settings = PlanSettings(timing=timing, fixture=FixtureSettings(seed=seed),
                             schedule=schedule, order=None if order is None else Order(order))
-    from coordplan.pipeline.settings import DEFAULT_TIME_LIMIT_S
+    from coordplan.pipeline.defaults import DEFAULT_TIME_LIMIT_S
 
     settings = dataclasses.replace(settings, time_limit_s=DEFAULT_TIME_LIMIT_S if time_limit_s == "default" else time_limit_s)
     t0 = time.perf_counter()

@@ -401,7 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="drill in the hole table's order, or let coordplan sequence the holes (default: the "
                         "job's `order`, optimize when it gives none)")
     p.add_argument("--period", type=float, default=0.004, help="controller sampling period of the trajectory [s]")
-    from coordplan.pipeline.settings import DEFAULT_TIME_LIMIT_S
+    from coordplan.pipeline.defaults import DEFAULT_TIME_LIMIT_S
 
     p.add_argument("--time-limit", type=_time_limit, default=DEFAULT_TIME_LIMIT_S, metavar="SECONDS",
                    help="bound the whole plan [s] (default: " + ("none" if DEFAULT_TIME_LIMIT_S is None else f"{DEFAULT_TIME_LIMIT_S:g}")

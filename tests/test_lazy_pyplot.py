@@ -12,7 +12,7 @@ def _run(code: str) -> str:
 
 
 def test_planning_imports_leave_pyplot_unloaded_and_drawing_works() -> None:
-    out = _run("import sys, coordplan.pipeline\n"
+    out = _run("import sys, coordplan.pipeline.assemble\n"
                "print(type(sys.modules['matplotlib.pyplot']).__name__, 'matplotlib.figure' in sys.modules)\n"
                "import matplotlib\nmatplotlib.use('Agg')\n"
                "import matplotlib.pyplot as plt\n"

@@ -5,9 +5,27 @@ fixture's makespan), solves the manipulator path, times it, places the supports,
 fixture's goals and moves globally (global_schedule.py) and joins both in the time plan; the
 plan it returns has passed the independent validator (coordplan.validator). ``screen`` gives
 ``coordplan check`` the per-hole refusals the planners would find, without planning.
+
+The names below load their modules on first use (as coordplan.manipulator's), so importing a
+light submodule (``settings`` for the command line's defaults) does not load the planners and
+their solvers: ``coordplan validate`` and ``coordplan --help`` start without cvxpy.
 """
 
-from coordplan.pipeline.assemble import PlanBundle, make_plan
-from coordplan.pipeline.settings import PlanSettings
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from coordplan.pipeline.assemble import PlanBundle, make_plan
+    from coordplan.pipeline.settings import PlanSettings
+
+_WHERE = {"PlanBundle": "assemble", "make_plan": "assemble", "PlanSettings": "settings"}
 
 __all__ = ["PlanBundle", "PlanSettings", "make_plan"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _WHERE:
+        return getattr(importlib.import_module(f"coordplan.pipeline.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'coordplan.pipeline' has no attribute {name!r}")

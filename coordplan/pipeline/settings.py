@@ -10,13 +10,7 @@ from coordplan.pipeline.order import OrderSettings
 from coordplan.problem.job import Order
 from coordplan.timing.settings import Mode, TimingSettings
 
-#: The time limit of ``coordplan plan`` and ``coordplan.plan()`` unless given [s]; None: no limit.
-#: No limit by default, so that the same inputs give the same plan, byte for byte, whatever else the
-#: machine is doing: a wall-clock limit lets the machine's load decide how far the order search
-#: gets (docs/speed.md: on random_25_s2 at load 7, 60 s cut the search and the plan came out 7.3 %
-#: longer). ``--time-limit 60`` (measured: the search then runs to its own limits on an idle
-#: 2-core machine) bounds a user's wait instead.
-DEFAULT_TIME_LIMIT_S: float | None = None
+# The default time limit lives in pipeline/defaults.py (the command line reads it without the planners).
 
 
 @dataclass(frozen=True)
@@ -36,7 +30,8 @@ class PlanSettings:
         time_limit_s: Bounds the whole plan [s] (pipeline/budget.py): the first order is always
             planned in full; the order search and the exact plans of other orders spend what is
             left. None (the default here; the CLI and ``coordplan.plan()`` use
-            DEFAULT_TIME_LIMIT_S): no limit, every search runs to its own deterministic limits.
+            pipeline.defaults.DEFAULT_TIME_LIMIT_S): no limit, every search runs to its own
+            deterministic limits.
         threads: Threads one plan may use [-], 1 or 2 (assumption: the 2 cores of the machines the
             planner is built on). 2 (default): the planner's own sample checks run beside the
             independent validator, and the order search estimates two orders at a time. 1: one
