@@ -31,12 +31,16 @@ chromium:
 	  >/dev/null; } || echo "chromium not installed: the browser test will be skipped"
 
 # Two workers (the machine's two cores); each test file whole on one worker but for the files tests/conftest.py
-# splits, the longest units first (docs/testing.md).
+# splits, the longest units first (docs/testing.md). mypy runs beside the tests (one core for ~20 s from a cold
+# cache, while the workers wait on solvers' subprocesses and the run's tail); its report is printed after theirs,
+# and either failing fails the target.
 test: $(STAMP) chromium
 	$(BIN)/ruff check coordplan tests benchmarks problems examples
-	$(BIN)/mypy
 	$(BIN)/lint-imports --no-cache
-	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder
+	$(BIN)/mypy >$(VENV)/mypy.log 2>&1 & typing=$$!; \
+	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder; tests=$$?; \
+	wait $$typing; typed=$$?; echo "mypy:"; cat $(VENV)/mypy.log; \
+	[ $$tests -eq 0 ] && [ $$typed -eq 0 ]
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
