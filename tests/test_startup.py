@@ -1,12 +1,14 @@
 """The commands that plan nothing start without the planners: ``coordplan --help``, ``validate``,
-``export`` and ``view`` build the command line and read a plan without importing the planners'
-solvers (coordplan/pipeline/__init__.py and coordplan/fixture/__init__.py load their names on
+``export``, ``view`` and ``report`` build the command line and read a plan without importing the
+planners' solvers (coordplan/pipeline/__init__.py and coordplan/fixture/__init__.py load their names on
 first use; docs/speed.md, eighth pass), and the lazy names still resolve to the real objects."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
+
+import pytest
 
 #: Modules only planning needs: the placement program's cvxpy, the schedules' OR-Tools, the NLP's
 #: CasADi, TOPP-RA and the planners' own entry points.
@@ -19,10 +21,11 @@ def _loaded_after(code: str) -> set[str]:
     return set(out.split())
 
 
-def test_the_command_line_and_the_validator_load_no_planner() -> None:
+def test_the_command_line_and_the_plan_readers_load_no_planner() -> None:
     loaded = _loaded_after("from coordplan.cli import build_parser\nbuild_parser()\n"
-                           "import coordplan.validator, coordplan.planfile")
-    assert loaded == set(), f"imported by the command line or the validator: {sorted(loaded)}"
+                           "import coordplan.validator, coordplan.planfile, coordplan.export.from_plan, coordplan.view, "
+                           "coordplan.report")
+    assert loaded == set(), f"imported by the command line or a command that reads a plan: {sorted(loaded)}"
 
 
 def test_the_lazy_names_are_the_modules_own() -> None:
@@ -38,9 +41,5 @@ def test_the_lazy_names_are_the_modules_own() -> None:
     for module in (pipeline, fixture):
         for name in module.__all__:
             assert getattr(module, name) is not None
-    try:
+    with pytest.raises(AttributeError, match="no_such_name"):
         pipeline.no_such_name  # noqa: B018
-    except AttributeError as exc:
-        assert "no_such_name" in str(exc)
-    else:
-        raise AssertionError("a missing name must raise AttributeError")

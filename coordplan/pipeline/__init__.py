@@ -7,8 +7,9 @@ plan it returns has passed the independent validator (coordplan.validator). ``sc
 ``coordplan check`` the per-hole refusals the planners would find, without planning.
 
 The names below load their modules on first use (as coordplan.manipulator's), so importing a
-light submodule (``settings`` for the command line's defaults) does not load the planners and
-their solvers: ``coordplan validate`` and ``coordplan --help`` start without cvxpy.
+light submodule (``defaults``, the command line's) does not load the planners and their solvers:
+``coordplan --help``, ``validate``, ``export``, ``view`` and ``report`` start without them
+(tests/test_startup.py).
 """
 
 from __future__ import annotations
