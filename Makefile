@@ -33,11 +33,12 @@ chromium:
 # Two workers (the machine's two cores); each test file whole on one worker but for the files tests/conftest.py
 # splits, the longest units first (docs/testing.md). mypy runs beside the tests (one core for ~20 s from a cold
 # cache, while the workers wait on solvers' subprocesses and the run's tail); its report is printed after theirs,
-# and either failing fails the target.
+# either failing fails the target, and an interrupt stops it too.
 test: $(STAMP) chromium
 	$(BIN)/ruff check coordplan tests benchmarks problems examples
 	$(BIN)/lint-imports --no-cache
 	$(BIN)/mypy >$(VENV)/mypy.log 2>&1 & typing=$$!; \
+	trap 'kill $$typing 2>/dev/null; exit 130' INT TERM; \
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder; tests=$$?; \
 	wait $$typing; typed=$$?; echo "mypy:"; cat $(VENV)/mypy.log; \
 	[ $$tests -eq 0 ] && [ $$typed -eq 0 ]

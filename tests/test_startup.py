@@ -28,6 +28,13 @@ def test_the_command_line_and_the_plan_readers_load_no_planner() -> None:
     assert loaded == set(), f"imported by the command line or a command that reads a plan: {sorted(loaded)}"
 
 
+def test_a_batch_workers_warm_up_loads_the_planner() -> None:
+    """coordplan/plant's warm-up imports the planner before a worker's first job is timed (a bare
+    ``import coordplan.pipeline`` now loads nothing)."""
+    loaded = _loaded_after("from coordplan.plant.runner import warm_up\nwarm_up()")
+    assert loaded == set(PLANNING_ONLY), f"not imported by the warm-up: {sorted(set(PLANNING_ONLY) - loaded)}"
+
+
 def test_the_lazy_names_are_the_modules_own() -> None:
     import coordplan.fixture as fixture
     import coordplan.pipeline as pipeline
@@ -40,6 +47,7 @@ def test_the_lazy_names_are_the_modules_own() -> None:
     assert (fixture.plan_fixture, fixture.FixtureSettings) == (plan_fixture, FixtureSettings)
     for module in (pipeline, fixture):
         for name in module.__all__:
-            assert getattr(module, name) is not None
+            getattr(module, name)  # every public name resolves (an AttributeError otherwise)
+        assert set(module.__all__) <= set(dir(module))
     with pytest.raises(AttributeError, match="no_such_name"):
         pipeline.no_such_name  # noqa: B018

@@ -32,3 +32,7 @@ def __getattr__(name: str) -> Any:
     if name in _WHERE:
         return getattr(importlib.import_module(f"coordplan.manipulator.{_WHERE[name]}"), name)
     raise AttributeError(f"module 'coordplan.manipulator' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *__all__])

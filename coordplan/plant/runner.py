@@ -95,8 +95,9 @@ def is_finished(row: dict[str, Any] | None, spec: JobSpec, out_dir: Path) -> boo
 
 
 def warm_up() -> str:
-    """Import the planner in a worker (before the clock of the first job starts)."""
-    import coordplan.pipeline  # noqa: F401
+    """Import the planner in a worker (before the clock of the first job starts): its modules
+    themselves, since coordplan.pipeline loads them on first use."""
+    import coordplan.pipeline.assemble  # noqa: F401
     import coordplan.planfile  # noqa: F401
 
     return "ok"
