@@ -33,8 +33,8 @@ from coordplan.timing.pieces import (
 )
 
 #: A rebuilt piece against the original at the same times [rad, rad/s, rad/s^2]: the law's numbers
-#: are rounded to 1e-9, which TOPP-RA's grid times amplify (measured here: up to 2.1e-9 rad,
-#: 2.7e-8 rad/s, 8.4e-7 rad/s^2, all on the TOPP-RA piece).
+#: are rounded (LAW_DIGITS), which TOPP-RA's grid times amplify (measured here with 1e-9, before
+#: stop 42: up to 2.1e-9 rad, 2.7e-8 rad/s, 8.4e-7 rad/s^2, all on the TOPP-RA piece).
 REBUILT = (1e-8, 1e-6, 1e-5)
 #: ConstAccelPath against TOPP-RA's own evaluation (same formulas, numpy against Python floats).
 SAME_FORMULAS = 1e-10
@@ -258,3 +258,28 @@ def test_qdd_is_reproduced_to_a_share_of_itself_beside_the_absolute_tolerance() 
         err, _ = reproduction_error(MotionSampler([TimedLaw(0.0, 1.0, Piece(law))]), t, z, z, np.full((9, 6), stored))
         assert (err[2] <= REPRODUCE_TOL[2]) == ok, (stored, law, err[2])
     assert REPRODUCE_QDD_REL * 10.0 > 5e-5 * 10.0
+
+
+def test_a_densely_knotted_toppra_law_reproduces_its_accelerations(workcell, monkeypatch) -> None:
+    """A fast TOPP-RA path through knots a few milliradians apart (r039 of random_jobs.py's seed
+    42: knots 0.0064 apart, J6's qdd 4.8e-4 rad/s^2 off its samples with the laws at 1e-9, and the
+    plan refused "plan invalid"): the spline's acceleration amplifies the knots' rounding by the
+    inverse square of their spacing. Its law, rebuilt, gives the piece's own accelerations within
+    REPRODUCE_TOL's absolute 1e-4 rad/s^2 (no share of itself); the same law at 1e-9 does not."""
+    import coordplan.timing.motion as motion
+
+    rng = np.random.default_rng(42)
+    steps = 0.006 + 0.002 * rng.random((150, 6))  # knots 6-8 mrad apart per joint, a smooth bend
+    q = np.array([3.1, 0.1, -1.4, 0.0, 0.3, 0.0]) + np.cumsum(steps * np.cos(np.linspace(0, 3, 150))[:, None], axis=0)
+    # (measured: 8.9e-7 rad/s^2 off at 1e-12, 7.2e-4 at 1e-9; the piece lasts 4.1 s, |qdd| up to 6.1)
+    piece = toppra_move(workcell.robot, configuration_path(q), 20, 1.0)
+    t = np.linspace(0.0, float(piece.duration), 4001)[1:-1]
+    _q, _qd, qdd = piece.sample(t)
+
+    def worst_qdd() -> float:
+        again = rebuild(json.loads(json.dumps(describe(piece))))
+        return float(np.abs(again.sample(t)[2] - qdd).max())
+
+    assert worst_qdd() <= REPRODUCE_TOL[2]
+    monkeypatch.setattr(motion, "LAW_DIGITS", 9)
+    assert worst_qdd() > REPRODUCE_TOL[2]  # the rounding before stop 42: this path's case

@@ -18,8 +18,8 @@ instead of interpolating the stored samples. The laws, by ``law``:
 - ``stretched``: ``inner`` slowed uniformly to ``duration_s``.
 
 A path is ``{"s": [...], "q": [[...] x 6], "spline": "not-a-knot" | "natural"}``. Every number is
-rounded to the plan file's 1e-9, so a rebuilt piece reproduces the stored samples to that
-rounding's effect (``REPRODUCE_TOL``, tested on every reference job).
+rounded to 1e-12 (``LAW_DIGITS``), so a rebuilt piece reproduces the stored samples to the
+samples' own 1e-9 rounding (``REPRODUCE_TOL``, tested on every reference job).
 """
 
 from __future__ import annotations
@@ -48,16 +48,21 @@ from coordplan.timing.pieces import (
     ruckig_solve,
 )
 
-#: Decimal places of every number of a law (the plan file's resolution, timing/trajectory.py).
-LAW_DIGITS = 9
+#: Decimal places of every number of a law (assumption: three more than the samples' 1e-9,
+#: timing/trajectory.py). A joint spline's acceleration amplifies its knots' rounding by the inverse
+#: square of their spacing: at 1e-9, a fast transfer's TOPP-RA path with knots 0.0064 apart
+#: reproduced J6's qdd only to 4.8e-4 rad/s^2 and a random 11-hole job (random_jobs.py seed 42,
+#: r039) was refused "plan invalid"; at 1e-12 the same law is within 3e-8 rad/s^2 of its samples.
+LAW_DIGITS = 12
 #: A rebuilt motion must reproduce the stored samples within these (q [rad], qd [rad/s], qdd
-#: [rad/s^2]) (assumption: 1000x the file's 1e-9 rounding, which the laws' numbers share;
+#: [rad/s^2]) (assumption: 1000x the samples' 1e-9 rounding;
 #: measured on the reference jobs: below 1e-8 rad, 1e-7 rad/s; see REPRODUCE_SWITCH_S for qdd).
 REPRODUCE_TOL = (1e-6, 1e-6, 1e-4)
 #: Beyond REPRODUCE_TOL's, qdd may differ by this share of itself [-] (assumption: TOPP-RA's path
 #: acceleration between grid points du apart is (v1^2 - v0^2) / (2 du) of path speeds rounded to
 #: 1e-9, so its relative round-off grows as 1e-9 / (v du); measured: a transfer of a rotated sheet
-#: with grid points 1.3 ms apart reproduced J1's 2.58 rad/s^2 to 1.04e-4 rad/s^2, 4e-5 of it).
+#: with grid points 1.3 ms apart reproduced J1's 2.58 rad/s^2 to 1.04e-4 rad/s^2, 4e-5 of it, with
+#: the laws at 1e-9, before LAW_DIGITS = 12).
 REPRODUCE_QDD_REL = 1e-4
 #: A sample within this of a segment boundary, where the velocity may jump, may hold either side's
 #: velocity: qd is not compared there [s] (assumption: 10x the file's 1e-9 s rounding of times).
@@ -93,7 +98,7 @@ def _path(p: JointPath) -> dict[str, Any]:
 
 
 def describe(piece: object) -> dict[str, Any]:
-    """The motion law of a timed piece (plain data, numbers rounded to 1e-9).
+    """The motion law of a timed piece (plain data, numbers rounded to LAW_DIGITS).
 
     Raises:
         MotionError: a piece of an unknown kind, or a TOPP-RA or Ruckig piece made without its
