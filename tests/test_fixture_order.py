@@ -13,7 +13,7 @@ import pytest
 from coordplan.errors import ProblemError
 from coordplan.pipeline import PlanSettings, make_plan
 from coordplan.pipeline.fixture_order import neighbours, robot_segments, robot_times, search_order
-from coordplan.pipeline.order import FixtureSearchSettings, order_problem
+from coordplan.pipeline.order import FixtureSearchSettings, in_order, order_problem
 from coordplan.planfile.io import write_plan
 from coordplan.problem import Order, Problem, load_problem
 from coordplan.timing import Mode, TimingSettings
@@ -182,3 +182,47 @@ def test_search_with_no_order_estimated_ends_cleanly(monkeypatch: pytest.MonkeyP
     found = search_order(pr, ordering.order, segs, ordering.costs, PlanSettings().fixture, fs)
     assert found.best.makespan_s is None and found.best.order == ordering.order
     assert found.scored == fs.max_estimates and found.improvements == 0
+
+
+def test_a_shared_memo_changes_no_model() -> None:
+    """The joint model's per-candidate memo is shared by a plan's global schedules, its order
+    search and its table-order estimate (stop 42: pipeline/assemble.py makes one per plan). On
+    paper_sparse's shuffled copy, the tour's model built after three other orders have filled the
+    memo is the model built from a fresh one, field by field, and it solves to the same answer."""
+    from coordplan.fixture.planner import place_supports
+    from coordplan.pipeline.fixture_order import estimate
+    from coordplan.schedule.joint import JointSettings, solve_joint
+    from coordplan.schedule.joint_data import JointMemo, joint_data
+
+    pr = _shuffled(load_problem(PROBLEMS / "paper_sparse.toml"), 1)
+    ordering = order_problem(dataclasses.replace(pr, job=dataclasses.replace(pr.job, order=Order.OPTIMIZE)),
+                             Mode.FAST)
+    stroke, arcs = np.full(len(pr.job.holes), 3.0), np.array(ordering.costs.times)
+    fs, js, fixture = FixtureSearchSettings(), JointSettings(), PlanSettings().fixture
+    shared = JointMemo()
+    for _how, order in neighbours(ordering.order, arcs, fs.max_run)[:3]:
+        estimate(pr, order, stroke, arcs, fixture, fs, js, None, shared, solve=False)
+    assert shared.bodies and shared.cups and shared.under  # filled by the other orders
+    tour = in_order(pr, ordering.order)
+    placement = place_supports(tour, fixture)
+    segs = robot_segments(ordering.order, stroke, arcs)
+
+    def same(a: object, b: object) -> bool:
+        if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+            return bool(np.array_equal(np.asarray(a), np.asarray(b)))
+        if isinstance(a, dict) and isinstance(b, dict):
+            return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+        if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+            return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+        if dataclasses.is_dataclass(a) and dataclasses.is_dataclass(b):
+            return type(a) is type(b) and all(same(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a))
+        return a == b
+
+    own, before = JointMemo(), len(shared.bodies)
+    fresh = joint_data(tour, segs, placement, fixture, js, memo=own)
+    reused = joint_data(tour, segs, placement, fixture, js, memo=shared)
+    assert len(shared.bodies) - before < len(own.bodies)  # some of the tour's solids came from the memo
+    assert same(fresh, reused)
+    a = solve_joint(tour, segs, placement, fixture, js=js, memo=JointMemo())
+    b = solve_joint(tour, segs, placement, fixture, js=js, memo=shared)
+    assert same(a.goals, b.goals) and a.model_makespan_s == b.model_makespan_s and a.bound_s == b.bound_s

@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     from coordplan.problem.job import Problem
     from coordplan.problem.workcell import Robot
     from coordplan.schedule import Schedule
+    from coordplan.schedule.joint_data import JointMemo
     from coordplan.sequence import CostMatrix
     from coordplan.timing import RobotTiming
 
@@ -177,7 +178,7 @@ def plan_alternatives(first: Planned, first_name: str, candidates: list[Candidat
 
 
 def fixture_search(problem: Problem, settings: PlanSettings, first: Planned, budget: Budget, plan_cost_s: float,
-                   say: Callable[[str], None], times: dict[str, float]
+                   say: Callable[[str], None], times: dict[str, float], memo: JointMemo | None = None
                    ) -> tuple[dict[str, Any] | None, Ordering | None, FixtureSearch | None]:
     """The fixture-aware order search from the planned tour (pipeline/fixture_order.py), within
     what the budget leaves after one more exact plan: its diagnostics block (None when the job is
@@ -206,7 +207,7 @@ def fixture_search(problem: Problem, settings: PlanSettings, first: Planned, bud
     found = search_order(problem, ordering.order, segs, ordering.costs, settings.fixture, fs, hint=hint,
                          deadline=budget.deadline() - plan_cost_s, threads=settings.threads,
                          start=start_from_plan(ordering.order, first.joint_info, problem.workcell.fixture.agents,
-                                               hint))
+                                               hint), memo=memo)
     times["fixture_order_s"] = time.perf_counter() - t0
     budget.charge("fixture-aware order search", times["fixture_order_s"])
     if found.stopped == "time limit":
@@ -226,7 +227,8 @@ def fixture_search(problem: Problem, settings: PlanSettings, first: Planned, bud
     return info, Ordering(in_order(problem, best), best, result, ordering.costs, ordering.file_cost, ordering.time), found
 
 
-def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, candidates: list[Candidate]) -> None:
+def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, candidates: list[Candidate],
+                   memo: JointMemo | None = None) -> None:
     """Where the order search did not estimate the hole table's order: its estimate by the joint
     model solved by CP-SAT (pipeline/fixture_order.py; or the model's relaxed bound alone where
     that rules it out), calibrated by the first order's on the
@@ -244,7 +246,8 @@ def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, can
         return
     ordering = first.ordering
     segs = [RobotSeg(s.kind, s.hole, s.duration) for s in first.timing.segments]
-    fs, js, memo = settings.ordering.fixture_search, JointSettings(), JointMemo()
+    fs, js = settings.ordering.fixture_search, JointSettings()
+    memo = memo if memo is not None else JointMemo()
     stroke, arcs = robot_times(ordering.order, segs, ordering.costs)
     # (estimate() answers a refused placement or model with an estimate that has no makespan.)
     # The first order's from its own global schedule where it has one (no CP-SAT), and the
@@ -261,10 +264,11 @@ def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, can
 
 
 def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first_name: str, budget: Budget,
-                 say: Callable[[str], None], times: dict[str, float], plan_stages: Callable[[Ordering], Planned]
-                 ) -> tuple[Planned, list[dict[str, Any]] | None, dict[str, Any] | None]:
+                 say: Callable[[str], None], times: dict[str, float], plan_stages: Callable[[Ordering], Planned],
+                 memo: JointMemo | None = None) -> tuple[Planned, list[dict[str, Any]] | None, dict[str, Any] | None]:
     """For an ``optimize`` job: the fixture-aware search, then the exact plans of the orders that
-    can still win (module docstring).
+    can still win (module docstring). ``memo``: the joint model's per-candidate data of the plans
+    made so far (schedule/joint_data.py), which the search's and the table's estimates reuse.
 
     Returns:
         The plan kept, the ``compared`` rows (None when no other order was considered) and the
@@ -280,7 +284,7 @@ def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first
     plan_cost = sum(v for k, v in times.items() if k != "order_s")
     budget.reserve_s = FINISH_SHARE * plan_cost
     robot = problem.workcell.robot
-    search_info, searched, found = fixture_search(problem, settings, first, budget, plan_cost, say, times)
+    search_info, searched, found = fixture_search(problem, settings, first, budget, plan_cost, say, times, memo)
     ratio = 1.0
     if found is not None and found.start.makespan_s:
         ratio = first.sched.makespan / found.start.makespan_s
@@ -319,7 +323,7 @@ def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first
     if not candidates:
         return first, None, search_info
     if (found is None or found.table is None) and budget.allows(plan_cost):  # (no plan fits: no estimate needed)
-        estimate_table(problem, settings, first, candidates)
+        estimate_table(problem, settings, first, candidates, memo)
     best, rows = plan_alternatives(first, first_name, candidates, plan_stages, budget, plan_cost, say,
                                    settings.ordering.min_plan_gain)
     if search_info is not None and searched is not None:

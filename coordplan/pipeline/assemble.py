@@ -36,6 +36,7 @@ from coordplan.planfile.model import FORMAT_VERSION
 from coordplan.planfile.trajectory_file import TrajectoryFile, pack_trajectory
 from coordplan.problem.job import Order, Problem
 from coordplan.schedule import RobotSeg, Schedule, plan_time
+from coordplan.schedule.joint_data import JointMemo
 from coordplan.timing import RobotTiming, Trajectory, check_trajectory, sample_trajectory, time_robot
 from coordplan.version import __version__
 
@@ -212,10 +213,11 @@ def robot_segments(timing: RobotTiming) -> list[RobotSeg]:
     return [RobotSeg(s.kind, s.hole, s.duration) for s in timing.segments]
 
 
-def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], None], times: dict[str, float]
-                 ) -> tuple[PathResult, RobotTiming, FixturePlan, Schedule, dict[str, Any] | None]:
+def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], None], times: dict[str, float],
+                 memo: JointMemo | None = None) -> tuple[PathResult, RobotTiming, FixturePlan, Schedule, dict[str, Any] | None]:
     """The whole-path NLP, the robot's timing, the fixture and the time plan for one hole order
-    (and the global schedule's diagnostics, when it ran)."""
+    (and the global schedule's diagnostics, when it ran); ``memo``: the joint model's per-candidate
+    data of this job's earlier orders (schedule/joint_data.py: it changes no result)."""
     t0 = time.perf_counter()
     say("whole-path NLP")
     path = solve_path(problem, settings.path, free_transfers=settings.mode.value == "fast")  # issue 28, item 3
@@ -258,7 +260,8 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
 
             say("global fixture schedule (CP-SAT)")
             t4 = time.perf_counter()
-            fixture_g, sched_g, info = global_schedule(problem, segs, settings.fixture, placement, fixture_tt, sched_tt)
+            fixture_g, sched_g, info = global_schedule(problem, segs, settings.fixture, placement, fixture_tt, sched_tt,
+                                                       memo=memo)
             times["global_schedule_s"] = time.perf_counter() - t4
             if fixture_g is None or sched_g is None:
                 assert refusal is not None
@@ -337,11 +340,14 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
     times["order_s"] = time.perf_counter() - t_order
     from coordplan.manipulator.nlp import build_nlp
 
+    # The joint model's per-candidate data, shared by every order planned or estimated here (the
+    # same job and fixture settings; schedule/joint_data.py: pure functions of their keys).
+    memo = JointMemo()
     first: InfeasibleError | None = None
     refused: list[str] = []
     for candidate in _orderings(problem, settings, ordering):
         try:
-            path, timing, fixture, sched, joint_info = _plan_stages(candidate.problem, settings, say, times)
+            path, timing, fixture, sched, joint_info = _plan_stages(candidate.problem, settings, say, times, memo)
         except InfeasibleError as exc:
             # An optimised order the arm or the fixture cannot follow: the next order is tried
             # (the tour without the support clusters, then the table's own order); when none
@@ -365,7 +371,7 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
     planned = Planned(ordering, path, timing, fixture, sched, joint_info)
     best, compared, search_info = other_orders(
         problem, settings, planned, _order_name(ordering), budget, say, times,
-        lambda o: Planned(o, *_plan_stages(o.problem, settings, say, {})))
+        lambda o: Planned(o, *_plan_stages(o.problem, settings, say, {}, memo)), memo)
     ordering, path, timing, fixture, sched, joint_info = (best.ordering, best.path, best.timing, best.fixture,
                                                           best.sched, best.joint_info)
     problem = ordering.problem

@@ -308,7 +308,7 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
                  js: JointSettings = JointSettings(),
                  hint: dict[frozenset[str], tuple[tuple[float, float], int]] | None = None,
                  deadline: float = math.inf, threads: int = ESTIMATES_AT_ONCE,
-                 start: Estimate | None = None) -> FixtureSearch:
+                 start: Estimate | None = None, memo: JointMemo | None = None) -> FixtureSearch:
     """The bounded fixture-aware local search from ``planned`` (module docstring).
 
     Args:
@@ -326,12 +326,16 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
             depend on it.
         start: The planned order's estimate when the plan already solved its joint model (the
             global schedule: :func:`start_from_plan`); None: CP-SAT solves it here.
+        memo: The joint model's per-candidate data of the same job's plans so far (their global
+            schedules); None: a new one. It changes no result (schedule/joint_data.py).
     """
     t0 = time.perf_counter()
     stroke, arcs = robot_times(planned, segments, costs)
     scored: dict[tuple[int, ...], Estimate] = {}  # every order estimated, by its forward pass (the start: CP-SAT)
     solved: dict[tuple[int, ...], Estimate] = {}  # the orders CP-SAT solved
-    memo = JointMemo()  # every estimate's supports' candidates, kept across the orders (issue 27)
+    # Every estimate's supports' candidates, kept across the orders (issue 27), from the plan's own
+    # global schedules' where given.
+    memo = memo if memo is not None else JointMemo()
 
     batch_s: list[float] = []  # wall time of each batch of estimates side by side [s]
 

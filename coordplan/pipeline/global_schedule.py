@@ -15,6 +15,7 @@ from coordplan.fixture.settings import GoalRule
 from coordplan.problem.job import Problem
 from coordplan.schedule.assignment import AssignmentResult, choose_assignment
 from coordplan.schedule.joint import JointSettings, solve_joint
+from coordplan.schedule.joint_data import JointMemo
 from coordplan.schedule.timeplan import RobotSeg, Schedule, plan_time
 
 if TYPE_CHECKING:
@@ -29,10 +30,12 @@ def _r(x: float | None) -> float | None:
 
 
 def global_schedule(problem: Problem, robot: list[RobotSeg], settings: FixtureSettings, placement: PlacementResult,
-                    base: FixturePlan | None, base_sched: Schedule | None, js: JointSettings = JointSettings()
-                    ) -> tuple[FixturePlan | None, Schedule | None, dict[str, Any]]:
+                    base: FixturePlan | None, base_sched: Schedule | None, js: JointSettings = JointSettings(),
+                    memo: JointMemo | None = None) -> tuple[FixturePlan | None, Schedule | None, dict[str, Any]]:
     """``placement``'s supports scheduled by the joint model; the shorter of that plan and the
-    turn-by-turn one (``base``, ``base_sched``; None when turn by turn refused) wins.
+    turn-by-turn one (``base``, ``base_sched``; None when turn by turn refused) wins. ``memo``: the
+    joint model's per-candidate data, shared by every model of the same job and fixture settings
+    (the plan's other orders and its order search: schedule/joint_data.py).
 
     Returns:
         The fixture plan and time plan kept (None, None when neither plans), and the
@@ -71,7 +74,7 @@ def global_schedule(problem: Problem, robot: list[RobotSeg], settings: FixtureSe
     bounds: list[float | None] = []
     first = None
     for k in counts:
-        res = solve_joint(problem, robot, placement, settings, hint if k == n else None, js, agents=k)
+        res = solve_joint(problem, robot, placement, settings, hint if k == n else None, js, agents=k, memo=memo)
         first = first or res
         bounds.append(res.bound_s)
         row: dict[str, Any] = {"agents_in_turn": k, "status": res.status.value, "model_makespan_s": _r(res.model_makespan_s),

@@ -57,6 +57,7 @@ if TYPE_CHECKING:
 from coordplan.schedule.joint_data import (
     TIME_UNIT_S,
     JointData,
+    JointMemo,
     JointSettings,
     candidate_index,
     choice_is_legal,
@@ -433,17 +434,19 @@ def solve_makespan(data: JointData, prefer: list[int] | None, js: JointSettings,
 
 def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementResult, settings: FixtureSettings,
                 hint: list[tuple[np.ndarray, int]] | None = None,
-                js: JointSettings = JointSettings(), agents: int | None = None) -> JointResult:
+                js: JointSettings = JointSettings(), agents: int | None = None, memo: JointMemo | None = None
+                ) -> JointResult:
     """Choose every support's head and base pose together with the time plan (module docstring).
 
     ``hint``: the turn-by-turn plan's (head, pose) per support, CP-SAT's first solution when it is
     among the candidates (and its agents took the supports in turn); ``agents``: how many agents
-    take the supports in turn (default all).
+    take the supports in turn (default all); ``memo``: the per-candidate data of earlier models of
+    the same job and fixture settings (schedule/joint_data.py: it changes no result).
     """
     from ortools.sat.python import cp_model
 
     t0 = time.perf_counter()
-    data = joint_data(problem, robot, placement, settings, js, agents)
+    data = joint_data(problem, robot, placement, settings, js, agents, memo=memo)
     M = len(data.cands)
     build = time.perf_counter() - t0
     counts = [len(c) for c in data.cands]
