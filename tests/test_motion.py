@@ -264,22 +264,26 @@ def test_a_densely_knotted_toppra_law_reproduces_its_accelerations(workcell, mon
     """A fast TOPP-RA path through knots a few milliradians apart (r039 of random_jobs.py's seed
     42: knots 0.0064 apart, J6's qdd 4.8e-4 rad/s^2 off its samples with the laws at 1e-9, and the
     plan refused "plan invalid"): the spline's acceleration amplifies the knots' rounding by the
-    inverse square of their spacing. Its law, rebuilt, gives the piece's own accelerations within
-    REPRODUCE_TOL's absolute 1e-4 rad/s^2 (no share of itself); the same law at 1e-9 does not."""
+    inverse square of their spacing. Its law, written and read back as JSON, passes the planner's
+    own rule (``reproduction_error`` against REPRODUCE_TOL, its share of qdd included, as
+    ``laws_reproduce`` applies it); the same law at 1e-9 does not."""
     import coordplan.timing.motion as motion
+    from coordplan.timing.motion import MotionSampler, TimedLaw
 
     rng = np.random.default_rng(42)
     steps = 0.006 + 0.002 * rng.random((150, 6))  # knots 6-8 mrad apart per joint, a smooth bend
     q = np.array([3.1, 0.1, -1.4, 0.0, 0.3, 0.0]) + np.cumsum(steps * np.cos(np.linspace(0, 3, 150))[:, None], axis=0)
-    # (measured: 8.9e-7 rad/s^2 off at 1e-12, 7.2e-4 at 1e-9; the piece lasts 4.1 s, |qdd| up to 6.1)
+    # (measured: qdd beyond the rule by 0 at 1e-12, 6.3e-5 at 1e-10, 4.8e-4 at 1e-9; the piece
+    # lasts 4.1 s, |qdd| up to 6.1 rad/s^2)
     piece = toppra_move(workcell.robot, configuration_path(q), 20, 1.0)
-    t = np.linspace(0.0, float(piece.duration), 4001)[1:-1]
-    _q, _qd, qdd = piece.sample(t)
+    T = float(piece.duration)
+    t = np.linspace(0.0, T, 4001)[1:-1]
+    samples = piece.sample(t)
 
-    def worst_qdd() -> float:
+    def qdd_error() -> float:
         again = rebuild(json.loads(json.dumps(describe(piece))))
-        return float(np.abs(again.sample(t)[2] - qdd).max())
+        return reproduction_error(MotionSampler([TimedLaw(0.0, T, again)]), t, *samples)[0][2]
 
-    assert worst_qdd() <= REPRODUCE_TOL[2]
+    assert qdd_error() <= REPRODUCE_TOL[2]
     monkeypatch.setattr(motion, "LAW_DIGITS", 9)
-    assert worst_qdd() > REPRODUCE_TOL[2]  # the rounding before stop 42: this path's case
+    assert qdd_error() > REPRODUCE_TOL[2]  # the rounding before stop 42: refused by the same rule

@@ -372,6 +372,7 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
     best, compared, search_info = other_orders(
         problem, settings, planned, _order_name(ordering), budget, say, times,
         lambda o: Planned(o, *_plan_stages(o.problem, settings, say, {}, memo)), memo)
+    memo.clear()  # every order's plan is made: its data is not kept into the validation's peak
     ordering, path, timing, fixture, sched, joint_info = (best.ordering, best.path, best.timing, best.fixture,
                                                           best.sched, best.joint_info)
     problem = ordering.problem

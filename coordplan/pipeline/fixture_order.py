@@ -327,7 +327,9 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         start: The planned order's estimate when the plan already solved its joint model (the
             global schedule: :func:`start_from_plan`); None: CP-SAT solves it here.
         memo: The joint model's per-candidate data of the same job's plans so far (their global
-            schedules); None: a new one. It changes no result (schedule/joint_data.py).
+            schedules); None: a new one. It changes no estimate (schedule/joint_data.py); under a
+            time limit it can change how many orders fit before the deadline, as the machine's
+            speed does.
     """
     t0 = time.perf_counter()
     stroke, arcs = robot_times(planned, segments, costs)

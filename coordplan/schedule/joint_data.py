@@ -193,6 +193,12 @@ class JointMemo:
     under: dict[tuple[float, float, float], tuple[str, ...]] = field(default_factory=dict)
     distances: np.ndarray | None = None
 
+    def clear(self) -> None:
+        """Forget every entry (the memory back; a later call computes them again)."""
+        for d in (self.cups, self.poses, self.bodies, self.meets, self.under):
+            d.clear()
+        self.distances = None
+
 
 def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResult, settings: FixtureSettings,
                js: JointSettings = JointSettings(), agents: int | None = None, memo: JointMemo | None = None

@@ -62,7 +62,8 @@ REPRODUCE_TOL = (1e-6, 1e-6, 1e-4)
 #: acceleration between grid points du apart is (v1^2 - v0^2) / (2 du) of path speeds rounded to
 #: 1e-9, so its relative round-off grows as 1e-9 / (v du); measured: a transfer of a rotated sheet
 #: with grid points 1.3 ms apart reproduced J1's 2.58 rad/s^2 to 1.04e-4 rad/s^2, 4e-5 of it, with
-#: the laws at 1e-9, before LAW_DIGITS = 12).
+#: the laws at 1e-9, before LAW_DIGITS = 12; kept, now generous: the reference jobs' laws come
+#: within 2e-8 rad/s^2).
 REPRODUCE_QDD_REL = 1e-4
 #: A sample within this of a segment boundary, where the velocity may jump, may hold either side's
 #: velocity: qd is not compared there [s] (assumption: 10x the file's 1e-9 s rounding of times).
@@ -70,8 +71,8 @@ REPRODUCE_SWITCH_S = 1e-8
 #: A sample within this of an instant where the law's acceleration may jump (a boundary, TOPP-RA's
 #: grid points, a ramp's ends, a chain's joins) may hold either side's acceleration: qdd is not
 #: compared there [s] (assumption: TOPP-RA's grid times add up the 1e-9 rounding of the grid and
-#: its path speeds; an independent review measured drifts of 3e-8 s; 1e-6 s leaves room and
-#: skips 0.1 s of an 8000 s plan with 1e5 grid points).
+#: its path speeds; an independent review measured drifts of 3e-8 s with the laws at 1e-9, before
+#: LAW_DIGITS = 12; 1e-6 s leaves room and skips 0.1 s of an 8000 s plan with 1e5 grid points).
 REPRODUCE_ACCEL_SWITCH_S = 1e-6
 #: Samples compared at a time (assumption: ~60 MB of temporaries, as the clearance checks' chunks).
 REPRODUCE_CHUNK_SAMPLES = 200_000
