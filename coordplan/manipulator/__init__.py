@@ -6,8 +6,9 @@ The names below load their modules on first use, so importing a light submodule 
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from coordplan.lazy import lazy_names
 
 if TYPE_CHECKING:
     from coordplan.manipulator.baseline import solve_per_waypoint
@@ -27,12 +28,4 @@ __all__ = [
     "build_waypoints", "solve_path", "solve_per_waypoint",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _WHERE:
-        return getattr(importlib.import_module(f"coordplan.manipulator.{_WHERE[name]}"), name)
-    raise AttributeError(f"module 'coordplan.manipulator' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_names(__name__, _WHERE, __all__, globals())

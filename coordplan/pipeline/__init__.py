@@ -14,8 +14,9 @@ light submodule (``defaults``, the command line's) does not load the planners an
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from coordplan.lazy import lazy_names
 
 if TYPE_CHECKING:
     from coordplan.pipeline.assemble import PlanBundle, make_plan
@@ -25,12 +26,4 @@ _WHERE = {"PlanBundle": "assemble", "make_plan": "assemble", "PlanSettings": "se
 
 __all__ = ["PlanBundle", "PlanSettings", "make_plan"]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _WHERE:
-        return getattr(importlib.import_module(f"coordplan.pipeline.{_WHERE[name]}"), name)
-    raise AttributeError(f"module 'coordplan.pipeline' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *__all__])
+__getattr__, __dir__ = lazy_names(__name__, _WHERE, __all__, globals())
