@@ -26,7 +26,7 @@ def lazy_names(package: str, where: Mapping[str, str], public: Sequence[str], na
         raise AttributeError(f"module {package!r} has no attribute {name!r}")
 
     def __dir__() -> list[str]:
-        return sorted([*namespace, *public])
+        return sorted({*namespace, *public})
 
     return __getattr__, __dir__
 

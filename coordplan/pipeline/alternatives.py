@@ -178,7 +178,7 @@ def plan_alternatives(first: Planned, first_name: str, candidates: list[Candidat
 
 
 def fixture_search(problem: Problem, settings: PlanSettings, first: Planned, budget: Budget, plan_cost_s: float,
-                   say: Callable[[str], None], times: dict[str, float], memo: JointMemo | None = None
+                   say: Callable[[str], None], times: dict[str, float], memo: JointMemo
                    ) -> tuple[dict[str, Any] | None, Ordering | None, FixtureSearch | None]:
     """The fixture-aware order search from the planned tour (pipeline/fixture_order.py), within
     what the budget leaves after one more exact plan: its diagnostics block (None when the job is
@@ -228,7 +228,7 @@ def fixture_search(problem: Problem, settings: PlanSettings, first: Planned, bud
 
 
 def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, candidates: list[Candidate],
-                   memo: JointMemo | None = None) -> None:
+                   memo: JointMemo) -> None:
     """Where the order search did not estimate the hole table's order: its estimate by the joint
     model solved by CP-SAT (pipeline/fixture_order.py; or the model's relaxed bound alone where
     that rules it out), calibrated by the first order's on the
@@ -238,7 +238,6 @@ def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, can
     a 4-hole random job that start put the table's order at 31.0 s where its plan is 18.6 s."""
     from coordplan.pipeline.fixture_order import estimate, plan_goals, robot_times, start_from_plan
     from coordplan.schedule.joint import JointSettings
-    from coordplan.schedule.joint_data import JointMemo
 
     table = tuple(range(len(problem.job.holes)))
     k = next((k for k, c in enumerate(candidates) if c.ordering.order == table and c.estimate_s is None), None)
@@ -247,7 +246,6 @@ def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, can
     ordering = first.ordering
     segs = [RobotSeg(s.kind, s.hole, s.duration) for s in first.timing.segments]
     fs, js = settings.ordering.fixture_search, JointSettings()
-    memo = memo if memo is not None else JointMemo()
     stroke, arcs = robot_times(ordering.order, segs, ordering.costs)
     # (estimate() answers a refused placement or model with an estimate that has no makespan.)
     # The first order's from its own global schedule where it has one (no CP-SAT), and the
@@ -265,7 +263,7 @@ def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, can
 
 def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first_name: str, budget: Budget,
                  say: Callable[[str], None], times: dict[str, float], plan_stages: Callable[[Ordering], Planned],
-                 memo: JointMemo | None = None) -> tuple[Planned, list[dict[str, Any]] | None, dict[str, Any] | None]:
+                 memo: JointMemo) -> tuple[Planned, list[dict[str, Any]] | None, dict[str, Any] | None]:
     """For an ``optimize`` job: the fixture-aware search, then the exact plans of the orders that
     can still win (module docstring). ``memo``: the joint model's per-candidate data of the plans
     made so far (schedule/joint_data.py), which the search's and the table's estimates reuse.

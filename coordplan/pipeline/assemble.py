@@ -214,7 +214,7 @@ def robot_segments(timing: RobotTiming) -> list[RobotSeg]:
 
 
 def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], None], times: dict[str, float],
-                 memo: JointMemo | None = None) -> tuple[PathResult, RobotTiming, FixturePlan, Schedule, dict[str, Any] | None]:
+                 memo: JointMemo) -> tuple[PathResult, RobotTiming, FixturePlan, Schedule, dict[str, Any] | None]:
     """The whole-path NLP, the robot's timing, the fixture and the time plan for one hole order
     (and the global schedule's diagnostics, when it ran); ``memo``: the joint model's per-candidate
     data of this job's earlier orders (schedule/joint_data.py: it changes no result)."""

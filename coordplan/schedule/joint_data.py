@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -195,9 +195,8 @@ class JointMemo:
 
     def clear(self) -> None:
         """Forget every entry (the memory back; a later call computes them again)."""
-        for d in (self.cups, self.poses, self.bodies, self.meets, self.under):
-            d.clear()
-        self.distances = None
+        for f in fields(self):
+            setattr(self, f.name, {} if isinstance(getattr(self, f.name), dict) else None)
 
 
 def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResult, settings: FixtureSettings,

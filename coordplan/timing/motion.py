@@ -56,7 +56,8 @@ from coordplan.timing.pieces import (
 LAW_DIGITS = 12
 #: A rebuilt motion must reproduce the stored samples within these (q [rad], qd [rad/s], qdd
 #: [rad/s^2]) (assumption: 1000x the samples' 1e-9 rounding;
-#: measured on the reference jobs: below 1e-8 rad, 1e-7 rad/s; see REPRODUCE_SWITCH_S for qdd).
+#: measured on four reference jobs with the laws at 1e-12: within 5e-10 rad, 6e-10 rad/s and
+#: 2e-8 rad/s^2, benchmarks/results/resample_law12.md; see REPRODUCE_SWITCH_S for qdd).
 REPRODUCE_TOL = (1e-6, 1e-6, 1e-4)
 #: Beyond REPRODUCE_TOL's, qdd may differ by this share of itself [-] (assumption: TOPP-RA's path
 #: acceleration between grid points du apart is (v1^2 - v0^2) / (2 du) of path speeds rounded to
