@@ -32,10 +32,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import qdldl
 import scipy.sparse as sp
 import shapely
 import skfem
-from scipy.sparse.linalg import splu
 from scipy.spatial import Delaunay
 from skfem.helpers import dd, ddot, eye, trace
 
@@ -140,10 +140,27 @@ def _segment_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(q - (a + t * ab)))
 
 
+class _LDL:
+    """QDLDL's LDL^T of a symmetric K (its upper triangle; AMD ordering), solving one right-hand
+    side at a time (QDLDL's own solve takes one)."""
+
+    def __init__(self, K: sp.spmatrix) -> None:
+        self._f = qdldl.Solver(sp.triu(K, format="csc"), upper=True)
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        if b.ndim == 1:
+            return np.asarray(self._f.solve(b))
+        return np.column_stack([self._f.solve(np.ascontiguousarray(b[:, k])) for k in range(b.shape[1])]) \
+            if b.shape[1] else np.zeros_like(b)
+
+
 def _factor(K: sp.csr_matrix) -> Any:
-    """SuperLU of a symmetric positive definite K: symmetric mode, minimum degree on K + K^T, no
-    pivoting (half the fill of the default COLAMD on these plates, and ~5 times faster solves)."""
-    return splu(K.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    """The factorisation of a symmetric positive definite K: QDLDL's LDL^T (issue 27: on
+    scale_1000's 64 sets of heads, 18 000 unknowns each, 2.6 s to factorise and 1.2 s to solve
+    against SuperLU's 4.0 and 2.3 s in symmetric mode with minimum degree on K + K^T, the
+    figures equal to 2e-11; SuperLU before). A zero pivot (a mechanism) raises RuntimeError, as
+    SuperLU did; the solve's residual test catches a near-singular K that passes."""
+    return _LDL(K)
 
 
 def _near(points: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
@@ -193,7 +210,7 @@ class PlateSolver:
     """The plate held by its edge and one set of engaged heads, factorised once for the set.
 
     The heads' DOFs (their cups, clamped) and the edge's are removed and the rest factorised
-    (SuperLU, symmetric mode); every hole drilled while the set is engaged reuses it. The heads'
+    (QDLDL's LDL^T); every hole drilled while the set is engaged reuses it. The heads'
     reactions are K u - b at their DOFs.
     """
 
