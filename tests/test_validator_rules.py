@@ -296,3 +296,42 @@ def test_a_stroke_with_a_dwell_and_ramps_is_valid() -> None:
     assert h.ramps_s is not None and h.ramps_s.bottom > 0.0
     assert h.drill_end_s - h.drill_start_s > 1.5 + 2 * wc.process.drill_depth / wc.process.tool_feed
     assert validate_plan(m) == []
+
+
+def test_the_validators_two_kinematics_agree() -> None:
+    """The stroke check computes every sample's tool frame with the validator's numpy DH frames and
+    holds Pinocchio's to it at each stroke's ends and middle: over seeded configurations across the
+    joint ranges the two agree far inside that rule's 1e-6 mm."""
+    import numpy as np
+    import tolerances as TOL
+
+    from coordplan.planfile.model import PlanFile
+    from coordplan.validator.chain import model_from_plan, tool_frames, tool_positions
+
+    robot = PlanFile.model_validate(_plan()).robot
+    lo, hi = np.array(robot.joint_limits).T  # [rad]
+    Q = np.random.default_rng(27).uniform(lo, hi, size=(500, 6))
+    model, fid = model_from_plan(robot)
+    P, Z = tool_frames(robot, Q)
+    Pp, Zp = tool_positions(model, fid, Q)
+    assert np.abs(P - Pp).max() < TOL.VALIDATOR_KINEMATICS_MM
+    assert np.abs(Z - Zp).max() < TOL.VALIDATOR_KINEMATICS_RAD
+
+
+def test_a_wrong_dh_frame_is_caught_by_pinocchio(monkeypatch) -> None:
+    """Break the validator's numpy tool frame by 0.01 mm: the plan it checks is refused by the
+    stroke check's Pinocchio probe, naming the robot block, so a bug in one kinematics cannot
+    pass a stroke the other puts elsewhere."""
+    import numpy as np
+
+    from coordplan.validator import strokes
+
+    real = strokes.tool_frames
+
+    def shifted(robot, Q):  # type: ignore[no-untyped-def]
+        P, Z = real(robot, Q)
+        return P + np.array([0.01, 0.0, 0.0]), Z
+
+    monkeypatch.setattr(strokes, "tool_frames", shifted)
+    bad = [v for v in validate_plan(_plan()) if v.what == "robot"]
+    assert bad and "Pinocchio" in bad[0].reason, bad

@@ -83,3 +83,8 @@ RAMPED_STROKE_EXTRA_S = 0.01
 #: start, where no row binds: the line is the objective's exact minimiser, IPOPT stops within its
 #: tolerance of it (measured 2.2e-5 rad on paper_close_even; 1e-4 rad moves the TCP < 0.2 mm) [rad].
 HOME_LINE_RAD = 1e-4
+
+#: The validator's two kinematics (numpy DH frames, Pinocchio) on the same tool frame [mm] and [rad]
+#: (double-precision round-off over 2 m levers is ~1e-12 mm; the validator's own rule allows 1e-6 mm).
+VALIDATOR_KINEMATICS_MM = 1e-8
+VALIDATOR_KINEMATICS_RAD = 1e-11

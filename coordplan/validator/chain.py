@@ -1,6 +1,7 @@
 """The validator's own kinematics of the arm, from the DH table, base and tool written in the plan
 file: a Pinocchio model (tool positions and drill axes) and every frame in numpy (the collision
-bodies). It shares no code with the planner's chain (coordplan/kinematics)."""
+bodies, the strokes' samples); the stroke check holds the two to each other at every stroke's
+ends and bottom. It shares no code with the planner's chain (coordplan/kinematics)."""
 
 from __future__ import annotations
 
@@ -56,6 +57,14 @@ def tool_positions(model: pin.Model, fid: int, Q: np.ndarray) -> tuple[np.ndarra
 
 #: The tool frame's number in the plan's bodies (after the six DH frames).
 TOOL_FRAME = 7
+
+
+def tool_frames(robot: RobotInfo, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tool positions (N, 3) [mm] and drill axes (N, 3) at joint rows Q (N, 6), from
+    :func:`dh_frames` (numpy, every row at once; :func:`tool_positions` is Pinocchio's answer,
+    one row at a time)."""
+    F = dh_frames(robot, np.asarray(Q, dtype=float).reshape(-1, 6))
+    return F[TOOL_FRAME, 3].T.copy(), F[TOOL_FRAME, 2].T.copy()
 
 
 def dh_frames(robot: RobotInfo, Q: np.ndarray) -> np.ndarray:

@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 
 from coordplan.planfile.model import PlanFile
-from coordplan.validator.chain import tool_positions
+from coordplan.validator.chain import tool_frames, tool_positions
 from coordplan.validator.common import LENGTH_SLACK_MM, TIME_SLACK_S, require
 from coordplan.validator.surface import surface_height, surface_normal
 from coordplan.violation import Violation
@@ -30,6 +30,13 @@ FEED_CHORD_ROUNDING_MM = 1.2e-5
 #: feed; with this pad it is valid). The bottom's window is also widened to the samples either
 #: side of the deepest one, which can be most of a period from the true turn (check_strokes).
 RAMP_PAD_S = 1e-3
+
+
+#: How far the validator's two kinematics (Pinocchio, numpy DH frames) may disagree on the tool's
+#: position [mm] and axis [rad] (assumption: round-off of 2 m levers in double precision is
+#: ~1e-12; a wrong frame is millimetres off).
+KINEMATICS_AGREE_MM = 1e-6
+KINEMATICS_AGREE_RAD = 1e-9
 
 
 #: Samples this close to the stroke's deepest are at its bottom (a dwell's) [mm] (assumption: far
@@ -69,7 +76,18 @@ def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model
         if len(m) < 3:
             out.append(Violation(t0, f"hole {hid}", "no trajectory samples during its stroke"))
             continue
-        P, Z = tool_positions(model, fid, Q[m])
+        # Every sample's tool frame by the numpy DH frames (issue 27: Pinocchio one sample at a
+        # time was 2.3 s of scale_1000's validation), Pinocchio's at the stroke's first, middle
+        # and last samples, which must agree.
+        P, Z = tool_frames(plan.robot, Q[m])
+        probe = [0, len(m) // 2, len(m) - 1]
+        Pp, Zp = tool_positions(model, fid, Q[m[probe]])
+        off_p = float(np.linalg.norm(Pp - P[probe], axis=1).max())
+        off_a = float(np.linalg.norm(Zp - Z[probe], axis=1).max())
+        if off_p > KINEMATICS_AGREE_MM or off_a > KINEMATICS_AGREE_RAD:
+            out.append(Violation(float(t[m[probe[0]]]), "robot", f"the validator's Pinocchio model and DH frames put "
+                                 f"the tool {off_p:.3g} mm and {off_a:.3g} rad apart at hole {hid}'s stroke: the "
+                                 "robot block is not one rigid DH chain"))
         pos = np.asarray(h.position)
         # The hole and its normal from the problem (the hole table as given, else the sheet's own
         # surface in the file), never the planner's copy in holes[].
