@@ -81,7 +81,7 @@ def minimum_spanning_tree_dense(W: np.ndarray) -> tuple[float, np.ndarray]:
     total = 0.0
     upd = np.empty(m, dtype=bool)
     for _ in range(m - 1):
-        j = int(np.argmin(best))
+        j = int(best.argmin())
         total += float(best[j])
         out[j] = False
         best[j] = np.inf
@@ -90,8 +90,10 @@ def minimum_spanning_tree_dense(W: np.ndarray) -> tuple[float, np.ndarray]:
         Wj = W[j]
         np.less(Wj, best, out=upd)
         upd &= out
-        best[upd] = Wj[upd]
-        parent[upd] = j
+        # (copyto with a mask, not boolean indexing: the same values, a quarter less time on
+        # scale_1000's 1000-node trees, issue 27)
+        np.copyto(best, Wj, where=upd)
+        np.copyto(parent, j, where=upd)
     return total, deg
 
 
