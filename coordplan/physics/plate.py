@@ -29,7 +29,6 @@ import math
 from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import qdldl
@@ -154,7 +153,7 @@ class _LDL:
             if b.shape[1] else np.zeros_like(b)
 
 
-def _factor(K: sp.csr_matrix) -> Any:
+def _factor(K: sp.spmatrix) -> _LDL:
     """The factorisation of a symmetric positive definite K: QDLDL's LDL^T (issue 27: on
     scale_1000's 64 sets of heads, 18 000 unknowns each, 2.6 s to factorise and 1.2 s to solve
     against SuperLU's 4.0 and 2.3 s in symmetric mode with minimum degree on K + K^T, the

@@ -1,7 +1,7 @@
 """The validator's own kinematics of the arm, from the DH table, base and tool written in the plan
 file: a Pinocchio model (tool positions and drill axes) and every frame in numpy (the collision
 bodies, the strokes' samples); the stroke check holds the two to each other at every stroke's
-ends and bottom. It shares no code with the planner's chain (coordplan/kinematics)."""
+ends and middle. It shares no code with the planner's chain (coordplan/kinematics)."""
 
 from __future__ import annotations
 
