@@ -318,20 +318,55 @@ def test_the_validators_two_kinematics_agree() -> None:
     assert np.abs(Z - Zp).max() < TOL.VALIDATOR_KINEMATICS_RAD
 
 
+def _strokes_robot_rules(plan: dict) -> list:
+    """The stroke check's "robot" violations of a plan dict (the check alone: its samples, its model)."""
+    import numpy as np
+
+    from coordplan.planfile.model import PlanFile
+    from coordplan.validator.chain import model_from_plan
+    from coordplan.validator.strokes import check_strokes
+
+    typed = PlanFile.model_validate(plan)
+    tr = typed.robot.trajectory
+    model, fid = model_from_plan(typed.robot)
+    return [v for v in check_strokes(typed, np.asarray(tr.t), np.asarray(tr.q), model, fid) if v.what == "robot"]
+
+
 def test_a_wrong_dh_frame_is_caught_by_pinocchio(monkeypatch) -> None:
-    """Break the validator's numpy tool frame by 0.01 mm: the plan it checks is refused by the
-    stroke check's Pinocchio probe, naming the robot block, so a bug in one kinematics cannot
-    pass a stroke the other puts elsewhere."""
+    """Break the validator's numpy tool frame, its position by 0.1 mm or its axis by 1e-3 rad: the
+    stroke check's Pinocchio probe refuses the plan once, naming the robot block, so a bug in one
+    kinematics cannot pass a stroke the other puts elsewhere."""
     import numpy as np
 
     from coordplan.validator import strokes
 
     real = strokes.tool_frames
+    c, s_ = np.cos(1e-3), np.sin(1e-3)
+    turn = np.array([[1.0, 0.0, 0.0], [0.0, c, -s_], [0.0, s_, c]])
+    for broken in (lambda P, Z: (P + np.array([0.1, 0.0, 0.0]), Z), lambda P, Z: (P, Z @ turn.T)):
+        monkeypatch.setattr(strokes, "tool_frames", lambda robot, Q, b=broken: b(*real(robot, Q)))
+        bad = _strokes_robot_rules(_plan())
+        assert len(bad) == 1 and "Pinocchio" in bad[0].reason, bad
 
-    def shifted(robot, Q):  # type: ignore[no-untyped-def]
-        P, Z = real(robot, Q)
-        return P + np.array([0.01, 0.0, 0.0]), Z
 
-    monkeypatch.setattr(strokes, "tool_frames", shifted)
-    bad = [v for v in validate_plan(_plan()) if v.what == "robot"]
-    assert bad and "Pinocchio" in bad[0].reason, bad
+def test_a_base_rounded_off_orthonormal_is_no_kinematics_disagreement() -> None:
+    """A base turned 2 deg about x and written to 6 digits is a rigid transform to check_rigid's
+    1e-6, and the two kinematics, which treat its rotation differently (Pinocchio as orthonormal),
+    then put the tool ~1e-5 mm apart: the stroke check allows what the base's own departure
+    explains, so the robot block is not refused for it (review, stop 43)."""
+    import math
+
+    import numpy as np
+
+    from coordplan.planfile.model import PlanFile
+    from coordplan.validator.file import ROTATION_SLACK, check_rigid, rigid_error
+
+    p = _plan()
+    a = math.radians(2.0)
+    tilt = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, math.cos(a), -math.sin(a), 0.0], [0.0, math.sin(a), math.cos(a), 0.0],
+                     [0.0, 0.0, 0.0, 1.0]])
+    base = np.round(np.asarray(p["robot"]["base_in_world"]) @ tilt, 6)
+    p["robot"]["base_in_world"] = base.tolist()
+    assert 1e-8 < rigid_error(base) <= ROTATION_SLACK
+    assert check_rigid(PlanFile.model_validate(p).robot) == []
+    assert _strokes_robot_rules(p) == []

@@ -67,7 +67,7 @@ PLATE_CLAMPED_CIRCLE_REL = 0.02
 PLATE_STRIP_REL = 0.01
 #: Equilibrium: the heads' and the edge's reactions against the load [-] (round-off).
 PLATE_EQUILIBRIUM_REL = 1e-9
-#: The set's factorisation (SuperLU, symmetric mode) vs scipy's spsolve of the same system [-] (round-off
+#: The set's factorisation (QDLDL's LDL^T) vs scipy's spsolve of the same system [-] (round-off
 #: of two factorisations).
 PLATE_SCHUR_REL = 1e-8
 #: Arm compliance vs finite differences of the same chain's equilibrium under springs [-]: the

@@ -156,9 +156,10 @@ class _LDL:
 def _factor(K: sp.spmatrix) -> _LDL:
     """The factorisation of a symmetric positive definite K: QDLDL's LDL^T (issue 27: on
     scale_1000's 64 sets of heads, 18 000 unknowns each, 2.6 s to factorise and 1.2 s to solve
-    against SuperLU's 4.0 and 2.3 s in symmetric mode with minimum degree on K + K^T, the
-    figures equal to 2e-11; SuperLU before). A zero pivot (a mechanism) raises RuntimeError, as
-    SuperLU did; the solve's residual test catches a near-singular K that passes."""
+    against SuperLU's 4.0 and 2.3 s in symmetric mode with minimum degree on K + K^T, which it
+    replaced; the solutions equal to 2e-11 relative). A mechanism is caught by the solve's
+    residual test (:meth:`PlateSolver.solve`): its pivots are ~1e-12, not zero, so neither
+    factoriser raises on it; an exactly zero pivot raises RuntimeError."""
     return _LDL(K)
 
 

@@ -61,16 +61,22 @@ def check_segments(plan: PlanFile, makespan: float, t: np.ndarray, Q: np.ndarray
 ROTATION_SLACK = 1e-6
 
 
+def rigid_error(m: object) -> float:
+    """How far a 4 x 4 matrix is from a rigid transform: the largest of |R^T R - I|, |det R - 1| and
+    its last row's distance from (0, 0, 0, 1) [-]."""
+    T = np.asarray(m, dtype=float)
+    R = T[:3, :3]
+    return max(float(np.abs(R.T @ R - np.eye(3)).max()), abs(float(np.linalg.det(R)) - 1.0),
+               float(np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max()))
+
+
 def check_rigid(robot: RobotInfo) -> list[Violation]:
     """The tool and the base placement are rigid transforms: orthonormal rotation, det +1, the last
     row (0, 0, 0, 1). A stretched or sheared matrix would move the drill axis without the axis
     check seeing it."""
     out = []
     for name, m in (("robot.tool", robot.tool), ("robot.base_in_world", robot.base_in_world)):
-        T = np.asarray(m, dtype=float)
-        R = T[:3, :3]
-        err = max(float(np.abs(R.T @ R - np.eye(3)).max()), abs(float(np.linalg.det(R)) - 1.0),
-                  float(np.abs(T[3] - [0.0, 0.0, 0.0, 1.0]).max()))
+        err = rigid_error(m)
         if err > ROTATION_SLACK:
             out.append(Violation(None, name, f"is not a rigid transform (its rotation is off orthonormal by {err:.2e}; "
                                  f"tolerance {ROTATION_SLACK:g})"))

@@ -11,6 +11,7 @@ import pinocchio as pin
 from coordplan.planfile.model import PlanFile
 from coordplan.validator.chain import tool_frames, tool_positions
 from coordplan.validator.common import LENGTH_SLACK_MM, TIME_SLACK_S, require
+from coordplan.validator.file import rigid_error
 from coordplan.validator.surface import surface_height, surface_normal
 from coordplan.violation import Violation
 
@@ -33,8 +34,11 @@ RAMP_PAD_S = 1e-3
 
 
 #: How far the validator's two kinematics (Pinocchio, numpy DH frames) may disagree on the tool's
-#: position [mm] and axis [rad] (assumption: round-off of 2 m levers in double precision is
-#: ~1e-12; a wrong frame is millimetres off).
+#: position [mm] and axis [rad] beyond what the base's and tool's own departure from a rigid
+#: transform explains (assumption: round-off of 2 m levers in double precision is ~1e-12; a wrong
+#: frame is millimetres off). Pinocchio's joints turn the base's rotation as if it were orthonormal,
+#: the numpy frames as written, so a base off orthonormal by e (check_rigid allows 1e-6) moves the
+#: two apart by about e times the arm's reach: that much more is allowed (:func:`_kinematics_allowance`).
 KINEMATICS_AGREE_MM = 1e-6
 KINEMATICS_AGREE_RAD = 1e-9
 
@@ -54,8 +58,20 @@ UNIT_NORMAL_TOL = 1e-6
 DEFAULT_FEED_TOLERANCE = 0.01
 
 
+def _kinematics_allowance(plan: PlanFile) -> tuple[float, float]:
+    """How far the two kinematics may put the tool apart in this plan [mm] and [rad]: the round-off
+    allowance plus twice the base's and tool's departure from a rigid transform times the chain's
+    reach (the DH rows' |a| + |d| and the tool's offset) [mm]."""
+    robot = plan.robot
+    reach = sum(abs(r.a_mm) + abs(r.d_mm) for r in robot.dh) + float(np.linalg.norm(np.asarray(robot.tool)[:3, 3]))
+    e = 2.0 * (rigid_error(robot.base_in_world) + rigid_error(robot.tool))
+    return KINEMATICS_AGREE_MM + e * reach, KINEMATICS_AGREE_RAD + e
+
+
 def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model, fid: int) -> list[Violation]:
     out = []
+    allow_p, allow_a = _kinematics_allowance(plan)
+    apart: tuple[float, float, float, str] | None = None  # the worst (excess, mm, rad, hole) of the two kinematics
     proc = plan.process
     sheet = require(plan.sheet, "sheet")
     tol_p, tol_a, v = proc.position_tolerance_mm, proc.axis_tolerance_rad, proc.tool_feed_mm_s
@@ -84,10 +100,9 @@ def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model
         Pp, Zp = tool_positions(model, fid, Q[m[probe]])
         off_p = float(np.linalg.norm(Pp - P[probe], axis=1).max())
         off_a = float(np.linalg.norm(Zp - Z[probe], axis=1).max())
-        if off_p > KINEMATICS_AGREE_MM or off_a > KINEMATICS_AGREE_RAD:
-            out.append(Violation(float(t[m[probe[0]]]), "robot", f"the validator's Pinocchio model and DH frames put "
-                                 f"the tool {off_p:.3g} mm and {off_a:.3g} rad apart at hole {hid}'s stroke: the "
-                                 "robot block is not one rigid DH chain"))
+        excess = max(off_p / allow_p, off_a / allow_a)
+        if excess > 1.0 and (apart is None or excess > apart[0]):
+            apart = (excess, off_p, off_a, hid)
         pos = np.asarray(h.position)
         # The hole and its normal from the problem (the hole table as given, else the sheet's own
         # surface in the file), never the planner's copy in holes[].
@@ -176,4 +191,8 @@ def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model
                 i = int(np.where(use)[0][int(np.argmax(err))])
                 out.append(Violation(float(t[m[i]]), f"hole {hid}", f"TCP speed {spd[i]:.3f} mm/s during the stroke, "
                                      f"off the tool feed {v:g} mm/s by more than {100 * ftol:g} %"))
+    if apart is not None:  # once for the plan, at its worst stroke
+        out.append(Violation(None, "robot", f"the validator's Pinocchio model and DH frames put the tool "
+                             f"{apart[1]:.3g} mm and {apart[2]:.3g} rad apart at hole {apart[3]}'s stroke (allowed "
+                             f"{allow_p:.3g} mm, {allow_a:.3g} rad): the robot block is not one rigid DH chain"))
     return out
