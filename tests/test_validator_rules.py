@@ -327,9 +327,10 @@ def _strokes_robot_rules(plan: dict) -> list:
     from coordplan.validator.strokes import check_strokes
 
     typed = PlanFile.model_validate(plan)
-    tr = typed.robot.trajectory
+    samples = typed.samples()
     model, fid = model_from_plan(typed.robot)
-    return [v for v in check_strokes(typed, np.asarray(tr.t), np.asarray(tr.q), model, fid) if v.what == "robot"]
+    return [v for v in check_strokes(typed, np.asarray(samples["t"]), np.asarray(samples["q"]), model, fid)
+            if v.what == "robot"]
 
 
 def test_a_wrong_dh_frame_is_caught_by_pinocchio(monkeypatch) -> None:
@@ -339,8 +340,7 @@ def test_a_wrong_dh_frame_is_caught_by_pinocchio(monkeypatch) -> None:
     import numpy as np
 
     from coordplan.validator import strokes
-
-    real = strokes.tool_frames
+    from coordplan.validator.chain import tool_frames as real
     c, s_ = np.cos(1e-3), np.sin(1e-3)
     turn = np.array([[1.0, 0.0, 0.0], [0.0, c, -s_], [0.0, s_, c]])
     for broken in (lambda P, Z: (P + np.array([0.1, 0.0, 0.0]), Z), lambda P, Z: (P, Z @ turn.T)):
