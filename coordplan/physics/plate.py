@@ -140,27 +140,26 @@ def _segment_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 
 
 class _LDL:
-    """QDLDL's LDL^T of a symmetric K (its upper triangle; AMD ordering), solving one right-hand
-    side at a time (QDLDL's own solve takes one)."""
+    """QDLDL's LDL^T of a symmetric positive definite K, from its upper triangle (AMD ordering).
+
+    Issue 27: on scale_1000's 64 sets of heads, 18 000 unknowns each, 2.6 s to factorise and
+    1.2 s to solve against SuperLU's 4.0 and 2.3 s in symmetric mode with minimum degree on
+    K + K^T, which it replaced; the solutions equal to 2e-11 relative. A mechanism is caught by
+    the solve's residual test (:meth:`PlateSolver.solve`): its pivots are ~1e-12, not zero, so
+    neither factoriser raises on it; an exactly zero pivot raises RuntimeError.
+    """
 
     def __init__(self, K: sp.spmatrix) -> None:
         self._f = qdldl.Solver(sp.triu(K, format="csc"), upper=True)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
+        """K^-1 b for a vector or for each column of a matrix (QDLDL solves one at a time)."""
         if b.ndim == 1:
             return np.asarray(self._f.solve(b))
-        return np.column_stack([self._f.solve(np.ascontiguousarray(b[:, k])) for k in range(b.shape[1])]) \
-            if b.shape[1] else np.zeros_like(b)
-
-
-def _factor(K: sp.spmatrix) -> _LDL:
-    """The factorisation of a symmetric positive definite K: QDLDL's LDL^T (issue 27: on
-    scale_1000's 64 sets of heads, 18 000 unknowns each, 2.6 s to factorise and 1.2 s to solve
-    against SuperLU's 4.0 and 2.3 s in symmetric mode with minimum degree on K + K^T, which it
-    replaced; the solutions equal to 2e-11 relative). A mechanism is caught by the solve's
-    residual test (:meth:`PlateSolver.solve`): its pivots are ~1e-12, not zero, so neither
-    factoriser raises on it; an exactly zero pivot raises RuntimeError."""
-    return _LDL(K)
+        out = np.empty_like(b, dtype=float)
+        for k in range(b.shape[1]):
+            out[:, k] = self._f.solve(np.ascontiguousarray(b[:, k]))
+        return out
 
 
 def _near(points: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
@@ -224,7 +223,7 @@ class PlateSolver:
         self._keep = keep
         self._K = plate.K_free[keep][:, keep].tocsc()
         try:
-            self._lu = _factor(self._K)
+            self._lu = _LDL(self._K)
         except RuntimeError:
             raise InfeasibleError(self._mechanism(), constraint="sheet held against rigid motion") from None
         self.gravity = self.solve(plate.gravity_free)
