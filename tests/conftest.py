@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -208,3 +209,15 @@ def _shared_plans(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempP
         shared.mkdir(exist_ok=True)
         plans.SHARED_DIR = shared
     plans.WRITTEN_DIR = tmp_path_factory.getbasetemp()
+
+
+@pytest.fixture(autouse=True)
+def _shared_robot_blocks_intact() -> Iterator[None]:
+    """The mutation suite's base plans share their robot block between tests (fixture_mutations.
+    clone): a test that edits it in place fails here, itself, and not a later test on the same
+    worker in whatever order xdist gives (stop 43's CI failure)."""
+    yield
+    fm = sys.modules.get("fixture_mutations")
+    if fm is not None:
+        edited = fm.edited_shared_robots()
+        assert not edited, f"this test edited the shared robot block of {edited}: copy it first (_own_robot)"

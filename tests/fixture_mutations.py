@@ -48,7 +48,30 @@ BASE_PLANS = [("paper_sparse", "fast", 0.004), ("paper_sparse", "paper", 0.008),
 def _generated(name: str, mode: str, period: float) -> Plan:
     import plans  # the session's shared plans: the same settings as the other files' (4 ms: the default)
 
-    return plans.plan_dict(name, plans.settings(mode, period))
+    plan = plans.plan_dict(name, plans.settings(mode, period))
+    _PRINTS[(name, mode, period)] = (plan["robot"], _robot_print(plan["robot"]))
+    return plan
+
+
+#: The shared robot block of each generated plan and its fingerprint when it was made.
+_PRINTS: dict[tuple[str, str, float], tuple[dict, str]] = {}
+
+
+def _robot_print(robot: dict) -> str:
+    """A cheap fingerprint of a robot block: every key but the trajectory in full, and the
+    trajectory's arrays by identity, length and three rows."""
+    import json
+
+    tr = robot.get("trajectory", {})
+    rows = {k: (id(v), len(v), v[0], v[len(v) // 2], v[-1]) for k, v in tr.items() if isinstance(v, list) and v}
+    rest = {k: v for k, v in robot.items() if k != "trajectory"}
+    return json.dumps([rest, {k: v for k, v in tr.items() if k not in rows}, rows], sort_keys=True, default=str)
+
+
+def edited_shared_robots() -> list[str]:
+    """The generated plans whose shared robot block a test has edited in place (clone shares it:
+    a test that edits it must copy it first), as "name/mode"."""
+    return [f"{n}/{m}" for (n, m, _), (robot, made) in _PRINTS.items() if _robot_print(robot) != made]
 
 
 def base_plan(name: str, mode: str) -> Plan:

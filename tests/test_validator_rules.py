@@ -366,7 +366,7 @@ def test_a_base_rounded_off_orthonormal_is_no_kinematics_disagreement() -> None:
     tilt = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, math.cos(a), -math.sin(a), 0.0], [0.0, math.sin(a), math.cos(a), 0.0],
                      [0.0, 0.0, 0.0, 1.0]])
     base = np.round(np.asarray(p["robot"]["base_in_world"]) @ tilt, 6)
-    p["robot"]["base_in_world"] = base.tolist()
+    _own_robot(p)["base_in_world"] = base.tolist()
     assert 1e-8 < rigid_error(base) <= ROTATION_SLACK
     assert check_rigid(PlanFile.model_validate(p).robot) == []
     assert _strokes_robot_rules(p) == []
