@@ -49,29 +49,47 @@ def _generated(name: str, mode: str, period: float) -> Plan:
     import plans  # the session's shared plans: the same settings as the other files' (4 ms: the default)
 
     plan = plans.plan_dict(name, plans.settings(mode, period))
-    _PRINTS[(name, mode, period)] = (plan["robot"], _robot_print(plan["robot"]))
+    robot = plan["robot"]
+    _PRINTS[(name, mode, period)] = (robot, _robot_print(robot), _saved(robot))
     return plan
 
 
-#: The shared robot block of each generated plan and its fingerprint when it was made.
-_PRINTS: dict[tuple[str, str, float], tuple[dict, str]] = {}
+#: The shared robot block of each generated plan, its fingerprint when it was made, and a copy to
+#: put back (the trajectory's arrays by reference: they are the planner's read-only arrays).
+_PRINTS: dict[tuple[str, str, float], tuple[dict, str, dict]] = {}
+
+
+def _saved(robot: dict) -> dict:
+    tr = robot.get("trajectory")
+    return {k: (dict(tr) if k == "trajectory" and isinstance(tr, dict) else copy.deepcopy(v)) for k, v in robot.items()}
 
 
 def _robot_print(robot: dict) -> str:
-    """A cheap fingerprint of a robot block: every key but the trajectory in full, and the
-    trajectory's arrays by identity, length and three rows."""
+    """A cheap fingerprint of a robot block: every key but the trajectory in full; the trajectory's
+    numpy arrays by identity, shape and read-only flag (editing one in place raises; replacing one
+    changes its identity), any lists by identity, length and three rows."""
     import json
 
-    tr = robot.get("trajectory", {})
-    rows = {k: (id(v), len(v), v[0], v[len(v) // 2], v[-1]) for k, v in tr.items() if isinstance(v, list) and v}
+    tr = robot.get("trajectory")
+    tr = tr if isinstance(tr, dict) else {"(not a dict)": repr(tr)}
+    arrays = {k: (id(v), v.shape, bool(v.flags.writeable)) for k, v in tr.items() if isinstance(v, np.ndarray)}
+    lists = {k: (id(v), len(v), v[0], v[len(v) // 2], v[-1]) for k, v in tr.items() if isinstance(v, list) and v}
     rest = {k: v for k, v in robot.items() if k != "trajectory"}
-    return json.dumps([rest, {k: v for k, v in tr.items() if k not in rows}, rows], sort_keys=True, default=str)
+    other = {k: v for k, v in tr.items() if k not in arrays and k not in lists}
+    return json.dumps([rest, other, arrays, lists], sort_keys=True, default=str)
 
 
 def edited_shared_robots() -> list[str]:
     """The generated plans whose shared robot block a test has edited in place (clone shares it:
-    a test that edits it must copy it first), as "name/mode"."""
-    return [f"{n}/{m}" for (n, m, _), (robot, made) in _PRINTS.items() if _robot_print(robot) != made]
+    a test that edits it must copy it first), as "name/mode/period"; each is put back as it was
+    made, so that only the test that edited it fails."""
+    out = []
+    for (n, m, period), (robot, made, saved) in _PRINTS.items():
+        if _robot_print(robot) != made:
+            out.append(f"{n}/{m}/{period:g} s")
+            robot.clear()
+            robot.update(_saved(saved))
+    return out
 
 
 def base_plan(name: str, mode: str) -> Plan:
