@@ -65,18 +65,17 @@ def _saved(robot: dict) -> dict:
 
 
 def _robot_print(robot: dict) -> str:
-    """A cheap fingerprint of a robot block: every key but the trajectory in full; the trajectory's
-    numpy arrays by identity, shape and read-only flag (editing one in place raises; replacing one
-    changes its identity), any lists by identity, length and three rows."""
+    """A cheap fingerprint of a robot block: the trajectory's numpy arrays (tests/plans.py gives
+    the planner's own, read-only) by identity, shape and read-only flag (editing one in place
+    raises; replacing one changes its identity), everything else in full."""
     import json
 
     tr = robot.get("trajectory")
     tr = tr if isinstance(tr, dict) else {"(not a dict)": repr(tr)}
     arrays = {k: (id(v), v.shape, bool(v.flags.writeable)) for k, v in tr.items() if isinstance(v, np.ndarray)}
-    lists = {k: (id(v), len(v), v[0], v[len(v) // 2], v[-1]) for k, v in tr.items() if isinstance(v, list) and v}
     rest = {k: v for k, v in robot.items() if k != "trajectory"}
-    other = {k: v for k, v in tr.items() if k not in arrays and k not in lists}
-    return json.dumps([rest, other, arrays, lists], sort_keys=True, default=str)
+    other = {k: v for k, v in tr.items() if k not in arrays}
+    return json.dumps([rest, other, arrays], sort_keys=True, default=str)
 
 
 def edited_shared_robots() -> list[str]:
