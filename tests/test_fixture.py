@@ -431,6 +431,42 @@ def test_placement_lp_is_the_milps_optimum(stem: str, monkeypatch) -> None:  # n
         assert [s.holes for s in lp.supports] == [s.holes for s in milp.supports]
 
 
+def test_block_enumeration_is_numpys_intersection() -> None:
+    """The placement's blocks (fixture/placement.py ``_blocks``: candidates narrowed hole by hole by
+    a sorted lookup) are those numpy's ``intersect1d`` gives: the same blocks, the same candidates
+    in the same order and the same smallest distance sums, exactly, on 40 seeded random rings
+    (some empty, some disjoint from their neighbours)."""
+    from coordplan.fixture.placement import _blocks
+
+    def reference(ring_of, k):  # the loop before stop 45
+        blocks, best, least = [], [], []
+        for i in range(len(ring_of)):
+            ids, sums = ring_of[i]
+            for j in range(i, len(ring_of)):
+                if j > i:
+                    ids_j, d_j = ring_of[j]
+                    ids, ia, ja = np.intersect1d(ids, ids_j, assume_unique=True, return_indices=True)
+                    sums = sums[ia] + d_j[ja]
+                if len(ids) == 0:
+                    break
+                top = np.lexsort((ids, sums))[:k]
+                blocks.append((i, j))
+                best.append([int(c) for c in ids[top]])
+                least.append(float(sums[top[0]]))
+        return blocks, best, least
+
+    rng = np.random.default_rng(45)
+    ring_of = []
+    for i in range(40):
+        size = 0 if i in (7, 23) else int(rng.integers(1, 30))
+        lo = 3 * i if i != 31 else 10_000  # hole 31's candidates meet no neighbour's
+        ids = np.unique(rng.integers(lo, lo + 60, size)).astype(np.int32)
+        ring_of.append((ids, rng.uniform(0.0, 150.0, len(ids))))
+    got, want = _blocks(ring_of, 4), reference(ring_of, 4)
+    assert got == want
+    assert len(got[0]) > 60 and max(j - i for i, j in got[0]) >= 3  # blocks of several holes occur
+
+
 def test_two_agents_meet_exactly_when_coal_says_so(workcell) -> None:
     """fixture.bodies.meets skips a pair of solids whose own boxes lie the clearance apart (stop
     40); on 3000 seeded pairs of agents standing on random bench poses with random heads, it

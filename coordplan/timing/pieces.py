@@ -5,6 +5,7 @@ A piece knows its duration and samples q, qd, qdd at local times in [0, duration
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -309,20 +310,26 @@ def ruckig_states(traj: ruckig.Trajectory, t: np.ndarray) -> tuple[np.ndarray, n
     return tuple(np.stack([c[i] for c in cols], axis=1) for i in range(3))  # type: ignore[return-value]
 
 
-def _limits(robot: Robot, fraction: float) -> tuple[np.ndarray, np.ndarray]:
-    v = fraction * np.array(robot.velocity)
-    a = fraction * np.array(robot.acceleration)
-    return np.stack([-v, v], axis=1), np.stack([-a, a], axis=1)
+@functools.lru_cache(maxsize=64)
+def _constraints(velocity: tuple[float, ...], acceleration: tuple[float, ...], fraction: float
+                 ) -> tuple[tcon.JointVelocityConstraint, tcon.JointAccelerationConstraint]:
+    """TOPP-RA's joint velocity and acceleration constraints at ``fraction`` of the limits, made once
+    per limits: they hold the limits alone (the path comes with each instance's
+    ``compute_constraint_params``), and their constructors format the limits into a string, which
+    cost 1.6 s of scale_1000's 2000 stroke and transfer instances (issue 27, stop 45)."""
+    v = fraction * np.array(velocity)
+    a = fraction * np.array(acceleration)
+    return (tcon.JointVelocityConstraint(np.stack([-v, v], axis=1)),
+            tcon.JointAccelerationConstraint(np.stack([-a, a], axis=1)))
 
 
 def toppra_instance(robot: Robot, path: JointPath, gridpoints_per_waypoint: int, fraction: float = 1.0
                     ) -> talgo.TOPPRA:
     """A TOPP-RA problem on ``path`` (over u = s / length) with the joint velocity and
     acceleration limits."""
-    vlim, alim = _limits(robot, fraction)
     n = max(len(path.s) * gridpoints_per_waypoint, 10)
     grid = np.linspace(0.0, 1.0, n)
-    cons = [tcon.JointVelocityConstraint(vlim), tcon.JointAccelerationConstraint(alim)]
+    cons = list(_constraints(tuple(robot.velocity), tuple(robot.acceleration), float(fraction)))
     return talgo.TOPPRA(cons, path.unit_spline(), gridpoints=grid, parametrizer="ParametrizeConstAccel")
 
 
