@@ -48,8 +48,14 @@ class JointPath:
 
     def unit_spline(self) -> ta.SplineInterpolator:
         """The same path over u = s / length in [0, 1]: TOPP-RA is numerically happy with path
-        speeds of order one (its internal caps assume so), not with mm/s over 100 mm paths."""
-        return ta.SplineInterpolator(self.s / self.length, self.q, bc_type=spline_end_condition(len(self.s)))
+        speeds of order one (its internal caps assume so), not with mm/s over 100 mm paths. Fitted
+        once per path (a TOPP-RA piece's instance, its retries and its sampler each asked for it:
+        stop 45)."""
+        made = self.__dict__.get("_unit_spline")
+        if made is None:
+            made = ta.SplineInterpolator(self.s / self.length, self.q, bc_type=spline_end_condition(len(self.s)))
+            object.__setattr__(self, "_unit_spline", made)  # a cache beside the frozen fields (not one of them)
+        return made
 
 
 def joint_path(wps: Waypoints, Q: np.ndarray, seg: Segment, reverse: bool = False) -> JointPath:

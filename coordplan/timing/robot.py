@@ -185,17 +185,18 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
         if seg.kind == SegmentKind.STROKE:
             t0 = time.perf_counter()
             down = joint_path(wps, Q, seg)
-            up = joint_path(wps, Q, seg, reverse=True)
             made = straight_stroke(robot, down, wps.positions[list(down.waypoints)], settings.feed_tolerance)
             if made.added:  # configurations added on the line (timing/straight.py)
                 timing.notes.append(f"stroke of hole {ids[seg.hole]}: {made.added} configurations added on its "
                                     f"line, the spline's TCP speed off by {100 * made.before:.2f} % before, "
                                     f"{100 * made.after:.2f} % after")
                 down, up = made.path, reversed_path(made.path)
-            elif made.before > FEED_ERROR_SHARE * settings.feed_tolerance:
-                timing.notes.append(f"stroke of hole {ids[seg.hole]}: its spline's TCP speed is off by "
-                                    f"{100 * made.before:.2f} % and could not be made straight (no configuration "
-                                    "found on its line)")
+            else:  # the way up through the same waypoints (fitted only here: a straightened stroke has its own)
+                up = joint_path(wps, Q, seg, reverse=True)
+                if made.before > FEED_ERROR_SHARE * settings.feed_tolerance:
+                    timing.notes.append(f"stroke of hole {ids[seg.hole]}: its spline's TCP speed is off by "
+                                        f"{100 * made.before:.2f} % and could not be made straight (no configuration "
+                                        "found on its line)")
             lim = check_feed(robot, down, v, ids[seg.hole], settings.toppra_gridpoints_per_waypoint)
             timing.feed_time += time.perf_counter() - t0
             allowed = np.array(robot.acceleration) * settings.period * settings.velocity_step_periods
