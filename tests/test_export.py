@@ -264,9 +264,9 @@ def test_bad_sample_arrays_refused(traj):
 
 def test_ros2_yaml_has_the_message_structure(traj):
     text = to_ros2_yaml(traj)
-    # libyaml's parser (the same safe constructor and resolver as safe_load: the same types) on
-    # the 5014 points; pure-Python safe_load took 7.3 s of them, this 1.7 s.
-    doc = yaml.load(text, Loader=yaml.CSafeLoader)  # noqa: S506 - a safe loader
+    # libyaml's parser where PyYAML has it (the same safe constructor and resolver as safe_load:
+    # the same types) on the 5014 points; pure-Python safe_load took 7.3 s of them, this 1.7 s.
+    doc = yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))  # noqa: S506 - a safe loader
     assert set(doc) == {"joint_trajectory", "coordplan_export"}
     msg = doc["joint_trajectory"]
     assert set(msg) == {"header", "joint_names", "points"}

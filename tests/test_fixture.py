@@ -435,7 +435,7 @@ def test_block_enumeration_is_numpys_intersection() -> None:
     """The placement's blocks (fixture/placement.py ``_blocks``: candidates narrowed hole by hole by
     a sorted lookup) are those numpy's ``intersect1d`` gives: the same blocks, the same candidates
     in the same order and the same smallest distance sums, exactly, on 40 seeded random rings
-    (some empty, some disjoint from their neighbours)."""
+    (some empty, some disjoint from their neighbours, some with equal distance sums)."""
     from coordplan.fixture.placement import _blocks
 
     def reference(ring_of, k):  # the loop before stop 45
@@ -461,7 +461,9 @@ def test_block_enumeration_is_numpys_intersection() -> None:
         size = 0 if i in (7, 23) else int(rng.integers(1, 30))
         lo = 3 * i if i != 31 else 10_000  # hole 31's candidates meet no neighbour's
         ids = np.unique(rng.integers(lo, lo + 60, size)).astype(np.int32)
-        ring_of.append((ids, rng.uniform(0.0, 150.0, len(ids))))
+        # whole-mm distances half the time: equal sums occur, and their ties go by id
+        d = rng.uniform(0.0, 150.0, len(ids))
+        ring_of.append((ids, np.round(d) if i % 2 else d))
     got, want = _blocks(ring_of, 4), reference(ring_of, 4)
     assert got == want
     assert len(got[0]) > 60 and max(j - i for i, j in got[0]) >= 3  # blocks of several holes occur
