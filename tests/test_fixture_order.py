@@ -87,6 +87,38 @@ def test_search_is_deterministic_and_never_worse_than_its_start() -> None:
     assert a.best.makespan_s <= a.start.makespan_s
 
 
+def test_a_search_forked_finds_what_it_finds_on_threads(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The second estimate of each pair in a forked worker (pipeline/side_by_side.py, issue 27):
+    the same orders scored, taken and solved, the same estimates, as two threads in this process."""
+    from coordplan.pipeline import side_by_side
+
+    if not side_by_side.can_fork():
+        pytest.skip("no fork start method here")
+    pr = _shuffled(load_problem(PROBLEMS / "paper_sparse.toml"), 1)
+    ordering = order_problem(dataclasses.replace(pr, job=dataclasses.replace(pr.job, order=Order.OPTIMIZE)),
+                             Mode.FAST)
+    segs = robot_segments(ordering.order, np.full(len(pr.job.holes), 3.0), np.array(ordering.costs.times))
+    fs = FixtureSearchSettings(max_estimates=8)
+
+    made: list[side_by_side.SideBySide] = []
+
+    class Kept(side_by_side.SideBySide):
+        def __init__(self, *a: object, **k: object) -> None:
+            super().__init__(*a, **k)  # type: ignore[arg-type]
+            made.append(self)
+
+    monkeypatch.setattr("coordplan.pipeline.fixture_order.SideBySide", Kept)
+
+    def run() -> tuple[object, ...]:
+        r = search_order(pr, ordering.order, segs, ordering.costs, PlanSettings().fixture, fs, threads=2)
+        return (r.best, r.start, r.table, r.trace, r.scored, r.solved, r.stopped)
+
+    forked = run()
+    assert made[-1].forked_calls >= 2  # the seeds' pair and a local search's at least
+    monkeypatch.setattr(side_by_side, "can_fork", lambda: False)
+    assert run() == forked and made[-1].forked_calls == 0
+
+
 def test_cp_sat_never_raises_a_forward_estimate() -> None:
     """The two tiers of an estimate (issue 27): on paper_sparse's shuffled copy, for the tour and
     its first neighbours, CP-SAT from the same start gives a makespan at most the forward pass's,

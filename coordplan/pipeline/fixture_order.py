@@ -45,7 +45,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -57,6 +56,7 @@ from coordplan.fixture.planner import place_supports
 from coordplan.fixture.settings import FixtureSettings
 from coordplan.manipulator.waypoints import SegmentKind
 from coordplan.pipeline.order import FixtureSearchSettings, in_order
+from coordplan.pipeline.side_by_side import SideBySide
 from coordplan.problem.job import Problem
 from coordplan.schedule.joint import (
     TIME_UNIT_S,
@@ -70,8 +70,8 @@ from coordplan.schedule.joint_data import JointMemo, relaxed_bound
 from coordplan.schedule.timeplan import RobotSeg
 from coordplan.sequence import CostMatrix
 
-#: Estimates scored side by side in the local search [-] (assumption: the machine's 2 cores;
-#: CP-SAT runs on one worker per estimate and frees the GIL while it solves).
+#: Estimates scored side by side in the local search [-] (assumption: the machine's 2 cores; the
+#: second of each pair in a forked worker, pipeline/side_by_side.py).
 ESTIMATES_AT_ONCE = 2
 #: An estimate's status when it is the start's forward pass alone (no CP-SAT).
 FORWARD = "forward pass"
@@ -322,8 +322,9 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         hint: The planned order's supports (:func:`plan_goals`), CP-SAT's start for that order.
         deadline: ``time.perf_counter()`` by which the search ends (the plan's time limit,
             pipeline/budget.py): no estimate starts unless the average one so far fits before it.
-        threads: Estimates run side by side [-] (PlanSettings.threads); the result does not
-            depend on it.
+        threads: Estimates run side by side [-] (PlanSettings.threads): with 2, the second of
+            each pair in a worker forked at the first pair (pipeline/side_by_side.py), on a
+            thread where no fork is possible. Where an estimate runs does not change it.
         start: The planned order's estimate when the plan already solved its joint model (the
             global schedule: :func:`start_from_plan`); None: CP-SAT solves it here.
         memo: The joint model's per-candidate data of the same job's plans so far (their global
@@ -355,23 +356,23 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
             each = (time.perf_counter() - t0) / max(len(scored), 1)
         return time.perf_counter() + each > deadline
 
+    def one(order: tuple[int, ...], goals: dict[frozenset[str], tuple[tuple[float, float], int]], by_cp_sat: bool,
+            above: float | None) -> Estimate:
+        return estimate(problem, order, stroke, arcs, fixture, settings, js, goals, memo, by_cp_sat, above)
+
+    # Both cores: the first estimate of a batch here, the second in a worker forked at the first
+    # batch (pipeline/side_by_side.py: an estimate is mostly Python, which two threads run one
+    # after the other); threads where no fork is possible (CP-SAT frees the GIL while it solves).
+    side = SideBySide(one, threads)
+
     def run(orders: list[tuple[int, ...]], hints: list[Estimate], solve: bool | list[bool],
             above: float | None = None) -> list[Estimate]:
-        # Both cores: CP-SAT frees the GIL while it solves, numpy in part. The batch is fixed by the
-        # list's order, and the first improvement in that order is taken, so the result does not
-        # depend on which estimate finishes first. ``solve``: CP-SAT for every order, or per order;
-        # ``above``: estimate()'s.
+        # The batch is fixed by the list's order, and the first improvement in that order is
+        # taken, so the result does not depend on which estimate finishes first. ``solve``:
+        # CP-SAT for every order, or per order; ``above``: estimate()'s.
         solves = solve if isinstance(solve, list) else [solve] * len(orders)
-
-        def one(order: tuple[int, ...], h: Estimate, by_cp_sat: bool) -> Estimate:
-            return estimate(problem, order, stroke, arcs, fixture, settings, js, h.goals, memo, by_cp_sat, above)
-
         tb = time.perf_counter()
-        if len(orders) > 1 and threads > 1:
-            with ThreadPoolExecutor(max_workers=min(len(orders), threads)) as pool:
-                found = list(pool.map(one, orders, hints, solves))
-        else:
-            found = [one(o, h, b) for o, h, b in zip(orders, hints, solves)]
+        found = side.map([(o, h.goals, b, above) for o, h, b in zip(orders, hints, solves)])
         batch_s.append(time.perf_counter() - tb)
         return found
 
@@ -379,100 +380,103 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         return e is not None and e.makespan_s is not None and (
             than.makespan_s is None or e.makespan_s < than.makespan_s - settings.min_gain_s)
 
-    if start is None:
-        start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint, memo)
-    scored[planned] = solved[planned] = start
-    cur = start
-    trace: list[tuple[str, float, int]] = []
-    table = tuple(range(len(planned)))
-    # The seeds far from the tour (the table's order and its reverse: their supports hold other
-    # holes, so the incumbent's supports do not start them and the forward pass of a beam search's
-    # start can be far above the model's optimum) are solved by CP-SAT; the tour reversed keeps
-    # the tour's supports. Each is estimated from the start's supports (issue 27: so that they can
-    # run side by side) and taken, when better, in the order below.
-    seeds: list[tuple[str, tuple[int, ...], bool]] = []
-    for how, seed, solve in (("the table's order", table, True), ("the tour reversed", planned[::-1], False),
-                             ("the table's order reversed", table[::-1], True)):
-        if seed not in scored and seed not in (o for _h, o, _s in seeds):
-            seeds.append((how, seed, solve))
-    seeds = seeds[:max(settings.max_estimates - len(scored), 0)]
-    # CP-SAT's seeds first, so that two cores solve them side by side; a batch of ``threads`` at a
-    # time, each only while the time limit allows it.
-    seeds.sort(key=lambda sd: not sd[2])
-    for k in range(0, len(seeds), max(threads, 1)):
-        if out_of_time():
-            break
-        chunk = seeds[k:k + max(threads, 1)]
-        # (CP-SAT only where the model's relaxed bound leaves the seed a chance against the start)
-        found = run([o for _h, o, _s in chunk], [start] * len(chunk), [b for _h, _o, b in chunk], start.makespan_s)
-        for (how, seed, solve), e in zip(chunk, found):
-            scored[seed] = e
-            if solve and not e.status.startswith(RULED_OUT):
-                solved[seed] = e
-            if better(e, cur):
-                assert e.makespan_s is not None
-                cur = e
-                trace.append((how, e.makespan_s, len(scored)))
-    stopped = "estimate limit"
-    while True:
-        # Local search on forward passes, first improvement.
-        while len(scored) < settings.max_estimates:
+    try:
+        if start is None:
+            start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint, memo)
+        scored[planned] = solved[planned] = start
+        cur = start
+        trace: list[tuple[str, float, int]] = []
+        table = tuple(range(len(planned)))
+        # The seeds far from the tour (the table's order and its reverse: their supports hold other
+        # holes, so the incumbent's supports do not start them and the forward pass of a beam search's
+        # start can be far above the model's optimum) are solved by CP-SAT; the tour reversed keeps
+        # the tour's supports. Each is estimated from the start's supports (issue 27: so that they can
+        # run side by side) and taken, when better, in the order below.
+        seeds: list[tuple[str, tuple[int, ...], bool]] = []
+        for how, seed, solve in (("the table's order", table, True), ("the tour reversed", planned[::-1], False),
+                                 ("the table's order reversed", table[::-1], True)):
+            if seed not in scored and seed not in (o for _h, o, _s in seeds):
+                seeds.append((how, seed, solve))
+        seeds = seeds[:max(settings.max_estimates - len(scored), 0)]
+        # CP-SAT's seeds first, so that two cores solve them side by side; a batch of ``threads`` at a
+        # time, each only while the time limit allows it.
+        seeds.sort(key=lambda sd: not sd[2])
+        for k in range(0, len(seeds), max(threads, 1)):
             if out_of_time():
-                stopped = "time limit"
                 break
-            todo = [(how, o) for how, o in neighbours(cur.order, arcs, settings.max_run) if o not in scored]
-            taken = False
-            for k in range(0, len(todo), threads):
-                if len(scored) >= settings.max_estimates:
-                    break
-                if out_of_time():
-                    stopped = "time limit"
-                    break
-                batch = todo[k:k + min(threads, settings.max_estimates - len(scored))]
-                orders = [o for _how, o in batch]
-                found = run(orders, [cur] * len(orders), False)
-                scored.update(zip(orders, found))
-                for (how, _o), e in zip(batch, found):
-                    if better(e, cur):
-                        assert e.makespan_s is not None
-                        cur = e
-                        trace.append((how, e.makespan_s, len(scored)))
-                        taken = True
-                        break
-                if taken:
-                    break
-            else:
-                stopped = "local optimum"
-                break
-            if not taken and stopped == "time limit":
-                break
-        if stopped == "time limit":
-            break
-        # The finalists: CP-SAT on the orders whose forward pass is close to the best estimate
-        # (it can only lower an estimate), closest first; the best of them is taken.
-        if cur.makespan_s is None:  # no order estimated at all (every one refused): nothing is close
-            break
-        near = sorted((e.makespan_s, k, o) for k, (o, e) in enumerate(scored.items())
-                      if o not in solved and e.makespan_s is not None
-                      and e.makespan_s <= cur.makespan_s * (1 + settings.finalist_share))[:settings.finalists]
-        improved = False
-        for k in range(0, len(near), threads):
-            if out_of_time():
-                stopped = "time limit"
-                break
-            orders = [o for _v, _k, o in near[k:k + threads]]
-            found = run(orders, [scored[o] for o in orders], True)
-            solved.update(zip(orders, found))
-            for o, e in zip(orders, found):
-                if e.makespan_s is not None:
-                    scored[o] = e
+            chunk = seeds[k:k + max(threads, 1)]
+            # (CP-SAT only where the model's relaxed bound leaves the seed a chance against the start)
+            found = run([o for _h, o, _s in chunk], [start] * len(chunk), [b for _h, _o, b in chunk], start.makespan_s)
+            for (how, seed, solve), e in zip(chunk, found):
+                scored[seed] = e
+                if solve and not e.status.startswith(RULED_OUT):
+                    solved[seed] = e
                 if better(e, cur):
                     assert e.makespan_s is not None
                     cur = e
-                    improved = True
-                    trace.append(("CP-SAT on a close order", e.makespan_s, len(scored)))
-        if not improved or stopped == "time limit" or len(scored) >= settings.max_estimates:
-            break
+                    trace.append((how, e.makespan_s, len(scored)))
+        stopped = "estimate limit"
+        while True:
+            # Local search on forward passes, first improvement.
+            while len(scored) < settings.max_estimates:
+                if out_of_time():
+                    stopped = "time limit"
+                    break
+                todo = [(how, o) for how, o in neighbours(cur.order, arcs, settings.max_run) if o not in scored]
+                taken = False
+                for k in range(0, len(todo), threads):
+                    if len(scored) >= settings.max_estimates:
+                        break
+                    if out_of_time():
+                        stopped = "time limit"
+                        break
+                    batch = todo[k:k + min(threads, settings.max_estimates - len(scored))]
+                    orders = [o for _how, o in batch]
+                    found = run(orders, [cur] * len(orders), False)
+                    scored.update(zip(orders, found))
+                    for (how, _o), e in zip(batch, found):
+                        if better(e, cur):
+                            assert e.makespan_s is not None
+                            cur = e
+                            trace.append((how, e.makespan_s, len(scored)))
+                            taken = True
+                            break
+                    if taken:
+                        break
+                else:
+                    stopped = "local optimum"
+                    break
+                if not taken and stopped == "time limit":
+                    break
+            if stopped == "time limit":
+                break
+            # The finalists: CP-SAT on the orders whose forward pass is close to the best estimate
+            # (it can only lower an estimate), closest first; the best of them is taken.
+            if cur.makespan_s is None:  # no order estimated at all (every one refused): nothing is close
+                break
+            near = sorted((e.makespan_s, k, o) for k, (o, e) in enumerate(scored.items())
+                          if o not in solved and e.makespan_s is not None
+                          and e.makespan_s <= cur.makespan_s * (1 + settings.finalist_share))[:settings.finalists]
+            improved = False
+            for k in range(0, len(near), threads):
+                if out_of_time():
+                    stopped = "time limit"
+                    break
+                orders = [o for _v, _k, o in near[k:k + threads]]
+                found = run(orders, [scored[o] for o in orders], True)
+                solved.update(zip(orders, found))
+                for o, e in zip(orders, found):
+                    if e.makespan_s is not None:
+                        scored[o] = e
+                    if better(e, cur):
+                        assert e.makespan_s is not None
+                        cur = e
+                        improved = True
+                        trace.append(("CP-SAT on a close order", e.makespan_s, len(scored)))
+            if not improved or stopped == "time limit" or len(scored) >= settings.max_estimates:
+                break
+    finally:
+        side.close()
     # (the start stays in ``solved``, so that it is never a finalist, but a start read from the plan
     # was not solved by this search)
     return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0,

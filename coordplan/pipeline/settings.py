@@ -34,7 +34,8 @@ class PlanSettings:
             deterministic limits.
         threads: Threads one plan may use [-], 1 or 2 (assumption: the 2 cores of the machines the
             planner is built on). 2 (default): the planner's own sample checks run beside the
-            independent validator, and the order search estimates two orders at a time. 1: one
+            independent validator, and the order search estimates two orders at a time (the
+            second in a worker process forked for the search, pipeline/side_by_side.py). 1: one
             thread, for a batch worker (coordplan/plant/), where the batch already runs one job per
             core and a second thread only takes a core from the other worker (docs/batch.md).
             The plan is the same either way (tests/test_threads.py); its timings differ, and so may

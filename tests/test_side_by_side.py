@@ -1,0 +1,117 @@
+"""Calls side by side in a forked worker (coordplan/pipeline/side_by_side.py, issue 27): the same
+answers as in this process, the fallbacks where no fork is possible or the worker dies, and HiGHS
+solving in a worker forked after this process's HiGHS started its threads."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from coordplan.pipeline.side_by_side import SideBySide, can_fork
+
+needs_fork = pytest.mark.skipif(not can_fork(), reason="no fork start method here")
+#: A worker that answers in this long has not hung [s] (assumption: the MILPs below solve in
+#: well under a second each; the hang this guards against never ends).
+HANG_S = 120.0
+
+
+def _work(seed: int, n: int) -> tuple[int, float]:
+    """A pure function of its arguments (numpy), with the process it ran in."""
+    rng = np.random.default_rng(seed)
+    return os.getpid(), float(np.linalg.norm(rng.standard_normal((n, n)) @ rng.standard_normal(n)))
+
+
+@needs_fork
+def test_forked_calls_answer_as_here() -> None:
+    batches = [[(s, 20), (s + 100, 30)] for s in range(4)]
+    here = [[_work(*a)[1] for a in b] for b in batches]
+    with SideBySide(_work, 2) as side:
+        got = [side.map(b) for b in batches]
+    assert [[v for _p, v in b] for b in got] == here  # the same floats, bit for bit
+    assert all(b[0][0] == os.getpid() and b[1][0] != os.getpid() for b in got)  # the second in the worker
+    assert side.forked_calls == len(batches)
+
+
+def test_one_worker_or_a_batch_of_one_stays_here() -> None:
+    with SideBySide(_work, 1) as one:
+        assert [p for p, _v in one.map([(1, 5), (2, 5)])] == [os.getpid()] * 2
+    with SideBySide(_work, 2) as side:
+        assert side.map([(1, 5)])[0][0] == os.getpid() and side.pool is None  # nothing forked for one call
+
+
+def _in_daemon(q: multiprocessing.Queue) -> None:
+    with SideBySide(_work, 2) as side:
+        q.put((side.fork, [v for _p, v in side.map([(1, 8), (2, 8)])]))
+
+
+@needs_fork
+def test_a_daemonic_process_runs_the_batch_on_threads() -> None:
+    """A Dask nanny's worker is daemonic and may not have children: no fork, the same answers."""
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_in_daemon, args=(q,), daemon=True)
+    p.start()
+    forked, values = q.get(timeout=HANG_S)
+    p.join(timeout=HANG_S)
+    assert forked is False
+    assert values == [_work(1, 8)[1], _work(2, 8)[1]]
+
+
+_PARENT = os.getpid()
+
+
+def _dies_away(seed: int) -> int:
+    """Kills the worker it runs in (as the out-of-memory killer would); here, answers."""
+    if os.getpid() != _PARENT:
+        os._exit(3)
+    return seed * 2
+
+
+@needs_fork
+def test_a_dead_worker_is_replaced_by_this_process() -> None:
+    with SideBySide(_dies_away, 2) as side:
+        assert side.map([(1,), (2,)]) == [2, 4]
+        assert side.fork is False and side.forked_calls == 0
+        assert side.map([(3,), (4,)]) == [6, 8]  # on threads from then on
+
+
+@needs_fork
+def test_highs_solves_in_a_worker_forked_after_its_threads_started() -> None:
+    """HiGHS starts a thread scheduler at its first solve; a worker forked after it has the
+    scheduler without its threads, and a branch-and-bound there spun forever until the worker
+    made its own (measured: this script without ``_after_fork`` never ended)."""
+    script = textwrap.dedent("""
+        import numpy as np, cvxpy as cp
+        from coordplan.pipeline.side_by_side import SideBySide
+
+        def solve(seed):
+            rng = np.random.default_rng(seed)
+            x = cp.Variable(60, boolean=True)
+            p = cp.Problem(cp.Maximize(rng.integers(1, 50, 60) @ x), [rng.integers(1, 30, (6, 60)) @ x <= 200])
+            p.solve(solver=cp.HIGHS, time_limit=30)
+            return round(float(p.value), 6)
+
+        here = [solve(s) for s in range(5)]
+        with SideBySide(solve, 2) as side:
+            away = [v for k in (1, 3) for v in side.map([(k,), (k + 1,)])]
+            assert side.forked_calls == 2, side.forked_calls
+        assert away == here[1:], (away, here)
+        print("ok")
+    """)
+    # Its own session, so that a hung worker goes with it (a worker forked by the script).
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        stdout, stderr = proc.communicate(timeout=HANG_S)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail(f"the forked worker's HiGHS solves did not end in {HANG_S:g} s")
+    assert proc.returncode == 0 and stdout.strip().endswith("ok"), stderr[-2000:]
