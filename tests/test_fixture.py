@@ -502,3 +502,52 @@ def test_two_agents_meet_exactly_when_coal_says_so(workcell) -> None:
             assert meets(a, b, clearance) == expect == meets(plain[0], plain[1], clearance)
             answers[expect] += 1
     assert min(answers.values()) > 500
+
+
+def test_cross3_is_numpys_cross_bit_for_bit() -> None:
+    """The agents' solids' frame (fixture/bodies.cross3, issue 27) takes numpy's products."""
+    from coordplan.fixture.bodies import cross3
+
+    rng = np.random.default_rng(27)
+    for _ in range(5000):
+        u = rng.standard_normal(3) * 10.0 ** rng.integers(-3, 4)
+        v = rng.standard_normal(3) * 10.0 ** rng.integers(-3, 4)
+        assert np.array_equal(cross3(u, v), np.cross(u, v))
+
+
+def test_meets_is_any_pair_of_solids_within_the_clearance() -> None:
+    """``meets`` (the PKMs' pair tried first, the boxes' quick rejects) answers what coal says of
+    every pair of two agents' solids, on seeded random poses of the default bench: some meet by
+    their PKMs, some by a base or a head, most not at all."""
+    import coal
+
+    from coordplan.fixture.bodies import hold_pose, meets
+
+    pr = load_problem(PROBLEMS / "paper_sparse.toml")
+    wc = pr.workcell
+    lat = lattice_for(wc.bench)
+    rng = np.random.default_rng(28)
+    clearance = 20.0  # [mm] (a test value: wide enough that every kind of meeting occurs)
+
+    def pose() -> Any:
+        t = lat.triangles[int(rng.integers(len(lat.triangles)))]
+        base = np.array([lat.xy[p] for p in t])
+        c = base.mean(axis=0) + rng.uniform(-250.0, 250.0, 2)
+        return hold_pose(wc.fixture, wc.bench, base, np.array([c[0], c[1], 800.0]), float(rng.uniform(0, 2.1)))
+
+    kinds: set[tuple[int, int]] = set()
+    answers = []
+    for _ in range(400):
+        a, b = pose(), pose()
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        close = set()
+        for i, (ga, ta) in enumerate(a.solids):
+            for j, (gb, tb) in enumerate(b.solids):
+                res.clear()
+                if float(coal.distance(ga, ta, gb, tb, req, res)) < clearance:
+                    close.add((i, j))
+        kinds |= close
+        answers.append(bool(close))
+        assert meets(a, b, clearance) == bool(close)
+    assert any(answers) and not all(answers)
+    assert kinds - {(1, 1)}, "no meeting other than the PKMs' was drawn: the test would not see their order"

@@ -180,7 +180,7 @@ class JointMemo:
         cups: (head x, head y, the support's holes' xy sorted) -> cup_yaw's answer.
         poses: (head x, head y) -> the qualifying base poses.
         bodies: (pose, head x, y, z, yaw) -> the agent's solids.
-        meets: (the two bodies' keys) -> whether they meet.
+        meets: (the two bodies' identities in ``bodies``, the clearance) -> whether they meet.
         under: (head x, head y, cup yaw) -> the ids of the job's holes within safe_d of the head
             or under its cup.
         distances: The bench's all-pairs base-step times (:func:`_pose_distances`), once.
@@ -189,7 +189,7 @@ class JointMemo:
     cups: dict[tuple[Any, ...], tuple[float, float] | None] = field(default_factory=dict)
     poses: dict[tuple[float, float], list[int]] = field(default_factory=dict)
     bodies: dict[tuple[Any, ...], Pose] = field(default_factory=dict)
-    meets: dict[tuple[Any, ...], bool] = field(default_factory=dict)
+    meets: dict[tuple[int, int, float], bool] = field(default_factory=dict)
     under: dict[tuple[float, float, float], tuple[str, ...]] = field(default_factory=dict)
     distances: np.ndarray | None = None
 
@@ -221,12 +221,13 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResu
     cands: list[list[Candidate]] = []
     for spec in sups:
         cs: list[Candidate] = []
+        own = hole_xy[list(spec.holes)]
+        own_key = tuple(sorted(map(tuple, own.tolist())))  # (the same for every head of the support)
         for head in (spec.head, *spec.alternatives):
             if len(cs) >= js.candidates:
                 break
             h = np.asarray(head, dtype=float)
-            own = hole_xy[list(spec.holes)]
-            ck = (float(h[0]), float(h[1]), tuple(sorted(map(tuple, own.tolist()))))
+            ck = (float(h[0]), float(h[1]), own_key)
             if ck not in memo.cups:
                 memo.cups[ck] = cup_yaw(h[:2], fx.head_side, own, hole_xy, cup_need)
             cup = memo.cups[ck]
@@ -272,14 +273,18 @@ def joint_data(problem: Problem, robot: list[RobotSeg], placement: PlacementResu
             S[i, j] = 0
         move[m], steps[m] = M, S
     sep = fx.head_separation(settings.head_separation)
-    def body_key(c: Candidate) -> tuple[Any, ...]:
+    def body(c: Candidate) -> Pose:
         key = (c.pose, *map(float, c.head), float(c.yaw))
-        if key not in memo.bodies:
-            memo.bodies[key] = hold_pose(fx, wc.bench, np.array([lat.xy[p] for p in lat.triangles[c.pose]]), c.head, c.yaw)
-        return key
+        got = memo.bodies.get(key)
+        if got is None:  # (setdefault: two threads making the same body keep one)
+            got = memo.bodies.setdefault(key, hold_pose(fx, wc.bench, np.array([lat.xy[p] for p in lat.triangles[c.pose]]),
+                                                        c.head, c.yaw))
+        return got
 
-    body_keys = [[body_key(c) for c in cs] for cs in cands]
-    bodies: list[list[Pose]] = [[memo.bodies[k] for k in ks] for ks in body_keys]
+    bodies: list[list[Pose]] = [[body(c) for c in cs] for cs in cands]
+    # A meeting's key: the two bodies' identities (the memo keeps every body alive, so each is one
+    # body's; an int pair hashes faster than two tuples of floats, issue 27).
+    body_keys = [[id(b) for b in bs] for bs in bodies]
     pins: dict[tuple[int, int], np.ndarray] = {}
     meet: dict[tuple[int, int], np.ndarray] = {}
     pin_of = {p: i for i, p in enumerate(lat.pins)}
