@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -20,6 +21,21 @@ needs_fork = pytest.mark.skipif(not can_fork(), reason="no fork start method her
 #: A worker that answers in this long has not hung [s] (assumption: the MILPs below solve in
 #: well under a second each; the hang this guards against never ends).
 HANG_S = 120.0
+
+
+def _isolated(script: str) -> str:
+    """Run ``script`` in a fresh Python in its own session, killing the session (its forked
+    worker too) when it has not ended in HANG_S; its standard output."""
+    proc = subprocess.Popen([sys.executable, "-c", textwrap.dedent(script)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        stdout, stderr = proc.communicate(timeout=HANG_S)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail(f"the script did not end in {HANG_S:g} s (a forked worker hung)")
+    assert proc.returncode == 0, stderr[-3000:]
+    return stdout
 
 
 def _work(seed: int, n: int) -> tuple[int, float]:
@@ -105,13 +121,96 @@ def test_highs_solves_in_a_worker_forked_after_its_threads_started() -> None:
         assert away == here[1:], (away, here)
         print("ok")
     """)
-    # Its own session, so that a hung worker goes with it (a worker forked by the script).
-    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
-    try:
-        stdout, stderr = proc.communicate(timeout=HANG_S)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.communicate()
-        pytest.fail(f"the forked worker's HiGHS solves did not end in {HANG_S:g} s")
-    assert proc.returncode == 0 and stdout.strip().endswith("ok"), stderr[-2000:]
+    assert _isolated(script).strip().endswith("ok")
+
+
+@needs_fork
+def test_a_worker_forked_while_another_thread_writes_to_stderr_ends() -> None:
+    """The standard streams' locks cross the fork held by whichever thread held them (the command
+    line's progress line writes to stderr from its own thread): the worker's flush at exit waited
+    on such a lock forever (a review's reproducer, stop 46). 60 forks under a thread writing
+    without pause all end."""
+    out = _isolated("""
+        import sys, threading
+        from coordplan.pipeline.side_by_side import SideBySide
+        stop = False
+        def writer():
+            while not stop:
+                sys.stderr.write("\\r spinner " * 50)
+        threading.Thread(target=writer, daemon=True).start()
+        def f(x):
+            return x * 2
+        for k in range(60):
+            with SideBySide(f, 2) as side:
+                assert side.map([(k,), (k + 1,)]) == [2 * k, 2 * k + 2]
+                assert side.forked_calls == 1
+        stop = True
+        print("ok", file=sys.__stdout__)
+    """)
+    assert out.strip().endswith("ok")
+
+
+@needs_fork
+def test_the_worker_dies_with_its_parent() -> None:
+    """A parent that ends without closing (``os._exit`` outside the search, a kill) takes its
+    worker with it: no worker is left waiting for a call, holding the parent's output open (this
+    test's read of the script's output would not end)."""
+    out = _isolated("""
+        import os, sys
+        from coordplan.pipeline.side_by_side import SideBySide
+        def f(x):
+            return os.getpid()
+        side = SideBySide(f, 2)
+        print(side.map([(0,), (0,)])[1], flush=True)
+        os._exit(0)
+    """)
+    worker = int(out.split()[-1])
+    for _ in range(100):  # the kernel's signal is prompt; allow it a moment
+        try:
+            os.kill(worker, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        pytest.fail(f"worker {worker} outlived its parent")
+
+
+_PARENT_PID = os.getpid()
+
+
+class _Unpicklable(Exception):
+    """An error whose pickled form cannot be read back (it needs two arguments)."""
+
+    def __init__(self, a: str, b: str) -> None:
+        super().__init__(f"{a}: {b}")
+
+
+def _raises(kind: str) -> str:
+    if os.getpid() != _PARENT_PID:
+        if kind == "value":
+            raise ValueError("bad value")
+        if kind == "unpicklable":
+            raise _Unpicklable("field", "reason")
+        if kind == "infeasible":
+            from coordplan.errors import InfeasibleError
+
+            raise InfeasibleError("hole H1: stand-in", culprits=["H1"], constraint="reach")
+    if kind == "unpicklable":
+        raise _Unpicklable("field", "reason here")
+    return "here"
+
+
+@needs_fork
+@pytest.mark.parametrize("kind", ["value", "unpicklable", "infeasible"])
+def test_an_error_in_the_worker_reaches_the_caller_with_its_type(kind: str) -> None:
+    """An error the worker's call raises is raised to the caller with its type (one that does not
+    pickle: by the call made again here), and the worker is kept for the next batch."""
+    from coordplan.errors import InfeasibleError
+
+    want = {"value": ValueError, "unpicklable": _Unpicklable, "infeasible": InfeasibleError}[kind]
+    with SideBySide(_raises, 2) as side:
+        with pytest.raises(want) as got:
+            side.map([("x",), (kind,)])
+        if isinstance(got.value, InfeasibleError):
+            assert got.value.culprits == ["H1"] and got.value.constraint == "reach"
+        assert side.fork and side.map([("x",), ("fine",)]) == ["here", "here"] and side.forked_calls == 1

@@ -475,8 +475,10 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
                         trace.append(("CP-SAT on a close order", e.makespan_s, len(scored)))
             if not improved or stopped == "time limit" or len(scored) >= settings.max_estimates:
                 break
-    finally:
-        side.close()
+    except BaseException:  # an error or an interrupt: the worker is killed, not waited for
+        side.close(abort=True)
+        raise
+    side.close()
     # (the start stays in ``solved``, so that it is never a finalist, but a start read from the plan
     # was not solved by this search)
     return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0,

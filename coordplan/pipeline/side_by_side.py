@@ -10,16 +10,33 @@ it; only the calls' arguments and results cross, by pickle.
 
 The worker is forked once, at the first batch, and lives until :meth:`SideBySide.close`. Each call
 is a pure function of its arguments and what the process held at the fork, so where a call runs
-does not change its answer; only the memo a worker fills stays in that worker. Where no fork is
-possible (a platform without it, a daemonic process such as a Dask nanny's worker, which may not
-have children) or the worker dies, the batch runs on threads in this process, as before.
+does not change its answer; only the memo a worker fills stays in that worker (the parent repeats
+what it needs of it: ~6 % more CPU on random_25_s1, so on a machine whose other core is busy the
+worker costs a little and gains nothing). The batch runs on threads in this process, as before,
+where no fork is possible: a platform without it, a daemonic process (a Dask nanny's worker may
+not have children), a process allowed one core; and from the batch on where the worker died.
+
+What the fork carries that the worker must not use (a review's findings, stop 46; each made
+again in :func:`_after_fork`): HiGHS's thread scheduler without its threads (a branch-and-bound
+spun forever on it: tested); the standard streams, whose locks another thread (the command line's
+progress line) may have held at the fork, so that the worker's flush at exit would wait forever;
+the terminal's Ctrl-C, which the parent answers (the worker would print a traceback). The worker
+dies with its parent (Linux's parent-death signal, else a thread watching the parent). An error a
+call raises there comes back as itself where it pickles; where it does not, the call is made
+again here, which raises it with its own type.
 """
 
 from __future__ import annotations
 
+import gc
 import itertools
 import multiprocessing
+import os
+import pickle
+import signal
+import sys
 import threading
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool, ProcessPoolExecutor
@@ -29,29 +46,81 @@ from typing import Any
 _REGISTRY: dict[int, Callable[..., Any]] = {}
 _TOKENS = itertools.count()
 _LOCK = threading.Lock()
+#: Linux's prctl option that sends the process a signal when its parent dies.
+_PR_SET_PDEATHSIG = 1
+
+
+class _Unpicklable:
+    """The worker's answer when its call raised an error that does not pickle: call again here."""
+
+
+def _die_with_parent() -> None:
+    """The worker ends when its parent does, however the parent ends (a kill, an ``os._exit``
+    outside the search): otherwise it waits for a next call forever, holding the parent's output
+    streams open for whoever reads them to their end."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
+            if os.getppid() == 1:  # the parent died before the signal was asked for
+                os._exit(1)
+            return
+    except (OSError, AttributeError):
+        pass
+    parent = multiprocessing.parent_process()
+    if parent is not None:
+        def watch() -> None:
+            parent.join()
+            os._exit(1)
+
+        threading.Thread(target=watch, daemon=True).start()
 
 
 def _after_fork() -> None:
-    """In the worker, once: HiGHS's thread scheduler is made again. The parent's (HiGHS starts one
-    at its first solve, with a worker thread per core) came across the fork without its threads,
-    and a solve that waits on them spins forever (measured: the placement's MILP in a worker
-    forked after the first plan). Its non-blocking shutdown drops this process's handle without
-    waiting for threads that are not there; the next solve starts a new scheduler here."""
-    import sys
-
+    """In the worker, once, before any call (the module docstring): HiGHS's thread scheduler
+    dropped (its non-blocking shutdown lets go of the parent's without waiting for threads that are
+    not here; the next solve starts its own), the standard streams opened afresh on the same file
+    descriptors, Ctrl-C left to the parent, death with the parent."""
     highspy = sys.modules.get("highspy")
     if highspy is not None and hasattr(highspy.Highs, "resetGlobalScheduler"):
         highspy.Highs.resetGlobalScheduler(False)
+    for name, fd in (("stdout", 1), ("stderr", 2)):
+        try:
+            setattr(sys, name, open(fd, "w", closefd=False, buffering=1))
+        except OSError:  # (no such descriptor: nothing to write to)
+            setattr(sys, name, open(os.devnull, "w"))
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _die_with_parent()
 
 
 def _call(token: int, args: tuple[Any, ...]) -> Any:
-    """In the worker: the registered function on ``args``."""
-    return _REGISTRY[token](*args)
+    """In the worker: the registered function on ``args`` (an error that does not pickle: the
+    stand-in that has the parent call again)."""
+    try:
+        return _REGISTRY[token](*args)
+    except Exception as exc:
+        try:
+            pickle.loads(pickle.dumps(exc))
+        except Exception:
+            return _Unpicklable()
+        raise
+
+
+def _cores() -> int:
+    """The cores this process may run on [-]."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # (no affinity on this platform)
+        return os.cpu_count() or 1
 
 
 def can_fork() -> bool:
-    """Whether this process may fork a worker (the start method exists and it is not daemonic)."""
-    return "fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon
+    """Whether this process may fork a worker: the start method exists, the process is not
+    daemonic, and it may run on two cores or more (on one, a worker only adds its fork and the
+    work its copy of the memo repeats)."""
+    return ("fork" in multiprocessing.get_all_start_methods() and not multiprocessing.current_process().daemon
+            and _cores() >= 2)
 
 
 class SideBySide:
@@ -74,12 +143,16 @@ class SideBySide:
     def __enter__(self) -> SideBySide:
         return self
 
-    def __exit__(self, *_exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, *_exc: object) -> None:
+        self.close(abort=exc_type is not None)
 
-    def close(self) -> None:
-        """Stop the worker and forget the function."""
+    def close(self, abort: bool = False) -> None:
+        """Stop the worker and forget the function; ``abort`` (the caller leaves on an error or an
+        interrupt): the worker is killed rather than waited for (its call may be a CP-SAT solve)."""
         if self.pool is not None:
+            if abort:
+                for proc in list(getattr(self.pool, "_processes", {}).values()):  # (no public kill before 3.14)
+                    proc.kill()
             self.pool.shutdown(wait=True, cancel_futures=True)
             self.pool = None
         with _LOCK:
@@ -97,23 +170,39 @@ class SideBySide:
         if not self.fork:
             return self._threads(batch)
         try:
-            if self.pool is None:
+            first = self.pool is None
+            if first:  # (the worker is forked at the first submit)
                 self.pool = ProcessPoolExecutor(max_workers=self.workers - 1,
-                                                mp_context=multiprocessing.get_context("fork"),
-                                                initializer=_after_fork)
-            away = [self.pool.submit(_call, self.token, a) for a in batch[1:]]
+                                                mp_context=multiprocessing.get_context("fork"), initializer=_after_fork)
+                # Everything this process holds out of the collector's generations while it forks,
+                # so that the worker's collections do not write to (so copy) every page it shares.
+                gc.freeze()
+            try:
+                with warnings.catch_warnings():
+                    # (Python 3.12+ warns of any fork in a process with threads; the worker makes
+                    # again what it must not share, _after_fork)
+                    warnings.simplefilter("ignore", DeprecationWarning)
+                    assert self.pool is not None
+                    away = [self.pool.submit(_call, self.token, a) for a in batch[1:]]
+            finally:
+                if first:
+                    gc.unfreeze()
         except (OSError, BrokenProcessPool, RuntimeError):
             self.fork = False
             return self._threads(batch)
-        here = self.fn(*batch[0])
-        out = [here]
+        out = [self.fn(*batch[0])]
         for k, fut in enumerate(away, start=1):
             try:
-                out.append(fut.result())
-                self.forked_calls += 1
+                got = fut.result()
             except BrokenProcessPool:  # the worker died (killed, out of memory): here instead
                 self.fork = False
-                out.append(self.fn(*batch[k]))
+                got = self.fn(*batch[k])
+            else:
+                if isinstance(got, _Unpicklable):
+                    got = self.fn(*batch[k])  # raises the worker's error here, with its own type
+                else:
+                    self.forked_calls += 1
+            out.append(got)
         return out
 
 
