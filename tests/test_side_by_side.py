@@ -17,24 +17,26 @@ import pytest
 
 from coordplan.pipeline.side_by_side import SideBySide, can_fork
 
-needs_fork = pytest.mark.skipif(not can_fork(), reason="no fork start method here")
+needs_fork = pytest.mark.skipif(not can_fork(), reason="no worker may be forked here (no fork, a daemon, one core)")
 #: A worker that answers in this long has not hung [s] (assumption: the MILPs below solve in
 #: well under a second each; the hang this guards against never ends).
 HANG_S = 120.0
 
 
-def _isolated(script: str) -> str:
+def _isolated(script: str, keep_stderr: bool = True) -> str:
     """Run ``script`` in a fresh Python in its own session, killing the session (its forked
-    worker too) when it has not ended in HANG_S; its standard output."""
+    worker too) when it has not ended in HANG_S; its standard output (``keep_stderr``: False
+    sends its stderr to /dev/null, for a script that writes much there)."""
     proc = subprocess.Popen([sys.executable, "-c", textwrap.dedent(script)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+                            stderr=subprocess.PIPE if keep_stderr else subprocess.DEVNULL, text=True,
+                            start_new_session=True)
     try:
         stdout, stderr = proc.communicate(timeout=HANG_S)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.communicate()
         pytest.fail(f"the script did not end in {HANG_S:g} s (a forked worker hung)")
-    assert proc.returncode == 0, stderr[-3000:]
+    assert proc.returncode == 0, (stderr or "")[-3000:]
     return stdout
 
 
@@ -146,7 +148,7 @@ def test_a_worker_forked_while_another_thread_writes_to_stderr_ends() -> None:
                 assert side.forked_calls == 1
         stop = True
         print("ok", file=sys.__stdout__)
-    """)
+    """, keep_stderr=False)
     assert out.strip().endswith("ok")
 
 
@@ -165,10 +167,18 @@ def test_the_worker_dies_with_its_parent() -> None:
         os._exit(0)
     """)
     worker = int(out.split()[-1])
-    for _ in range(100):  # the kernel's signal is prompt; allow it a moment
+
+    def alive(pid: int) -> bool:  # (a zombie is dead: where nobody reaps orphans, it stays one)
         try:
-            os.kill(worker, 0)
-        except ProcessLookupError:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except FileNotFoundError:
+            return False
+        except OSError:
+            return True
+
+    for _ in range(100):  # the kernel's signal is prompt; allow it a moment
+        if not alive(worker):
             break
         time.sleep(0.05)
     else:
@@ -186,31 +196,64 @@ class _Unpicklable(Exception):
 
 
 def _raises(kind: str) -> str:
-    if os.getpid() != _PARENT_PID:
-        if kind == "value":
-            raise ValueError("bad value")
-        if kind == "unpicklable":
-            raise _Unpicklable("field", "reason")
-        if kind == "infeasible":
-            from coordplan.errors import InfeasibleError
+    """The same error wherever it runs (``fine``: none; where it ran)."""
+    from coordplan.errors import InfeasibleError, ValidationError
 
-            raise InfeasibleError("hole H1: stand-in", culprits=["H1"], constraint="reach")
+    if kind == "value":
+        raise ValueError("bad value")
     if kind == "unpicklable":
-        raise _Unpicklable("field", "reason here")
-    return "here"
+        raise _Unpicklable("field", "reason")
+    if kind == "infeasible":
+        raise InfeasibleError("hole H1: stand-in", culprits=["H1"], constraint="reach")
+    if kind == "validation":  # (pickles, but its message comes back garbled)
+        raise ValidationError(["hole H1: too close", "hole H2: too close"])
+    return "here" if os.getpid() == _PARENT_PID else "away"
 
 
 @needs_fork
-@pytest.mark.parametrize("kind", ["value", "unpicklable", "infeasible"])
-def test_an_error_in_the_worker_reaches_the_caller_with_its_type(kind: str) -> None:
-    """An error the worker's call raises is raised to the caller with its type (one that does not
-    pickle: by the call made again here), and the worker is kept for the next batch."""
-    from coordplan.errors import InfeasibleError
+@pytest.mark.parametrize("kind", ["value", "unpicklable", "infeasible", "validation"])
+def test_an_error_in_the_worker_reaches_the_caller_as_itself(kind: str) -> None:
+    """An error the worker's call raises is raised to the caller with its type, fields and message
+    (one that does not pickle as itself: by the call made again here), and the worker is kept."""
+    from coordplan.errors import InfeasibleError, ValidationError
 
-    want = {"value": ValueError, "unpicklable": _Unpicklable, "infeasible": InfeasibleError}[kind]
+    want = {"value": ValueError, "unpicklable": _Unpicklable, "infeasible": InfeasibleError,
+            "validation": ValidationError}[kind]
+    with pytest.raises(want) as here:
+        _raises(kind)
     with SideBySide(_raises, 2) as side:
         with pytest.raises(want) as got:
-            side.map([("x",), (kind,)])
+            side.map([("fine",), (kind,)])
+        assert str(got.value) == str(here.value)
         if isinstance(got.value, InfeasibleError):
             assert got.value.culprits == ["H1"] and got.value.constraint == "reach"
-        assert side.fork and side.map([("x",), ("fine",)]) == ["here", "here"] and side.forked_calls == 1
+        assert side.fork and side.map([("fine",), ("fine",)]) == ["here", "away"] and side.forked_calls == 1
+
+
+@needs_fork
+def test_an_aborted_close_ends_while_the_worker_sends_a_long_result() -> None:
+    """A worker killed while it sends a result longer than a pipe's buffer left the pool's reader
+    waiting for the rest, and the close waiting for the reader (a review's reproducer, stop 46)."""
+    out = _isolated("""
+        import os, sys, tempfile, time
+        from coordplan.pipeline.side_by_side import SideBySide
+        flag = os.path.join(tempfile.mkdtemp(), "sending")
+        def f(x, delay):
+            if x == "here":
+                while not os.path.exists(flag):
+                    time.sleep(0.001)
+                time.sleep(delay)
+                raise RuntimeError("the parent's call fails while the worker sends")
+            big = b"x" * (100 << 20)
+            open(flag, "w").close()
+            return big
+        for delay in (0.05, 0.15, 0.3):
+            side = SideBySide(f, 2)
+            try:
+                side.map([("here", delay), ("away", delay)])
+            except RuntimeError:
+                side.close(abort=True)
+            os.unlink(flag)
+        print("ok")
+    """)
+    assert out.strip().endswith("ok")

@@ -22,8 +22,12 @@ spun forever on it: tested); the standard streams, whose locks another thread (t
 progress line) may have held at the fork, so that the worker's flush at exit would wait forever;
 the terminal's Ctrl-C, which the parent answers (the worker would print a traceback). The worker
 dies with its parent (Linux's parent-death signal, else a thread watching the parent). An error a
-call raises there comes back as itself where it pickles; where it does not, the call is made
-again here, which raises it with its own type.
+call raises there comes back as itself where it pickles as itself; where it does not (or comes
+back with another message), the call is made again here, which raises it with its own type.
+A second review (helper-21) found: a close that killed the worker while it sent a long result
+waited forever for the rest (the pool's reader now sees its pipe's end); the streams were made
+afresh where the parent had none; and CP-SAT's own Ctrl-C handler, which swallowed Ctrl-C and
+then left it at its default (schedule/joint.py now leaves Ctrl-C to the command line).
 """
 
 from __future__ import annotations
@@ -63,7 +67,8 @@ def _die_with_parent() -> None:
 
         libc = ctypes.CDLL(None, use_errno=True)
         if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
-            if os.getppid() == 1:  # the parent died before the signal was asked for
+            parent = multiprocessing.parent_process()
+            if parent is not None and os.getppid() != parent.pid:  # it died before the signal was asked for
                 os._exit(1)
             return
     except (OSError, AttributeError):
@@ -86,10 +91,14 @@ def _after_fork() -> None:
     if highspy is not None and hasattr(highspy.Highs, "resetGlobalScheduler"):
         highspy.Highs.resetGlobalScheduler(False)
     for name, fd in (("stdout", 1), ("stderr", 2)):
+        old = getattr(sys, name)
         try:
-            setattr(sys, name, open(fd, "w", closefd=False, buffering=1))
-        except OSError:  # (no such descriptor: nothing to write to)
-            setattr(sys, name, open(os.devnull, "w"))
+            same = old is not None and old.fileno() == fd
+        except (OSError, ValueError, AttributeError):  # (a stand-in without a descriptor)
+            same = False
+        if not same:  # the parent had no such stream (its descriptor may now be one of the pool's pipes)
+            continue
+        setattr(sys, name, open(fd, "w", closefd=False, buffering=1, encoding=old.encoding, errors=old.errors))
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
 
@@ -101,8 +110,10 @@ def _call(token: int, args: tuple[Any, ...]) -> Any:
         return _REGISTRY[token](*args)
     except Exception as exc:
         try:
-            pickle.loads(pickle.dumps(exc))
+            copy = pickle.loads(pickle.dumps(exc))
         except Exception:
+            return _Unpicklable()
+        if type(copy) is not type(exc) or str(copy) != str(exc):  # (it pickles, but not as itself)
             return _Unpicklable()
         raise
 
@@ -151,8 +162,20 @@ class SideBySide:
         interrupt): the worker is killed rather than waited for (its call may be a CP-SAT solve)."""
         if self.pool is not None:
             if abort:
-                for proc in list(getattr(self.pool, "_processes", {}).values()):  # (no public kill before 3.14)
+                procs = list((getattr(self.pool, "_processes", None) or {}).values())  # (no public kill before 3.14)
+                for proc in procs:
                     proc.kill()
+                for proc in procs:
+                    proc.join()
+                # A worker killed while it sent a long result leaves the pool's reader waiting for
+                # the rest, and shutdown waits for the reader: the pipe's end this process holds is
+                # closed, so that the reader sees its end (a review's reproducer, stop 46).
+                writer = getattr(getattr(self.pool, "_result_queue", None), "_writer", None)
+                if writer is not None:
+                    try:
+                        writer.close()
+                    except OSError:
+                        pass
             self.pool.shutdown(wait=True, cancel_futures=True)
             self.pool = None
         with _LOCK:

@@ -262,6 +262,10 @@ def _solve(md: Any, js: JointSettings, limit: float, callback: Any = None) -> tu
     solver.parameters.cp_model_presolve = js.presolve
     solver.parameters.cp_model_probing_level = js.probing_level
     solver.parameters.use_sat_inprocessing = js.inprocessing
+    # Ctrl-C is the caller's: CP-SAT's own handler stopped the solve as if at its limit (a worse
+    # plan, exit 0) and then left SIGINT at its default, so a later Ctrl-C killed the command with
+    # no cleanup (a review's finding, stop 46; the command line answers KeyboardInterrupt).
+    solver.parameters.catch_sigint_signal = False
     status = solver.solve(md, callback)
     return solver, status
 
