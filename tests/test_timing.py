@@ -174,6 +174,34 @@ def test_vectorised_ruckig_sampling_equals_at_time() -> None:
     assert braked >= 5  # the brake branch was exercised
 
 
+def test_unbraked_ruckig_states_are_the_masked_ones_bit_for_bit() -> None:
+    """The states of a DOF without a brake pre-trajectory, integrated for every time at once
+    (issue 27), are the masked evaluation's, float for float, past the move's end too."""
+    import ruckig
+
+    from coordplan.timing.pieces import _dof_states, _dof_states_unbraked
+
+    rng = np.random.default_rng(12)
+    checked = 0
+    for _ in range(20):
+        n = 6
+        inp = ruckig.InputParameter(n)
+        inp.current_position = rng.uniform(-2, 2, n).tolist()
+        inp.target_position = rng.uniform(-2, 2, n).tolist()
+        inp.max_velocity = rng.uniform(0.5, 2, n).tolist()
+        inp.max_acceleration = rng.uniform(1, 5, n).tolist()
+        inp.max_jerk = rng.uniform(5, 50, n).tolist()
+        traj = ruckig.Trajectory(n)
+        assert ruckig.Ruckig(n).calculate(inp, traj) == ruckig.Result.Working
+        t = np.concatenate([rng.uniform(0.0, traj.duration * 1.05, 2000), [0.0, traj.duration]])
+        for prof in traj.profiles[0]:
+            assert prof.brake.duration == 0
+            for a, b in zip(_dof_states_unbraked(prof, t), _dof_states(prof, t)):
+                assert np.array_equal(a, b)
+            checked += 1
+    assert checked == 120
+
+
 def test_thinned_samples_stay_within_a_step() -> None:
     # The planner's clearance pre-checks keep samples no more than one step apart in any joint
     # (or one original sample apart); a move already that coarse keeps every sample.

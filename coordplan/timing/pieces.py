@@ -282,32 +282,56 @@ def ruckig_states(traj: ruckig.Trajectory, t: np.ndarray) -> tuple[np.ndarray, n
     profiles = traj.profiles
     if len(profiles) != 1:
         return None
-    cols = []
-    for prof in profiles[0]:
-        if prof.accel.duration > 0:
-            return None
-        td = np.array(t, dtype=float)
-        pos, vel, acc = np.empty_like(td), np.empty_like(td), np.empty_like(td)
-        done = np.zeros(len(td), dtype=bool)
-        b = prof.brake
-        if b.duration > 0:
-            inb = td < b.duration
-            second = inb & (td >= b.t[0])
-            for idx, sel in ((0, inb & ~second), (1, second)):
-                dt = td[sel] - (b.t[0] if idx else 0.0)
-                pos[sel], vel[sel], acc[sel] = _integrate(dt, b.p[idx], b.v[idx], b.a[idx], b.j[idx])
-            done |= inb
-            td = td - b.duration
-        t_sum = np.cumsum(prof.t)
-        P, V, A, J = (np.asarray(x, dtype=float) for x in (prof.p, prof.v, prof.a, prof.j))
-        after = ~done & (td >= t_sum[-1])
+    if any(prof.accel.duration > 0 for prof in profiles[0]):
+        return None
+    t0 = np.array(t, dtype=float)
+    out = tuple(np.empty((len(t0), len(profiles[0]))) for _ in range(3))
+    for d, prof in enumerate(profiles[0]):
+        states = _dof_states(prof, t0) if prof.brake.duration > 0 else _dof_states_unbraked(prof, t0)
+        for o, x in zip(out, states):
+            o[:, d] = x
+    return out  # type: ignore[return-value]
+
+
+def _dof_states(prof: Any, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One DOF's states at times t, through its brake pre-trajectory first."""
+    td = np.array(t, dtype=float)
+    pos, vel, acc = np.empty_like(td), np.empty_like(td), np.empty_like(td)
+    done = np.zeros(len(td), dtype=bool)
+    b = prof.brake
+    if b.duration > 0:
+        inb = td < b.duration
+        second = inb & (td >= b.t[0])
+        for idx, sel in ((0, inb & ~second), (1, second)):
+            dt = td[sel] - (b.t[0] if idx else 0.0)
+            pos[sel], vel[sel], acc[sel] = _integrate(dt, b.p[idx], b.v[idx], b.a[idx], b.j[idx])
+        done |= inb
+        td = td - b.duration
+    t_sum = np.cumsum(prof.t)
+    P, V, A, J = (np.asarray(x, dtype=float) for x in (prof.p, prof.v, prof.a, prof.j))
+    after = ~done & (td >= t_sum[-1])
+    pos[after], vel[after], acc[after] = _integrate(td[after] - t_sum[-1], P[-1], V[-1], A[-1], 0.0)
+    rest = ~done & ~after
+    k = np.searchsorted(t_sum, td[rest], side="right")
+    start = np.where(k > 0, t_sum[np.maximum(k - 1, 0)], 0.0)
+    pos[rest], vel[rest], acc[rest] = _integrate(td[rest] - start, P[k], V[k], A[k], J[k])
+    return pos, vel, acc
+
+
+def _dof_states_unbraked(prof: Any, td: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_dof_states` of a DOF without a brake pre-trajectory: every time's phase state
+    integrated at once, then the times past the last phase overwritten (the same arithmetic for
+    every time as the masked version, without its gathers and scatters: issue 27, a paper
+    transfer's tens of thousands of samples)."""
+    t_sum = np.cumsum(prof.t)
+    P, V, A, J = (np.asarray(x, dtype=float) for x in (prof.p, prof.v, prof.a, prof.j))
+    k = np.minimum(np.searchsorted(t_sum, td, side="right"), len(t_sum) - 1)
+    start = np.where(k > 0, t_sum[np.maximum(k - 1, 0)], 0.0)
+    pos, vel, acc = _integrate(td - start, P[k], V[k], A[k], J[k])
+    after = td >= t_sum[-1]
+    if after.any():
         pos[after], vel[after], acc[after] = _integrate(td[after] - t_sum[-1], P[-1], V[-1], A[-1], 0.0)
-        rest = ~done & ~after
-        k = np.searchsorted(t_sum, td[rest], side="right")
-        start = np.where(k > 0, t_sum[np.maximum(k - 1, 0)], 0.0)
-        pos[rest], vel[rest], acc[rest] = _integrate(td[rest] - start, P[k], V[k], A[k], J[k])
-        cols.append((pos, vel, acc))
-    return tuple(np.stack([c[i] for c in cols], axis=1) for i in range(3))  # type: ignore[return-value]
+    return pos, vel, acc
 
 
 @functools.lru_cache(maxsize=64)
