@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import plans
@@ -142,27 +143,35 @@ def test_waits_hold_still(paths) -> None:
     assert check_trajectory(pr, r, timing, traj, s).ok
 
 
+def _random_move(rng: np.random.Generator, brake: bool) -> Any:
+    """A random 6-DOF Ruckig move from rest (``brake``: starting above its velocity limit, so that
+    Ruckig brakes first)."""
+    import ruckig
+
+    n = 6
+    inp = ruckig.InputParameter(n)
+    inp.current_position = rng.uniform(-2, 2, n).tolist()
+    inp.target_position = rng.uniform(-2, 2, n).tolist()
+    inp.max_velocity = rng.uniform(0.5, 2, n).tolist()
+    inp.max_acceleration = rng.uniform(1, 5, n).tolist()
+    inp.max_jerk = rng.uniform(5, 50, n).tolist()
+    if brake:
+        inp.current_velocity = (np.array(inp.max_velocity) * rng.uniform(1.1, 1.5, n)).tolist()
+    traj = ruckig.Trajectory(n)
+    assert ruckig.Ruckig(n).calculate(inp, traj) == ruckig.Result.Working
+    return traj
+
+
 def test_vectorised_ruckig_sampling_equals_at_time() -> None:
     """RuckigMove samples from Ruckig's profiles in numpy; the states equal Ruckig's own at_time
     (random moves, some starting faster than the limits so that Ruckig brakes first)."""
-    import ruckig
 
     from coordplan.timing.pieces import ruckig_states
 
     rng = np.random.default_rng(11)
     braked = 0
     for trial in range(30):
-        n = 6
-        inp = ruckig.InputParameter(n)
-        inp.current_position = rng.uniform(-2, 2, n).tolist()
-        inp.target_position = rng.uniform(-2, 2, n).tolist()
-        inp.max_velocity = rng.uniform(0.5, 2, n).tolist()
-        inp.max_acceleration = rng.uniform(1, 5, n).tolist()
-        inp.max_jerk = rng.uniform(5, 50, n).tolist()
-        if trial % 3 == 0:  # start above the velocity limit: a brake pre-trajectory
-            inp.current_velocity = (np.array(inp.max_velocity) * rng.uniform(1.1, 1.5, n)).tolist()
-        traj = ruckig.Trajectory(n)
-        assert ruckig.Ruckig(n).calculate(inp, traj) == ruckig.Result.Working
+        traj = _random_move(rng, brake=trial % 3 == 0)
         t = np.concatenate([np.linspace(0.0, traj.duration, 501), [traj.duration * 1.1]])
         got = ruckig_states(traj, t)
         assert got is not None
@@ -177,22 +186,13 @@ def test_vectorised_ruckig_sampling_equals_at_time() -> None:
 def test_unbraked_ruckig_states_are_the_masked_ones_bit_for_bit() -> None:
     """The states of a DOF without a brake pre-trajectory, integrated for every time at once
     (issue 27), are the masked evaluation's, float for float, past the move's end too."""
-    import ruckig
 
     from coordplan.timing.pieces import _dof_states, _dof_states_unbraked
 
     rng = np.random.default_rng(12)
     checked = 0
     for _ in range(20):
-        n = 6
-        inp = ruckig.InputParameter(n)
-        inp.current_position = rng.uniform(-2, 2, n).tolist()
-        inp.target_position = rng.uniform(-2, 2, n).tolist()
-        inp.max_velocity = rng.uniform(0.5, 2, n).tolist()
-        inp.max_acceleration = rng.uniform(1, 5, n).tolist()
-        inp.max_jerk = rng.uniform(5, 50, n).tolist()
-        traj = ruckig.Trajectory(n)
-        assert ruckig.Ruckig(n).calculate(inp, traj) == ruckig.Result.Working
+        traj = _random_move(rng, brake=False)
         t = np.concatenate([rng.uniform(0.0, traj.duration * 1.05, 2000), [0.0, traj.duration]])
         for prof in traj.profiles[0]:
             assert prof.brake.duration == 0
