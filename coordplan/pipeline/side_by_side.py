@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import gc
 import itertools
+import logging
 import multiprocessing
 import os
 import pickle
@@ -50,12 +51,14 @@ from typing import Any
 _REGISTRY: dict[int, Callable[..., Any]] = {}
 _TOKENS = itertools.count()
 _LOCK = threading.Lock()
+_log = logging.getLogger(__name__)
 #: Linux's prctl option that sends the process a signal when its parent dies.
 _PR_SET_PDEATHSIG = 1
 
 
-class _Unpicklable:
-    """The worker's answer when its call raised an error that does not pickle: call again here."""
+class _CallAgain:
+    """The worker's answer when its call raised an error that does not pickle as itself: call
+    again here."""
 
 
 def _die_with_parent() -> None:
@@ -112,9 +115,9 @@ def _call(token: int, args: tuple[Any, ...]) -> Any:
         try:
             copy = pickle.loads(pickle.dumps(exc))
         except Exception:
-            return _Unpicklable()
+            return _CallAgain()
         if type(copy) is not type(exc) or str(copy) != str(exc):  # (it pickles, but not as itself)
-            return _Unpicklable()
+            return _CallAgain()
         raise
 
 
@@ -181,6 +184,13 @@ class SideBySide:
         with _LOCK:
             _REGISTRY.pop(self.token, None)
 
+    def _give_up(self, why: str) -> None:
+        """No more forked calls: the rest run on threads here, the same answers; said once (a
+        warning, not silence: the calls take longer from here on)."""
+        if self.fork:
+            _log.warning("calls side by side: %s; the rest run on threads in this process", why)
+        self.fork = False
+
     def _threads(self, batch: Sequence[tuple[Any, ...]]) -> list[Any]:
         with ThreadPoolExecutor(max_workers=min(len(batch), self.workers)) as pool:
             return list(pool.map(lambda a: self.fn(*a), batch))
@@ -210,18 +220,18 @@ class SideBySide:
             finally:
                 if first:
                     gc.unfreeze()
-        except (OSError, BrokenProcessPool, RuntimeError):
-            self.fork = False
+        except (OSError, BrokenProcessPool, RuntimeError) as exc:
+            self._give_up(f"no worker could be forked ({type(exc).__name__}: {exc})")
             return self._threads(batch)
         out = [self.fn(*batch[0])]
         for k, fut in enumerate(away, start=1):
             try:
                 got = fut.result()
             except BrokenProcessPool:  # the worker died (killed, out of memory): here instead
-                self.fork = False
+                self._give_up("its worker died")
                 got = self.fn(*batch[k])
             else:
-                if isinstance(got, _Unpicklable):
+                if isinstance(got, _CallAgain):
                     got = self.fn(*batch[k])  # raises the worker's error here, with its own type
                 else:
                     self.forked_calls += 1
