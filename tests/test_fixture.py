@@ -433,9 +433,10 @@ def test_placement_lp_is_the_milps_optimum(stem: str, monkeypatch) -> None:  # n
 
 def test_block_enumeration_is_numpys_intersection() -> None:
     """The placement's blocks (fixture/placement.py ``_blocks``: candidates narrowed hole by hole by
-    a sorted lookup) are those numpy's ``intersect1d`` gives: the same blocks, the same candidates
-    in the same order and the same smallest distance sums, exactly, on 40 seeded random rings
-    (some empty, some disjoint from their neighbours, some with equal distance sums)."""
+    a sorted lookup; each block's best by a partition, then a sort of those at or below the k-th
+    sum) are those numpy's ``intersect1d`` and a whole ``lexsort`` give: the same blocks, the same
+    candidates in the same order and the same smallest distance sums, exactly, on 40 seeded random
+    rings (some empty, some disjoint from their neighbours, some with equal distance sums)."""
     from coordplan.fixture.placement import _blocks
 
     def reference(ring_of, k):  # the loop before stop 45

@@ -152,3 +152,26 @@ def test_a_toppra_piece_is_checked_between_the_controller_phases(robot) -> None:
         assert seen.max() >= dense.max() * (1 - 2e-3)
         short += int(np.abs(piece.sample(phases)[2]).max() < (dense * amax).max() * (1 - 2e-3))
     assert short >= 1  # the grid's own samples are what catches the peak on some path
+
+
+def test_the_largest_ratio_is_argmax_over_the_stacked_ratios() -> None:
+    """The piece check's largest |x| / limit, its row and joint, found from column extremes, is the
+    row-major argmax of the stacked ratios, ties included (seeded arrays; rows repeated and columns
+    scaled so that several joints and rows reach the same largest ratio)."""
+    from coordplan.timing.retime import _largest_ratio
+
+    rng = np.random.default_rng(48)
+    lim = np.array([1.0, 2.0, 0.5, 4.0, 1.0, 3.0])
+    for trial in range(300):
+        parts = tuple(rng.normal(size=(int(rng.integers(0, 40)), 6)) for _ in range(2))
+        if trial % 3 == 0 and len(parts[0]) > 3:  # a tie across joints and rows
+            parts[0][:, 4] = parts[0][:, 0] * (lim[4] / lim[0])
+            parts[0][2] = parts[0][1]
+        if trial % 5 == 0 and len(parts[1]):  # the second part may hold the same extreme
+            parts = (parts[0], np.vstack([parts[1], -parts[0][:1]]) if len(parts[0]) else parts[1])
+        stacked = np.vstack(parts)
+        if not len(stacked):
+            continue
+        r = np.abs(stacked) / lim
+        i, j = np.unravel_index(int(np.argmax(r)), r.shape)
+        assert _largest_ratio(parts, lim) == (float(r[i, j]), int(i), int(j))

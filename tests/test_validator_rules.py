@@ -370,3 +370,33 @@ def test_a_base_rounded_off_orthonormal_is_no_kinematics_disagreement() -> None:
     assert 1e-8 < rigid_error(base) <= ROTATION_SLACK
     assert check_rigid(PlanFile.model_validate(p).robot) == []
     assert _strokes_robot_rules(p) == []
+
+
+def test_the_stroke_check_finds_its_samples_with_the_times_out_of_order_too() -> None:
+    """The stroke check finds each stroke's samples by bisection when the times are in order, else
+    by testing every sample: a plan with one hole moved 0.5 mm off its drilled axis gets the same
+    stroke violations either way (two samples outside every stroke swapped in time make the
+    times out of order; the sample check names that)."""
+    import numpy as np
+
+    from coordplan.planfile.model import PlanFile
+    from coordplan.validator.chain import model_from_plan
+    from coordplan.validator.strokes import check_strokes
+
+    p = _plan()
+    p["holes"][0]["position"][0] += 0.5
+    typed = PlanFile.model_validate(p)
+    samples = typed.samples()
+    t, Q = np.asarray(samples["t"], dtype=float), np.asarray(samples["q"], dtype=float)
+    model, fid = model_from_plan(typed.robot)
+    inside = np.zeros(len(t), dtype=bool)
+    for h in typed.holes:
+        inside |= (t >= h.drill_start_s - 1e-3) & (t <= h.drill_end_s + 1e-3)
+    i, j = np.flatnonzero(~inside)[[10, 20]]
+    shuffled = t.copy()
+    shuffled[[i, j]] = shuffled[[j, i]]
+    assert not np.all(np.diff(shuffled) >= 0)
+    in_order = [str(v) for v in check_strokes(typed, t, Q, model, fid)]
+    out_of_order = [str(v) for v in check_strokes(typed, shuffled, Q, model, fid)]
+    assert any(f"hole {typed.holes[0].id}" in m and "off the hole's axis" in m for m in in_order), in_order
+    assert out_of_order == in_order

@@ -151,6 +151,32 @@ def _grid_times(piece: Any) -> np.ndarray:
     return np.zeros(0)
 
 
+def _largest_ratio(parts: tuple[np.ndarray, ...], lim: np.ndarray) -> tuple[float, int, int]:
+    """The largest ``|x| / lim`` over the rows of ``parts`` stacked, and its row and joint: the
+    first in row-major order, as ``argmax`` over the stacked ratios gives it. Column extremes
+    first, then only the columns that reach the largest ratio, instead of the whole stacked
+    array's ratios (a 300 s paper-mode home move is 300 000 samples over its four grid phases)."""
+    top = np.zeros(len(lim))
+    for x in parts:
+        if len(x):
+            top = np.maximum(top, np.maximum(x.max(axis=0), -x.min(axis=0)))
+    ratio = top / lim
+    best = float(ratio.max())
+    row, joint = None, 0
+    for j in np.flatnonzero(ratio == best):
+        at = 0
+        for x in parts:
+            if len(x):
+                r = np.abs(x[:, j]) / lim[j]
+                k = int(np.argmax(r))
+                if r[k] == best:
+                    if row is None or at + k < row:
+                        row, joint = at + k, int(j)
+                    break
+            at += len(x)
+    return best, (0 if row is None else row), joint
+
+
 def check_piece(robot: Robot, piece: Any, period: float, step_periods: float,
                 settings: RetimeSettings = RetimeSettings()) -> PieceCheck:
     """Check ``piece`` (a sampler of duration T, at rest before 0 and after T) against the joints'
@@ -170,12 +196,10 @@ def check_piece(robot: Robot, piece: Any, period: float, step_periods: float,
     # and the plan was refused at its end).
     extra = _grid_times(piece)
     qd_x, qdd_x = (piece.sample(extra)[1:] if len(extra) else (qd_all[:0], qdd_all[:0]))
-    for rule, x, lim in (("velocity", np.vstack([qd_all, qd_x]), vmax), ("acceleration", np.vstack([qdd_all, qdd_x]), amax)):
-        every_x = np.concatenate([every, extra])
-        r = np.abs(x) / lim
-        i, j = np.unravel_index(int(np.argmax(r)), r.shape)
-        if r[i, j] > 1.0 + settings.slack and r[i, j] > worst.ratio:
-            worst = PieceCheck(rule, int(j), float(r[i, j]), float(every_x[i]))
+    for rule, parts, lim in (("velocity", (qd_all, qd_x), vmax), ("acceleration", (qdd_all, qdd_x), amax)):
+        ratio, row, joint = _largest_ratio(parts, lim)
+        if ratio > 1.0 + settings.slack and ratio > worst.ratio:
+            worst = PieceCheck(rule, joint, ratio, float(every[row] if row < len(every) else extra[row - len(every)]))
     at = 2
     allowance = period * step_periods
     # The robot rests before 0 and after T: the law's speeds at its ends are steps, which a sample

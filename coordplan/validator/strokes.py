@@ -79,6 +79,10 @@ def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model
     depth, clearance = proc.drill_depth_mm, proc.clearance_mm
     prev_end = -math.inf
     table = {r.id: r for r in plan.problem.hole_table or []}
+    # A stroke's samples by bisection where the times are in order (the sample check says when
+    # they are not, and then every sample is tested): a scan of the whole trajectory per hole was
+    # 1.3 s of a 1000-hole plan's validation.
+    in_order = bool(np.all(t[1:] >= t[:-1]))
     for h in plan.holes:
         hid = h.id
         t0, t1 = h.drill_start_s, h.drill_end_s
@@ -88,7 +92,11 @@ def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model
         if t0 < prev_end - TIME_SLACK_S:
             out.append(Violation(t0, f"hole {hid}", "drilled while the previous hole is still being drilled"))
         prev_end = t1
-        m = np.where((t >= t0 - TIME_SLACK_S) & (t <= t1 + TIME_SLACK_S))[0]
+        if in_order:
+            m = np.arange(np.searchsorted(t, t0 - TIME_SLACK_S, side="left"),
+                          np.searchsorted(t, t1 + TIME_SLACK_S, side="right"))
+        else:
+            m = np.where((t >= t0 - TIME_SLACK_S) & (t <= t1 + TIME_SLACK_S))[0]
         if len(m) < 3:
             out.append(Violation(t0, f"hole {hid}", "no trajectory samples during its stroke"))
             continue
