@@ -470,6 +470,28 @@ def test_block_enumeration_is_numpys_intersection() -> None:
     assert len(got[0]) > 60 and max(j - i for i, j in got[0]) >= 3  # blocks of several holes occur
 
 
+def test_a_blocks_best_are_lexsorts_first_k_with_ties_at_the_kth() -> None:
+    """The placement's best k of a block (``_smallest``: a partition, then a sort of those at or
+    below the k-th sum) are ``lexsort((ids, sums))[:k]``, on seeded sums of few distinct values
+    (ties at the k-th sum nearly always, which only the sort of every tied entry gets right), for
+    k from 0 to past the length."""
+    from coordplan.fixture.placement import _smallest
+
+    rng = np.random.default_rng(48)
+    straddled = 0
+    for trial in range(400):
+        n = int(rng.integers(1, 60))
+        ids = rng.permutation(1000)[:n].astype(np.int32)
+        sums = rng.integers(0, 6, n).astype(float) * 12.5
+        k = int(rng.integers(0, n + 3))
+        want = np.lexsort((ids, sums))[:k]
+        assert np.array_equal(_smallest(sums, ids, k), want), (trial, k)
+        if 0 < k < n:
+            kth = np.sort(sums)[k - 1]
+            straddled += int((sums[want] == kth).sum() < (sums == kth).sum())
+    assert straddled > 100, straddled
+
+
 def test_two_agents_meet_exactly_when_coal_says_so(workcell) -> None:
     """fixture.bodies.meets skips a pair of solids whose own boxes lie the clearance apart (stop
     40); on 3000 seeded pairs of agents standing on random bench poses with random heads, it

@@ -156,22 +156,39 @@ def test_a_toppra_piece_is_checked_between_the_controller_phases(robot) -> None:
 
 def test_the_largest_ratio_is_argmax_over_the_stacked_ratios() -> None:
     """The piece check's largest |x| / limit, its row and joint, found from column extremes, is the
-    row-major argmax of the stacked ratios, ties included (seeded arrays; rows repeated and columns
-    scaled so that several joints and rows reach the same largest ratio)."""
+    row-major argmax of the stacked ratios, ties included: seeded arrays where joints 0 and 4 share
+    the smallest limit and a copied column (ties across joints), rows repeated (ties across rows,
+    also across the two parts), and the two cases a review (helper-22) built against a same-row
+    tie taken at the last joint and a row order ignored across joints."""
     from coordplan.timing.retime import _largest_ratio
 
-    rng = np.random.default_rng(48)
-    lim = np.array([1.0, 2.0, 0.5, 4.0, 1.0, 3.0])
-    for trial in range(300):
-        parts = tuple(rng.normal(size=(int(rng.integers(0, 40)), 6)) for _ in range(2))
-        if trial % 3 == 0 and len(parts[0]) > 3:  # a tie across joints and rows
-            parts[0][:, 4] = parts[0][:, 0] * (lim[4] / lim[0])
-            parts[0][2] = parts[0][1]
-        if trial % 5 == 0 and len(parts[1]):  # the second part may hold the same extreme
-            parts = (parts[0], np.vstack([parts[1], -parts[0][:1]]) if len(parts[0]) else parts[1])
-        stacked = np.vstack(parts)
-        if not len(stacked):
-            continue
-        r = np.abs(stacked) / lim
+    def argmax(parts, lim):
+        r = np.abs(np.vstack(parts)) / lim
         i, j = np.unravel_index(int(np.argmax(r)), r.shape)
-        assert _largest_ratio(parts, lim) == (float(r[i, j]), int(i), int(j))
+        return float(r[i, j]), int(i), int(j)
+
+    rng = np.random.default_rng(48)
+    lim = np.array([0.5, 2.0, 1.0, 4.0, 0.5, 3.0])
+    ties = {"joints": 0, "rows": 0}
+    for trial in range(300):
+        a, b = (rng.normal(size=(int(rng.integers(0, 40)), 6)) for _ in range(2))
+        if trial % 3 == 0 and len(a) > 3:
+            a[:, 4] = a[:, 0]  # the same ratio on joints 0 and 4 in every row
+        if trial % 2 == 0 and len(a) > 3:  # the row holding a's largest ratio, again later
+            a[-1] = a[int(np.argmax((np.abs(a) / lim).max(axis=1)))]
+        if trial % 5 == 0 and len(a):
+            b = np.vstack([b, -a[:1]])  # the second part may hold the same extreme
+        parts = (a, b)
+        if not len(a) + len(b):
+            continue
+        want = argmax(parts, lim)
+        r = np.abs(np.vstack(parts)) / lim
+        top = np.argwhere(r == want[0])
+        ties["joints"] += int(len(set(top[:, 1])) > 1)
+        ties["rows"] += int(len(set(top[:, 0])) > 1)
+        assert _largest_ratio(parts, lim) == want
+    assert ties["joints"] > 10 and ties["rows"] > 10, ties
+    one = np.ones(6)
+    for parts in ((np.array([[0.0] * 6, [1, 0, 0, 0, 1, 0]]), np.array([[1.0, 0, 0, 0, 0, 0]])),
+                  (np.array([[0.0] * 6, [0, 0, 0, 0, 1, 0]]), np.array([[1.0, 0, 0, 0, 0, 0]]))):
+        assert _largest_ratio(parts, one) == argmax(parts, one)

@@ -372,6 +372,27 @@ def test_a_base_rounded_off_orthonormal_is_no_kinematics_disagreement() -> None:
     assert _strokes_robot_rules(p) == []
 
 
+def test_a_strokes_samples_by_bisection_are_those_the_mask_finds() -> None:
+    """The stroke check's bisection (times in order) picks the samples the whole-array test does:
+    seeded sorted times with repeats, and windows whose ends (less or plus the slack) fall exactly
+    on a sample, a rounding step either side of one, before the first or after the last."""
+    import numpy as np
+
+    from coordplan.validator.common import TIME_SLACK_S
+    from coordplan.validator.strokes import stroke_samples
+
+    rng = np.random.default_rng(48)
+    for _ in range(300):
+        t = np.sort(np.round(rng.uniform(0.0, 2.0, int(rng.integers(2, 80))), 3))
+        t = np.sort(np.concatenate([t, t[rng.integers(0, len(t), 3)]]))  # repeated times
+        a, b = np.sort(rng.choice(t, 2))
+        for t0, t1 in ((a, b), (a + TIME_SLACK_S, b - TIME_SLACK_S), (np.nextafter(a + TIME_SLACK_S, 9.0),
+                       np.nextafter(b - TIME_SLACK_S, -9.0)), (t[0] - 1.0, t[-1] + 1.0), (b, a), (a, a)):
+            want = np.where((t >= t0 - TIME_SLACK_S) & (t <= t1 + TIME_SLACK_S))[0]
+            assert np.array_equal(stroke_samples(t, t0, t1, True), want)
+            assert np.array_equal(stroke_samples(t, t0, t1, False), want)
+
+
 def test_the_stroke_check_finds_its_samples_with_the_times_out_of_order_too() -> None:
     """The stroke check finds each stroke's samples by bisection when the times are in order, else
     by testing every sample: a plan with one hole moved 0.5 mm off its drilled axis gets the same

@@ -153,9 +153,11 @@ def _grid_times(piece: Any) -> np.ndarray:
 
 def _largest_ratio(parts: tuple[np.ndarray, ...], lim: np.ndarray) -> tuple[float, int, int]:
     """The largest ``|x| / lim`` over the rows of ``parts`` stacked, and its row and joint: the
-    first in row-major order, as ``argmax`` over the stacked ratios gives it. Column extremes
-    first, then only the columns that reach the largest ratio, instead of the whole stacked
-    array's ratios (a 300 s paper-mode home move is 300 000 samples over its four grid phases)."""
+    first in row-major order, as ``argmax`` over the stacked ratios gives it, for limits > 0 and
+    values without NaN (a robot's limits are checked > 0 when it is loaded; a sampled piece with a
+    NaN gives ratio NaN, which no limit test passes, here as in the argmax). Column extremes first,
+    then only the columns that reach the largest ratio, instead of the whole stacked array's ratios
+    (a 300 s paper-mode home move is 300 000 samples over its four grid phases)."""
     top = np.zeros(len(lim))
     for x in parts:
         if len(x):

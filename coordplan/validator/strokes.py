@@ -68,6 +68,15 @@ def _kinematics_allowance(plan: PlanFile) -> tuple[float, float]:
     return KINEMATICS_AGREE_MM + e * reach, KINEMATICS_AGREE_RAD + e
 
 
+def stroke_samples(t: np.ndarray, t0: float, t1: float, in_order: bool) -> np.ndarray:
+    """Indices of the samples at times [t0, t1] widened by TIME_SLACK_S each side: by bisection
+    where ``in_order`` (the finite times ``t`` never decrease), else by testing every sample."""
+    if in_order:
+        return np.arange(np.searchsorted(t, t0 - TIME_SLACK_S, side="left"),
+                         np.searchsorted(t, t1 + TIME_SLACK_S, side="right"))
+    return np.where((t >= t0 - TIME_SLACK_S) & (t <= t1 + TIME_SLACK_S))[0]
+
+
 def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model, fid: int) -> list[Violation]:
     out = []
     allow_p, allow_a = _kinematics_allowance(plan)
@@ -92,11 +101,7 @@ def check_strokes(plan: PlanFile, t: np.ndarray, Q: np.ndarray, model: pin.Model
         if t0 < prev_end - TIME_SLACK_S:
             out.append(Violation(t0, f"hole {hid}", "drilled while the previous hole is still being drilled"))
         prev_end = t1
-        if in_order:
-            m = np.arange(np.searchsorted(t, t0 - TIME_SLACK_S, side="left"),
-                          np.searchsorted(t, t1 + TIME_SLACK_S, side="right"))
-        else:
-            m = np.where((t >= t0 - TIME_SLACK_S) & (t <= t1 + TIME_SLACK_S))[0]
+        m = stroke_samples(t, t0, t1, in_order)
         if len(m) < 3:
             out.append(Violation(t0, f"hole {hid}", "no trajectory samples during its stroke"))
             continue
