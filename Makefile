@@ -31,10 +31,10 @@ chromium:
 	  >/dev/null; } || echo "chromium not installed: the browser test will be skipped"
 
 # coordplan's modules are compiled once first: where PYTHONDONTWRITEBYTECODE is set (this machine's
-# environment sets it) no process writes them, and each of the suite's fresh interpreters (~50: the CLI
-# tests, the examples, the benchmark harness, the Dask workers) compiled every module it imported again,
-# ~0.3 s of CPU each (docs/testing.md, thirteenth pass); compileall writes them regardless, and a module
-# edited afterwards is compiled afresh as before.
+# environment sets it) no process writes them, and each of the suite's fresh interpreters that load the
+# planner (about 20: the CLI tests, the examples, the benchmark harness, the Dask workers) compiled every
+# module it imported again, ~0.3 s of CPU each (docs/testing.md, thirteenth pass); compileall writes them
+# regardless, and a module edited afterwards is compiled afresh as before.
 # Two workers (the machine's two cores); each test file whole on one worker but for the files tests/conftest.py
 # splits, the longest units first (docs/testing.md). mypy runs beside the tests (one core for ~20 s from a cold
 # cache, while the workers wait on solvers' subprocesses and the run's tail); its report is printed after theirs,

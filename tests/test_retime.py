@@ -192,3 +192,12 @@ def test_the_largest_ratio_is_argmax_over_the_stacked_ratios() -> None:
     for parts in ((np.array([[0.0] * 6, [1, 0, 0, 0, 1, 0]]), np.array([[1.0, 0, 0, 0, 0, 0]])),
                   (np.array([[0.0] * 6, [0, 0, 0, 0, 1, 0]]), np.array([[1.0, 0, 0, 0, 0, 0]]))):
         assert _largest_ratio(parts, one) == argmax(parts, one)
+    # Infinities and NaNs (argmax takes the first NaN for the largest), in either part.
+    for a_bad, b_bad in (((3, 2), None), (None, (0, 5)), ((1, 1), (0, 0)), ((4, 3), (2, 2))):
+        a, b = rng.normal(size=(6, 6)), rng.normal(size=(4, 6))
+        a[0, 1], b[3, 4] = np.inf, -np.inf
+        for x, at in ((a, a_bad), (b, b_bad)):
+            if at is not None:
+                x[at] = np.nan
+        got, want = _largest_ratio((a, b), lim), argmax((a, b), lim)
+        assert got[1:] == want[1:] and (got[0] == want[0] or (np.isnan(got[0]) and np.isnan(want[0]))), (got, want)

@@ -153,30 +153,25 @@ def _grid_times(piece: Any) -> np.ndarray:
 
 def _largest_ratio(parts: tuple[np.ndarray, ...], lim: np.ndarray) -> tuple[float, int, int]:
     """The largest ``|x| / lim`` over the rows of ``parts`` stacked, and its row and joint: the
-    first in row-major order, as ``argmax`` over the stacked ratios gives it, for limits > 0 and
-    values without NaN (a robot's limits are checked > 0 when it is loaded; a sampled piece with a
-    NaN gives ratio NaN, which no limit test passes, here as in the argmax). Column extremes first,
-    then only the columns that reach the largest ratio, instead of the whole stacked array's ratios
-    (a 300 s paper-mode home move is 300 000 samples over its four grid phases)."""
-    top = np.zeros(len(lim))
+    first in row-major order, as ``argmax`` over the stacked ratios gives it (the same operations,
+    so the same floats; a NaN, which argmax takes for the largest, too). Each part on its own, in
+    place, instead of stacking them first: a 300 s paper-mode home move is 300 000 samples over
+    its four grid phases, and the copy cost as much as the ratios (stop 47: 11 -> 5 ms for such a
+    piece)."""
+    best: tuple[float, int, int] | None = None
+    at = 0
     for x in parts:
         if len(x):
-            top = np.maximum(top, np.maximum(x.max(axis=0), -x.min(axis=0)))
-    ratio = top / lim
-    best = float(ratio.max())
-    row, joint = None, 0
-    for j in np.flatnonzero(ratio == best):
-        at = 0
-        for x in parts:
-            if len(x):
-                r = np.abs(x[:, j]) / lim[j]
-                k = int(np.argmax(r))
-                if r[k] == best:
-                    if row is None or at + k < row:
-                        row, joint = at + k, int(j)
-                    break
-            at += len(x)
-    return best, (0 if row is None else row), joint
+            r = np.abs(x)
+            r /= lim
+            k = int(np.argmax(r))
+            v = float(r.flat[k])
+            if best is None or v > best[0] or (math.isnan(v) and not math.isnan(best[0])):
+                best = (v, at + k // r.shape[1], k % r.shape[1])
+            if math.isnan(best[0]):  # argmax stops at the first NaN
+                break
+        at += len(x)
+    return (0.0, 0, 0) if best is None else best
 
 
 def check_piece(robot: Robot, piece: Any, period: float, step_periods: float,
