@@ -4,7 +4,8 @@ Each case is planned in a fresh process (``python -m coordplan plan``), ``--repe
 table gives medians. CPU time is the child's user + system time (resource.getrusage), the figure
 to trust on a busy machine; wall time is what a user waits. With ``--before SRC`` every case is
 also planned by the code in SRC (a checkout of the commit before, e.g. ``git archive 87dce03 |
-tar -x -C SRC``), in the same run, alternating before and after.
+tar -x -C SRC``), in the same run: repeat k plans with both, after then before on even k, before
+then after on odd k.
 
     python benchmarks/speed.py --cases random_25 paper_close_even --repeats 3 --before /tmp/base_src
 
@@ -137,14 +138,26 @@ def main() -> int:
         if "refusals" in a.cases:
             jobs += [(f"refuse_{hid}", refusal_job(hid, folder), "fast") for hid in REFUSALS]
         for name, job, mode in jobs:
-            for label, src in srcs:
-                extra = ["--time-limit", a.time_limit] if label == "after" and a.time_limit is not None else []
-                rows = [plan_case(src, job, mode, folder / f"{name}_{label}_{k}", extra) for k in range(a.repeats)]
+            # Repeat k runs the codes in turn, the first one first on even k and last on odd k
+            # (A B, B A, A B): back-to-back runs here are not alike, the first of two slower by up
+            # to a second (stop 47, docs/speed.md), and before this every repeat of one code ran
+            # before any of the other's.
+            with_check = name == "paper_close_even" or name.startswith("refuse_")
+            runs: dict[str, list[dict[str, Any]]] = {label: [] for label, _ in srcs}
+            checks_of: dict[str, list[dict[str, Any]]] = {label: [] for label, _ in srcs}
+            for k in range(a.repeats):
+                for label, src in (srcs if k % 2 == 0 else srcs[::-1]):
+                    extra = ["--time-limit", a.time_limit] if label == "after" and a.time_limit is not None else []
+                    runs[label].append(plan_case(src, job, mode, folder / f"{name}_{label}_{k}", extra))
+                    if with_check:
+                        checks_of[label].append(run(src, ["check", str(job)]))
+            for label, _src in srcs:
+                rows = runs[label]
                 res = {"case": name, "code": label, "mode": mode, "runs": rows,
                        "wall_s": median(rows, "wall_s"), "cpu_s": median(rows, "cpu_s"),
                        "makespan_s": median(rows, "makespan_s"), "peak_gb": median(rows, "peak_gb"), "failed": [r["err"] for r in rows if r["rc"]]}
-                if name == "paper_close_even" or name.startswith("refuse_"):
-                    checks = [run(src, ["check", str(job)]) for _ in range(a.repeats)]
+                if with_check:
+                    checks = checks_of[label]
                     res["check_wall_s"] = median(checks, "wall_s")
                     res["check_cpu_s"] = median(checks, "cpu_s")
                     res["check_lines"] = sorted({c["err"][0].split(": ", 2)[-1] for c in checks if c["rc"]})
