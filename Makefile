@@ -30,11 +30,6 @@ chromium:
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium \
 	  >/dev/null; } || echo "chromium not installed: the browser test will be skipped"
 
-# coordplan's modules are compiled once first: where PYTHONDONTWRITEBYTECODE is set (this machine's
-# environment sets it) no process writes them, and each of the suite's fresh interpreters that load the
-# planner (about 20: the CLI tests, the examples, the benchmark harness, the Dask workers) compiled every
-# module it imported again, ~0.3 s of CPU each (docs/testing.md, thirteenth pass); compileall writes them
-# regardless, and a module edited afterwards is compiled afresh as before.
 # Two workers (the machine's two cores); each test file whole on one worker but for the files tests/conftest.py
 # splits, the longest units first (docs/testing.md). mypy runs beside the tests (one core for ~20 s from a cold
 # cache, while the workers wait on solvers' subprocesses and the run's tail); its report is printed after theirs,
@@ -42,7 +37,6 @@ chromium:
 test: $(STAMP) chromium
 	$(BIN)/ruff check coordplan tests benchmarks problems examples
 	$(BIN)/lint-imports --no-cache
-	$(BIN)/python -m compileall -q -j 0 coordplan >/dev/null
 	$(BIN)/mypy >$(VENV)/mypy.log 2>&1 & typing=$$!; \
 	trap 'kill $$typing 2>/dev/null; exit 130' INT TERM; \
 	$(BIN)/python -m pytest -q -n 2 --dist loadgroup --no-loadscope-reorder; tests=$$?; \
@@ -51,4 +45,3 @@ test: $(STAMP) chromium
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
-	find coordplan -name __pycache__ -prune -exec rm -rf {} +

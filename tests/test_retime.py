@@ -155,11 +155,12 @@ def test_a_toppra_piece_is_checked_between_the_controller_phases(robot) -> None:
 
 
 def test_the_largest_ratio_is_argmax_over_the_stacked_ratios() -> None:
-    """The piece check's largest |x| / limit, its row and joint, found from column extremes, is the
+    """The piece check's largest |x| / limit, its row and joint, taken part by part, is the
     row-major argmax of the stacked ratios, ties included: seeded arrays where joints 0 and 4 share
     the smallest limit and a copied column (ties across joints), rows repeated (ties across rows,
-    also across the two parts), and the two cases a review (helper-22) built against a same-row
-    tie taken at the last joint and a row order ignored across joints."""
+    also across the two parts), and the cases two reviews (helper-22, helper-23) built against a
+    same-row tie taken at the last joint, a row order ignored across joints and a part read
+    column by column."""
     from coordplan.timing.retime import _largest_ratio
 
     def argmax(parts, lim):
@@ -190,7 +191,10 @@ def test_the_largest_ratio_is_argmax_over_the_stacked_ratios() -> None:
     assert ties["joints"] > 10 and ties["rows"] > 10, ties
     one = np.ones(6)
     for parts in ((np.array([[0.0] * 6, [1, 0, 0, 0, 1, 0]]), np.array([[1.0, 0, 0, 0, 0, 0]])),
-                  (np.array([[0.0] * 6, [0, 0, 0, 0, 1, 0]]), np.array([[1.0, 0, 0, 0, 0, 0]]))):
+                  (np.array([[0.0] * 6, [0, 0, 0, 0, 1, 0]]), np.array([[1.0, 0, 0, 0, 0, 0]])),
+                  # a later row's lower joint within one part (a second review's, helper-23:
+                  # column-major order within a part passed every case above)
+                  (np.array([[0, 0, 0, 0, 1.0, 0], [1.0, 0, 0, 0, 0, 0]]), np.zeros((0, 6)))):
         assert _largest_ratio(parts, one) == argmax(parts, one)
     # Infinities and NaNs (argmax takes the first NaN for the largest), in either part.
     for a_bad, b_bad in (((3, 2), None), (None, (0, 5)), ((1, 1), (0, 0)), ((4, 3), (2, 2))):
