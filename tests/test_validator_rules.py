@@ -390,7 +390,6 @@ def test_a_strokes_samples_by_bisection_are_those_the_mask_finds() -> None:
                        np.nextafter(b - TIME_SLACK_S, -9.0)), (t[0] - 1.0, t[-1] + 1.0), (b, a), (a, a)):
             want = np.where((t >= t0 - TIME_SLACK_S) & (t <= t1 + TIME_SLACK_S))[0]
             assert np.array_equal(stroke_samples(t, t0, t1, True), want)
-            assert np.array_equal(stroke_samples(t, t0, t1, False), want)
 
 
 def test_the_stroke_check_finds_its_samples_with_the_times_out_of_order_too() -> None:

@@ -380,7 +380,7 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
         return e is not None and e.makespan_s is not None and (
             than.makespan_s is None or e.makespan_s < than.makespan_s - settings.min_gain_s)
 
-    try:
+    with side:  # an error or an interrupt kills the worker rather than waits for it (SideBySide.__exit__)
         if start is None:
             start = estimate(problem, planned, stroke, arcs, fixture, settings, js, hint, memo)
         scored[planned] = solved[planned] = start
@@ -475,10 +475,6 @@ def search_order(problem: Problem, planned: tuple[int, ...], segments: Sequence[
                         trace.append(("CP-SAT on a close order", e.makespan_s, len(scored)))
             if not improved or stopped == "time limit" or len(scored) >= settings.max_estimates:
                 break
-    except BaseException:  # an error or an interrupt: the worker is killed, not waited for
-        side.close(abort=True)
-        raise
-    side.close()
     # (the start stays in ``solved``, so that it is never a finalist, but a start read from the plan
     # was not solved by this search)
     return FixtureSearch(start, cur, len(scored), len(trace), stopped, tuple(trace), time.perf_counter() - t0,

@@ -294,19 +294,17 @@ def ruckig_states(traj: ruckig.Trajectory, t: np.ndarray) -> tuple[np.ndarray, n
 
 
 def _dof_states(prof: Any, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One DOF's states at times t, through its brake pre-trajectory first."""
+    """One DOF's states at times t, through its brake pre-trajectory first (a DOF without one:
+    :func:`_dof_states_unbraked`)."""
     td = np.array(t, dtype=float)
     pos, vel, acc = np.empty_like(td), np.empty_like(td), np.empty_like(td)
-    done = np.zeros(len(td), dtype=bool)
     b = prof.brake
-    if b.duration > 0:
-        inb = td < b.duration
-        second = inb & (td >= b.t[0])
-        for idx, sel in ((0, inb & ~second), (1, second)):
-            dt = td[sel] - (b.t[0] if idx else 0.0)
-            pos[sel], vel[sel], acc[sel] = _integrate(dt, b.p[idx], b.v[idx], b.a[idx], b.j[idx])
-        done |= inb
-        td = td - b.duration
+    done = td < b.duration
+    second = done & (td >= b.t[0])
+    for idx, sel in ((0, done & ~second), (1, second)):
+        dt = td[sel] - (b.t[0] if idx else 0.0)
+        pos[sel], vel[sel], acc[sel] = _integrate(dt, b.p[idx], b.v[idx], b.a[idx], b.j[idx])
+    td = td - b.duration
     t_sum = np.cumsum(prof.t)
     P, V, A, J = (np.asarray(x, dtype=float) for x in (prof.p, prof.v, prof.a, prof.j))
     after = ~done & (td >= t_sum[-1])

@@ -166,10 +166,9 @@ def _largest_ratio(parts: tuple[np.ndarray, ...], lim: np.ndarray) -> tuple[floa
             r /= lim
             k = int(np.argmax(r))
             v = float(r.flat[k])
+            # (a NaN is the largest, as for argmax, and the first one stays: nothing is above it)
             if best is None or v > best[0] or (math.isnan(v) and not math.isnan(best[0])):
                 best = (v, at + k // r.shape[1], k % r.shape[1])
-            if math.isnan(best[0]):  # argmax stops at the first NaN
-                break
         at += len(x)
     return (0.0, 0, 0) if best is None else best
 
