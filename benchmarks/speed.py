@@ -11,7 +11,8 @@ then after on odd k.
 
 Cases: ``random_25`` (seeded random 25-hole jobs, seeds 1-3, fast, optimize; written by
 coordplan.bench.cases.random_holes), ``paper_close_even`` (paper mode, and ``coordplan check``
-of the same job), ``mrroc_m3_paper`` (the real 19-hole plan, paper mode), ``scale_1000`` (fast), ``refusals`` (one-hole jobs the cell cannot drill, one per
+of the same job), ``mrroc_m3_paper`` (the real 19-hole plan, paper mode), ``scale_1000`` (fast),
+``scale_1000_paper`` (the same job in paper mode), ``refusals`` (one-hole jobs the cell cannot drill, one per
 refusal kind: ``plan`` and ``check``, both refused; the check's line is kept).
 """
 
@@ -24,6 +25,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -61,20 +63,76 @@ def scale_job(n: int, folder: Path) -> Path:
     return path
 
 
+#: How often the process tree's memory is read [s] (assumption: a reading of a 1.4 GB process's smaps
+#: walks its page tables, ~5-10 ms of the other core; the largest single process is os.wait4's too).
+MEMORY_POLL_S = 0.1
+
+
+def _tree(pid: int) -> list[int]:
+    """``pid`` and its descendants (from every process's parent in /proc)."""
+    parent: dict[int, int] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    parent[int(d)] = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += [c for c, pp in parent.items() if pp == p]
+    return out
+
+
+def _tree_memory(pid: int) -> tuple[int, int]:
+    """The summed proportional and resident set sizes of ``pid``'s process tree [bytes] (PSS: a
+    page a forked worker shares with its parent counted half in each; RSS: counted in both)."""
+    pss = rss = 0
+    for p in _tree(pid):
+        try:
+            with open(f"/proc/{p}/smaps_rollup") as f:
+                for line in f:
+                    if line.startswith("Pss:"):
+                        pss += int(line.split()[1]) * 1024
+                    elif line.startswith("Rss:"):
+                        rss += int(line.split()[1]) * 1024
+        except OSError:
+            continue
+    return pss, rss
+
+
 def run(src: Path, args: list[str]) -> dict[str, Any]:
-    """``python -m coordplan ARGS`` with SRC's code: wall and CPU time [s], peak resident memory
-    [GB] (the child's own, ``os.wait4``), exit code."""
+    """``python -m coordplan ARGS`` with SRC's code: wall and CPU time [s], exit code, and peak
+    memory [GB]: ``peak_gb`` the most the process tree held at once (its processes' proportional set
+    sizes summed, read every MEMORY_POLL_S: a worker forked beside the plan counts with it),
+    ``peak_rss_sum_gb`` the same with resident sizes (shared pages counted in each process, an upper
+    bound), ``maxrss_gb`` the kernel's largest resident size of any one of them (``os.wait4``)."""
     t0 = time.perf_counter()
+    peak = [0, 0]
     with tempfile.TemporaryFile("w+") as err:
         proc = subprocess.Popen([sys.executable, "-m", "coordplan", *args], cwd=src, stdout=subprocess.DEVNULL,
                                 stderr=err, text=True, env={**os.environ, "PYTHONPATH": str(src)})
+        done = threading.Event()
+
+        def watch() -> None:
+            while not done.wait(MEMORY_POLL_S):
+                pss, rss = _tree_memory(proc.pid)
+                peak[0], peak[1] = max(peak[0], pss), max(peak[1], rss)
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
         _pid, status, usage = os.wait4(proc.pid, 0)
         wall = time.perf_counter() - t0
+        done.set()
+        watcher.join()
         proc.returncode = os.waitstatus_to_exitcode(status)
         err.seek(0)
         text = err.read()
     cpu = usage.ru_utime + usage.ru_stime
-    return {"rc": proc.returncode, "wall_s": wall, "cpu_s": cpu, "peak_gb": usage.ru_maxrss / 1e6,
+    return {"rc": proc.returncode, "wall_s": wall, "cpu_s": cpu, "peak_gb": peak[0] / 1e9,
+            "peak_rss_sum_gb": peak[1] / 1e9, "maxrss_gb": usage.ru_maxrss / 1e6,
             "err": text.strip().splitlines()[-1:] or [""]}
 
 
@@ -115,7 +173,8 @@ def median(rows: list[dict[str, Any]], key: str) -> float | None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", nargs="+", default=["random_25", "paper_close_even"],
-                    choices=["random_25", "paper_close_even", "mrroc_m3_paper", "scale_1000", "refusals"])
+                    choices=["random_25", "paper_close_even", "mrroc_m3_paper", "scale_1000", "scale_1000_paper",
+                             "refusals"])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seeds", type=int, nargs="+", default=list(RANDOM_SEEDS), help="seeds of the random jobs")
     ap.add_argument("--time-limit", default=None, help="passed to coordplan plan of the code after (default: its own)")
@@ -135,6 +194,8 @@ def main() -> int:
             jobs.append(("mrroc_m3_paper", PROBLEMS / "mrroc_m3.toml", "paper"))
         if "scale_1000" in a.cases:
             jobs.append(("scale_1000", scale_job(1000, folder), "fast"))
+        if "scale_1000_paper" in a.cases:
+            jobs.append(("scale_1000_paper", scale_job(1000, folder), "paper"))
         if "refusals" in a.cases:
             jobs += [(f"refuse_{hid}", refusal_job(hid, folder), "fast") for hid in REFUSALS]
         for name, job, mode in jobs:
@@ -155,7 +216,9 @@ def main() -> int:
                 rows = runs[label]
                 res = {"case": name, "code": label, "mode": mode, "runs": rows,
                        "wall_s": median(rows, "wall_s"), "cpu_s": median(rows, "cpu_s"),
-                       "makespan_s": median(rows, "makespan_s"), "peak_gb": median(rows, "peak_gb"), "failed": [r["err"] for r in rows if r["rc"]]}
+                       "makespan_s": median(rows, "makespan_s"), "peak_gb": median(rows, "peak_gb"),
+                       "peak_rss_sum_gb": median(rows, "peak_rss_sum_gb"), "maxrss_gb": median(rows, "maxrss_gb"),
+                       "failed": [r["err"] for r in rows if r["rc"]]}
                 if with_check:
                     checks = checks_of[label]
                     res["check_wall_s"] = median(checks, "wall_s")
@@ -163,13 +226,14 @@ def main() -> int:
                     res["check_lines"] = sorted({c["err"][0].split(": ", 2)[-1] for c in checks if c["rc"]})
                 results.append(res)
                 print(json.dumps({k: v for k, v in res.items() if k != "runs"}), flush=True)
-    print("\n| case | code | mode | wall s | CPU s | peak GB | makespan s | check wall s | failed |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("\n| case | code | mode | wall s | CPU s | peak GB (PSS sum) | RSS sum GB | max RSS GB | makespan s "
+          "| check wall s | failed |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in results:
         def f(x: float | None) -> str:
             return "" if x is None else f"{x:.2f}"
         print(f"| {r['case']} | {r['code']} | {r['mode']} | {f(r['wall_s'])} | {f(r['cpu_s'])} | "
-              f"{f(r['peak_gb'])} | {f(r['makespan_s'])} | {f(r.get('check_wall_s'))} | {len(r['failed'])} |")
+              f"{f(r['peak_gb'])} | {f(r['peak_rss_sum_gb'])} | {f(r['maxrss_gb'])} | {f(r['makespan_s'])} | {f(r.get('check_wall_s'))} | {len(r['failed'])} |")
     if a.out is not None:
         a.out.write_text(json.dumps(results, indent=1))
     return 0

@@ -246,3 +246,52 @@ def test_strings_and_booleans_in_a_dicts_inline_samples_are_one_violation() -> N
         edit(tr)
         msgs = [str(v) for v in coordplan.validate(d)]
         assert len(msgs) == 1 and f"robot.trajectory.{column}" in msgs[0], msgs
+
+
+def _split_reference(obj, path=""):
+    """planfile.io.split_timings as it was before issue 27's rewrite (a call per value), the
+    reference its output is compared with."""
+    from coordplan.planfile.io import TIMING_KEYS
+
+    timings = {}
+    if isinstance(obj, dict):
+        clean = {}
+        for k, v in obj.items():
+            p = f"{path}.{k}" if path else k
+            if k in TIMING_KEYS:
+                timings[p] = v
+            else:
+                clean[k], sub = _split_reference(v, p)
+                timings.update(sub)
+        return clean, timings
+    if isinstance(obj, list):
+        out = []
+        for i, v in enumerate(obj):
+            c, sub = _split_reference(v, f"{path}[{i}]")
+            out.append(c)
+            timings.update(sub)
+        return out, timings
+    return obj, timings
+
+
+def test_the_timings_split_and_the_canonical_json_are_the_walks(written: Path) -> None:
+    """split_timings gives what the call-per-value walk gave, and dumps' direct encoding the
+    text of the walk that replaces NaN and infinity by null; a structure with either (or an
+    array) still takes the walk."""
+    import numpy as np
+
+    from coordplan.planfile.io import dumps, finite_or_null, split_timings
+
+    def canonical(o):
+        return json.dumps(finite_or_null(o), sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
+
+    content = json.loads(written.read_text())
+    content["diagnostics"]["stage_times_s"] = {"nlp_s": 0.5}
+    content["holes"][0]["nested"] = [{"solve_time_s": 1.0, "x": [1, {"seed_time_s": 2.0}]}, [3.0, []]]
+    got, want = split_timings(content), _split_reference(content)
+    assert got == want and list(got[1]) == list(want[1])
+    assert {"diagnostics.stage_times_s", "holes[0].nested[0].solve_time_s",
+            "holes[0].nested[0].x[1].seed_time_s"} <= set(got[1])
+    assert dumps(got[0]) == canonical(got[0])
+    odd = {"a": [1.0, float("nan")], "b": (float("inf"), 2), "c": np.array([1.5, -np.inf]), "d": np.float64(3.25)}
+    assert dumps(odd) == canonical(odd) == '{"a":[1.0,null],"b":[null,2],"c":[1.5,null],"d":3.25}\n'

@@ -152,3 +152,21 @@ def test_a_plate_keeps_a_few_factorisations_and_nothing_keeps_the_plate() -> Non
     del plate, first
     gc.collect()
     assert ref() is None
+
+
+def test_the_lattice_points_near_a_node_are_the_dense_tests() -> None:
+    """plate._near (a KD-tree, then the exact distances) keeps the points the dense pairwise
+    test keeps, points on the radius to the last bit included (issue 27: the dense test's array
+    was scale_1000's memory peak)."""
+    from coordplan.physics.plate import _near
+
+    rng = np.random.default_rng(48)
+    for trial in range(60):
+        n, m, r = int(rng.integers(0, 300)), int(rng.integers(0, 200)), 5.0
+        g, e = rng.uniform(0.0, 100.0, (n, 2)), rng.uniform(0.0, 100.0, (m, 2))
+        if trial % 2 and n and m:  # every point at the radius from a centre, to rounding
+            ang = rng.uniform(0.0, 2.0 * math.pi, n)
+            g = e[rng.integers(0, m, n)] + r * np.c_[np.cos(ang), np.sin(ang)]
+        dense = (np.linalg.norm(g[:, None, :] - e[None, :, :], axis=2).min(axis=1) < r) if n and m \
+            else np.zeros(n, dtype=bool)
+        assert np.array_equal(_near(g, e, r), dense)

@@ -257,3 +257,48 @@ def test_an_aborted_close_ends_while_the_worker_sends_a_long_result() -> None:
         print("ok")
     """)
     assert out.strip().endswith("ok")
+
+
+def _here_and_away(tag: str) -> tuple[str, int]:
+    return tag, os.getpid()
+
+
+@needs_fork
+def test_beside_runs_the_second_call_in_a_worker_and_keeps_the_first_here() -> None:
+    from coordplan.pipeline.side_by_side import beside
+
+    shared = np.arange(1_000_000.0)  # read by the worker from the fork, not pickled to it
+
+    (a, pa), (b, pb, total) = beside(lambda: _here_and_away("here"),
+                                     lambda: (*_here_and_away("away"), float(shared.sum())))
+    assert (a, b, pa) == ("here", "away", os.getpid()) and pb != os.getpid()
+    assert total == float(shared.sum())
+
+
+def test_beside_without_a_fork_runs_both_here_the_first_first() -> None:
+    from coordplan.pipeline.side_by_side import beside
+
+    calls: list[str] = []
+    got = beside(lambda: calls.append("here") or 1, lambda: calls.append("away") or 2, fork=False)
+    assert got == (1, 2) and calls == ["here", "away"]
+
+
+@needs_fork
+@pytest.mark.parametrize("fork", [True, False])
+def test_beside_raises_the_first_calls_error_before_the_seconds(fork: bool) -> None:
+    """The order of the errors is the order of the calls, as if they ran one after the other: the
+    first's, else the second's (as itself: its type, fields and message)."""
+    from coordplan.errors import InfeasibleError
+    from coordplan.pipeline.side_by_side import beside
+
+    def bad_here() -> None:
+        raise ValueError("here")
+
+    def bad_away() -> None:
+        raise InfeasibleError("hole H2: away", culprits=["H2"], constraint="reach")
+
+    with pytest.raises(ValueError, match="here"):
+        beside(bad_here, bad_away, fork=fork)
+    with pytest.raises(InfeasibleError, match="hole H2: away") as got:
+        beside(lambda: 1, bad_away, fork=fork)
+    assert got.value.culprits == ["H2"] and got.value.constraint == "reach"

@@ -46,3 +46,42 @@ def test_one_thread_plans_the_same_trajectory_as_two(tmp_path: Path) -> None:
 def test_a_thread_count_other_than_one_or_two_is_refused(threads: int) -> None:
     with pytest.raises(ProblemError, match="threads"):
         PlanSettings(threads=threads)
+
+
+def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, monkeypatch) -> None:
+    """A large job's fixture stage beside the NLP, and its physics beside the checks, each in a
+    worker forked for it (the thresholds lowered to this 3-hole job): the plan one thread makes, bit
+    for bit, and the two stages did run in other processes."""
+    import os
+
+    from coordplan.physics import evaluate
+    from coordplan.pipeline import assemble
+    from coordplan.pipeline.side_by_side import can_fork
+
+    if not can_fork():
+        pytest.skip("no worker may be forked here")
+    problem = load_problem(_job(tmp_path))
+    one = make_plan(problem, PlanSettings(threads=1))
+    pids = tmp_path / "pids"
+    fixture_stage, verdict = assemble._fixture_stage, evaluate.verdict
+
+    def spied(fn, name):
+        def call(*args):
+            with pids.open("a") as f:
+                f.write(f"{name} {os.getpid()}\n")
+            return fn(*args)
+        return call
+
+    monkeypatch.setattr(assemble, "FIXTURE_BESIDE_HOLES", 1)
+    monkeypatch.setattr(assemble, "PACK_DURING_VALIDATION_SAMPLES", 0)
+    monkeypatch.setattr(assemble, "NLP_KEPT_WAYPOINTS", 0)
+    monkeypatch.setattr(assemble, "_fixture_stage", spied(fixture_stage, "fixture"))
+    monkeypatch.setattr(evaluate, "verdict", spied(verdict, "physics"))
+    two = make_plan(problem, PlanSettings(threads=2))
+    ran = dict(line.split() for line in pids.read_text().splitlines())
+    assert set(ran) == {"fixture", "physics"} and all(int(p) != os.getpid() for p in ran.values()), ran
+    for bundle, name in ((one, "one"), (two, "two")):
+        write_plan(tmp_path / name, bundle.plan, {}, packed=bundle.packed)
+    for f in ("plan.json", "trajectory.npz"):
+        assert (tmp_path / "one" / f).read_bytes() == (tmp_path / "two" / f).read_bytes(), f
+    assert two.plan.physics is not None and two.plan.physics == one.plan.physics

@@ -310,10 +310,29 @@ def sheet_give_only(exc: InfeasibleError) -> bool:
             and all(any(r in v for r in SHEET_GIVE_REASONS) for v in found))
 
 
-def with_physics(problem: Problem, plan: M.PlanFile, result: PhysicsResult | None = None) -> M.PlanFile:
+#: :func:`verdict`'s answer: the plan's physics block, or the refusal (both None: physics off).
+Verdict = tuple[MP.PhysicsBlock | None, InfeasibleError | None]
+
+
+def verdict(problem: Problem, plan: M.PlanFile) -> Verdict:
+    """:func:`evaluate_plan`'s answer as small values, the refusal returned rather than raised: what
+    a worker process evaluating the physics beside the plan's checks sends back (a few hundred kB
+    for 1000 holes; the result itself holds the plate and its factorisations), and what
+    :func:`with_physics` raises only after the checks have passed."""
+    if not problem.workcell.physics.enabled:
+        return None, None
+    try:
+        result = evaluate_plan(problem, plan)
+    except InfeasibleError as exc:  # (the sheet not held against rigid motion)
+        return None, exc
+    bad = refusal(result)
+    return (None, bad) if bad is not None else (physics_block(result), None)
+
+
+def with_physics(problem: Problem, plan: M.PlanFile, result: PhysicsResult | Verdict | None = None) -> M.PlanFile:
     """The plan with its ``physics`` block (unchanged when the workcell turns physics off);
-    ``result``: :func:`evaluate_plan` of this plan's supports, holes and samples, when it ran
-    already (beside the plan's checks).
+    ``result``: :func:`evaluate_plan` of this plan's supports, holes and samples, or its
+    :func:`verdict`, when it ran already (beside the plan's checks).
 
     Raises:
         InfeasibleError: a hole outside the tolerances or a cup that cannot hold, in one line naming
@@ -321,13 +340,18 @@ def with_physics(problem: Problem, plan: M.PlanFile, result: PhysicsResult | Non
     """
     if not problem.workcell.physics.enabled:
         return plan
-    if result is None:
-        result = evaluate_plan(problem, plan)
-    bad = refusal(result)
+    if isinstance(result, tuple):
+        block, bad = result
+    else:
+        if result is None:
+            result = evaluate_plan(problem, plan)
+        bad = refusal(result)
+        block = physics_block(result) if bad is None else None
     if bad is not None:
         raise bad
-    return plan.model_copy(update={"physics": physics_block(result)})
+    assert block is not None
+    return plan.model_copy(update={"physics": block})
 
 
-__all__ = ["SHEET_GIVE_REASONS", "HoleFigures", "PhysicsResult", "engaged_patches", "evaluate_plan", "physics_block", "refusal", "sheet_give_only", "with_physics",
+__all__ = ["SHEET_GIVE_REASONS", "HoleFigures", "PhysicsResult", "engaged_patches", "evaluate_plan", "physics_block", "refusal", "sheet_give_only", "verdict", "with_physics",
            "sheet_plate"]

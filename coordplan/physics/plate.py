@@ -54,6 +54,9 @@ PATCH_MIN_NODES = 3
 #: once, the report a few; each factorisation holds a few MB, and 256 of them, a class-wide cache
 #: before, were 1 GB of scale_1000's 2.2 GB peak).
 SOLVERS_KEPT = 8
+#: The KD-tree's search radius over the one tested, so that no pair the exact test keeps is lost to
+#: the tree's own rounding [-] (assumption: rounding is ~1e-16 relative).
+NEAR_WIDEN = 1.0 + 1e-9
 
 
 @dataclass(frozen=True)
@@ -103,8 +106,7 @@ def mesh_outline(outline: Sequence[tuple[float, float]], size: float,
     extra = np.array([xy for xy in nodes if shapely.contains_xy(poly, xy[0], xy[1])], dtype=float).reshape(-1, 2)
     if len(extra) and len(g):
         extra = np.unique(np.round(extra, 6), axis=0)
-        near = np.min(np.linalg.norm(g[:, None, :] - extra[None, :, :], axis=2), axis=1) < BOUNDARY_GAP * size \
-            if len(extra) * len(g) < 5e7 else _near(g, extra, BOUNDARY_GAP * size)
+        near = _near(g, extra, BOUNDARY_GAP * size)
         g = g[~near]
     p = np.vstack([np.array(pts), g, extra])
     tri = Delaunay(p).simplices
@@ -163,11 +165,22 @@ class _LDL:
 
 
 def _near(points: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
-    """Which points lie within ``radius`` of a centre (a KD-tree, for many of both)."""
+    """Which points lie closer than ``radius`` to a centre: the pairs a KD-tree finds within a
+    slightly larger radius, their distances then taken as ``np.linalg.norm`` takes them, so the
+    answer is the dense pairwise test's (issue 27: that test's (points, centres, 2) array was
+    scale_1000's peak, 0.7 GB and ~1 s, in paper mode 1.63 GB of resident memory at that line)."""
     from scipy.spatial import cKDTree
 
-    d, _ = cKDTree(centres).query(points, k=1)
-    return np.asarray(d < radius)
+    near = np.zeros(len(points), dtype=bool)
+    if not len(points) or not len(centres):
+        return near
+    pairs = cKDTree(points).query_ball_tree(cKDTree(centres), radius * NEAR_WIDEN)
+    i = np.fromiter((k for k, js in enumerate(pairs) for _ in js), dtype=int)
+    j = np.fromiter((c for js in pairs for c in js), dtype=int)
+    if len(i):
+        ok = np.linalg.norm(points[i] - centres[j], axis=1) < radius
+        near[i[ok]] = True
+    return near
 
 
 def _probe(basis: skfem.CellBasis, x: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:

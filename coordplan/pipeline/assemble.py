@@ -22,6 +22,7 @@ import numpy as np
 from coordplan.errors import InfeasibleError, ProblemError, ValidationError
 from coordplan.fixture import FixturePlan, plan_fixture
 from coordplan.fixture.pkm import PKM_RANGE_RAD
+from coordplan.fixture.placement import PlacementResult
 from coordplan.fixture.planner import place_supports
 from coordplan.fixture.result import Action, ActionKind
 from coordplan.kinematics.casadi_fk import tool_pose
@@ -29,8 +30,10 @@ from coordplan.manipulator import PathResult, solve_path
 from coordplan.physics import evaluate as physics  # a module: the physics imports the plan model
 from coordplan.pipeline.alternatives import Planned, other_orders
 from coordplan.pipeline.budget import Budget
+from coordplan.pipeline.memory import give_back
 from coordplan.pipeline.order import Ordering, order_problem, tour_bound
 from coordplan.pipeline.settings import PlanSettings
+from coordplan.pipeline.side_by_side import beside
 from coordplan.planfile import model as M
 from coordplan.planfile.model import FORMAT_VERSION
 from coordplan.planfile.trajectory_file import TrajectoryFile, pack_trajectory
@@ -57,6 +60,14 @@ IDLE_FLOOR_S = LP_ROUND_OFF_S
 #: (assumption: paper_close_even's 200 000 samples save ~0.1 s; for the 1000-hole paper plan's 2
 #: million, the checks' and the packing's buffers would add to the validator's peak memory).
 PACK_DURING_VALIDATION_SAMPLES = 500_000
+#: Waypoints from which the whole-path NLP's build is not kept once the plan's order is chosen [-]
+#: (assumption: scale_1000's 5345 held ~150 MB into the validation's peak; a paper pattern's few
+#: hundred are kept, for the next plan of the same structure).
+NLP_KEPT_WAYPOINTS = 2000
+#: Holes from which the fixture's placement and turn-by-turn plan run in a forked worker beside the
+#: NLP and the timing [-] (assumption: a fork and its worker cost ~0.1 s; the fixture stage takes
+#: ~0.1 s at 25 holes, 5 s at 1000, stop 48).
+FIXTURE_BESIDE_HOLES = 200
 
 
 def _r(x: float) -> float:
@@ -218,17 +229,30 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
     """The whole-path NLP, the robot's timing, the fixture and the time plan for one hole order
     (and the global schedule's diagnostics, when it ran); ``memo``: the joint model's per-candidate
     data of this job's earlier orders (schedule/joint_data.py: it changes no result)."""
-    t0 = time.perf_counter()
-    say("whole-path NLP")
-    path = solve_path(problem, settings.path, free_transfers=settings.mode.value == "fast")  # issue 28, item 3
-    times["nlp_s"] = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    say("timing")
-    timing = time_robot(problem, path, settings.timing)
-    times["timing_s"] = time.perf_counter() - t1
+    def arm() -> tuple[PathResult, RobotTiming]:
+        t0 = time.perf_counter()
+        path = solve_path(problem, settings.path, free_transfers=settings.mode.value == "fast")  # issue 28, item 3
+        times["nlp_s"] = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        say("timing")
+        timing = time_robot(problem, path, settings.timing)
+        times["timing_s"] = time.perf_counter() - t1
+        return path, timing
+
+    milp = settings.assignment == "milp"
+    fixture_beside = not milp and settings.threads > 1 and len(problem.job.holes) >= FIXTURE_BESIDE_HOLES
+    if fixture_beside:
+        # The fixture's placement and turn-by-turn plan read nothing of the arm's: a large job's run
+        # in a worker forked for them while the NLP and the timing run here (issue 27).
+        say("whole-path NLP, the fixture beside it")
+        (path, timing), (placement, fixture_tt, refusal, times["fixture_s"]) = beside(
+            arm, lambda: _fixture_stage(problem, settings))
+    else:
+        say("whole-path NLP")
+        path, timing = arm()
     t2 = time.perf_counter()
     segs = robot_segments(timing)
-    if settings.assignment == "milp":
+    if milp:
         from coordplan.pipeline.global_schedule import plan_with_assignment
 
         say("fixture and time plan (assignment MILP)")
@@ -236,20 +260,12 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
         times["fixture_s"] = time.perf_counter() - t2
         times["time_plan_s"] = 0.0
     else:
-        say("fixture (placement, base goals, SARSA)")
-        placement = place_supports(problem, settings.fixture)
-        refusal: InfeasibleError | None = None
-        fixture_tt: FixturePlan | None = None
+        if not fixture_beside:
+            say("fixture (placement, base goals, SARSA)")
+            placement, fixture_tt, refusal, times["fixture_s"] = _fixture_stage(problem, settings)
         sched_tt: Schedule | None = None
-        try:
-            fixture_tt = plan_fixture(problem, settings.fixture, placement=placement)
-        except InfeasibleError as exc:
-            # Turn by turn can box itself in (a support left no legal pose); the global model
-            # chooses every pose at once and may still plan this order.
-            if settings.schedule != "global":
-                raise
-            refusal = exc
-        times["fixture_s"] = time.perf_counter() - t2
+        if refusal is not None and settings.schedule != "global":
+            raise refusal
         t3 = time.perf_counter()
         if fixture_tt is not None:
             say("time plan")
@@ -272,6 +288,20 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
         assert fixture_tt is not None and sched_tt is not None
         fixture, sched = fixture_tt, sched_tt
     return path, timing, fixture, sched, None
+
+
+def _fixture_stage(problem: Problem, settings: PlanSettings
+                   ) -> tuple[PlacementResult, FixturePlan | None, InfeasibleError | None, float]:
+    """The support placement and the turn-by-turn fixture plan of ``problem``'s order: (placement,
+    the plan or None, its refusal or None, wall time [s]). Turn by turn can box itself in (a
+    support left no legal pose): its refusal is returned, not raised, for the global model, which
+    chooses every pose at once, may still plan this order."""
+    t0 = time.perf_counter()
+    placement = place_supports(problem, settings.fixture)
+    try:
+        return placement, plan_fixture(problem, settings.fixture, placement=placement), None, time.perf_counter() - t0
+    except InfeasibleError as exc:
+        return placement, None, exc, time.perf_counter() - t0
 
 
 def make_plan(problem: Problem, settings: PlanSettings = PlanSettings(),
@@ -373,6 +403,11 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
         problem, settings, planned, _order_name(ordering), budget, say, times,
         lambda o: Planned(o, *_plan_stages(o.problem, settings, say, {}, memo)), memo)
     memo.clear()  # every order's plan is made: its data is not kept into the validation's peak
+    if path.waypoints.count >= NLP_KEPT_WAYPOINTS:
+        # Nor a large NLP's build (~150 MB at 1000 holes), which no later order solves again; and
+        # the heap's free pages go back to the system before the samples are made (memory.py).
+        build_nlp.cache_clear()
+        give_back()
     ordering, path, timing, fixture, sched, joint_info = (best.ordering, best.path, best.timing, best.fixture,
                                                           best.sched, best.joint_info)
     problem = ordering.problem
@@ -400,25 +435,45 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
     # both pass. A large plan packs after, so its buffers and the validator's do not add up.
     # The process physics reads the supports, holes and samples alone, which the checks' results
     # do not change: it runs beside them too, and joins the plan only once they pass.
-    beside = settings.threads > 1 and len(traj.t) < PACK_DURING_VALIDATION_SAMPLES
-    with ThreadPoolExecutor(max_workers=3) as pool:
-        checking = pool.submit(_timed, check_trajectory, problem, path, timing, traj, settings.timing) if beside else None
-        packing = pool.submit(pack_trajectory, plan.samples()) if beside else None
-        physics_run = (pool.submit(physics.evaluate_plan, problem, plan)
-                       if beside and problem.workcell.physics.enabled else None)
-        if checking is None:  # a large plan: one pass over the samples at a time (peak memory)
-            tchecks, check_s = _timed(check_trajectory, problem, path, timing, traj, settings.timing)
-        violations, report = validate_plan_report(plan)
-        if checking is not None:
+    small = len(traj.t) < PACK_DURING_VALIDATION_SAMPLES
+    physics_done: physics.PhysicsResult | physics.Verdict | None = None
+    if settings.threads > 1 and small:
+        with ThreadPoolExecutor(max_workers=3) as pool:
+            checking = pool.submit(_timed, check_trajectory, problem, path, timing, traj, settings.timing)
+            packing = pool.submit(pack_trajectory, plan.samples())
+            physics_run = (pool.submit(physics.evaluate_plan, problem, plan)
+                           if problem.workcell.physics.enabled else None)
+            violations, report = validate_plan_report(plan)
             tchecks, check_s = checking.result()
-        packed = None if packing is None else packing.result()
+            packed: TrajectoryFile | None = packing.result()
+            physics_done = None if physics_run is None else physics_run.result()
+        checked_s = time.perf_counter() - t5
+    else:
+        # A large plan: one pass over the samples at a time in this process (peak memory); the
+        # physics (mostly sparse factorisations, which hold the GIL) in a worker forked for it, its
+        # verdict raised only once the checks pass (issue 27: scale_1000's 4.5-7.4 s of physics
+        # were after the validation, one core idle).
+        def checked() -> tuple[Any, float, list[Any], Any, float]:
+            tc, cs = _timed(check_trajectory, problem, path, timing, traj, settings.timing)
+            return (tc, cs, *validate_plan_report(plan), time.perf_counter() - t5)
+
+        packed = None
+        if settings.threads > 1 and problem.workcell.physics.enabled:
+            (tchecks, check_s, violations, report, checked_s), (physics_done, times["physics_s"]) = beside(
+                checked, lambda: _timed(physics.verdict, problem, plan))
+        else:
+            tchecks, check_s, violations, report, checked_s = checked()
     times["trajectory_s"] += check_s
-    times["validation_s"] = time.perf_counter() - t5
+    times["validation_s"] = checked_s
     if not tchecks.ok:
         raise ValidationError(tchecks.violations)
-    stage_times = {k: _r(v) for k, v in times.items()}
     if violations:
         raise ValidationError(violations)
+    if isinstance(physics_done, physics.PhysicsResult):
+        times["physics_s"] = physics_done.time
+    elif physics_done is None and problem.workcell.physics.enabled:  # (one thread: after the checks)
+        physics_done, times["physics_s"] = _timed(physics.verdict, problem, plan)
+    stage_times = {k: _r(v) for k, v in times.items()}
     update: dict[str, Any] = {}
     diag_update: dict[str, Any] = {"stage_times_s": stage_times}
     if report is not None:
@@ -438,7 +493,7 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
     plan = plan.model_copy(update={**update, "diagnostics": plan.diagnostics.model_copy(update=diag_update)})
     say("process physics")
     # every hole's thrust, the sheet's and the arm's give (issue 31)
-    plan = physics.with_physics(problem, plan, None if physics_run is None else physics_run.result())
+    plan = physics.with_physics(problem, plan, physics_done)
     return PlanBundle(plan, traj, path, timing, fixture, sched, times, packed)
 
 

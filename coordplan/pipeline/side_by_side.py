@@ -239,4 +239,23 @@ class SideBySide:
         return out
 
 
-__all__ = ["SideBySide", "can_fork"]
+def beside(here: Callable[[], Any], away: Callable[[], Any], fork: bool = True) -> tuple[Any, Any]:
+    """``(here(), away())``, ``away`` in a worker forked for it while ``here`` runs in this process
+    (issue 27: two stages of a large plan that read nothing of each other's results).
+
+    ``away`` reads what this process holds at the fork (it is a closure, registered before the
+    fork: nothing of what it reads is pickled); its result comes back by pickle, so it is to be
+    small. Without a fork (``fork`` False, or none possible, :func:`can_fork`) the two run one after
+    the other here, ``here`` first. Either way an error ``here`` raises is raised before anything of
+    ``away``'s, and an error of ``away`` comes back as itself (or, where it does not pickle as
+    itself, is raised by calling ``away`` again here), as :class:`SideBySide` does.
+    """
+    calls = (here, away)
+    with SideBySide(lambda k: calls[k](), 2, fork=fork and can_fork()) as side:
+        if not side.fork:
+            return here(), away()
+        first, second = side.map([(0,), (1,)])
+    return first, second
+
+
+__all__ = ["SideBySide", "beside", "can_fork"]

@@ -49,24 +49,34 @@ def split_timings(obj: Any, path: str = "") -> tuple[Any, dict[str, Any]]:
     if isinstance(obj, PlanFile):
         obj = obj.to_dict()
     timings: dict[str, Any] = {}
+    # (a leaf is copied without a call of its own, nor its path: issue 27, scale_1000's plan took
+    # 0.7 s here, one call per number)
     if isinstance(obj, dict):
         clean = {}
         for k, v in obj.items():
-            p = f"{path}.{k}" if path else k
             if _is_timing(k):
-                timings[p] = v
-            else:
-                clean[k], sub = split_timings(v, p)
+                timings[f"{path}.{k}" if path else k] = v
+            elif isinstance(v, _NESTED):
+                clean[k], sub = split_timings(v, f"{path}.{k}" if path else k)
                 timings.update(sub)
+            else:
+                clean[k] = v
         return clean, timings
     if isinstance(obj, list):
         out = []
         for i, v in enumerate(obj):
-            c, sub = split_timings(v, f"{path}[{i}]")
-            out.append(c)
-            timings.update(sub)
+            if isinstance(v, _NESTED):
+                c, sub = split_timings(v, f"{path}[{i}]")
+                out.append(c)
+                timings.update(sub)
+            else:
+                out.append(v)
         return out, timings
     return obj, timings
+
+
+#: What :func:`split_timings` looks into.
+_NESTED = (dict, list, PlanFile)
 
 
 def finite_or_null(obj: Any) -> Any:
@@ -84,7 +94,10 @@ def finite_or_null(obj: Any) -> Any:
 
 def dumps(obj: Any) -> str:
     """Canonical JSON (sorted keys, fixed separators, NaN as null) for byte-identical files."""
-    return json.dumps(finite_or_null(obj), sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
+    try:  # (most plans have neither NaN nor arrays: the walk of finite_or_null is then not needed, issue 27)
+        return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
+    except (ValueError, TypeError):
+        return json.dumps(finite_or_null(obj), sort_keys=True, separators=(",", ":"), allow_nan=False) + "\n"
 
 
 def trajectory_csv(plan: PlanFile) -> str:
