@@ -279,7 +279,12 @@ def test_beside_without_a_fork_runs_both_here_the_first_first() -> None:
     from coordplan.pipeline.side_by_side import beside
 
     calls: list[str] = []
-    got = beside(lambda: calls.append("here") or 1, lambda: calls.append("away") or 2, fork=False)
+
+    def call(name: str, value: int) -> int:
+        calls.append(name)
+        return value
+
+    got = beside(lambda: call("here", 1), lambda: call("away", 2), fork=False)
     assert got == (1, 2) and calls == ["here", "away"]
 
 

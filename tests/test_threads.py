@@ -49,21 +49,23 @@ def test_a_thread_count_other_than_one_or_two_is_refused(threads: int) -> None:
 
 
 def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, monkeypatch) -> None:
-    """A large job's fixture stage beside the NLP, and its physics beside the checks, each in a
-    worker forked for it (the thresholds lowered to this 3-hole job): the plan one thread makes, bit
-    for bit, and the two stages did run in other processes."""
+    """A large job's fixture stage beside the NLP, the second half of its pieces' first checks
+    beside the first half, and its physics beside the checks, each in a worker forked for it (the
+    thresholds lowered to this 3-hole job): the plan one thread makes, bit for bit, and the three
+    did run in other processes (the first half of the checks here)."""
     import os
 
     from coordplan.physics import evaluate
     from coordplan.pipeline import assemble
     from coordplan.pipeline.side_by_side import can_fork
+    from coordplan.timing import retime
 
     if not can_fork():
         pytest.skip("no worker may be forked here")
     problem = load_problem(_job(tmp_path))
     one = make_plan(problem, PlanSettings(threads=1))
     pids = tmp_path / "pids"
-    fixture_stage, verdict = assemble._fixture_stage, evaluate.verdict
+    fixture_stage, verdict, check_piece = assemble._fixture_stage, evaluate.verdict, retime.check_piece
 
     def spied(fn, name):
         def call(*args):
@@ -77,9 +79,16 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
     monkeypatch.setattr(assemble, "NLP_KEPT_WAYPOINTS", 0)
     monkeypatch.setattr(assemble, "_fixture_stage", spied(fixture_stage, "fixture"))
     monkeypatch.setattr(evaluate, "verdict", spied(verdict, "physics"))
+    monkeypatch.setattr(retime, "SPLIT_CHECKS_SEGMENTS", 2)
+    monkeypatch.setattr(retime, "check_piece", spied(check_piece, "check"))
     two = make_plan(problem, PlanSettings(threads=2))
-    ran = dict(line.split() for line in pids.read_text().splitlines())
-    assert set(ran) == {"fixture", "physics"} and all(int(p) != os.getpid() for p in ran.values()), ran
+    ran: dict[str, set[int]] = {}
+    for line in pids.read_text().splitlines():
+        name, pid = line.split()
+        ran.setdefault(name, set()).add(int(pid))
+    assert set(ran) == {"fixture", "physics", "check"}, ran
+    assert os.getpid() not in ran["fixture"] | ran["physics"], ran
+    assert os.getpid() in ran["check"] and len(ran["check"]) >= 2, ran  # (retimed pieces are checked here)
     for bundle, name in ((one, "one"), (two, "two")):
         write_plan(tmp_path / name, bundle.plan, {}, packed=bundle.packed)
     for f in ("plan.json", "trajectory.npz"):

@@ -235,7 +235,7 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
         times["nlp_s"] = time.perf_counter() - t0
         t1 = time.perf_counter()
         say("timing")
-        timing = time_robot(problem, path, settings.timing)
+        timing = time_robot(problem, path, settings.timing, side=beside if settings.threads > 1 else None)
         times["timing_s"] = time.perf_counter() - t1
         return path, timing
 

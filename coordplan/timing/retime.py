@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -281,17 +282,20 @@ class Retimed:
 
 
 def retime(robot: Robot, piece: Any, period: float, step_periods: float, gridpoints_per_waypoint: int,
-           toppra_fraction: float, what: str, settings: RetimeSettings = RetimeSettings()) -> Retimed:
+           toppra_fraction: float, what: str, settings: RetimeSettings = RetimeSettings(),
+           first: PieceCheck | None = None) -> Retimed:
     """Check ``piece`` and time it again until it keeps the limits (module docstring).
 
     Args:
         what: The piece's name for a refusal (``stroke of hole H3``).
+        first: :func:`check_piece` of ``piece`` with these arguments, when it was made already.
 
     Raises:
         InfeasibleError: no retiming within ``settings.rounds`` keeps the limits (naming ``what``,
             the joint and the rule).
     """
-    first = check_piece(robot, piece, period, step_periods, settings)
+    if first is None:
+        first = check_piece(robot, piece, period, step_periods, settings)
     if first.ok:
         return Retimed(piece, 0, first)
     stroke = isinstance(piece, Chain) and any(isinstance(p, (ConstantFeed, RampedFeed)) for p in piece.parts)
@@ -314,24 +318,51 @@ def retime(robot: Robot, piece: Any, period: float, step_periods: float, gridpoi
         f"{first.describe()})", culprits=[what], constraint=f"J{found.joint + 1} {found.rule}")
 
 
+#: Segments from which a plan's first checks are made in two halves side by side [-] (assumption:
+#: a fork and its worker cost ~0.1 s; scale_1000's 2002 segments' checks take 2-4 s, stop 48).
+SPLIT_CHECKS_SEGMENTS = 400
+#: Two calls side by side: ``pair(here, away) == (here(), away())`` (pipeline/side_by_side.beside).
+Pair = Callable[[Callable[[], Any], Callable[[], Any]], tuple[Any, Any]]
+
+
+def first_checks(robot: Robot, segments: list[Any], period: float, step_periods: float,
+                 settings: RetimeSettings = RetimeSettings(), side: Pair | None = None) -> list[PieceCheck]:
+    """:func:`check_piece` of every segment's piece, in order; with ``side`` and at least
+    SPLIT_CHECKS_SEGMENTS segments, the second half's beside the first's (the checks are pure
+    functions of the pieces: the same answers wherever they run)."""
+    def checks(lo: int, hi: int) -> list[PieceCheck]:
+        return [check_piece(robot, seg.piece, period, step_periods, settings) for seg in segments[lo:hi]]
+
+    n = len(segments)
+    if side is None or n < SPLIT_CHECKS_SEGMENTS:
+        return checks(0, n)
+    half = n // 2
+    a, b = side(lambda: checks(0, half), lambda: checks(half, n))
+    return [*a, *b]
+
+
 def retime_segments(robot: Robot, segments: list[Any], period: float, step_periods: float,
                     gridpoints_per_waypoint: int, toppra_fraction: float,
-                    settings: RetimeSettings = RetimeSettings()) -> tuple[list[Any], list[str]]:
+                    settings: RetimeSettings = RetimeSettings(), side: Pair | None = None
+                    ) -> tuple[list[Any], list[str]]:
     """Every robot segment (``timing.robot.RobotSegment``) checked and, where it breaks a limit,
     timed again (:func:`retime`); returns the segments (a retimed one replaced) and one line per
-    retimed piece for the diagnostics.
+    retimed piece for the diagnostics. ``side``: for :func:`first_checks` (a large plan's first
+    checks in two halves side by side).
 
     Raises:
         InfeasibleError: a piece no retiming keeps within the limits.
     """
     out: list[Any] = []
     lines: list[str] = []
+    firsts = first_checks(robot, segments, period, step_periods, settings, side)
     for k, seg in enumerate(segments):
         if seg.hole_id:
             what = f"{seg.kind} {'of' if str(seg.kind) == 'stroke' else 'near'} hole {seg.hole_id} (segment {k})"
         else:  # a home move: to the first hole, or back from the last
             what = f"{seg.kind} {'from' if getattr(seg, 'hole', 0) < 0 else 'back'} home (segment {k})"
-        r = retime(robot, seg.piece, period, step_periods, gridpoints_per_waypoint, toppra_fraction, what, settings)
+        r = retime(robot, seg.piece, period, step_periods, gridpoints_per_waypoint, toppra_fraction, what, settings,
+                   firsts[k])
         if r.rounds == 0:
             out.append(seg)
             continue
@@ -346,4 +377,5 @@ def retime_segments(robot: Robot, segments: list[Any], period: float, step_perio
     return out, lines
 
 
-__all__ = ["PieceCheck", "RetimeSettings", "Retimed", "check_piece", "retime", "retime_segments"]
+__all__ = ["Pair", "PieceCheck", "RetimeSettings", "Retimed", "check_piece", "first_checks", "retime",
+           "retime_segments"]

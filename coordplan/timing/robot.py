@@ -32,6 +32,7 @@ from coordplan.timing.stroke import FeedLimit, StrokeRamps, check_feed, stroke_r
 
 if TYPE_CHECKING:
     from coordplan.problem.workcell import Robot
+    from coordplan.timing.retime import Pair
 
 
 @dataclass
@@ -117,13 +118,17 @@ def _samples(duration: float, period: float) -> np.ndarray:
 
 
 def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = TimingSettings(),
-               transfer_cone: float | None = None) -> RobotTiming:
+               transfer_cone: float | None = None, side: Pair | None = None) -> RobotTiming:
     """Time every robot segment of ``path`` (see the module docs and ``docs/timing.md``).
 
     Home moves: each phase (turn, unfold; fold, turn) a phase-synchronised Ruckig move along its
     straight joint line when every sample of it is clear of the sheet, else TOPP-RA along the
     planned configurations. Transfers in fast mode: a Ruckig joint-space move when its TCP stays
     in the tube, its drill axis in the cone and every sample clear, else TOPP-RA along the NLP path.
+
+    ``side``: runs two calls side by side (coordplan.pipeline.side_by_side.beside), for the pieces'
+    checks of a large plan (:func:`coordplan.timing.retime.retime_segments`); None: one after the
+    other here.
 
     Raises:
         InfeasibleError: a stroke whose feed the joints cannot follow (naming stroke and joint).
@@ -253,5 +258,5 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
 
     timing.segments, timing.retimed = retime_segments(
         robot, timing.segments, settings.period, settings.velocity_step_periods,
-        settings.toppra_gridpoints_per_waypoint, settings.toppra_limit_fraction)
+        settings.toppra_gridpoints_per_waypoint, settings.toppra_limit_fraction, side=side)
     return timing
