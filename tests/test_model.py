@@ -295,3 +295,5 @@ def test_the_timings_split_and_the_canonical_json_are_the_walks(written: Path) -
     assert dumps(got[0]) == canonical(got[0])
     odd = {"a": [1.0, float("nan")], "b": (float("inf"), 2), "c": np.array([1.5, -np.inf]), "d": np.float64(3.25)}
     assert dumps(odd) == canonical(odd) == '{"a":[1.0,null],"b":[null,2],"c":[1.5,null],"d":3.25}\n'
+    assert dumps({"a": float("nan"), "b": [float("-inf")]}) == '{"a":null,"b":[null]}\n'  # (no array beside)
+    assert dumps({"c": np.array([1.5, 2.0])}) == '{"c":[1.5,2.0]}\n'  # (an array, every number finite)

@@ -269,32 +269,48 @@ def test_beside_runs_the_second_call_in_a_worker_and_keeps_the_first_here() -> N
 
     shared = np.arange(1_000_000.0)  # read by the worker from the fork, not pickled to it
 
-    (a, pa), (b, pb, total) = beside(lambda: _here_and_away("here"),
-                                     lambda: (*_here_and_away("away"), float(shared.sum())))
+    (a, pa), later = beside(lambda: _here_and_away("here"), lambda: (*_here_and_away("away"), float(shared.sum())))
+    b, pb, total = later.get()
     assert (a, b, pa) == ("here", "away", os.getpid()) and pb != os.getpid()
     assert total == float(shared.sum())
 
 
-def test_beside_without_a_fork_runs_both_here_the_first_first() -> None:
+@pytest.mark.parametrize("broken", [False, True])
+def test_beside_without_a_fork_runs_both_here_the_first_first(broken: bool, monkeypatch) -> None:
+    """No fork asked for, or a fork that fails: one call after the other here, never both at once."""
+    from coordplan.pipeline import side_by_side
     from coordplan.pipeline.side_by_side import beside
 
+    if broken:
+        if not can_fork():
+            pytest.skip("no worker may be forked here")
+
+        def no_pool(*_a, **_k):
+            raise OSError("no fork today")
+
+        monkeypatch.setattr(side_by_side, "ProcessPoolExecutor", no_pool)
     calls: list[str] = []
 
     def call(name: str, value: int) -> int:
-        calls.append(name)
+        calls.append(f"{name} in")
+        time.sleep(0.05)
+        calls.append(f"{name} out")
         return value
 
-    got = beside(lambda: call("here", 1), lambda: call("away", 2), fork=False)
-    assert got == (1, 2) and calls == ["here", "away"]
+    first, later = beside(lambda: call("here", 1), lambda: call("away", 2), fork=broken)
+    assert (first, later.get()) == (1, 2) and calls == ["here in", "here out", "away in", "away out"]
 
 
-@needs_fork
 @pytest.mark.parametrize("fork", [True, False])
-def test_beside_raises_the_first_calls_error_before_the_seconds(fork: bool) -> None:
-    """The order of the errors is the order of the calls, as if they ran one after the other: the
-    first's, else the second's (as itself: its type, fields and message)."""
+def test_beside_raises_the_first_calls_error_and_keeps_the_seconds_for_later(fork: bool) -> None:
+    """The first call's error is raised by beside; the second's (as itself: its type, fields and
+    message; one that does not pickle as itself, by the call made again here) only when its value is
+    asked for, so that the caller's own checks may come first."""
     from coordplan.errors import InfeasibleError
     from coordplan.pipeline.side_by_side import beside
+
+    if fork and not can_fork():
+        pytest.skip("no worker may be forked here")
 
     def bad_here() -> None:
         raise ValueError("here")
@@ -302,8 +318,16 @@ def test_beside_raises_the_first_calls_error_before_the_seconds(fork: bool) -> N
     def bad_away() -> None:
         raise InfeasibleError("hole H2: away", culprits=["H2"], constraint="reach")
 
+    def odd_away() -> None:
+        raise _Unpicklable("field", "reason")
+
     with pytest.raises(ValueError, match="here"):
         beside(bad_here, bad_away, fork=fork)
+    first, later = beside(lambda: 1, bad_away, fork=fork)
+    assert first == 1
     with pytest.raises(InfeasibleError, match="hole H2: away") as got:
-        beside(lambda: 1, bad_away, fork=fork)
+        later.get()
     assert got.value.culprits == ["H2"] and got.value.constraint == "reach"
+    _first, later = beside(lambda: 1, odd_away, fork=fork)
+    with pytest.raises(_Unpicklable):
+        later.get()

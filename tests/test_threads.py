@@ -94,3 +94,37 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
     for f in ("plan.json", "trajectory.npz"):
         assert (tmp_path / "one" / f).read_bytes() == (tmp_path / "two" / f).read_bytes(), f
     assert two.plan.physics is not None and two.plan.physics == one.plan.physics
+    # The verdict as the worker sends it: a refusal is raised, a block joins the plan.
+    from coordplan.errors import InfeasibleError
+
+    with pytest.raises(InfeasibleError, match="hole T1: stand-in"):
+        evaluate.with_physics(problem, two.plan, (None, InfeasibleError("hole T1: stand-in")))
+    bare = two.plan.model_copy(update={"physics": None})
+    assert evaluate.with_physics(problem, bare, (two.plan.physics, None)).physics == two.plan.physics
+
+
+@pytest.mark.parametrize("large", [False, True])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_checks_refusal_comes_before_the_physics_error(tmp_path: Path, monkeypatch, large: bool,
+                                                            threads: int) -> None:
+    """A plan the validator refuses is refused for that, whatever the physics beside it raised (in
+    a thread, in a forked worker or after the checks)."""
+    from coordplan import validator
+    from coordplan.errors import ValidationError
+    from coordplan.physics import evaluate
+    from coordplan.pipeline import assemble
+
+    problem = load_problem(_job(tmp_path))
+    if large:
+        monkeypatch.setattr(assemble, "PACK_DURING_VALIDATION_SAMPLES", 0)
+
+    def broken(*_a, **_k):
+        raise RuntimeError("the physics broke")
+
+    monkeypatch.setattr(evaluate, "evaluate_plan", broken)
+    monkeypatch.setattr(validator, "validate_plan_report", lambda plan: (["hole T2: hand-broken"], None))
+    with pytest.raises(ValidationError, match="hole T2: hand-broken"):
+        make_plan(problem, PlanSettings(threads=threads))
+    monkeypatch.setattr(validator, "validate_plan_report", lambda plan: ([], None))
+    with pytest.raises(RuntimeError, match="the physics broke"):  # (and once the checks pass, its own error)
+        make_plan(problem, PlanSettings(threads=threads))

@@ -263,10 +263,13 @@ def estimate_table(problem: Problem, settings: PlanSettings, first: Planned, can
 
 def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first_name: str, budget: Budget,
                  say: Callable[[str], None], times: dict[str, float], plan_stages: Callable[[Ordering], Planned],
-                 memo: JointMemo) -> tuple[Planned, list[dict[str, Any]] | None, dict[str, Any] | None]:
+                 memo: JointMemo, plan_cost_s: float | None = None
+                 ) -> tuple[Planned, list[dict[str, Any]] | None, dict[str, Any] | None]:
     """For an ``optimize`` job: the fixture-aware search, then the exact plans of the orders that
     can still win (module docstring). ``memo``: the joint model's per-candidate data of the plans
     made so far (schedule/joint_data.py), which the search's and the table's estimates reuse.
+    ``plan_cost_s``: the first plan's wall time [s] (None: the sum of its stage times, which
+    overstates it where stages ran side by side).
 
     Returns:
         The plan kept, the ``compared`` rows (None when no other order was considered) and the
@@ -279,7 +282,7 @@ def other_orders(problem: Problem, settings: PlanSettings, first: Planned, first
     ordering = first.ordering
     if problem.job.order != Order.OPTIMIZE or ordering.result is None:
         return first, None, None
-    plan_cost = sum(v for k, v in times.items() if k != "order_s")
+    plan_cost = plan_cost_s if plan_cost_s is not None else sum(v for k, v in times.items() if k != "order_s")
     budget.reserve_s = FINISH_SHARE * plan_cost
     robot = problem.workcell.robot
     search_info, searched, found = fixture_search(problem, settings, first, budget, plan_cost, say, times, memo)

@@ -240,13 +240,13 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
         return path, timing
 
     milp = settings.assignment == "milp"
-    fixture_beside = not milp and settings.threads > 1 and len(problem.job.holes) >= FIXTURE_BESIDE_HOLES
+    fixture_beside = _fixture_beside(problem, settings)
     if fixture_beside:
         # The fixture's placement and turn-by-turn plan read nothing of the arm's: a large job's run
         # in a worker forked for them while the NLP and the timing run here (issue 27).
         say("whole-path NLP, the fixture beside it")
-        (path, timing), (placement, fixture_tt, refusal, times["fixture_s"]) = beside(
-            arm, lambda: _fixture_stage(problem, settings))
+        (path, timing), fixture_later = beside(arm, lambda: _fixture_stage(problem, settings))
+        placement, fixture_tt, refusal, times["fixture_s"] = fixture_later.get()
     else:
         say("whole-path NLP")
         path, timing = arm()
@@ -288,6 +288,22 @@ def _plan_stages(problem: Problem, settings: PlanSettings, say: Callable[[str], 
         assert fixture_tt is not None and sched_tt is not None
         fixture, sched = fixture_tt, sched_tt
     return path, timing, fixture, sched, None
+
+
+def _fixture_beside(problem: Problem, settings: PlanSettings) -> bool:
+    """Whether the fixture stage of ``problem``'s plan runs beside its NLP and timing."""
+    return settings.assignment != "milp" and settings.threads > 1 and len(problem.job.holes) >= FIXTURE_BESIDE_HOLES
+
+
+def _plan_cost(problem: Problem, settings: PlanSettings, times: dict[str, float]) -> float:
+    """The wall time of the plan whose stage times are ``times`` [s]: their sum but the order's,
+    with the fixture stage and the arm's counted as the longer of the two where they ran side by
+    side."""
+    total = sum(v for k, v in times.items() if k != "order_s")
+    if _fixture_beside(problem, settings):
+        arm, fixture = times.get("nlp_s", 0.0) + times.get("timing_s", 0.0), times.get("fixture_s", 0.0)
+        total += max(arm, fixture) - arm - fixture
+    return total
 
 
 def _fixture_stage(problem: Problem, settings: PlanSettings
@@ -401,7 +417,8 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
     planned = Planned(ordering, path, timing, fixture, sched, joint_info)
     best, compared, search_info = other_orders(
         problem, settings, planned, _order_name(ordering), budget, say, times,
-        lambda o: Planned(o, *_plan_stages(o.problem, settings, say, {}, memo)), memo)
+        lambda o: Planned(o, *_plan_stages(o.problem, settings, say, {}, memo)), memo,
+        _plan_cost(ordering.problem, settings, times))
     memo.clear()  # every order's plan is made: its data is not kept into the validation's peak
     if path.waypoints.count >= NLP_KEPT_WAYPOINTS:
         # Nor a large NLP's build (~150 MB at 1000 holes), which no later order solves again; and
@@ -436,31 +453,34 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
     # The process physics reads the supports, holes and samples alone, which the checks' results
     # do not change: it runs beside them too, and joins the plan only once they pass.
     small = len(traj.t) < PACK_DURING_VALIDATION_SAMPLES
-    physics_done: physics.PhysicsResult | physics.Verdict | None = None
+    # The physics' answer, asked for only once the checks pass (their refusal comes first).
+    physics_later: Callable[[], tuple[physics.PhysicsResult | physics.Verdict, float]] | None = None
     if settings.threads > 1 and small:
         with ThreadPoolExecutor(max_workers=3) as pool:
             checking = pool.submit(_timed, check_trajectory, problem, path, timing, traj, settings.timing)
             packing = pool.submit(pack_trajectory, plan.samples())
-            physics_run = (pool.submit(physics.evaluate_plan, problem, plan)
+            physics_run = (pool.submit(_timed, physics.evaluate_plan, problem, plan)
                            if problem.workcell.physics.enabled else None)
             violations, report = validate_plan_report(plan)
             tchecks, check_s = checking.result()
             packed: TrajectoryFile | None = packing.result()
-            physics_done = None if physics_run is None else physics_run.result()
-        checked_s = time.perf_counter() - t5
+            checked_s = time.perf_counter() - t5
+            if physics_run is not None:
+                physics_later = physics_run.result  # (the pool's end waits for it; its error is kept in it)
     else:
         # A large plan: one pass over the samples at a time in this process (peak memory); the
-        # physics (mostly sparse factorisations, which hold the GIL) in a worker forked for it, its
-        # verdict raised only once the checks pass (issue 27: scale_1000's 4.5-7.4 s of physics
-        # were after the validation, one core idle).
+        # physics (mostly sparse factorisations, which hold the GIL) in a worker forked for it,
+        # beside the checks (issue 27: scale_1000's 4.5-7.4 s of physics were after the
+        # validation, one core idle).
         def checked() -> tuple[Any, float, list[Any], Any, float]:
             tc, cs = _timed(check_trajectory, problem, path, timing, traj, settings.timing)
             return (tc, cs, *validate_plan_report(plan), time.perf_counter() - t5)
 
         packed = None
         if settings.threads > 1 and problem.workcell.physics.enabled:
-            (tchecks, check_s, violations, report, checked_s), (physics_done, times["physics_s"]) = beside(
+            (tchecks, check_s, violations, report, checked_s), later = beside(
                 checked, lambda: _timed(physics.verdict, problem, plan))
+            physics_later = later.get
         else:
             tchecks, check_s, violations, report, checked_s = checked()
     times["trajectory_s"] += check_s
@@ -469,9 +489,10 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
         raise ValidationError(tchecks.violations)
     if violations:
         raise ValidationError(violations)
-    if isinstance(physics_done, physics.PhysicsResult):
-        times["physics_s"] = physics_done.time
-    elif physics_done is None and problem.workcell.physics.enabled:  # (one thread: after the checks)
+    physics_done: physics.PhysicsResult | physics.Verdict | None = None
+    if physics_later is not None:
+        physics_done, times["physics_s"] = physics_later()
+    elif problem.workcell.physics.enabled:  # (one thread: after the checks)
         physics_done, times["physics_s"] = _timed(physics.verdict, problem, plan)
     stage_times = {k: _r(v) for k, v in times.items()}
     update: dict[str, Any] = {}

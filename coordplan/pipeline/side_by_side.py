@@ -141,11 +141,14 @@ class SideBySide:
     """``fn`` on batches of argument tuples, ``workers`` at a time (1: in this process alone).
 
     Use as a context manager, or call :meth:`close`. ``fork``: False keeps every call in this
-    process (a batch on threads), as where no fork is possible.
+    process (a batch on threads, or with ``fallback_here`` one call after the other), as where no
+    fork is possible.
     """
 
-    def __init__(self, fn: Callable[..., Any], workers: int, fork: bool = True) -> None:
+    def __init__(self, fn: Callable[..., Any], workers: int, fork: bool = True, fallback_here: bool = False) -> None:
         self.fn, self.workers = fn, max(1, workers)
+        #: Without a fork, a batch runs one call after the other here rather than on threads.
+        self.fallback_here = fallback_here
         self.fork = fork and self.workers > 1 and can_fork()
         self.pool: ProcessPoolExecutor | None = None
         with _LOCK:
@@ -192,6 +195,8 @@ class SideBySide:
         self.fork = False
 
     def _threads(self, batch: Sequence[tuple[Any, ...]]) -> list[Any]:
+        if self.fallback_here:
+            return [self.fn(*a) for a in batch]
         with ThreadPoolExecutor(max_workers=min(len(batch), self.workers)) as pool:
             return list(pool.map(lambda a: self.fn(*a), batch))
 
@@ -239,23 +244,54 @@ class SideBySide:
         return out
 
 
-def beside(here: Callable[[], Any], away: Callable[[], Any], fork: bool = True) -> tuple[Any, Any]:
-    """``(here(), away())``, ``away`` in a worker forked for it while ``here`` runs in this process
-    (issue 27: two stages of a large plan that read nothing of each other's results).
+class Later:
+    """What a call made beside another gave: :meth:`get` returns its value or raises its error, when
+    the caller asks (so that the caller may first raise an error of its own: a plan's checks
+    before its physics)."""
+
+    def __init__(self, fn: Callable[[], Any], kind: str, value: Any = None) -> None:
+        self._fn, self._kind, self._value = fn, kind, value
+
+    def get(self) -> Any:
+        """The call's value; its error raised (one that did not come back as itself: the call made
+        again here, which raises it with its own type)."""
+        if self._kind == "again":
+            return self._fn()
+        if self._kind == "error":
+            raise self._value
+        return self._value
+
+
+def _outcome(fn: Callable[[], Any]) -> tuple[str, Any]:
+    """``fn()`` as a value: ("value", its value), ("error", its error) where the error pickles as
+    itself, else ("again", None)."""
+    try:
+        return "value", fn()
+    except Exception as exc:
+        try:
+            copy = pickle.loads(pickle.dumps(exc))
+        except Exception:
+            return "again", None
+        return ("error", exc) if type(copy) is type(exc) and str(copy) == str(exc) else ("again", None)
+
+
+def beside(here: Callable[[], Any], away: Callable[[], Any], fork: bool = True) -> tuple[Any, Later]:
+    """``(here(), Later(away()))``: ``away`` in a worker forked for it while ``here`` runs in this
+    process (issue 27: two stages of a large plan that read nothing of each other's results).
 
     ``away`` reads what this process holds at the fork (it is a closure, registered before the
     fork: nothing of what it reads is pickled); its result comes back by pickle, so it is to be
-    small. Without a fork (``fork`` False, or none possible, :func:`can_fork`) the two run one after
-    the other here, ``here`` first. Either way an error ``here`` raises is raised before anything of
-    ``away``'s, and an error of ``away`` comes back as itself (or, where it does not pickle as
-    itself, is raised by calling ``away`` again here), as :class:`SideBySide` does.
+    small. Without a fork (``fork`` False, none possible (:func:`can_fork`), or the fork failed) the
+    two run one after the other here, ``here`` first. Either way an error ``here`` raises is raised
+    here (the worker killed), and ``away``'s only by :meth:`Later.get`: the caller decides which
+    error comes first.
     """
-    calls = (here, away)
-    with SideBySide(lambda k: calls[k](), 2, fork=fork and can_fork()) as side:
-        if not side.fork:
-            return here(), away()
-        first, second = side.map([(0,), (1,)])
-    return first, second
+    def call(k: int) -> Any:
+        return here() if k == 0 else _outcome(away)
+
+    with SideBySide(call, 2, fork=fork and can_fork(), fallback_here=True) as side:
+        first, (kind, value) = side.map([(0,), (1,)])
+    return first, Later(away, kind, value)
 
 
-__all__ = ["SideBySide", "beside", "can_fork"]
+__all__ = ["Later", "SideBySide", "beside", "can_fork"]

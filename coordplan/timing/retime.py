@@ -321,7 +321,8 @@ def retime(robot: Robot, piece: Any, period: float, step_periods: float, gridpoi
 #: Segments from which a plan's first checks are made in two halves side by side [-] (assumption:
 #: a fork and its worker cost ~0.1 s; scale_1000's 2002 segments' checks take 2-4 s, stop 48).
 SPLIT_CHECKS_SEGMENTS = 400
-#: Two calls side by side: ``pair(here, away) == (here(), away())`` (pipeline/side_by_side.beside).
+#: Two calls side by side: ``pair(here, away)`` is ``(here(), later)``, ``later.get()`` giving
+#: ``away()``'s value or raising its error (pipeline/side_by_side.beside).
 Pair = Callable[[Callable[[], Any], Callable[[], Any]], tuple[Any, Any]]
 
 
@@ -338,7 +339,7 @@ def first_checks(robot: Robot, segments: list[Any], period: float, step_periods:
         return checks(0, n)
     half = n // 2
     a, b = side(lambda: checks(0, half), lambda: checks(half, n))
-    return [*a, *b]
+    return [*a, *b.get()]
 
 
 def retime_segments(robot: Robot, segments: list[Any], period: float, step_periods: float,
