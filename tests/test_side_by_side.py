@@ -331,3 +331,41 @@ def test_beside_raises_the_first_calls_error_and_keeps_the_seconds_for_later(for
     _first, later = beside(lambda: 1, odd_away, fork=fork)
     with pytest.raises(_Unpicklable):
         later.get()
+
+
+@needs_fork
+def test_beside_kills_the_worker_when_the_first_call_fails() -> None:
+    """The first call's error is raised at once, the worker (still in its call) killed, not waited for."""
+    from coordplan.pipeline.side_by_side import beside
+
+    def bad_here() -> None:
+        time.sleep(0.2)
+        raise ValueError("here")
+
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="here"):
+        beside(bad_here, lambda: time.sleep(HANG_S))
+    assert time.perf_counter() - t0 < HANG_S / 4
+    assert not multiprocessing.active_children()
+
+
+@pytest.mark.parametrize("fork", [True, False])
+def test_a_second_calls_error_that_comes_back_garbled_is_made_again_here(fork: bool) -> None:
+    """A ValidationError pickles, but not as itself (its message is rebuilt from its violations):
+    from a worker it is made again here, with its own message; without a fork, the call made once."""
+    from coordplan.errors import ValidationError
+    from coordplan.pipeline.side_by_side import beside
+
+    if fork and not can_fork():
+        pytest.skip("no worker may be forked here")
+    calls = []
+
+    def bad_away() -> None:
+        calls.append(os.getpid())
+        raise ValidationError(["hole H1: too close", "hole H2: too close"])
+
+    _first, later = beside(lambda: 1, bad_away, fork=fork)
+    with pytest.raises(ValidationError) as got:
+        later.get()
+    assert str(got.value) == "plan invalid: hole H1: too close (and 1 more)"
+    assert calls == [os.getpid()]  # (the worker's call is not in this process's list)

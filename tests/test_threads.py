@@ -88,7 +88,7 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
         ran.setdefault(name, set()).add(int(pid))
     assert set(ran) == {"fixture", "physics", "check"}, ran
     assert os.getpid() not in ran["fixture"] | ran["physics"], ran
-    assert os.getpid() in ran["check"] and len(ran["check"]) >= 2, ran  # (retimed pieces are checked here)
+    assert os.getpid() in ran["check"] and len(ran["check"]) >= 2, ran  # (the first half here, the second away)
     for bundle, name in ((one, "one"), (two, "two")):
         write_plan(tmp_path / name, bundle.plan, {}, packed=bundle.packed)
     for f in ("plan.json", "trajectory.npz"):
@@ -128,3 +128,46 @@ def test_the_checks_refusal_comes_before_the_physics_error(tmp_path: Path, monke
     monkeypatch.setattr(validator, "validate_plan_report", lambda plan: ([], None))
     with pytest.raises(RuntimeError, match="the physics broke"):  # (and once the checks pass, its own error)
         make_plan(problem, PlanSettings(threads=threads))
+
+
+def test_the_first_checks_are_each_pieces_own_wherever_they_run(tmp_path: Path, monkeypatch) -> None:
+    """retime.first_checks in two halves (one in a forked worker) gives each segment its own
+    check, in order, and retime_segments hands each segment's check to that segment's retime."""
+    from coordplan.pipeline.side_by_side import beside
+    from coordplan.timing import retime
+
+    class Seg:
+        def __init__(self, k: int) -> None:
+            self.piece, self.hole_id, self.kind, self.duration = k, f"H{k}", "transfer", 1.0
+
+    segs = [Seg(k) for k in range(9)]
+    robot = load_problem(_job(tmp_path)).workcell.robot
+    monkeypatch.setattr(retime, "SPLIT_CHECKS_SEGMENTS", 2)
+    monkeypatch.setattr(retime, "check_piece", lambda robot, piece, *a: retime.PieceCheck(None, ratio=float(piece)))
+    want = [float(k) for k in range(9)]
+    assert [c.ratio for c in retime.first_checks(robot, segs, 0.004, 1.0, side=beside)] == want
+    assert [c.ratio for c in retime.first_checks(robot, segs, 0.004, 1.0)] == want
+    handed = []
+
+    def fake_retime(robot, piece, *args):
+        handed.append((piece, args[-1].ratio))
+        return retime.Retimed(piece, 0, args[-1])
+
+    monkeypatch.setattr(retime, "retime", fake_retime)
+    retime.retime_segments(robot, segs, 0.004, 1.0, 4, 1.0, side=beside)
+    assert handed == [(k, float(k)) for k in range(9)]
+
+
+def test_the_first_plans_cost_counts_the_stages_side_by_side_once(tmp_path: Path, monkeypatch) -> None:
+    """The order search's budget takes the first plan's cost as its stages' sum, the order's left
+    out; where the fixture ran beside the NLP and the timing, the longer of the two."""
+    from coordplan.pipeline import assemble
+    from coordplan.pipeline.side_by_side import can_fork
+
+    problem = load_problem(_job(tmp_path))
+    times = {"order_s": 5.0, "nlp_s": 3.0, "timing_s": 1.0, "fixture_s": 2.5, "global_schedule_s": 0.5}
+    assert assemble._plan_cost(problem, PlanSettings(), times) == pytest.approx(7.0)
+    monkeypatch.setattr(assemble, "FIXTURE_BESIDE_HOLES", 1)
+    beside_cost = 4.5 if can_fork() else 7.0
+    assert assemble._plan_cost(problem, PlanSettings(), times) == pytest.approx(beside_cost)
+    assert assemble._plan_cost(problem, PlanSettings(threads=1), times) == pytest.approx(7.0)

@@ -33,7 +33,7 @@ from coordplan.pipeline.budget import Budget
 from coordplan.pipeline.memory import give_back
 from coordplan.pipeline.order import Ordering, order_problem, tour_bound
 from coordplan.pipeline.settings import PlanSettings
-from coordplan.pipeline.side_by_side import beside
+from coordplan.pipeline.side_by_side import beside, can_fork
 from coordplan.planfile import model as M
 from coordplan.planfile.model import FORMAT_VERSION
 from coordplan.planfile.trajectory_file import TrajectoryFile, pack_trajectory
@@ -300,7 +300,7 @@ def _plan_cost(problem: Problem, settings: PlanSettings, times: dict[str, float]
     with the fixture stage and the arm's counted as the longer of the two where they ran side by
     side."""
     total = sum(v for k, v in times.items() if k != "order_s")
-    if _fixture_beside(problem, settings):
+    if _fixture_beside(problem, settings) and can_fork():
         arm, fixture = times.get("nlp_s", 0.0) + times.get("timing_s", 0.0), times.get("fixture_s", 0.0)
         total += max(arm, fixture) - arm - fixture
     return total

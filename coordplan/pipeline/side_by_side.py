@@ -191,7 +191,8 @@ class SideBySide:
         """No more forked calls: the rest run on threads here, the same answers; said once (a
         warning, not silence: the calls take longer from here on)."""
         if self.fork:
-            _log.warning("calls side by side: %s; the rest run on threads in this process", why)
+            _log.warning("calls side by side: %s; the rest run %s in this process", why,
+                         "one after the other" if self.fallback_here else "on threads")
         self.fork = False
 
     def _threads(self, batch: Sequence[tuple[Any, ...]]) -> list[Any]:
@@ -262,12 +263,14 @@ class Later:
         return self._value
 
 
-def _outcome(fn: Callable[[], Any]) -> tuple[str, Any]:
-    """``fn()`` as a value: ("value", its value), ("error", its error) where the error pickles as
-    itself, else ("again", None)."""
+def _outcome(fn: Callable[[], Any], away: bool) -> tuple[str, Any]:
+    """``fn()`` as a value: ("value", its value), ("error", its error) where it ran here (``away``
+    False) or the error pickles as itself, else ("again", None)."""
     try:
         return "value", fn()
     except Exception as exc:
+        if not away:  # (nothing to pickle: called again, it would only run twice)
+            return "error", exc
         try:
             copy = pickle.loads(pickle.dumps(exc))
         except Exception:
@@ -286,8 +289,10 @@ def beside(here: Callable[[], Any], away: Callable[[], Any], fork: bool = True) 
     here (the worker killed), and ``away``'s only by :meth:`Later.get`: the caller decides which
     error comes first.
     """
+    parent = os.getpid()
+
     def call(k: int) -> Any:
-        return here() if k == 0 else _outcome(away)
+        return here() if k == 0 else _outcome(away, os.getpid() != parent)
 
     with SideBySide(call, 2, fork=fork and can_fork(), fallback_here=True) as side:
         first, (kind, value) = side.map([(0,), (1,)])
