@@ -352,7 +352,9 @@ def test_beside_kills_the_worker_when_the_first_call_fails() -> None:
 @pytest.mark.parametrize("fork", [True, False])
 def test_a_second_calls_error_that_comes_back_garbled_is_made_again_here(fork: bool) -> None:
     """A ValidationError pickles, but not as itself (its message is rebuilt from its violations):
-    from a worker it is made again here, with its own message; without a fork, the call made once."""
+    from a worker it is made again here, with its own message; without a fork, the call made once.
+    (Where tblib's exception pickling is installed, as distributed installs it once imported, it
+    does come back as itself, and is not made again.)"""
     from coordplan.errors import ValidationError
     from coordplan.pipeline.side_by_side import beside
 
@@ -368,4 +370,6 @@ def test_a_second_calls_error_that_comes_back_garbled_is_made_again_here(fork: b
     with pytest.raises(ValidationError) as got:
         later.get()
     assert str(got.value) == "plan invalid: hole H1: too close (and 1 more)"
-    assert calls == [os.getpid()]  # (the worker's call is not in this process's list)
+    assert got.value.violations == ["hole H1: too close", "hole H2: too close"]
+    # (the worker's call is not in this process's list; made here once at most)
+    assert calls == [os.getpid()] if not fork else calls in ([], [os.getpid()])

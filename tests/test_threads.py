@@ -56,7 +56,7 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
     import os
 
     from coordplan.physics import evaluate
-    from coordplan.pipeline import assemble
+    from coordplan.pipeline import assemble, checked
     from coordplan.pipeline.side_by_side import can_fork
     from coordplan.timing import retime
 
@@ -75,7 +75,7 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
         return call
 
     monkeypatch.setattr(assemble, "FIXTURE_BESIDE_HOLES", 1)
-    monkeypatch.setattr(assemble, "PACK_DURING_VALIDATION_SAMPLES", 0)
+    monkeypatch.setattr(checked, "PACK_DURING_VALIDATION_SAMPLES", 0)
     monkeypatch.setattr(assemble, "NLP_KEPT_WAYPOINTS", 0)
     monkeypatch.setattr(assemble, "_fixture_stage", spied(fixture_stage, "fixture"))
     monkeypatch.setattr(evaluate, "verdict", spied(verdict, "physics"))
@@ -112,11 +112,11 @@ def test_the_checks_refusal_comes_before_the_physics_error(tmp_path: Path, monke
     from coordplan import validator
     from coordplan.errors import ValidationError
     from coordplan.physics import evaluate
-    from coordplan.pipeline import assemble
+    from coordplan.pipeline import checked
 
     problem = load_problem(_job(tmp_path))
     if large:
-        monkeypatch.setattr(assemble, "PACK_DURING_VALIDATION_SAMPLES", 0)
+        monkeypatch.setattr(checked, "PACK_DURING_VALIDATION_SAMPLES", 0)
 
     def broken(*_a, **_k):
         raise RuntimeError("the physics broke")

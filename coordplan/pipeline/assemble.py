@@ -13,13 +13,12 @@ import logging
 import math
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from coordplan.errors import InfeasibleError, ProblemError, ValidationError
+from coordplan.errors import InfeasibleError, ProblemError
 from coordplan.fixture import FixturePlan, plan_fixture
 from coordplan.fixture.pkm import PKM_RANGE_RAD
 from coordplan.fixture.placement import PlacementResult
@@ -30,17 +29,18 @@ from coordplan.manipulator import PathResult, solve_path
 from coordplan.physics import evaluate as physics  # a module: the physics imports the plan model
 from coordplan.pipeline.alternatives import Planned, other_orders
 from coordplan.pipeline.budget import Budget
+from coordplan.pipeline.checked import checked_plan
 from coordplan.pipeline.memory import give_back
 from coordplan.pipeline.order import Ordering, order_problem, tour_bound
 from coordplan.pipeline.settings import PlanSettings
 from coordplan.pipeline.side_by_side import beside, can_fork
 from coordplan.planfile import model as M
 from coordplan.planfile.model import FORMAT_VERSION
-from coordplan.planfile.trajectory_file import TrajectoryFile, pack_trajectory
+from coordplan.planfile.trajectory_file import TrajectoryFile
 from coordplan.problem.job import Order, Problem
 from coordplan.schedule import RobotSeg, Schedule, plan_time
 from coordplan.schedule.joint_data import JointMemo
-from coordplan.timing import RobotTiming, Trajectory, check_trajectory, sample_trajectory, time_robot
+from coordplan.timing import RobotTiming, Trajectory, sample_trajectory, time_robot
 from coordplan.version import __version__
 
 if TYPE_CHECKING:
@@ -56,10 +56,6 @@ DIGITS = 9
 LP_ROUND_OFF_S = 1e-6
 #: Robot idle time below this is LP round-off, written as 0 [s].
 IDLE_FLOOR_S = LP_ROUND_OFF_S
-#: Plans with fewer samples have their trajectory checked and packed while the validator runs [-]
-#: (assumption: paper_close_even's 200 000 samples save ~0.1 s; for the 1000-hole paper plan's 2
-#: million, the checks' and the packing's buffers would add to the validator's peak memory).
-PACK_DURING_VALIDATION_SAMPLES = 500_000
 #: Waypoints from which the whole-path NLP's build is not kept once the plan's order is chosen [-]
 #: (assumption: scale_1000's 5345 held ~150 MB into the validation's peak; a paper pattern's few
 #: hundred are kept, for the next plan of the same structure).
@@ -443,57 +439,7 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
     plan = _assemble(problem, settings, path, timing, fixture, sched, traj, None, order, joint_info)
     t5 = time.perf_counter()
     say("validation")
-    from coordplan.validator import validate_plan_report
-
-    # The planner's own checks of the samples and the independent validator run side by side
-    # (the validator reads nothing of the planner's checks; their results join the plan as
-    # evidence after both pass); so does packing a small plan's trajectory file (numpy, CasADi
-    # and zlib free the GIL): its bytes do not depend on the verdicts, and are written only when
-    # both pass. A large plan packs after, so its buffers and the validator's do not add up.
-    # The process physics reads the supports, holes and samples alone, which the checks' results
-    # do not change: it runs beside them too, and joins the plan only once they pass.
-    small = len(traj.t) < PACK_DURING_VALIDATION_SAMPLES
-    # The physics' answer, asked for only once the checks pass (their refusal comes first).
-    physics_later: Callable[[], tuple[physics.PhysicsResult | physics.Verdict, float]] | None = None
-    if settings.threads > 1 and small:
-        with ThreadPoolExecutor(max_workers=3) as pool:
-            checking = pool.submit(_timed, check_trajectory, problem, path, timing, traj, settings.timing)
-            packing = pool.submit(pack_trajectory, plan.samples())
-            physics_run = (pool.submit(_timed, physics.evaluate_plan, problem, plan)
-                           if problem.workcell.physics.enabled else None)
-            violations, report = validate_plan_report(plan)
-            tchecks, check_s = checking.result()
-            packed: TrajectoryFile | None = packing.result()
-            checked_s = time.perf_counter() - t5
-            if physics_run is not None:
-                physics_later = physics_run.result  # (the pool's end waits for it; its error is kept in it)
-    else:
-        # A large plan: one pass over the samples at a time in this process (peak memory); the
-        # physics (mostly sparse factorisations, which hold the GIL) in a worker forked for it,
-        # beside the checks (issue 27: scale_1000's 4.5-7.4 s of physics were after the
-        # validation, one core idle).
-        def checked() -> tuple[Any, float, list[Any], Any, float]:
-            tc, cs = _timed(check_trajectory, problem, path, timing, traj, settings.timing)
-            return (tc, cs, *validate_plan_report(plan), time.perf_counter() - t5)
-
-        packed = None
-        if settings.threads > 1 and problem.workcell.physics.enabled:
-            (tchecks, check_s, violations, report, checked_s), later = beside(
-                checked, lambda: _timed(physics.verdict, problem, plan))
-            physics_later = later.get
-        else:
-            tchecks, check_s, violations, report, checked_s = checked()
-    times["trajectory_s"] += check_s
-    times["validation_s"] = checked_s
-    if not tchecks.ok:
-        raise ValidationError(tchecks.violations)
-    if violations:
-        raise ValidationError(violations)
-    physics_done: physics.PhysicsResult | physics.Verdict | None = None
-    if physics_later is not None:
-        physics_done, times["physics_s"] = physics_later()
-    elif problem.workcell.physics.enabled:  # (one thread: after the checks)
-        physics_done, times["physics_s"] = _timed(physics.verdict, problem, plan)
+    tchecks, report, packed, physics_done = checked_plan(problem, settings, path, timing, traj, plan, times, t5)
     stage_times = {k: _r(v) for k, v in times.items()}
     update: dict[str, Any] = {}
     diag_update: dict[str, Any] = {"stage_times_s": stage_times}
@@ -524,12 +470,6 @@ def _base_step(a: Action, start: float) -> M.BaseStep:
     return M.BaseStep(pivot=list(a.step.pivot), k=a.step.k, angle_deg=60 * a.step.k,
                       from_pins=[list(p) for p in a.from_pins], to_pins=[list(p) for p in a.to_pins],
                       start_s=_r(start), end_s=_r(start + a.duration))
-
-
-def _timed(fn: Callable[..., Any], *args: Any) -> tuple[Any, float]:
-    """``fn(*args)`` and its wall time [s]."""
-    t0 = time.perf_counter()
-    return fn(*args), time.perf_counter() - t0
 
 
 def _timing_checks(tchecks: TrajectoryChecks | None) -> M.TimingChecks:
