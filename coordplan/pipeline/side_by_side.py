@@ -106,17 +106,22 @@ def _after_fork() -> None:
     _die_with_parent()
 
 
+def _pickles_as_itself(exc: BaseException) -> bool:
+    """Whether ``exc`` comes back from a pickle with its own type and message."""
+    try:
+        copy = pickle.loads(pickle.dumps(exc))
+    except Exception:
+        return False
+    return type(copy) is type(exc) and str(copy) == str(exc)
+
+
 def _call(token: int, args: tuple[Any, ...]) -> Any:
     """In the worker: the registered function on ``args`` (an error that does not pickle: the
     stand-in that has the parent call again)."""
     try:
         return _REGISTRY[token](*args)
     except Exception as exc:
-        try:
-            copy = pickle.loads(pickle.dumps(exc))
-        except Exception:
-            return _CallAgain()
-        if type(copy) is not type(exc) or str(copy) != str(exc):  # (it pickles, but not as itself)
+        if not _pickles_as_itself(exc):
             return _CallAgain()
         raise
 
@@ -269,13 +274,8 @@ def _outcome(fn: Callable[[], Any], away: bool) -> tuple[str, Any]:
     try:
         return "value", fn()
     except Exception as exc:
-        if not away:  # (nothing to pickle: called again, it would only run twice)
-            return "error", exc
-        try:
-            copy = pickle.loads(pickle.dumps(exc))
-        except Exception:
-            return "again", None
-        return ("error", exc) if type(copy) is type(exc) and str(copy) == str(exc) else ("again", None)
+        # (here there is nothing to pickle: called again, it would only run twice)
+        return ("error", exc) if not away or _pickles_as_itself(exc) else ("again", None)
 
 
 def beside(here: Callable[[], Any], away: Callable[[], Any], fork: bool = True) -> tuple[Any, Later]:
@@ -294,7 +294,7 @@ def beside(here: Callable[[], Any], away: Callable[[], Any], fork: bool = True) 
     def call(k: int) -> Any:
         return here() if k == 0 else _outcome(away, os.getpid() != parent)
 
-    with SideBySide(call, 2, fork=fork and can_fork(), fallback_here=True) as side:
+    with SideBySide(call, 2, fork=fork, fallback_here=True) as side:  # (it forks only where can_fork())
         first, (kind, value) = side.map([(0,), (1,)])
     return first, Later(away, kind, value)
 
