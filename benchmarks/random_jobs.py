@@ -22,6 +22,12 @@ Jobs run ``--workers`` at a time (each a process of its own: the per-job time li
 table goes to ``--out`` (markdown) and every row to ``--csv``.
 
     python benchmarks/random_jobs.py [--jobs 40] [--variants 3] [--variant-jobs 10] [--workers 2]
+
+A long run in pieces: ``--first K`` starts at the default cell's job K (0-based; the jobs before it
+are the same tables, left out), so ``--jobs 1000 --first 0`` stopped after job 300 and ``--jobs 1000
+--first 300`` later are one run of the same 1000 tables (the page from both logs: ``--from-log``).
+``--pause-file PATH``: while PATH exists no new job starts (the ones under way finish), so a timing
+benchmark can have the machine without a job's time limit running out while it is stopped.
 """
 
 from __future__ import annotations
@@ -58,6 +64,8 @@ MIN_HOLES, MAX_HOLES = 4, 30
 TIME_LIMIT_S = 240.0
 #: Base moves of the variants (issue 28's targets): up to this far horizontally, vertically [mm].
 MOVE_XY_MM, MOVE_Z_MM = 200.0, 150.0
+#: How often a paused run looks for its pause file again [s] (assumption: a job takes seconds).
+PAUSE_POLL_S = 2.0
 #: Refusal classes, first match wins: (label, pattern of the one line).
 REASONS = (
     ("plan invalid (the planner's own validator)", r"plan invalid"),
@@ -188,11 +196,11 @@ def table(rows: list[Row], title: str) -> list[str]:
     return out + [""]
 
 
-LOG_LINE = re.compile(r"^(?P<cell>.*) (?P<job>r\d{3}) \((?P<n>\d+) holes\) (?P<mode>fast|paper): "
+LOG_LINE = re.compile(r"^(?P<cell>.*) (?P<job>r\d{3,4}) \((?P<n>\d+) holes\) (?P<mode>fast|paper): "
                       r"check (?P<check>\S+); (?P<outcome>\S+) (?P<wall>[\d.]+) s ?(?P<line>.*)$")
 
 
-CHECK_LINE = re.compile(r"^(?P<cell>.*) (?P<job>r\d{3}) \((?P<n>\d+) holes\): check (?P<check>\S+) ?(?P<line>.*)$")
+CHECK_LINE = re.compile(r"^(?P<cell>.*) (?P<job>r\d{3,4}) \((?P<n>\d+) holes\): check (?P<check>\S+) ?(?P<line>.*)$")
 
 
 def rows_from_log(path: Path) -> list[Row]:
@@ -245,6 +253,10 @@ def main() -> None:
     ap.add_argument("--move-z", type=float, default=MOVE_Z_MM)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "random_jobs.md")
     ap.add_argument("--csv", type=Path, default=ROOT / "benchmarks" / "results" / "random_jobs.csv")
+    ap.add_argument("--first", type=int, default=0,
+                    help="the default cell's first job (0-based): a long run in pieces, the same tables")
+    ap.add_argument("--pause-file", type=Path, default=None,
+                    help="while this file exists no new job starts (those under way finish)")
     ap.add_argument("--from-log", type=Path, nargs="+", default=None,
                     help="only write the page from the printed logs of earlier runs (stopped early or not)")
     args = ap.parse_args()
@@ -267,32 +279,33 @@ def main() -> None:
         for k in range(args.variants):
             p, label = write_variant(folder, k + 1, rng, args.move_xy, args.move_z)
             cells.append((f"variant {k + 1}: {label}", p, args.variant_jobs, tuple(args.variant_modes.split(","))))
-        tasks: list[tuple[str, Path, str, int, str]] = []
+        tasks: list[tuple[str, Path, tuple[str, ...], int, str]] = []
         for ci, (cell, path, n, modes) in enumerate(cells):
             sub = folder / f"cell{ci}"
             sub.mkdir()
-            for i in range(n):
+            for i in range(args.first if ci == 0 else 0, n):
                 job = write_job(sub, f"r{i + 1:03d}", args.seed * 1000 + i, sizes[i], outline, margin, path)
-                tasks.extend((cell, job, mode, sizes[i], f"cell{ci}") for mode in modes)
+                tasks.append((cell, job, modes, sizes[i], f"cell{ci}"))
 
-        jobs = list(dict.fromkeys(t[1] for t in tasks))
+        def one(task: tuple[str, Path, tuple[str, ...], int, str]) -> list[Row]:
+            """One job: check it, then plan it in each mode (a base-moved cell's job only if check accepts it)."""
+            while args.pause_file is not None and args.pause_file.exists():
+                time.sleep(PAUSE_POLL_S)
+            cell, job, modes, n, tag = task
+            chk, chk_line = run_check(job)
+            print(f"{cell} {job.stem} ({n} holes): check {chk} {chk_line}".rstrip(), flush=True)
+            out = []
+            for mode in modes:
+                if cell != "default" and chk != "accepted":
+                    out.append(Row(cell, job.stem, n, mode, chk, chk_line, "not counted", "check refused it", 0.0))
+                    continue
+                outcome, line, wall = run_plan(job, mode, folder / "plans" / tag / mode / job.stem, args.time_limit)
+                out.append(Row(cell, job.stem, n, mode, chk, chk_line, outcome, line, wall))
+                print(f"{cell} {job.stem} ({n} holes) {mode}: check {chk}; {outcome} {wall:.1f} s {line}", flush=True)
+            return out
+
         with ThreadPoolExecutor(args.workers) as pool:
-            checks = dict(zip(jobs, pool.map(run_check, jobs)))
-        for cell, job, _, n, _ in dict.fromkeys((t[0], t[1], "", t[3], "") for t in tasks):
-            print(f"{cell} {job.stem} ({n} holes): check {checks[job][0]} {checks[job][1]}".rstrip(), flush=True)
-
-        def one(task: tuple[str, Path, str, int, str]) -> Row:
-            cell, job, mode, n, tag = task
-            chk, chk_line = checks[job]
-            if cell != "default" and chk != "accepted":
-                return Row(cell, job.stem, n, mode, chk, chk_line, "not counted", "check refused it", 0.0)
-            outcome, line, wall = run_plan(job, mode, folder / "plans" / tag / mode / job.stem, args.time_limit)
-            row = Row(cell, job.stem, n, mode, chk, chk_line, outcome, line, wall)
-            print(f"{cell} {job.stem} ({n} holes) {mode}: check {chk}; {outcome} {wall:.1f} s {line}", flush=True)
-            return row
-
-        with ThreadPoolExecutor(args.workers) as pool:
-            rows = list(pool.map(one, tasks))
+            rows = [r for rs in pool.map(one, tasks) for r in rs]
     total = time.perf_counter() - t0
     load1 = os.getloadavg()
 
@@ -305,7 +318,7 @@ def main() -> None:
     lines = ["# Random jobs (issue 28, item 6)", "",
              f"`python benchmarks/random_jobs.py --jobs {args.jobs} --variants {args.variants} "
              f"--variant-jobs {args.variant_jobs} --workers {args.workers} --time-limit {args.time_limit:g} "
-             f"--seed {args.seed}`: wall time {total / 60:.1f} min, {args.workers} jobs at a time; load average "
+             f"--seed {args.seed}" + (f" --first {args.first}" if args.first else "") + f"`: wall time {total / 60:.1f} min, {args.workers} jobs at a time; load average "
              f"{load0[0]:.1f} at the start, {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f} (1, 5, 15 min) at the "
              f"end on {os.cpu_count()} cores.", ""]
     lines = page(rows, lines)
