@@ -25,7 +25,9 @@ dies with its parent (Linux's parent-death signal, else a thread watching the pa
 call raises there comes back as itself where it pickles as itself; where it does not (or comes
 back with another message), the call is made again here, which raises it with its own type.
 A second review (helper-21) found: a close that killed the worker while it sent a long result
-waited forever for the rest (the pool's reader now sees its pipe's end); the streams were made
+waited forever for the rest (the pool's reader now sees its pipe's end: this process closes its
+copy of the pipe's write end once the worker is forked, so a worker killed by anyone while it
+sends breaks the pool and the call is made here); the streams were made
 afresh where the parent had none; and CP-SAT's own Ctrl-C handler, which swallowed Ctrl-C and
 then left it at its default (schedule/joint.py now leaves Ctrl-C to the command line).
 """
@@ -126,6 +128,21 @@ def _call(token: int, args: tuple[Any, ...]) -> Any:
         raise
 
 
+def _close_result_writer(pool: ProcessPoolExecutor) -> None:
+    """Close this process's copy of the write end of ``pool``'s results pipe (the worker, forked,
+    has its own; this process only reads). A worker killed while it sends a result longer than the
+    pipe's buffer leaves the pool's reader waiting for the rest for as long as any write end is
+    open: with this process's closed, the reader sees the pipe's end and the pool breaks, so the
+    call is made here (``BrokenProcessPool``) instead of waiting forever (reviews' reproducers,
+    stops 46 and 48: on a close that aborts, and on a worker killed while the parent waits)."""
+    writer = getattr(getattr(pool, "_result_queue", None), "_writer", None)  # (no public handle)
+    if writer is not None:
+        try:
+            writer.close()
+        except OSError:
+            pass
+
+
 def _cores() -> int:
     """The cores this process may run on [-]."""
     try:
@@ -178,15 +195,7 @@ class SideBySide:
                     proc.kill()
                 for proc in procs:
                     proc.join()
-                # A worker killed while it sent a long result leaves the pool's reader waiting for
-                # the rest, and shutdown waits for the reader: the pipe's end this process holds is
-                # closed, so that the reader sees its end (a review's reproducer, stop 46).
-                writer = getattr(getattr(self.pool, "_result_queue", None), "_writer", None)
-                if writer is not None:
-                    try:
-                        writer.close()
-                    except OSError:
-                        pass
+                _close_result_writer(self.pool)  # (done at the fork already; kept for a pool made otherwise)
             self.pool.shutdown(wait=True, cancel_futures=True)
             self.pool = None
         with _LOCK:
@@ -231,6 +240,8 @@ class SideBySide:
             finally:
                 if first:
                     gc.unfreeze()
+            if first:  # the worker is forked now: it holds the write end of its results' pipe
+                _close_result_writer(self.pool)
         except (OSError, BrokenProcessPool, RuntimeError) as exc:
             self._give_up(f"no worker could be forked ({type(exc).__name__}: {exc})")
             return self._threads(batch)
