@@ -130,6 +130,48 @@ def test_the_checks_refusal_comes_before_the_physics_error(tmp_path: Path, monke
         make_plan(problem, PlanSettings(threads=threads))
 
 
+def test_a_refusal_does_not_wait_for_the_physics_beside_it(tmp_path: Path, monkeypatch) -> None:
+    """A large plan's checks refuse it while its physics runs in the worker forked beside them: the
+    worker is killed and the refusal raised at once (stop 48 noticed the refusal waiting for the
+    physics to end). The physics stand-in would sleep PHYSICS_SLEEP_S and then leave a file; with
+    the refusal raised, the file is never written and its process is gone."""
+    import os
+    import time
+
+    from coordplan import validator
+    from coordplan.errors import ValidationError
+    from coordplan.physics import evaluate
+    from coordplan.pipeline import checked
+    from coordplan.pipeline.side_by_side import can_fork
+
+    if not can_fork():
+        pytest.skip("no worker may be forked here")
+    problem = load_problem(_job(tmp_path))
+    monkeypatch.setattr(checked, "PACK_DURING_VALIDATION_SAMPLES", 0)
+    started, finished = tmp_path / "physics_pid", tmp_path / "physics_finished"
+    physics_sleep_s = 300.0  # (a refusal that waited would take this long, then fail below)
+
+    def slow(*_a, **_k):
+        started.write_text(str(os.getpid()))
+        time.sleep(physics_sleep_s)
+        finished.write_text("done")
+
+    monkeypatch.setattr(evaluate, "verdict", slow)
+
+    def refused(plan):
+        while not started.exists():  # (the worker is under way before the refusal)
+            time.sleep(0.01)
+        return ["hole T2: hand-broken"], None
+
+    monkeypatch.setattr(validator, "validate_plan_report", refused)
+    with pytest.raises(ValidationError, match="hole T2: hand-broken"):
+        make_plan(problem, PlanSettings(threads=2))
+    pid = int(started.read_text())
+    assert pid != os.getpid() and not finished.exists()
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+
+
 def test_the_first_checks_are_each_pieces_own_wherever_they_run(tmp_path: Path, monkeypatch) -> None:
     """retime.first_checks in two halves (one in a forked worker) gives each segment its own
     check, in order, and retime_segments hands each segment's check to that segment's retime."""

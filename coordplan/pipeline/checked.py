@@ -81,8 +81,12 @@ def checked_plan(problem: Problem, settings: PlanSettings, path: PathResult, tim
         # beside the checks (issue 27: scale_1000's 4.5-7.4 s of physics were after the
         # validation, one core idle).
         def checked() -> tuple[Any, float, list[Any], Any, float]:
+            """The checks, then the validator; a refusal raised here, so that the physics' worker
+            beside them is killed rather than waited for (``beside``)."""
             tc, cs = timed(check_trajectory, problem, path, timing, traj, settings.timing)
-            return (tc, cs, *validate_plan_report(plan), time.perf_counter() - t5)
+            out = (tc, cs, *validate_plan_report(plan), time.perf_counter() - t5)
+            _refuse(*out)
+            return out
 
         packed = None
         if settings.threads > 1 and problem.workcell.physics.enabled:
@@ -93,16 +97,25 @@ def checked_plan(problem: Problem, settings: PlanSettings, path: PathResult, tim
             tchecks, check_s, violations, report, checked_s = checked()
     times["trajectory_s"] += check_s
     times["validation_s"] = checked_s
-    if not tchecks.ok:
-        raise ValidationError(tchecks.violations)
-    if violations:
-        raise ValidationError(violations)
+    _refuse(tchecks, check_s, violations, report, checked_s)
     physics_done: physics.PhysicsResult | physics.Verdict | None = None
     if physics_later is not None:
         physics_done, times["physics_s"] = physics_later()
     elif problem.workcell.physics.enabled:  # (one thread: after the checks)
         physics_done, times["physics_s"] = timed(physics.verdict, problem, plan)
     return tchecks, report, packed, physics_done
+
+
+def _refuse(tchecks: TrajectoryChecks, _check_s: float, violations: list[Any], _report: Any, _checked_s: float) -> None:
+    """The plan's refusal, if any: the planner's own checks' first, then the validator's.
+
+    Raises:
+        ValidationError: either refuses the plan.
+    """
+    if not tchecks.ok:
+        raise ValidationError(tchecks.violations)
+    if violations:
+        raise ValidationError(violations)
 
 
 __all__ = ["PACK_DURING_VALIDATION_SAMPLES", "checked_plan", "timed"]
