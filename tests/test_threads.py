@@ -50,9 +50,10 @@ def test_a_thread_count_other_than_one_or_two_is_refused(threads: int) -> None:
 
 def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, monkeypatch) -> None:
     """A large job's fixture stage beside the NLP, the second half of its pieces' first checks
-    beside the first half, and its physics beside the checks, each in a worker forked for it (the
-    thresholds lowered to this 3-hole job): the plan one thread makes, bit for bit, and the three
-    did run in other processes (the first half of the checks here)."""
+    beside the first half, its physics beside the checks, and its order's evidence (the robot-alone
+    bound) beside the sampling, each in a worker forked for it (the thresholds lowered to this
+    3-hole job): the plan one thread makes, bit for bit, and the four did run in other processes
+    (the first half of the checks here)."""
     import os
 
     from coordplan.physics import evaluate
@@ -66,6 +67,7 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
     one = make_plan(problem, PlanSettings(threads=1))
     pids = tmp_path / "pids"
     fixture_stage, verdict, check_piece = assemble._fixture_stage, evaluate.verdict, retime.check_piece
+    order_block = assemble.order_block
 
     def spied(fn, name):
         def call(*args):
@@ -75,6 +77,8 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
         return call
 
     monkeypatch.setattr(assemble, "FIXTURE_BESIDE_HOLES", 1)
+    monkeypatch.setattr(assemble, "ORDER_BLOCK_BESIDE_HOLES", 1)
+    monkeypatch.setattr(assemble, "order_block", spied(order_block, "order"))
     monkeypatch.setattr(checked, "PACK_DURING_VALIDATION_SAMPLES", 0)
     monkeypatch.setattr(assemble, "NLP_KEPT_WAYPOINTS", 0)
     monkeypatch.setattr(assemble, "_fixture_stage", spied(fixture_stage, "fixture"))
@@ -86,8 +90,8 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
     for line in pids.read_text().splitlines():
         name, pid = line.split()
         ran.setdefault(name, set()).add(int(pid))
-    assert set(ran) == {"fixture", "physics", "check"}, ran
-    assert os.getpid() not in ran["fixture"] | ran["physics"], ran
+    assert set(ran) == {"fixture", "physics", "check", "order"}, ran
+    assert os.getpid() not in ran["fixture"] | ran["physics"] | ran["order"], ran
     assert os.getpid() in ran["check"] and len(ran["check"]) >= 2, ran  # (the first half here, the second away)
     for bundle, name in ((one, "one"), (two, "two")):
         write_plan(tmp_path / name, bundle.plan, {}, packed=bundle.packed)

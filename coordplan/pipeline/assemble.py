@@ -30,8 +30,11 @@ from coordplan.physics import evaluate as physics  # a module: the physics impor
 from coordplan.pipeline.alternatives import Planned, other_orders
 from coordplan.pipeline.budget import Budget
 from coordplan.pipeline.checked import checked_plan
+from coordplan.pipeline.digits import rounded as _r
+from coordplan.pipeline.digits import rounded_list as _rl
 from coordplan.pipeline.memory import give_back
-from coordplan.pipeline.order import Ordering, order_problem, tour_bound
+from coordplan.pipeline.order import Ordering, order_problem
+from coordplan.pipeline.order_block import order_block, order_name
 from coordplan.pipeline.settings import PlanSettings
 from coordplan.pipeline.side_by_side import beside, can_fork
 from coordplan.planfile import model as M
@@ -44,13 +47,10 @@ from coordplan.timing import RobotTiming, Trajectory, sample_trajectory, time_ro
 from coordplan.version import __version__
 
 if TYPE_CHECKING:
-    from coordplan.problem.workcell import Robot
     from coordplan.timing.checks import TrajectoryChecks
 
 log = logging.getLogger(__name__)
 
-#: Decimal places kept in the plan file: 1e-9 s, mm, rad (well inside every tolerance).
-DIGITS = 9
 #: Times that differ by less than this are the LP's round-off (HiGHS's feasibility tolerance on
 #: times of tens to thousands of seconds): equal makespans, no wait [s].
 LP_ROUND_OFF_S = 1e-6
@@ -64,17 +64,10 @@ NLP_KEPT_WAYPOINTS = 2000
 #: NLP and the timing [-] (assumption: a fork and its worker cost ~0.1 s; the fixture stage takes
 #: ~0.1 s at 25 holes, 5 s at 1000, stop 48).
 FIXTURE_BESIDE_HOLES = 200
-
-
-def _r(x: float) -> float:
-    v = round(float(x), DIGITS)
-    return 0.0 if v == 0.0 else v
-
-
-def _rl(a: Any) -> list[Any]:
-    """Nested list of floats rounded to DIGITS places (-0.0 written as 0.0)."""
-    arr = np.round(np.asarray(a, dtype=float), DIGITS) + 0.0
-    return arr.tolist()
+#: Holes from which the order's evidence (its robot-alone bound) is made in a worker forked beside
+#: the trajectory's sampling [-] (assumption: the 1-tree bound takes ~1.5 s at 1000 holes, the
+#: sampling ~1.5 s, a fork ~0.1 s; as FIXTURE_BESIDE_HOLES).
+ORDER_BLOCK_BESIDE_HOLES = 200
 
 
 @dataclass
@@ -146,55 +139,6 @@ def _robot_block(problem: Problem, traj: Trajectory, eta: float) -> M.RobotInfo:
         # write_plan stores them in trajectory.npz beside plan.json.
         trajectory=M.SampledTrajectory(t=traj.t, q=traj.q, qd=traj.qd, qdd=traj.qdd),
     )
-
-
-def _order_block(ordering: Ordering, timing: RobotTiming, path: PathResult, settings: PlanSettings,
-                 robot: Robot, asked: Order = Order.KEEP) -> dict[str, Any]:
-    """The order's evidence and a lower bound on the makespan: the robot alone, every stroke plus a
-    bound on any order's transfers. Paper mode: the 1-tree bound on the exact transfer times
-    (distance over the feed). Fast mode: the 1-tree bound on the per-joint time-optimal moves
-    between the plan's own approach configurations and home (no joint moves faster than its speed
-    and acceleration limits allow), valid for any order of the holes in those configurations."""
-    from coordplan.manipulator.waypoints import Kind
-    from coordplan.sequence import joint_time_costs
-
-    strokes = sum(s.duration for s in timing.segments if s.kind == "stroke")
-    res = ordering.result
-    iters = settings.ordering.sequence.bound_iterations
-    cost = res.cost if res is not None else ordering.file_cost
-    exact = ordering.costs.kind == "distance"
-    if exact:
-        bound = res.bound if res is not None else tour_bound(ordering.costs, iters)
-        how = "the 1-tree bound of the exact transfer times (paper mode: distance over the tool feed)"
-    else:
-        wps = path.waypoints
-        q = np.array([path.q[next(w for w in range(wps.count) if wps.kinds[w] == Kind.APPROACH and wps.holes[w] == i)]
-                      for i in range(len(wps.hole_ids))])
-        jc = joint_time_costs(q, np.array(robot.home), np.array(robot.velocity), np.array(robot.acceleration))
-        bound = tour_bound(jc, iters)
-        how = ("the 1-tree bound of per-joint time-optimal moves between the plan's approach configurations and "
-               "home (speed and acceleration limits)")
-    block: dict[str, Any] = {
-        "order": "keep" if res is None and asked != Order.OPTIMIZE else "optimize",
-        "method": ("the hole table's order" + (" (planned shorter than the sequenced tour)" if asked == Order.OPTIMIZE
-                                               else "")) if res is None else res.method,
-        "cost_kind": ordering.costs.kind, "costs": ordering.costs.description,
-        "tour_s": _r(cost), "file_order_tour_s": _r(ordering.file_cost), "transfer_bound_s": _r(bound),
-        "sequencer_bound_s": _r(res.bound) if res is not None else None,
-        "sequencer_gap": _r(res.gap) if res is not None else None,
-        "strokes_s": _r(strokes), "robot_alone_bound_s": _r(strokes + bound),
-        "bound_method": f"robot alone: every stroke plus {how}",
-        "drilled_order": [ordering.problem.job.holes[k].id for k in range(len(ordering.order))],
-        "sequencing_time_s": ordering.time,
-    }
-    if res is not None and res.clusters is not None:
-        block["clusters"] = int(len(set(res.clusters.labels)))
-        block["clusters_contiguous"] = bool(res.contiguous)
-    return block
-
-
-def _order_name(ordering: Ordering) -> str:
-    return "the hole table's order" if ordering.result is None else ordering.result.method
 
 
 def _orderings(problem: Problem, settings: PlanSettings, ordering: Ordering) -> Iterator[Ordering]:
@@ -398,7 +342,7 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
             if exc.details.get("any_order"):
                 raise
             first = first or exc
-            refused.append(f"{_order_name(candidate)}: {exc.one_line()}")
+            refused.append(f"{order_name(candidate)}: {exc.one_line()}")
             # Its whole-path NLP (built for that order's structure) will not be solved again: a
             # 1000-hole NLP kept in the build cache holds ~200 MB.
             build_nlp.cache_clear()
@@ -412,7 +356,7 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
     budget.charge("first plan", budget.elapsed())
     planned = Planned(ordering, path, timing, fixture, sched, joint_info)
     best, compared, search_info = other_orders(
-        problem, settings, planned, _order_name(ordering), budget, say, times,
+        problem, settings, planned, order_name(ordering), budget, say, times,
         lambda o: Planned(o, *_plan_stages(o.problem, settings, say, {}, memo)), memo,
         _plan_cost(ordering.problem, settings, times))
     memo.clear()  # every order's plan is made: its data is not kept into the validation's peak
@@ -425,9 +369,18 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
                                                           best.sched, best.joint_info)
     problem = ordering.problem
     t4 = time.perf_counter()
-    traj = sample_trajectory(timing, settings.timing.period, sched.robot_starts)
-    times["trajectory_s"] = time.perf_counter() - t4
-    order = _order_block(ordering, timing, path, settings, problem.workcell.robot, asked)
+
+    def sampled() -> tuple[Trajectory, float]:
+        return sample_trajectory(timing, settings.timing.period, sched.robot_starts), time.perf_counter() - t4
+
+    def evidence() -> dict[str, Any]:
+        return order_block(ordering, timing, path, settings, problem.workcell.robot, asked)
+
+    if settings.threads > 1 and len(problem.job.holes) >= ORDER_BLOCK_BESIDE_HOLES:  # (its bound beside)
+        (traj, times["trajectory_s"]), later = beside(sampled, evidence)
+        order = later.get()
+    else:
+        (traj, times["trajectory_s"]), order = sampled(), evidence()
     if refused:
         order["refused_orders"] = refused
     if compared:

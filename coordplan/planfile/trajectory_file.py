@@ -30,7 +30,7 @@ from coordplan.errors import PlanFileError
 TRAJECTORY_FILE = "trajectory.npz"
 #: How the columns are stored (plan.json robot.trajectory.encoding).
 ENCODING = "integers in 1e-9 units (int32 or int64), second differences, npz (deflate)"
-#: Quantum of every stored number [s, rad, rad/s, rad/s^2]: the plan's resolution (assemble.DIGITS).
+#: Quantum of every stored number [s, rad, rad/s, rad/s^2]: the plan's resolution (pipeline/digits.DIGITS).
 QUANTUM = 1e-9
 #: Stored units per unit [1/s, 1/rad, ...]: 1e9 exactly (1.0 / QUANTUM is 999999999.9999999).
 SCALE = 1e9
