@@ -67,7 +67,7 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
     one = make_plan(problem, PlanSettings(threads=1))
     pids = tmp_path / "pids"
     fixture_stage, verdict, check_piece = assemble._fixture_stage, evaluate.verdict, retime.check_piece
-    order_block = assemble.order_block
+    from coordplan.pipeline.order_block import order_block
 
     def spied(fn, name):
         def call(*args):

@@ -175,18 +175,23 @@ def check_trajectory(problem: Problem, path: PathResult, timing: RobotTiming, tr
             res.violations.append(Violation(float(traj.t[outside[j]]), "the drill bit",
                                             f"{above[j]:.2f} mm above the sheet outside a stroke, less than its "
                                             f"{need:g} mm clearance"))
-    # Waypoints: path-following segments pass through their NLP waypoints' configurations.
+    # Waypoints: path-following segments pass through their NLP waypoints' configurations (the
+    # TCP of every segment's spline at its waypoints, in one evaluation).
     wps = path.waypoints
-    worst = 0.0
+    at: list[np.ndarray] = []
+    which: list[int] = []
     for seg in timing.segments:
         if seg.method.startswith("ruckig") or not seg.waypoints:
             continue
         spline = seg.piece.parts[0].path if seg.kind == SegmentKind.STROKE else getattr(seg.piece, "path", None)  # type: ignore[attr-defined]
         if spline is None:  # TOPP-RA: the spline through the waypoints is the path it times
             continue
-        qs = spline.spline(spline.at_waypoints())
-        p = tcp_positions(robot, qs)
-        worst = max(worst, float(np.linalg.norm(p - wps.positions[list(spline.waypoints)], axis=1).max()))
+        at.append(spline.spline(spline.at_waypoints()))
+        which += spline.waypoints
+    worst = 0.0
+    if at:
+        p = tcp_positions(robot, np.concatenate(at))
+        worst = float(np.linalg.norm(p - wps.positions[which], axis=1).max())
     res.max_waypoint_error = worst
     if worst > problem.workcell.process.position_tolerance:
         res.violations.append(Violation(None, "the TCP", f"misses an NLP waypoint by {worst:.3g} mm"))
