@@ -25,9 +25,13 @@ table goes to ``--out`` (markdown) and every row to ``--csv``.
 
 A long run in pieces: ``--first K`` starts at the default cell's job K (0-based; the jobs before it
 are the same tables, left out), so ``--jobs 1000 --first 0`` stopped after job 300 and ``--jobs 1000
---first 300`` later are one run of the same 1000 tables (the page from both logs: ``--from-log``).
-``--pause-file PATH``: while PATH exists no new job starts (the ones under way finish), so a timing
-benchmark can have the machine without a job's time limit running out while it is stopped.
+--first 300`` later are one run of the same 1000 tables (the page from both logs: ``--from-log``,
+which keeps the later row of a job-mode logged twice). Run the pieces with the same ``--jobs``,
+``--seed`` and ``--variants 0`` (the variants' bases are drawn after the job sizes, and they ignore
+``--first``), one job at a time (``--workers 1``: the jobs end in order, so the first not in the log
+is where the next piece starts), each with its own ``--out``, ``--csv`` and log.
+``--pause-file PATH``: while PATH exists no new job or mode starts (the one under way finishes), so
+a timing benchmark can have the machine without a job's time limit running out while it waits.
 """
 
 from __future__ import annotations
@@ -217,6 +221,8 @@ def rows_from_log(path: Path) -> list[Row]:
                             float(m["wall"])))
         elif c := CHECK_LINE.match(ln):
             checks[(c["cell"], c["job"])] = (int(c["n"]), c["check"], c["line"])
+    # A job-mode logged twice (a run in pieces that overlap): its last row.
+    rows = list({(r.cell, r.job, r.mode): r for r in rows}.values())
     rows = [Row(r.cell, r.job, r.holes, r.mode, r.check, checks.get((r.cell, r.job), (0, "", ""))[2], r.outcome,
                 r.line, r.wall_s) for r in rows]
     for (cell, job), (n, chk, line) in checks.items():
@@ -260,8 +266,11 @@ def main() -> None:
     ap.add_argument("--from-log", type=Path, nargs="+", default=None,
                     help="only write the page from the printed logs of earlier runs (stopped early or not)")
     args = ap.parse_args()
+    if not 0 <= args.first <= args.jobs:
+        ap.error(f"--first must be from 0 to --jobs ({args.jobs}), not {args.first}")
     if args.from_log:
-        rows = [r for log in args.from_log for r in rows_from_log(log)]
+        # (one job-mode in two logs, pieces that overlap: the later log's row)
+        rows = list({(r.cell, r.job, r.mode): r for log in args.from_log for r in rows_from_log(log)}.values())
         args.out.write_text("\n".join(page(rows, ["# Random jobs (issue 28, item 6)", "",
                                                    f"From the logs of {len(args.from_log)} run(s).", ""])))
         return
@@ -296,6 +305,8 @@ def main() -> None:
             print(f"{cell} {job.stem} ({n} holes): check {chk} {chk_line}".rstrip(), flush=True)
             out = []
             for mode in modes:
+                while args.pause_file is not None and args.pause_file.exists():
+                    time.sleep(PAUSE_POLL_S)
                 if cell != "default" and chk != "accepted":
                     out.append(Row(cell, job.stem, n, mode, chk, chk_line, "not counted", "check refused it", 0.0))
                     continue

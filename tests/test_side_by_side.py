@@ -261,32 +261,30 @@ def test_an_aborted_close_ends_while_the_worker_sends_a_long_result() -> None:
 
 @needs_fork
 def test_a_worker_killed_while_it_sends_a_long_result_has_the_call_made_here() -> None:
-    """A worker killed by anyone (the out-of-memory killer, a user) while it sends a result longer
-    than a pipe's buffer left the pool's reader waiting for the rest forever, the parent still
-    holding the pipe's write end (a review's reproducer, stop 48; the abort path's fix did not
-    reach it): now the pool breaks and the call is made here, with the same answer."""
+    """A worker killed by anyone (the out-of-memory killer, a user) in the middle of sending a
+    result left the pool's reader waiting for the rest forever, the parent still holding the pipe's
+    write end (a review's reproducer, stop 48; the abort path's fix did not reach it): now the pool
+    breaks and the call is made here, with the same answer. The worker sends half of its result's
+    bytes and then kills itself (its connection's ``_send`` wrapped before the fork), so the kill
+    lands mid-message every time."""
     out = _isolated("""
-        import os, signal, tempfile, time
+        import os, signal
+        import multiprocessing.connection as mc
         from coordplan.pipeline.side_by_side import SideBySide
-        flag = os.path.join(tempfile.mkdtemp(), "sending")
-        N = 300 << 20
-        def f(x, delay):
-            if x == "here":
-                while not os.path.exists(flag):
-                    time.sleep(0.001)
-                time.sleep(delay)
-                for p in list(side.pool._processes.values()):
-                    os.kill(p.pid, signal.SIGKILL)
-                return "here"
-            big = b"x" * N
-            open(flag, "w").close()
-            return big
-        for delay in (0.0, 0.05, 0.15, 0.3, 0.5):
-            side = SideBySide(f, 2)
-            with side:
-                here, away = side.map([("here", delay), ("away", delay)])
-            assert here == "here" and len(away) == N, (here, len(away))
-            os.unlink(flag)
+        N = 64 << 20
+        parent = os.getpid()
+        send = mc.Connection._send
+        def half_then_die(self, buf, *a):
+            if os.getpid() != parent and len(buf) > N // 2:
+                send(self, memoryview(buf)[: len(buf) // 2], *a)
+                os.kill(os.getpid(), signal.SIGKILL)
+            return send(self, buf, *a)
+        mc.Connection._send = half_then_die
+        def f(x):
+            return "here" if x == "here" else b"x" * N
+        with SideBySide(f, 2) as side:
+            here, away = side.map([("here",), ("away",)])
+            assert here == "here" and away == b"x" * N and side.forked_calls == 0 and not side.fork
         print("ok")
     """)
     assert out.strip().endswith("ok")

@@ -163,7 +163,9 @@ def test_a_refusal_does_not_wait_for_the_physics_beside_it(tmp_path: Path, monke
     monkeypatch.setattr(evaluate, "verdict", slow)
 
     def refused(plan):
+        give_up = time.monotonic() + physics_sleep_s / 2  # (no worker: fail, not wait forever)
         while not started.exists():  # (the worker is under way before the refusal)
+            assert time.monotonic() < give_up, "the physics did not start beside the checks"
             time.sleep(0.01)
         return ["hole T2: hand-broken"], None
 

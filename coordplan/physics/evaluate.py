@@ -31,7 +31,7 @@ from coordplan.problem.physics import PhysicsSettings
 from coordplan.status import Status
 from coordplan.violation import Violation
 
-#: Decimal places of the figures in the plan file (as coordplan.pipeline.assemble's DIGITS) [-].
+#: Decimal places of the figures in the plan file (as coordplan.pipeline.digits.DIGITS) [-].
 DIGITS = 9
 #: Slack on a head's engage and release times against a stroke's [s] (assumption: the plan's times
 #: are each rounded to 1e-9 s from their own sums, so a head released as the stroke ends can read

@@ -376,7 +376,8 @@ def _make_plan_once(problem: Problem, settings: PlanSettings, say: Callable[[str
     def evidence() -> dict[str, Any]:
         return order_block(ordering, timing, path, settings, problem.workcell.robot, asked)
 
-    if settings.threads > 1 and len(problem.job.holes) >= ORDER_BLOCK_BESIDE_HOLES:  # (its bound beside)
+    bound_to_make = ordering.result is None or ordering.costs.kind != "distance"  # (paper mode's is the sequencer's)
+    if settings.threads > 1 and bound_to_make and len(problem.job.holes) >= ORDER_BLOCK_BESIDE_HOLES:
         (traj, times["trajectory_s"]), later = beside(sampled, evidence)
         order = later.get()
     else:
