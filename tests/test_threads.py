@@ -50,16 +50,18 @@ def test_a_thread_count_other_than_one_or_two_is_refused(threads: int) -> None:
 
 def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, monkeypatch) -> None:
     """A large job's fixture stage beside the NLP, the second half of its pieces' first checks
-    beside the first half, its physics beside the checks, and its order's evidence (the robot-alone
-    bound) beside the sampling, each in a worker forked for it (the thresholds lowered to this
-    3-hole job): the plan one thread makes, bit for bit, and the four did run in other processes
-    (the first half of the checks here)."""
+    beside the first half, the second half of its strokes' and transfers' timing beside the first
+    half, its physics beside the checks, and its order's evidence (the robot-alone bound) beside
+    the sampling, each in a worker forked for it (the thresholds lowered to this 3-hole job): the
+    plan one thread makes, bit for bit, and the five did run in other processes (the first halves
+    of the checks and of the timing here)."""
     import os
 
     from coordplan.physics import evaluate
     from coordplan.pipeline import assemble, checked
     from coordplan.pipeline.side_by_side import can_fork
     from coordplan.timing import retime
+    from coordplan.timing import robot as timing_robot
 
     if not can_fork():
         pytest.skip("no worker may be forked here")
@@ -68,17 +70,20 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
     pids = tmp_path / "pids"
     fixture_stage, verdict, check_piece = assemble._fixture_stage, evaluate.verdict, retime.check_piece
     from coordplan.pipeline.order_block import order_block
+    from coordplan.timing.paths import joint_path
 
     def spied(fn, name):
-        def call(*args):
+        def call(*args, **kwargs):
             with pids.open("a") as f:
                 f.write(f"{name} {os.getpid()}\n")
-            return fn(*args)
+            return fn(*args, **kwargs)
         return call
 
     monkeypatch.setattr(assemble, "FIXTURE_BESIDE_HOLES", 1)
     monkeypatch.setattr(assemble, "ORDER_BLOCK_BESIDE_HOLES", 1)
     monkeypatch.setattr(assemble, "order_block", spied(order_block, "order"))
+    monkeypatch.setattr(timing_robot, "SPLIT_TIMING_SEGMENTS", 2)
+    monkeypatch.setattr(timing_robot, "joint_path", spied(joint_path, "timing"))
     monkeypatch.setattr(checked, "PACK_DURING_VALIDATION_SAMPLES", 0)
     monkeypatch.setattr(assemble, "NLP_KEPT_WAYPOINTS", 0)
     monkeypatch.setattr(assemble, "_fixture_stage", spied(fixture_stage, "fixture"))
@@ -90,7 +95,8 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
     for line in pids.read_text().splitlines():
         name, pid = line.split()
         ran.setdefault(name, set()).add(int(pid))
-    assert set(ran) == {"fixture", "physics", "check", "order"}, ran
+    assert set(ran) == {"fixture", "physics", "check", "order", "timing"}, ran
+    assert os.getpid() in ran["timing"] and len(ran["timing"]) >= 2, ran  # (the first half here, the second away)
     assert os.getpid() not in ran["fixture"] | ran["physics"] | ran["order"], ran
     assert os.getpid() in ran["check"] and len(ran["check"]) >= 2, ran  # (the first half here, the second away)
     for bundle, name in ((one, "one"), (two, "two")):

@@ -248,3 +248,25 @@ def test_a_slow_dip_into_the_sheet_is_caught_in_paper_mode(paths) -> None:
     checks = check_trajectory(pr, r, timing, dataclasses.replace(traj, q=bad_q), s)
     assert not checks.ok
     assert checks.min_clearance < -10.0 + 1.0  # the deepest point, found within 1 mm
+
+
+def test_a_ruckig_move_pickles_as_its_inputs_and_comes_back_the_same() -> None:
+    """A piece timed in a forked worker comes back by pickle (timing/robot.py's two halves): a
+    Ruckig move is computed again from its inputs, the same duration and samples bit for bit; one
+    without its inputs refuses to pickle rather than come back without its trajectory."""
+    import pickle
+
+    from coordplan.problem import load_workcell
+    from coordplan.timing.pieces import RuckigMove, ruckig_move
+
+    robot = load_workcell(Path(__file__).resolve().parent.parent / "problems" / "workcell_default.toml").robot
+    for straight, minimum in ((False, None), (True, None), (False, 4.0)):
+        mv = ruckig_move(robot, np.array(robot.home), np.array(robot.home) + [0.4, -0.3, 0.2, 0.5, -0.6, 0.7],
+                         minimum_duration=minimum, straight=straight)
+        back = pickle.loads(pickle.dumps(mv))
+        t = np.linspace(0.0, mv.duration, 257)
+        assert back.duration == mv.duration and back.inputs == mv.inputs
+        for x, y in zip(mv.sample(t), back.sample(t)):
+            assert np.array_equal(x, y)
+    with pytest.raises(TypeError, match="without its inputs"):
+        pickle.dumps(RuckigMove(mv.traj, mv.duration, None))

@@ -258,6 +258,13 @@ class RuckigMove:
     duration: float
     inputs: RuckigInputs | None = None
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Pickled as its inputs, computed again when unpickled (Ruckig's trajectory does not pickle;
+        the same inputs give the same move): a piece timed in a forked worker comes back whole."""
+        if self.inputs is None:
+            raise TypeError("a Ruckig move without its inputs does not pickle")
+        return ruckig_solve, (self.inputs,)
+
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), 0.0, self.duration)
         fast = ruckig_states(self.traj, t)

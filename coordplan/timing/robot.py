@@ -112,6 +112,12 @@ def _line_deviation(robot: Robot, q: np.ndarray, a: np.ndarray, b: np.ndarray) -
 
 
 
+#: Strokes and transfers from which a plan's are timed in two halves side by side [-] (assumption:
+#: a fork and its worker cost ~0.1 s, the pieces' pickles back ~0.1 s at 1000 holes; scale_1000's
+#: 2001 take 3-4 s; as timing/retime.py's SPLIT_CHECKS_SEGMENTS).
+SPLIT_TIMING_SEGMENTS = 400
+
+
 def _samples(duration: float, period: float) -> np.ndarray:
     """Sample times of a piece at the controller period, both ends included [s]."""
     return np.unique(np.append(np.arange(0.0, duration, period), duration))
@@ -147,11 +153,11 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
     clearance = ClearanceCheck(problem)
     check_step = np.asarray(robot.velocity) * settings.period * settings.clearance_check_periods
 
-    def toppra(jp: JointPath, per_waypoint: int | None = None) -> ToppraPath:
+    def toppra(jp: JointPath, per_waypoint: int | None = None, acc: RobotTiming = timing) -> ToppraPath:
         t1 = time.perf_counter()
         tp = toppra_move(robot, jp, per_waypoint or settings.toppra_gridpoints_per_waypoint,
                          settings.toppra_limit_fraction)
-        timing.toppra_time += time.perf_counter() - t1
+        acc.toppra_time += time.perf_counter() - t1
         return tp
 
     def home_move(move: JointMove, hole_idx: int, paper_duration: float, near: str) -> RobotSegment:
@@ -186,71 +192,91 @@ def time_robot(problem: Problem, path: PathResult, settings: TimingSettings = Ti
     # the descent from the lift point takes lift/tool_feed of that.
     for mv_in in path.home_in:
         timing.segments.append(home_move(mv_in, -1, d_first / v - lift / v, ids[0]))
-    for seg in wps.segments:
-        if seg.kind == SegmentKind.STROKE:
+
+    def time_segments(segs: list[Any]) -> RobotTiming:
+        """The strokes and transfers ``segs``, in order, timed (their segments, notes and
+        timing statistics; the home moves are timed apart)."""
+        acc = RobotTiming(settings.mode, [])
+        for seg in segs:
+            if seg.kind == SegmentKind.STROKE:
+                t0 = time.perf_counter()
+                down = joint_path(wps, Q, seg)
+                made = straight_stroke(robot, down, wps.positions[list(down.waypoints)], settings.feed_tolerance)
+                if made.added:  # configurations added on the line (timing/straight.py)
+                    acc.notes.append(f"stroke of hole {ids[seg.hole]}: {made.added} configurations added on its "
+                                     f"line, the spline's TCP speed off by {100 * made.before:.2f} % before, "
+                                     f"{100 * made.after:.2f} % after")
+                    down, up = made.path, reversed_path(made.path)
+                else:  # the way up through the same waypoints (fitted only here: a straightened stroke has its own)
+                    up = joint_path(wps, Q, seg, reverse=True)
+                    if made.before > FEED_ERROR_SHARE * settings.feed_tolerance:
+                        acc.notes.append(f"stroke of hole {ids[seg.hole]}: its spline's TCP speed is off by "
+                                         f"{100 * made.before:.2f} % and could not be made straight (no configuration "
+                                         "found on its line)")
+                lim = check_feed(robot, down, v, ids[seg.hole], settings.toppra_gridpoints_per_waypoint)
+                acc.feed_time += time.perf_counter() - t0
+                allowed = np.array(robot.acceleration) * settings.period * settings.velocity_step_periods
+                ramps = stroke_ramps(robot, down, v, allowed)
+                parts: list[Any] = [RampedFeed(down, v, ramps.a, ramps.start, ramps.bottom) if ramps.any
+                                    else ConstantFeed(down, v)]
+                if proc.dwell > 0:
+                    parts.append(Hold(down.q[-1], proc.dwell))
+                parts.append(RampedFeed(up, v, ramps.a, ramps.bottom, ramps.end) if ramps.any else ConstantFeed(up, v))
+                chain = Chain(parts)
+                method = "constant feed" if not ramps.any else "constant feed, ramps"
+                acc.segments.append(RobotSegment(SegmentKind.STROKE, seg.hole, ids[seg.hole], method,
+                                                 chain.duration, chain, down.q[0], up.q[-1], 0.0, lim,
+                                                 down.waypoints, ramps))
+                continue
+            jp = joint_path(wps, Q, seg)
+            hole_id = ids[seg.hole] if seg.hole >= 0 else ""
+            if settings.mode == Mode.PAPER:
+                cf = ConstantFeed(jp, v)
+                acc.segments.append(RobotSegment(SegmentKind.TRANSFER, seg.hole, hole_id, "constant feed", cf.duration,
+                                                 cf, jp.q[0], jp.q[-1], 0.0, None, jp.waypoints))
+                continue
+            if seg.hole in path.free_transfers:  # issue 28, item 3: a joint-space transfer (no TCP line)
+                t0 = time.perf_counter()
+                mv = ruckig_move(robot, jp.q[0], jp.q[-1], straight=True)
+                acc.ruckig_time += time.perf_counter() - t0
+                qs = mv.sample(_samples(mv.duration, settings.period))[0]
+                piece_f: Any = mv
+                method_f = "ruckig (joint-space transfer)"
+                if not clearance.clear(qs[thinned(qs, check_step)]):
+                    piece_f, method_f = toppra(configuration_path(jp.q), acc=acc), "toppra (joint-space transfer)"
+                acc.segments.append(RobotSegment(SegmentKind.TRANSFER, seg.hole, hole_id, method_f, piece_f.duration,
+                                                 piece_f, jp.q[0], jp.q[-1], time.perf_counter() - t0))
+                continue
             t0 = time.perf_counter()
-            down = joint_path(wps, Q, seg)
-            made = straight_stroke(robot, down, wps.positions[list(down.waypoints)], settings.feed_tolerance)
-            if made.added:  # configurations added on the line (timing/straight.py)
-                timing.notes.append(f"stroke of hole {ids[seg.hole]}: {made.added} configurations added on its "
-                                    f"line, the spline's TCP speed off by {100 * made.before:.2f} % before, "
-                                    f"{100 * made.after:.2f} % after")
-                down, up = made.path, reversed_path(made.path)
-            else:  # the way up through the same waypoints (fitted only here: a straightened stroke has its own)
-                up = joint_path(wps, Q, seg, reverse=True)
-                if made.before > FEED_ERROR_SHARE * settings.feed_tolerance:
-                    timing.notes.append(f"stroke of hole {ids[seg.hole]}: its spline's TCP speed is off by "
-                                        f"{100 * made.before:.2f} % and could not be made straight (no configuration "
-                                        "found on its line)")
-            lim = check_feed(robot, down, v, ids[seg.hole], settings.toppra_gridpoints_per_waypoint)
-            timing.feed_time += time.perf_counter() - t0
-            allowed = np.array(robot.acceleration) * settings.period * settings.velocity_step_periods
-            ramps = stroke_ramps(robot, down, v, allowed)
-            parts: list[Any] = [RampedFeed(down, v, ramps.a, ramps.start, ramps.bottom) if ramps.any
-                                else ConstantFeed(down, v)]
-            if proc.dwell > 0:
-                parts.append(Hold(down.q[-1], proc.dwell))
-            parts.append(RampedFeed(up, v, ramps.a, ramps.bottom, ramps.end) if ramps.any else ConstantFeed(up, v))
-            chain = Chain(parts)
-            method = "constant feed" if not ramps.any else "constant feed, ramps"
-            timing.segments.append(RobotSegment(SegmentKind.STROKE, seg.hole, ids[seg.hole], method,
-                                                chain.duration, chain, down.q[0], up.q[-1], 0.0, lim,
-                                                down.waypoints, ramps))
-            continue
-        jp = joint_path(wps, Q, seg)
-        hole_id = ids[seg.hole] if seg.hole >= 0 else ""
-        if settings.mode == Mode.PAPER:
-            cf = ConstantFeed(jp, v)
-            timing.segments.append(RobotSegment(SegmentKind.TRANSFER, seg.hole, hole_id, "constant feed", cf.duration,
-                                                cf, jp.q[0], jp.q[-1], 0.0, None, jp.waypoints))
-            continue
-        if seg.hole in path.free_transfers:  # issue 28, item 3: a joint-space transfer (no TCP line)
-            t0 = time.perf_counter()
-            mv = ruckig_move(robot, jp.q[0], jp.q[-1], straight=True)
-            timing.ruckig_time += time.perf_counter() - t0
+            mv = ruckig_move(robot, jp.q[0], jp.q[-1])
+            acc.ruckig_time += time.perf_counter() - t0
             qs = mv.sample(_samples(mv.duration, settings.period))[0]
-            piece_f: Any = mv
-            method_f = "ruckig (joint-space transfer)"
-            if not clearance.clear(qs[thinned(qs, check_step)]):
-                piece_f, method_f = toppra(configuration_path(jp.q)), "toppra (joint-space transfer)"
-            timing.segments.append(RobotSegment(SegmentKind.TRANSFER, seg.hole, hole_id, method_f, piece_f.duration,
-                                                piece_f, jp.q[0], jp.q[-1], time.perf_counter() - t0))
-            continue
-        t0 = time.perf_counter()
-        mv = ruckig_move(robot, jp.q[0], jp.q[-1])
-        timing.ruckig_time += time.perf_counter() - t0
-        qs = mv.sample(_samples(mv.duration, settings.period))[0]
-        a, b = wps.positions[seg.start], wps.positions[seg.end]
-        dev, tilt = _line_deviation(robot, qs, a, b)
-        if dev <= settings.tube and tilt <= transfer_cone and clearance.clear(qs):
-            timing.segments.append(RobotSegment(SegmentKind.TRANSFER, seg.hole, hole_id, "ruckig", mv.duration, mv,
-                                                jp.q[0], jp.q[-1], time.perf_counter() - t0, None,
-                                                tuple(segment_waypoints(wps, seg))))
-            continue
-        t1 = time.perf_counter()
-        tp = toppra(jp)
-        timing.segments.append(RobotSegment(SegmentKind.TRANSFER, seg.hole, hole_id, "toppra", tp.duration, tp,
-                                            jp.q[0], jp.q[-1], time.perf_counter() - t1, None, jp.waypoints))
+            a, b = wps.positions[seg.start], wps.positions[seg.end]
+            dev, tilt = _line_deviation(robot, qs, a, b)
+            if dev <= settings.tube and tilt <= transfer_cone and clearance.clear(qs):
+                acc.segments.append(RobotSegment(SegmentKind.TRANSFER, seg.hole, hole_id, "ruckig", mv.duration, mv,
+                                                 jp.q[0], jp.q[-1], time.perf_counter() - t0, None,
+                                                 tuple(segment_waypoints(wps, seg))))
+                continue
+            t1 = time.perf_counter()
+            tp = toppra(jp, acc=acc)
+            acc.segments.append(RobotSegment(SegmentKind.TRANSFER, seg.hole, hole_id, "toppra", tp.duration, tp,
+                                             jp.q[0], jp.q[-1], time.perf_counter() - t1, None, jp.waypoints))
+        return acc
+
+    segs = list(wps.segments)
+    if side is not None and len(segs) >= SPLIT_TIMING_SEGMENTS:  # (each segment's timing reads only its own)
+        half = len(segs) // 2
+        mine, later = side(lambda: time_segments(segs[:half]), lambda: time_segments(segs[half:]))
+        halves = [mine, later.get()]
+    else:
+        halves = [time_segments(segs)]
+    for part in halves:
+        timing.segments += part.segments
+        timing.notes += part.notes
+        timing.toppra_time += part.toppra_time
+        timing.ruckig_time += part.ruckig_time
+        timing.feed_time += part.feed_time
     for mv_out in path.home_out:
         timing.segments.append(home_move(mv_out, len(ids) - 1, d_last / v - lift / v, ids[-1]))
     # Issue 28, item 4: every piece checked where it is made; one that breaks a limit is timed again.
