@@ -89,8 +89,14 @@ class SolverError(CoordplanError):
 
     def __init__(self, solver: str, message: str, details: dict[str, Any] | None = None) -> None:
         self.solver = solver
+        self.message = message
         self.details = dict(details or {})
         super().__init__(f"{solver}: {message}")
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Pickled as its own arguments (an error raised in a forked worker comes back as itself,
+        not as a call to make again here)."""
+        return type(self), (self.solver, self.message, self.details)
 
 
 class PlanFileError(CoordplanError):

@@ -15,6 +15,7 @@ import time
 import numpy as np
 import pytest
 
+from coordplan.pipeline import side_by_side
 from coordplan.pipeline.side_by_side import SideBySide, can_fork
 
 needs_fork = pytest.mark.skipif(not can_fork(), reason="no worker may be forked here (no fork, a daemon, one core)")
@@ -197,8 +198,10 @@ class _Unpicklable(Exception):
 
 def _raises(kind: str) -> str:
     """The same error wherever it runs (``fine``: none; where it ran)."""
-    from coordplan.errors import InfeasibleError, ValidationError
+    from coordplan.errors import InfeasibleError, SolverError, ValidationError
 
+    if kind == "solver":  # (pickles as itself: it keeps its own arguments)
+        raise SolverError("Ruckig", "stand-in failure", {"segment": 7})
     if kind == "value":
         raise ValueError("bad value")
     if kind == "unpicklable":
@@ -211,14 +214,14 @@ def _raises(kind: str) -> str:
 
 
 @needs_fork
-@pytest.mark.parametrize("kind", ["value", "unpicklable", "infeasible", "validation"])
+@pytest.mark.parametrize("kind", ["value", "unpicklable", "infeasible", "validation", "solver"])
 def test_an_error_in_the_worker_reaches_the_caller_as_itself(kind: str) -> None:
     """An error the worker's call raises is raised to the caller with its type, fields and message
     (one that does not pickle as itself: by the call made again here), and the worker is kept."""
-    from coordplan.errors import InfeasibleError, ValidationError
+    from coordplan.errors import InfeasibleError, SolverError, ValidationError
 
     want = {"value": ValueError, "unpicklable": _Unpicklable, "infeasible": InfeasibleError,
-            "validation": ValidationError}[kind]
+            "validation": ValidationError, "solver": SolverError}[kind]
     with pytest.raises(want) as here:
         _raises(kind)
     with SideBySide(_raises, 2) as side:
@@ -227,7 +230,29 @@ def test_an_error_in_the_worker_reaches_the_caller_as_itself(kind: str) -> None:
         assert str(got.value) == str(here.value)
         if isinstance(got.value, InfeasibleError):
             assert got.value.culprits == ["H1"] and got.value.constraint == "reach"
+        if isinstance(got.value, SolverError):
+            assert got.value.solver == "Ruckig" and got.value.details == {"segment": 7}
+            assert side_by_side._pickles_as_itself(got.value)  # (it came back, not made again here)
         assert side.fork and side.map([("fine",), ("fine",)]) == ["here", "away"] and side.forked_calls == 1
+
+
+def _unpicklable_away(x: str) -> object:
+    """A value that does not pickle (a lock), wherever it is made; the pid of where it was."""
+    import threading
+
+    return (threading.Lock(), os.getpid()) if x == "away" else x
+
+
+@needs_fork
+def test_a_value_that_does_not_pickle_is_made_again_here() -> None:
+    """A worker's value that does not pickle (a future piece kind, a move without its inputs)
+    failed the pool's send and left the plan with a pickling error: it is now found in the worker,
+    and the call is made here, with the same answer."""
+    with SideBySide(_unpicklable_away, 2) as side:
+        here, (lock, pid) = side.map([("here",), ("away",)])
+        assert here == "here" and pid == os.getpid() and side.forked_calls == 0
+        assert side.fork and side.map([("here",), ("fine",)]) == ["here", "fine"] and side.forked_calls == 1
+    assert hasattr(lock, "acquire")
 
 
 @needs_fork

@@ -66,7 +66,21 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
     if not can_fork():
         pytest.skip("no worker may be forked here")
     problem = load_problem(_job(tmp_path))
+    # Every transfer a joint-space one (Ruckig moves, which pickle as their inputs) and a note on
+    # every stroke, in both plans: so that both cross from the timing's second half.
+    from coordplan.manipulator import solve_path
+
+    def free(problem, *a, **k):
+        import dataclasses
+
+        p = solve_path(problem, *a, **k)
+        return dataclasses.replace(p, free_transfers=tuple(range(-1, len(problem.job.holes))))
+
+    monkeypatch.setattr(assemble, "solve_path", free)
+    monkeypatch.setattr(timing_robot, "FEED_ERROR_SHARE", 0.0)
     one = make_plan(problem, PlanSettings(threads=1))
+    assert sum(s.method == "ruckig (joint-space transfer)" for s in one.timing.segments) >= 2
+    assert len(one.timing.notes) >= len(problem.job.holes)
     pids = tmp_path / "pids"
     fixture_stage, verdict, check_piece = assemble._fixture_stage, evaluate.verdict, retime.check_piece
     from coordplan.pipeline.order_block import order_block
@@ -104,6 +118,7 @@ def test_a_large_plans_forked_stages_plan_what_one_thread_plans(tmp_path: Path, 
     for f in ("plan.json", "trajectory.npz"):
         assert (tmp_path / "one" / f).read_bytes() == (tmp_path / "two" / f).read_bytes(), f
     assert two.plan.physics is not None and two.plan.physics == one.plan.physics
+    assert two.timing.notes == one.timing.notes
     # The verdict as the worker sends it: a refusal is raised, a block joins the plan.
     from coordplan.errors import InfeasibleError
 

@@ -23,7 +23,8 @@ progress line) may have held at the fork, so that the worker's flush at exit wou
 the terminal's Ctrl-C, which the parent answers (the worker would print a traceback). The worker
 dies with its parent (Linux's parent-death signal, else a thread watching the parent). An error a
 call raises there comes back as itself where it pickles as itself; where it does not (or comes
-back with another message), the call is made again here, which raises it with its own type.
+back with another message), the call is made again here, which raises it with its own type. So is
+a call whose value does not pickle (the worker pickles it before the pool's send would fail).
 A second review (helper-21) found: a close that killed the worker while it sent a long result
 waited forever for the rest (the pool's reader now sees its pipe's end: this process closes its
 copy of the pipe's write end once the worker is forked, so a worker killed by anyone while it
@@ -59,8 +60,16 @@ _PR_SET_PDEATHSIG = 1
 
 
 class _CallAgain:
-    """The worker's answer when its call raised an error that does not pickle as itself: call
-    again here."""
+    """The worker's answer when its call raised an error that does not pickle as itself, or
+    returned a value that does not pickle: call again here."""
+
+
+class _Pickled:
+    """A worker's value, pickled in the worker (so that one that does not pickle is known there,
+    and answered with :class:`_CallAgain`, rather than failing the pool's send)."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
 
 
 def _die_with_parent() -> None:
@@ -118,14 +127,19 @@ def _pickles_as_itself(exc: BaseException) -> bool:
 
 
 def _call(token: int, args: tuple[Any, ...]) -> Any:
-    """In the worker: the registered function on ``args`` (an error that does not pickle: the
-    stand-in that has the parent call again)."""
+    """In the worker: the registered function on ``args``, its value pickled here (an error that
+    does not pickle as itself, or a value that does not pickle: the stand-in that has the parent
+    call again)."""
     try:
-        return _REGISTRY[token](*args)
+        value = _REGISTRY[token](*args)
     except Exception as exc:
         if not _pickles_as_itself(exc):
             return _CallAgain()
         raise
+    try:
+        return _Pickled(pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL))
+    except Exception:  # (pickle raises TypeError, AttributeError, PicklingError, RecursionError...)
+        return _CallAgain()
 
 
 def _close_result_writer(pool: ProcessPoolExecutor) -> None:
@@ -256,6 +270,7 @@ class SideBySide:
                 if isinstance(got, _CallAgain):
                     got = self.fn(*batch[k])  # raises the worker's error here, with its own type
                 else:
+                    got = pickle.loads(got.data)
                     self.forked_calls += 1
             out.append(got)
         return out
