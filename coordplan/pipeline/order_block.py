@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     from coordplan.problem.workcell import Robot
     from coordplan.timing import RobotTiming
 
+
 def order_block(ordering: Ordering, timing: RobotTiming, path: PathResult, settings: PlanSettings,
                  robot: Robot, asked: Order = Order.KEEP) -> dict[str, Any]:
     """The order's evidence and a lower bound on the makespan: the robot alone, every stroke plus a
@@ -66,6 +67,7 @@ def order_block(ordering: Ordering, timing: RobotTiming, path: PathResult, setti
 
 
 def order_name(ordering: Ordering) -> str:
+    """How ``ordering`` was found, as the plan's diagnostics and refusals name it."""
     return "the hole table's order" if ordering.result is None else ordering.result.method
 
 
