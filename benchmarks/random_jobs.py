@@ -24,8 +24,8 @@ table goes to ``--out`` (markdown) and every row to ``--csv``.
     python benchmarks/random_jobs.py [--jobs 40] [--variants 3] [--variant-jobs 10] [--workers 2]
 
 A long run in pieces: ``--first K`` starts at the default cell's job K (0-based; the jobs before it
-are the same tables, left out), so ``--jobs 1000 --first 0`` stopped after job 300 and ``--jobs 1000
---first 300`` later are one run of the same 1000 tables (the page from both logs: ``--from-log``,
+are the same tables, left out) and ``--until L`` stops before job L, so ``--jobs 1000 --first 0``
+stopped after job 300 and ``--jobs 1000 --first 300`` later are one run of the same 1000 tables (the page from both logs: ``--from-log``,
 which keeps the later row of a job-mode logged twice). Run the pieces with the same ``--jobs``,
 ``--seed`` and ``--variants 0`` (the variants' bases are drawn after the job sizes, and they ignore
 ``--first``), one job at a time (``--workers 1``: the jobs end in order, so the first not in the log
@@ -261,13 +261,16 @@ def main() -> None:
     ap.add_argument("--csv", type=Path, default=ROOT / "benchmarks" / "results" / "random_jobs.csv")
     ap.add_argument("--first", type=int, default=0,
                     help="the default cell's first job (0-based): a long run in pieces, the same tables")
+    ap.add_argument("--until", type=int, default=None,
+                    help="the default cell's job after the last to run (0-based; default: --jobs): with --first, one piece")
     ap.add_argument("--pause-file", type=Path, default=None,
                     help="while this file exists no new job starts (those under way finish)")
     ap.add_argument("--from-log", type=Path, nargs="+", default=None,
                     help="only write the page from the printed logs of earlier runs (stopped early or not)")
     args = ap.parse_args()
-    if not 0 <= args.first <= args.jobs:
-        ap.error(f"--first must be from 0 to --jobs ({args.jobs}), not {args.first}")
+    until = args.jobs if args.until is None else args.until
+    if not 0 <= args.first <= until <= args.jobs:
+        ap.error(f"--first ({args.first}) and --until ({until}) must keep 0 <= first <= until <= --jobs ({args.jobs})")
     if args.from_log:
         # (one job-mode in two logs, pieces that overlap: the later log's row)
         rows = list({(r.cell, r.job, r.mode): r for log in args.from_log for r in rows_from_log(log)}.values())
@@ -292,7 +295,7 @@ def main() -> None:
         for ci, (cell, path, n, modes) in enumerate(cells):
             sub = folder / f"cell{ci}"
             sub.mkdir()
-            for i in range(args.first if ci == 0 else 0, n):
+            for i in range(args.first, until) if ci == 0 else range(n):
                 job = write_job(sub, f"r{i + 1:03d}", args.seed * 1000 + i, sizes[i], outline, margin, path)
                 tasks.append((cell, job, modes, sizes[i], f"cell{ci}"))
 
@@ -329,7 +332,8 @@ def main() -> None:
     lines = ["# Random jobs (issue 28, item 6)", "",
              f"`python benchmarks/random_jobs.py --jobs {args.jobs} --variants {args.variants} "
              f"--variant-jobs {args.variant_jobs} --workers {args.workers} --time-limit {args.time_limit:g} "
-             f"--seed {args.seed}" + (f" --first {args.first}" if args.first else "") + f"`: wall time {total / 60:.1f} min, {args.workers} jobs at a time; load average "
+             f"--seed {args.seed}" + (f" --first {args.first}" if args.first else "")
+             + (f" --until {until}" if until != args.jobs else "") + f"`: wall time {total / 60:.1f} min, {args.workers} jobs at a time; load average "
              f"{load0[0]:.1f} at the start, {load1[0]:.1f} / {load1[1]:.1f} / {load1[2]:.1f} (1, 5, 15 min) at the "
              f"end on {os.cpu_count()} cores.", ""]
     lines = page(rows, lines)
