@@ -85,7 +85,7 @@ def checked_plan(problem: Problem, settings: PlanSettings, path: PathResult, tim
             beside them is killed rather than waited for (``beside``)."""
             tc, cs = timed(check_trajectory, problem, path, timing, traj, settings.timing)
             out = (tc, cs, *validate_plan_report(plan), time.perf_counter() - t5)
-            _refuse(*out)
+            _refuse(tc, out[2])
             return out
 
         packed = None
@@ -97,7 +97,7 @@ def checked_plan(problem: Problem, settings: PlanSettings, path: PathResult, tim
             tchecks, check_s, violations, report, checked_s = checked()
     times["trajectory_s"] += check_s
     times["validation_s"] = checked_s
-    _refuse(tchecks, check_s, violations, report, checked_s)
+    _refuse(tchecks, violations)
     physics_done: physics.PhysicsResult | physics.Verdict | None = None
     if physics_later is not None:
         physics_done, times["physics_s"] = physics_later()
@@ -106,7 +106,7 @@ def checked_plan(problem: Problem, settings: PlanSettings, path: PathResult, tim
     return tchecks, report, packed, physics_done
 
 
-def _refuse(tchecks: TrajectoryChecks, _check_s: float, violations: list[Any], _report: Any, _checked_s: float) -> None:
+def _refuse(tchecks: TrajectoryChecks, violations: list[Any]) -> None:
     """The plan's refusal, if any: the planner's own checks' first, then the validator's.
 
     Raises:
