@@ -125,6 +125,21 @@ class _Choices:
         self.bound_to = P
 
 
+class _StopAt:
+    """A solution callback that stops CP-SAT's search at the first solution whose ``T`` is at most
+    ``value`` (a known optimum)."""
+
+    def __init__(self, T: Any, value: int) -> None:
+        from ortools.sat.python import cp_model
+
+        class _CB(cp_model.CpSolverSolutionCallback):
+            def on_solution_callback(self) -> None:
+                if int(self.value(T)) <= value:
+                    self.stop_search()
+
+        self.callback = _CB()
+
+
 def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int] | None,
            objective_bound: int | None = None) -> tuple[Any, list[Any], Any, Any, list[Any]]:  # (model, P, T, loco, E)
     """The CP-SAT model over supports [lo, hi); the supports before ``lo`` take ``prefix``'s
@@ -299,20 +314,27 @@ def forward_makespan(data: JointData, prefer: list[int] | None, width: int
 
 
 def _solve_end(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int] | None, js: JointSettings,
-               limit: float, probing: bool = False) -> tuple[Any, list[int] | None, int | None, float]:
+               limit: float, probing: bool = False, optimum: int | None = None
+               ) -> tuple[Any, list[int] | None, int | None, float]:
     """Minimise the end of supports [lo, hi) (the makespan for the one model) from ``hint``, with
     probing and in-processing off (``js``'s) or, with ``probing``, CP-SAT's own.
 
+    ``optimum``: the end already proved optimal by another solve of the same model [ms units], or
+    None. The search stops at its first solution that reaches it: a minimisation only reports
+    solutions that improve on the last, so none after that one could be reported, and the answer
+    is the one the whole limit would give, without the search for a proof (stop 50: r675 of the
+    1000-job run, 30 holes, spent 107 of its 120 s there).
+
     Returns:
-        CP-SAT's status, the choice over [lo, hi) (None when it found none), the end [ms units]
-        and CP-SAT's best bound.
+        CP-SAT's status (FEASIBLE when stopped at ``optimum``), the choice over [lo, hi) (None when
+        it found none), the end [ms units] and CP-SAT's best bound.
     """
     from ortools.sat.python import cp_model
 
     params = _probed(js) if probing else js
     md, P, T, _loco, _E = _build(data, lo, hi, prefix, hint)
     md.minimize(T)
-    solver, st = _solve(md, params, limit)
+    solver, st = _solve(md, params, limit, None if optimum is None else _StopAt(T, optimum).callback)
     if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         return st, [int(solver.value(p)) for p in P], int(solver.value(T)), float(solver.best_objective_bound)
     return st, None, None, float(solver.best_objective_bound)
@@ -349,13 +371,16 @@ def _least_stepping(data: JointData, choice: list[int], T1: int, js: JointSettin
     return [int(solver.value(p)) for p in P] if st in (cp_model.OPTIMAL, cp_model.FEASIBLE) else None
 
 
-def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings) -> list[int] | None:
+def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings, optimum: int) -> list[int] | None:
     """The one model's answer with CP-SAT's own probing and in-processing (the schedule as it was
-    before stop 39's quick solve): the makespan from ``hint`` in ``js.deterministic_time``, then
-    the least base stepping at it in half that, with the quick settings (stop 41: with probing,
-    that step alone took 67 wall s on a 30-hole job's model; the reference jobs' plans are the
-    same either way); None when it finds no schedule."""
-    _st, choice, T1, _b = _solve_end(data, 0, len(data.cands), [], hint, js, js.deterministic_time, probing=True)
+    before stop 39's quick solve): the makespan from ``hint`` in ``js.probed_tie_deterministic_time``,
+    stopped at the first solution that reaches ``optimum`` (the quick solve's proved optimum [ms
+    units]: what any longer limit would give, :func:`_solve_end`), then the least base stepping at
+    it in ``js.deterministic_time / 2``, with the quick settings (stop 41: with probing, that step
+    alone took 67 wall s on a 30-hole job's model; the reference jobs' plans are the same either
+    way); None when it finds no schedule."""
+    _st, choice, T1, _b = _solve_end(data, 0, len(data.cands), [], hint, js, js.probed_tie_deterministic_time,
+                                     probing=True, optimum=optimum)
     if choice is None or T1 is None:
         return None
     return _least_stepping(data, choice, T1, js, js.deterministic_time / 2) or choice
@@ -574,7 +599,7 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
                 # (the schedule before stop 39; its least stepping quick since stop 41), then
                 # more ties. (Unproved, the probed solve has run and its answer, if shorter, is
                 # the answer already.)
-                legacy = _probed_answer(data, h0, js)
+                legacy = _probed_answer(data, h0, js, T_best)
                 if legacy is not None:
                     out = [legacy] + out
                 out += _more_ties(data, answer, out, T_best, js) if js.ties > len(out) else []

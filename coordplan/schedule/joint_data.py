@@ -45,9 +45,8 @@ class JointSettings:
         overlap: Supports of a window re-decided by the next one [-].
         deterministic_time: CP-SAT's deterministic time limit of the one model's solve with
             CP-SAT's own probing and in-processing, where neither the first solve nor the retry
-            proved the optimum, and of the ties' probed answer [CP-SAT's deterministic seconds]
-            (assumption: measured about 0.4 wall s each on this machine; paper_sparse's 8
-            supports need ~6 to prove optimality).
+            proved the optimum [CP-SAT's deterministic seconds] (assumption: measured about 0.4
+            wall s each on this machine; paper_sparse's 8 supports need ~6 to prove optimality).
         fast_deterministic_time: The first solve's limit, with ``probing_level`` and
             ``inprocessing`` (stop 39: every reference job's model proves optimal in 0.003-0.11;
             one deterministic second lasts 3-4 wall s on a model far from its optimum; a review's
@@ -82,6 +81,13 @@ class JointSettings:
             since stop 41 its least-stepping step runs with the quick settings); assumption: 3,
             measured on paper_sparse (51.686 s answer, 51.488 s that one) and mrroc_m3 (69.620 s,
             ties 69.576-69.612 s), each exact plan ~0.3 s.
+        probed_tie_deterministic_time: The limit of the ties' probed answer, which stops at the
+            optimum the quick solve proved (schedule/joint.py, ``_probed_answer``); short of it,
+            its best is planned as the tie [deterministic s] (measured, stop 50: it reaches that
+            optimum in 3.15 on paper_sparse and 2.21 on mrroc_m3, whose plans are the same as with
+            30; on 15-30-hole jobs of the 1000-job run in 9.7-17.4, 55-154 wall s beside another
+            run, which were 5 of its 445 slowest jobs; r675's tie was 0.019 s shorter than its
+            answer).
         tie_gap_s: The ties are planned only when the answer's exact makespan lies more than this
             above the model's bound [s] (assumption: the model's times are floored to 1 ms per
             duration; random_25_s1-s3 plan within 0.013 s of it, where no tie can be shorter).
@@ -101,6 +107,7 @@ class JointSettings:
     inprocessing: bool = False
     retry_deterministic_time: float = 5.0
     ties: int = 3
+    probed_tie_deterministic_time: float = 4.0
     tie_gap_s: float = 0.05
 
 
