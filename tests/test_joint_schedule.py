@@ -154,6 +154,62 @@ def test_the_retry_reaches_the_probed_optimum(m3, monkeypatch) -> None:  # noqa:
     assert "then 2, then 5 with it on" in quick.method and "then 2," not in probed.method
 
 
+def test_a_search_stopped_at_the_proved_optimum_gives_the_whole_searchs_answer(monkeypatch) -> None:  # noqa: ANN001
+    """The ties' probed answer stops at the first solution that reaches the optimum the quick
+    solve proved (stop 50): its choice is the one the whole limit gives, found with less of
+    CP-SAT's work where the whole search goes on to prove it (mrroc_50x100's model: its start is
+    already optimal, the proof takes 1.3 deterministic s)."""
+    from ortools.sat.python import cp_model
+
+    from coordplan.schedule import joint
+
+    pr = load_problem(PROBLEMS / "mrroc_50x100.toml")
+    robot, placement = _robot(pr), place_supports(pr)
+    base = plan_fixture(pr, placement=placement)
+    js = JointSettings()
+    data = joint_data(pr, robot, placement, FixtureSettings(), js)
+    h0, M = _choice(data, _hint(pr, base)), len(data.cands)
+    st, _c, T1, _b = joint._solve_end(data, 0, M, [], h0, js, js.fast_deterministic_time)
+    assert st == cp_model.OPTIMAL and T1 is not None
+    work: list[float] = []
+    solve = joint._solve
+
+    def record(md, js_, limit, callback=None):  # noqa: ANN001, ANN202
+        solver, status = solve(md, js_, limit, callback)
+        work.append(solver.deterministic_time)
+        return solver, status
+
+    monkeypatch.setattr(joint, "_solve", record)
+    whole = joint._solve_end(data, 0, M, [], h0, js, js.deterministic_time, probing=True)
+    stopped = joint._solve_end(data, 0, M, [], h0, js, js.deterministic_time, probing=True, optimum=T1)
+    assert whole[1] == stopped[1] and whole[2] == stopped[2] == T1
+    assert work[1] < work[0]
+
+
+def test_the_ties_probed_answer_has_its_own_limit(m3, monkeypatch) -> None:  # noqa: ANN001
+    """``find_ties`` runs the probed answer (CP-SAT's own probing) with
+    ``probed_tie_deterministic_time``, not the one model's ``deterministic_time``, and stops it at
+    the proved optimum."""
+    from coordplan.schedule import joint
+
+    pr, robot, _base, _sched, placement = m3
+    calls: list[tuple[float, int, bool]] = []
+    solve = joint._solve
+
+    def record(md, js_, limit, callback=None):  # noqa: ANN001, ANN202
+        calls.append((limit, js_.probing_level, callback is not None))
+        return solve(md, js_, limit, callback)
+
+    monkeypatch.setattr(joint, "_solve", record)
+    js = JointSettings(candidates=5, ties=4, probed_tie_deterministic_time=0.75)
+    res = solve_joint(pr, robot, placement, FixtureSettings(), js=js)
+    assert res.status == Status.OPTIMAL and res.find_ties is not None
+    calls.clear()
+    res.find_ties()
+    assert calls[0] == (0.75, 2, True)
+    assert all(limit < js.deterministic_time for limit, _lvl, _cb in calls)
+
+
 def test_global_goals_plan_exactly_and_bound_holds(m3) -> None:  # noqa: ANN001
     """The chosen goals re-plan through the fixture planner (SARSA, pins blocked) and the LP; the
     model's makespan and its bound lie at or below that exact makespan and below turn by turn's."""
