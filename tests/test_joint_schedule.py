@@ -131,9 +131,9 @@ def test_the_retry_reaches_the_probed_optimum(m3, monkeypatch) -> None:  # noqa:
     levels: list[int] = []  # every CP-SAT solve's probing level (the least stepping's too)
     solve_end, solve = joint._solve_end, joint._solve
 
-    def record(data, lo, hi, prefix, hint, js, limit, probing=False):  # noqa: ANN001, ANN202
+    def record(data, lo, hi, prefix, hint, js, limit, probing=False, **kw):  # noqa: ANN001, ANN003, ANN202
         limits.append((limit, probing))
-        return solve_end(data, lo, hi, prefix, hint, js, limit, probing)
+        return solve_end(data, lo, hi, prefix, hint, js, limit, probing, **kw)
 
     def record_solve(md, js, limit, callback=None):  # noqa: ANN001, ANN202
         levels.append(js.probing_level)
@@ -154,16 +154,18 @@ def test_the_retry_reaches_the_probed_optimum(m3, monkeypatch) -> None:  # noqa:
     assert "then 2, then 5 with it on" in quick.method and "then 2," not in probed.method
 
 
-def test_a_search_stopped_at_the_proved_optimum_gives_the_whole_searchs_answer(monkeypatch) -> None:  # noqa: ANN001
+@pytest.mark.parametrize("stem", ["mrroc_50x100", "paper_sparse"])
+def test_a_search_stopped_at_the_proved_optimum_gives_the_whole_searchs_answer(stem: str, monkeypatch) -> None:  # noqa: ANN001
     """The ties' probed answer stops at the first solution that reaches the optimum the quick
-    solve proved (stop 50): its choice is the one the whole limit gives, found with less of
-    CP-SAT's work where the whole search goes on to prove it (mrroc_50x100's model: its start is
-    already optimal, the proof takes 1.3 deterministic s)."""
+    solve proved (stop 50): its choice is the one the whole limit gives. On mrroc_50x100's model
+    the start is already optimal and the whole search goes on for 1.3 deterministic s to prove
+    it, so the stopped one does less work; on paper_sparse's the optimum comes several solutions
+    after the start (a search stopped at its first solution would not reach it)."""
     from ortools.sat.python import cp_model
 
     from coordplan.schedule import joint
 
-    pr = load_problem(PROBLEMS / "mrroc_50x100.toml")
+    pr = load_problem(PROBLEMS / f"{stem}.toml")
     robot, placement = _robot(pr), place_supports(pr)
     base = plan_fixture(pr, placement=placement)
     js = JointSettings()
@@ -183,7 +185,11 @@ def test_a_search_stopped_at_the_proved_optimum_gives_the_whole_searchs_answer(m
     whole = joint._solve_end(data, 0, M, [], h0, js, js.deterministic_time, probing=True)
     stopped = joint._solve_end(data, 0, M, [], h0, js, js.deterministic_time, probing=True, optimum=T1)
     assert whole[1] == stopped[1] and whole[2] == stopped[2] == T1
-    assert work[1] < work[0]
+    if stem == "mrroc_50x100":
+        assert work[1] < work[0]
+    else:
+        start = evaluate(data, h0)
+        assert start is not None and start > T1  # the start is not the answer
 
 
 def test_the_ties_probed_answer_has_its_own_limit(m3, monkeypatch) -> None:  # noqa: ANN001
@@ -200,7 +206,15 @@ def test_the_ties_probed_answer_has_its_own_limit(m3, monkeypatch) -> None:  # n
         calls.append((limit, js_.probing_level, callback is not None))
         return solve(md, js_, limit, callback)
 
+    stops: list[int] = []
+    stop_at = joint._StopAt
+
+    def record_stop(T, value):  # noqa: ANN001, ANN202
+        stops.append(value)
+        return stop_at(T, value)
+
     monkeypatch.setattr(joint, "_solve", record)
+    monkeypatch.setattr(joint, "_StopAt", record_stop)
     js = JointSettings(candidates=5, ties=4, probed_tie_deterministic_time=0.75)
     res = solve_joint(pr, robot, placement, FixtureSettings(), js=js)
     assert res.status == Status.OPTIMAL and res.find_ties is not None
@@ -208,6 +222,27 @@ def test_the_ties_probed_answer_has_its_own_limit(m3, monkeypatch) -> None:  # n
     res.find_ties()
     assert calls[0] == (0.75, 2, True)
     assert all(limit < js.deterministic_time for limit, _lvl, _cb in calls)
+    assert stops == [round(res.model_makespan_s / TIME_UNIT_S)]  # the quick solve's proved optimum
+
+
+def test_a_probed_answer_short_of_the_optimum_is_no_tie(m3, monkeypatch) -> None:  # noqa: ANN001
+    """Where the probed solve does not reach the proved optimum within its limit, its choice (the
+    model puts it later) is not returned as a tie; one that reaches it is."""
+    from coordplan.schedule import joint
+
+    pr, robot, _base, _sched, placement = m3
+    js = JointSettings(candidates=5, ties=4)
+    data = joint_data(pr, robot, placement, FixtureSettings(), js)
+    res = solve_joint(pr, robot, placement, FixtureSettings(), js=js)
+    assert res.status == Status.OPTIMAL
+    optimum = round(res.model_makespan_s / TIME_UNIT_S)
+    start = joint.first_choice(data, None, 4)
+    assert start is not None and evaluate(data, start) == optimum  # this small model's start is optimal
+    # The probed solve stood in for: its choice at the optimum, then one unit of time later.
+    for end, kept in ((optimum, True), (optimum + 1, False)):
+        monkeypatch.setattr(joint, "_solve_end", lambda *a, end=end, **kw: (None, list(start), end, 0.0))
+        got = joint._probed_answer(data, None, js, optimum)
+        assert (got is not None) == kept
 
 
 def test_global_goals_plan_exactly_and_bound_holds(m3) -> None:  # noqa: ANN001

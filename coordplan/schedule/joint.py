@@ -326,8 +326,8 @@ def _solve_end(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[
     1000-job run, 30 holes, spent 107 of its 120 s there).
 
     Returns:
-        CP-SAT's status (FEASIBLE when stopped at ``optimum``), the choice over [lo, hi) (None when
-        it found none), the end [ms units] and CP-SAT's best bound.
+        CP-SAT's status (FEASIBLE or OPTIMAL when stopped at ``optimum``), the choice over [lo, hi)
+        (None when it found none), the end [ms units] and CP-SAT's best bound.
     """
     from ortools.sat.python import cp_model
 
@@ -378,10 +378,11 @@ def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings, o
     units]: what any longer limit would give, :func:`_solve_end`), then the least base stepping at
     it in ``js.deterministic_time / 2``, with the quick settings (stop 41: with probing, that step
     alone took 67 wall s on a 30-hole job's model; the reference jobs' plans are the same either
-    way); None when it finds no schedule."""
+    way); None when it finds no schedule at ``optimum`` within its limit (a choice the model puts
+    later is no tie: stop 50's r712 and r345 stopped at twice the optimum)."""
     _st, choice, T1, _b = _solve_end(data, 0, len(data.cands), [], hint, js, js.probed_tie_deterministic_time,
                                      probing=True, optimum=optimum)
-    if choice is None or T1 is None:
+    if choice is None or T1 is None or T1 > optimum:
         return None
     return _least_stepping(data, choice, T1, js, js.deterministic_time / 2) or choice
 

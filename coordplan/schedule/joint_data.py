@@ -83,11 +83,11 @@ class JointSettings:
             ties 69.576-69.612 s), each exact plan ~0.3 s.
         probed_tie_deterministic_time: The limit of the ties' probed answer, which stops at the
             optimum the quick solve proved (schedule/joint.py, ``_probed_answer``); short of it,
-            its best is planned as the tie [deterministic s] (measured, stop 50: it reaches that
+            there is no such tie [deterministic s] (measured, stop 50: it reaches that
             optimum in 3.15 on paper_sparse and 2.21 on mrroc_m3, whose plans are the same as with
-            30; on 15-30-hole jobs of the 1000-job run in 9.7-17.4, 55-154 wall s beside another
-            run, which were 5 of its 445 slowest jobs; r675's tie was 0.019 s shorter than its
-            answer).
+            30; on r534, r601 and r675 of the 1000-job run, 15-30 holes and three of its five
+            slowest fast-mode jobs, in 9.7-17.4, 55-154 wall s beside another run; r675's tie
+            was 0.019 s shorter than its answer).
         tie_gap_s: The ties are planned only when the answer's exact makespan lies more than this
             above the model's bound [s] (assumption: the model's times are floored to 1 ms per
             duration; random_25_s1-s3 plan within 0.013 s of it, where no tie can be shorter).
