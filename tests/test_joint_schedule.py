@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 
 import numpy as np
 import plans
@@ -93,7 +94,7 @@ def test_ties_are_distinct_legal_and_as_short(m3) -> None:  # noqa: ANN001
     data = joint_data(pr, robot, placement, FixtureSettings(), js)
     res = solve_joint(pr, robot, placement, FixtureSettings(), js=js)
     assert res.status == Status.OPTIMAL and res.find_ties is not None
-    ties = res.find_ties()
+    ties = res.find_ties(math.inf)
     assert len(ties) >= 1
 
     def index(goals) -> list[int]:  # noqa: ANN001
@@ -219,15 +220,16 @@ def test_the_ties_probed_answer_has_its_own_limit(m3, monkeypatch) -> None:  # n
     res = solve_joint(pr, robot, placement, FixtureSettings(), js=js)
     assert res.status == Status.OPTIMAL and res.find_ties is not None
     calls.clear()
-    res.find_ties()
+    res.find_ties(math.inf)
     assert calls[0] == (0.75, 2, True)
     assert all(limit < js.deterministic_time for limit, _lvl, _cb in calls)
     assert stops == [round(res.model_makespan_s / TIME_UNIT_S)]  # the quick solve's proved optimum
 
 
-def test_a_probed_answer_short_of_the_optimum_is_no_tie(m3, monkeypatch) -> None:  # noqa: ANN001
-    """Where the probed solve does not reach the proved optimum within its limit, its choice (the
-    model puts it later) is not returned as a tie; one that reaches it is."""
+def test_a_probed_answer_short_of_the_optimum_is_kept_only_if_it_may_plan_shorter(m3, monkeypatch) -> None:  # noqa: ANN001
+    """Where the probed solve does not reach the proved optimum within its limit, its best is a
+    candidate only while the model puts it before the answer's exact makespan (the model is a
+    relaxation: at or after it, the choice cannot plan shorter); at the optimum it always is."""
     from coordplan.schedule import joint
 
     pr, robot, _base, _sched, placement = m3
@@ -238,11 +240,14 @@ def test_a_probed_answer_short_of_the_optimum_is_no_tie(m3, monkeypatch) -> None
     optimum = round(res.model_makespan_s / TIME_UNIT_S)
     start = joint.first_choice(data, None, 4)
     assert start is not None and evaluate(data, start) == optimum  # this small model's start is optimal
-    # The probed solve stood in for: its choice at the optimum, then one unit of time later.
-    for end, kept in ((optimum, True), (optimum + 1, False)):
+    later = optimum + 1000  # the probed solve stood in for: its best, 1 s of model time later
+    cases = [(optimum, math.inf, True), (optimum, (optimum + 1) * TIME_UNIT_S, True), (later, math.inf, True),
+             (later, (later + 1) * TIME_UNIT_S, True), (later, later * TIME_UNIT_S, False),
+             (later, (later - 1) * TIME_UNIT_S, False)]
+    for end, exact_s, kept in cases:
         monkeypatch.setattr(joint, "_solve_end", lambda *a, end=end, **kw: (None, list(start), end, 0.0))
-        got = joint._probed_answer(data, None, js, optimum)
-        assert (got is not None) == kept
+        got = joint._probed_answer(data, None, js, optimum, exact_s)
+        assert (got is not None) == kept, (end, exact_s)
 
 
 def test_global_goals_plan_exactly_and_bound_holds(m3) -> None:  # noqa: ANN001

@@ -103,7 +103,7 @@ def global_schedule(problem: Problem, robot: list[RobotSeg], settings: FixtureSe
                 best = (alt, alt_sched, k)
             if (goals is res.goals and res.find_ties is not None and res.bound_s is not None
                     and alt_sched.makespan > res.bound_s + js.tie_gap_s):
-                queue = res.find_ties()
+                queue = res.find_ties(alt_sched.makespan)
         planned = [v for v in exact if v is not None]
         if planned:
             row["exact_makespan_s"] = min(planned)

@@ -84,7 +84,8 @@ class JointResult:
             base-stepping solve's earlier solutions, which step more, the newest first, and the
             first solve's; then more by no-good constraints, stepping no more than the answer).
             Not proved: the first solve's answer, where a later solve gave another. Called only
-            when they may plan shorter.
+            when they may plan shorter, with the answer's exact makespan [s]: a choice the model
+            already puts at or after it cannot plan shorter and is left out.
         method: How it was solved (for the plan's diagnostics).
         windows: Number of models solved.
         solve_time_s: Seconds in CP-SAT; build_time_s: seconds building the data and models.
@@ -99,7 +100,7 @@ class JointResult:
     solve_time_s: float
     build_time_s: float
     candidates: list[int] = field(default_factory=list)
-    find_ties: Callable[[], list[list[tuple[np.ndarray, int, float]]]] | None = None
+    find_ties: Callable[[float], list[list[tuple[np.ndarray, int, float]]]] | None = None
 
 
 class _Choices:
@@ -371,18 +372,21 @@ def _least_stepping(data: JointData, choice: list[int], T1: int, js: JointSettin
     return [int(solver.value(p)) for p in P] if st in (cp_model.OPTIMAL, cp_model.FEASIBLE) else None
 
 
-def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings, optimum: int) -> list[int] | None:
+def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings, optimum: int,
+                   shorter_than_s: float = math.inf) -> list[int] | None:
     """The one model's answer with CP-SAT's own probing and in-processing (the schedule as it was
     before stop 39's quick solve): the makespan from ``hint`` in ``js.probed_tie_deterministic_time``,
     stopped at the first solution that reaches ``optimum`` (the quick solve's proved optimum [ms
     units]: what any longer limit would give, :func:`_solve_end`), then the least base stepping at
     it in ``js.deterministic_time / 2``, with the quick settings (stop 41: with probing, that step
     alone took 67 wall s on a 30-hole job's model; the reference jobs' plans are the same either
-    way); None when it finds no schedule at ``optimum`` within its limit (a choice the model puts
-    later is no tie: stop 50's r712 and r345 stopped at twice the optimum)."""
+    way); None when it finds no schedule, or one whose model makespan is ``shorter_than_s`` or more
+    [s] (short of the optimum in its limit, its best may still plan shorter than the answer: the
+    model is a relaxation, so its makespan is a lower bound of the choice's exact one; stop 50's
+    r601 planned 3.8 % shorter by it, while r712's and r345's stopped at twice the optimum)."""
     _st, choice, T1, _b = _solve_end(data, 0, len(data.cands), [], hint, js, js.probed_tie_deterministic_time,
                                      probing=True, optimum=optimum)
-    if choice is None or T1 is None or T1 > optimum:
+    if choice is None or T1 is None or T1 * TIME_UNIT_S >= shorter_than_s:
         return None
     return _least_stepping(data, choice, T1, js, js.deterministic_time / 2) or choice
 
@@ -593,14 +597,14 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
     if M <= js.exact_supports and (tied or optimal):
         answer, T_best, proved = list(choice), T1, optimal
 
-        def find_ties() -> list[list[tuple[np.ndarray, int, float]]]:
+        def find_ties(shorter_than_s: float = math.inf) -> list[list[tuple[np.ndarray, int, float]]]:
             out = list(tied)
             if proved:
                 # First the answer the solve with CP-SAT's own probing gives from the same start
                 # (the schedule before stop 39; its least stepping quick since stop 41), then
                 # more ties. (Unproved, the probed solve has run and its answer, if shorter, is
                 # the answer already.)
-                legacy = _probed_answer(data, h0, js, T_best)
+                legacy = _probed_answer(data, h0, js, T_best, shorter_than_s)
                 if legacy is not None:
                     out = [legacy] + out
                 out += _more_ties(data, answer, out, T_best, js) if js.ties > len(out) else []
