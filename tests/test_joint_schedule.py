@@ -226,10 +226,12 @@ def test_the_ties_probed_answer_has_its_own_limit(m3, monkeypatch) -> None:  # n
     assert stops == [round(res.model_makespan_s / TIME_UNIT_S)]  # the quick solve's proved optimum
 
 
-def test_a_probed_answer_short_of_the_optimum_is_kept_only_if_it_may_plan_shorter(m3, monkeypatch) -> None:  # noqa: ANN001
-    """Where the probed solve does not reach the proved optimum within its limit, its best is a
-    candidate only while the model puts it before the answer's exact makespan (the model is a
-    relaxation: at or after it, the choice cannot plan shorter); at the optimum it always is."""
+def test_a_probed_answer_is_kept_only_if_the_model_puts_it_before_the_answers_exact_plan(m3, monkeypatch) -> None:  # noqa: ANN001
+    """The probed answer is a candidate only while its model makespan, by the forward pass, lies
+    before the answer's exact makespan (the model is a relaxation: at or after it, the choice
+    cannot plan shorter). That is the choice's forward pass, not CP-SAT's objective variable,
+    which a search stopped at its limit may leave slack above it (stop 50: r712's stood at twice
+    its choice's makespan)."""
     from coordplan.schedule import joint
 
     pr, robot, _base, _sched, placement = m3
@@ -240,10 +242,9 @@ def test_a_probed_answer_short_of_the_optimum_is_kept_only_if_it_may_plan_shorte
     optimum = round(res.model_makespan_s / TIME_UNIT_S)
     start = joint.first_choice(data, None, 4)
     assert start is not None and evaluate(data, start) == optimum  # this small model's start is optimal
-    later = optimum + 1000  # the probed solve stood in for: its best, 1 s of model time later
-    cases = [(optimum, math.inf, True), (optimum, (optimum + 1) * TIME_UNIT_S, True), (later, math.inf, True),
-             (later, (later + 1) * TIME_UNIT_S, True), (later, later * TIME_UNIT_S, False),
-             (later, (later - 1) * TIME_UNIT_S, False)]
+    # The probed solve stood in for: the start, with its objective at the optimum or slack above it.
+    cases = [(optimum, math.inf, True), (2 * optimum, math.inf, True), (2 * optimum, (optimum + 1) * TIME_UNIT_S, True),
+             (optimum, optimum * TIME_UNIT_S, False), (2 * optimum, (optimum - 1) * TIME_UNIT_S, False)]
     for end, exact_s, kept in cases:
         monkeypatch.setattr(joint, "_solve_end", lambda *a, end=end, **kw: (None, list(start), end, 0.0))
         got = joint._probed_answer(data, None, js, optimum, exact_s)

@@ -380,15 +380,17 @@ def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings, o
     units]: what any longer limit would give, :func:`_solve_end`), then the least base stepping at
     it in ``js.deterministic_time / 2``, with the quick settings (stop 41: with probing, that step
     alone took 67 wall s on a 30-hole job's model; the reference jobs' plans are the same either
-    way); None when it finds no schedule, or one whose model makespan is ``shorter_than_s`` or more
-    [s] (short of the optimum in its limit, its best may still plan shorter than the answer: the
-    model is a relaxation, so its makespan is a lower bound of the choice's exact one; stop 50's
-    r601 planned 3.8 % shorter by it, while r712's and r345's stopped at twice the optimum)."""
+    way); None when it finds no schedule, or one whose model makespan (:func:`evaluate`'s forward
+    pass) is ``shorter_than_s`` or more [s]: short of the optimum in its limit, its best may still
+    plan shorter than the answer (stop 50's r601: 107.29 s against the answer's 111.77 s), but the
+    model is a relaxation, so a choice it puts at or after that cannot."""
     _st, choice, T1, _b = _solve_end(data, 0, len(data.cands), [], hint, js, js.probed_tie_deterministic_time,
                                      probing=True, optimum=optimum)
-    if choice is None or T1 is None or T1 * TIME_UNIT_S >= shorter_than_s:
+    if choice is None or T1 is None:
         return None
-    return _least_stepping(data, choice, T1, js, js.deterministic_time / 2) or choice
+    choice = _least_stepping(data, choice, T1, js, js.deterministic_time / 2) or choice
+    value = evaluate(data, choice)
+    return None if value is None or value * TIME_UNIT_S >= shorter_than_s else choice
 
 
 def _more_ties(data: JointData, choice: list[int], known: list[list[int]], T1: int, js: JointSettings) -> list[list[int]]:
