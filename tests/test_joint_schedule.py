@@ -251,6 +251,29 @@ def test_a_probed_answer_is_kept_only_if_the_model_puts_it_before_the_answers_ex
         assert (got is not None) == kept, (end, exact_s)
 
 
+def test_a_probed_answers_least_stepping_keeps_its_choices_makespan(monkeypatch) -> None:  # noqa: ANN001
+    """The probed answer's least base stepping is bounded by its choice's model makespan, not by
+    CP-SAT's objective, which a search stopped at its limit may leave slack: bounded by a slack
+    objective, paper_sparse's optimal choice (65.8 s) became one at 69.7 s that steps less, and
+    was then dropped or kept in place of the shorter one (a review's finding, stop 50)."""
+    from coordplan.schedule import joint
+
+    pr = load_problem(PROBLEMS / "paper_sparse.toml")
+    robot, placement = _robot(pr), place_supports(pr)
+    base = plan_fixture(pr, placement=placement)
+    js = JointSettings()
+    data = joint_data(pr, robot, placement, FixtureSettings(), js)
+    h0, M = _choice(data, _hint(pr, base)), len(data.cands)
+    _st, best, T1, _b = joint._solve_end(data, 0, M, [], h0, js, js.fast_deterministic_time)
+    assert best is not None and T1 is not None and evaluate(data, best) == T1
+    monkeypatch.setattr(joint, "_solve_end", lambda *a, **kw: (None, list(best), 2 * T1, 0.0))  # slack objective
+    for exact_s in ((T1 + 1200) * TIME_UNIT_S, (T1 + 4200) * TIME_UNIT_S):
+        got = joint._probed_answer(data, h0, js, T1, exact_s)
+        assert got is not None
+        value = evaluate(data, got)
+        assert value is not None and value <= T1
+
+
 def test_global_goals_plan_exactly_and_bound_holds(m3) -> None:  # noqa: ANN001
     """The chosen goals re-plan through the fixture planner (SARSA, pins blocked) and the LP; the
     model's makespan and its bound lie at or below that exact makespan and below turn by turn's."""

@@ -79,13 +79,14 @@ class JointResult:
         model_makespan_s: The model's makespan [s] (a relaxation of the LP's for these goals).
         bound_s: A valid lower bound (one model only), else None [s].
         find_ties: One model only (else None): other choices to plan exactly beside the answer,
-            at most ``JointSettings.ties``, distinct. Proved optimal: ties at the same model
-            makespan (the answer of the solve with CP-SAT's own probing from the same start, the
-            base-stepping solve's earlier solutions, which step more, the newest first, and the
-            first solve's; then more by no-good constraints, stepping no more than the answer).
-            Not proved: the first solve's answer, where a later solve gave another. Called only
-            when they may plan shorter, with the answer's exact makespan [s]: a choice the model
-            already puts at or after it cannot plan shorter and is left out.
+            at most ``JointSettings.ties``, distinct. Proved optimal: the answer of the solve
+            with CP-SAT's own probing from the same start (a tie where it reaches the optimum in
+            its limit; short of it, kept only where the model puts it before the answer's exact
+            makespan, the argument [s], since the model is a relaxation), then ties at the same
+            model makespan (the base-stepping solve's earlier solutions, which step more, the
+            newest first, and the first solve's; then more by no-good constraints, stepping no
+            more than the answer). Not proved: the first solve's answer, where a later solve gave
+            another. Called only when they may plan shorter.
         method: How it was solved (for the plan's diagnostics).
         windows: Number of models solved.
         solve_time_s: Seconds in CP-SAT; build_time_s: seconds building the data and models.
@@ -373,24 +374,32 @@ def _least_stepping(data: JointData, choice: list[int], T1: int, js: JointSettin
 
 
 def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings, optimum: int,
-                   shorter_than_s: float = math.inf) -> list[int] | None:
+                   shorter_than_s: float) -> list[int] | None:
     """The one model's answer with CP-SAT's own probing and in-processing (the schedule as it was
     before stop 39's quick solve): the makespan from ``hint`` in ``js.probed_tie_deterministic_time``,
     stopped at the first solution that reaches ``optimum`` (the quick solve's proved optimum [ms
     units]: what any longer limit would give, :func:`_solve_end`), then the least base stepping at
-    it in ``js.deterministic_time / 2``, with the quick settings (stop 41: with probing, that step
-    alone took 67 wall s on a 30-hole job's model; the reference jobs' plans are the same either
-    way); None when it finds no schedule, or one whose model makespan (:func:`evaluate`'s forward
-    pass) is ``shorter_than_s`` or more [s]: short of the optimum in its limit, its best may still
-    plan shorter than the answer (stop 50's r601: 107.29 s against the answer's 111.77 s), but the
-    model is a relaxation, so a choice it puts at or after that cannot."""
+    its choice's model makespan (:func:`evaluate`'s forward pass; at the optimum, the optimum) in
+    ``js.deterministic_time / 2``, with the quick settings (stop 41: with probing, that step alone
+    took 67 wall s on a 30-hole job's model; the reference jobs' plans are the same either way).
+    Short of the optimum, CP-SAT's objective may stand slack above that makespan (stop 50: r712's
+    at twice it), and a least stepping bounded by it could return a later choice (a review's
+    finding): hence the forward pass's.
+
+    Returns:
+        That choice, or None when it finds no schedule or its model makespan is ``shorter_than_s``
+        or more [s]: short of the optimum in its limit, its best may still plan shorter than the
+        answer (stop 50's r601: 107.29 s against the answer's 111.77 s), but the model is a
+        relaxation, so a choice it puts at or after that cannot.
+    """
     _st, choice, T1, _b = _solve_end(data, 0, len(data.cands), [], hint, js, js.probed_tie_deterministic_time,
                                      probing=True, optimum=optimum)
     if choice is None or T1 is None:
         return None
-    choice = _least_stepping(data, choice, T1, js, js.deterministic_time / 2) or choice
     value = evaluate(data, choice)
-    return None if value is None or value * TIME_UNIT_S >= shorter_than_s else choice
+    if value is None or value * TIME_UNIT_S >= shorter_than_s:
+        return None
+    return _least_stepping(data, choice, min(T1, value), js, js.deterministic_time / 2) or choice
 
 
 def _more_ties(data: JointData, choice: list[int], known: list[list[int]], T1: int, js: JointSettings) -> list[list[int]]:
@@ -599,7 +608,7 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
     if M <= js.exact_supports and (tied or optimal):
         answer, T_best, proved = list(choice), T1, optimal
 
-        def find_ties(shorter_than_s: float = math.inf) -> list[list[tuple[np.ndarray, int, float]]]:
+        def find_ties(shorter_than_s: float) -> list[list[tuple[np.ndarray, int, float]]]:
             out = list(tied)
             if proved:
                 # First the answer the solve with CP-SAT's own probing gives from the same start
