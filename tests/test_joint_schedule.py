@@ -247,15 +247,18 @@ def test_a_probed_answer_is_kept_only_if_the_model_puts_it_before_the_answers_ex
              (optimum, optimum * TIME_UNIT_S, False), (2 * optimum, (optimum - 1) * TIME_UNIT_S, False)]
     for end, exact_s, kept in cases:
         monkeypatch.setattr(joint, "_solve_end", lambda *a, end=end, **kw: (None, list(start), end, 0.0))
-        got = joint._probed_answer(data, None, js, optimum, exact_s)
-        assert (got is not None) == kept, (end, exact_s)
+        got = joint._probed_answers(data, None, js, optimum, exact_s)
+        assert bool(got) == kept, (end, exact_s)
+        assert all((v := evaluate(data, c)) is not None and v * TIME_UNIT_S < exact_s for c in got)
 
 
-def test_a_probed_answers_least_stepping_keeps_its_choices_makespan(monkeypatch) -> None:  # noqa: ANN001
-    """The probed answer's least base stepping is bounded by its choice's model makespan, not by
-    CP-SAT's objective, which a search stopped at its limit may leave slack: bounded by a slack
-    objective, paper_sparse's optimal choice (65.8 s) became one at 69.7 s that steps less, and
-    was then dropped or kept in place of the shorter one (a review's finding, stop 50)."""
+def test_a_probed_answers_least_stepping_keeps_its_choices_makespan_and_tries_the_slack_bound(monkeypatch) -> None:  # noqa: ANN001
+    """Short of the optimum, the probed answer's least base stepping is bounded first by its
+    choice's model makespan: bounded only by CP-SAT's objective, which a search stopped at its
+    limit may leave slack, paper_sparse's optimal choice (65.8 s) became one at 69.7 s that steps
+    less, and was dropped where 65.8 s passes (a review's finding, stop 50). The one at the slack
+    bound is a second candidate where it too lies before the answer's exact makespan (r601's
+    shortest plan came from it)."""
     from coordplan.schedule import joint
 
     pr = load_problem(PROBLEMS / "paper_sparse.toml")
@@ -267,11 +270,13 @@ def test_a_probed_answers_least_stepping_keeps_its_choices_makespan(monkeypatch)
     _st, best, T1, _b = joint._solve_end(data, 0, M, [], h0, js, js.fast_deterministic_time)
     assert best is not None and T1 is not None and evaluate(data, best) == T1
     monkeypatch.setattr(joint, "_solve_end", lambda *a, **kw: (None, list(best), 2 * T1, 0.0))  # slack objective
+    values = {}
     for exact_s in ((T1 + 1200) * TIME_UNIT_S, (T1 + 4200) * TIME_UNIT_S):
-        got = joint._probed_answer(data, h0, js, T1, exact_s)
-        assert got is not None
-        value = evaluate(data, got)
-        assert value is not None and value <= T1
+        got = joint._probed_answers(data, h0, js, T1, exact_s)
+        values[exact_s] = [evaluate(data, c) for c in got]
+    tight, loose = values.values()
+    assert len(tight) == 1 and tight[0] is not None and tight[0] <= T1
+    assert len(loose) == 2 and loose[0] == tight[0] and loose[1] is not None and T1 < loose[1] < T1 + 4200
 
 
 def test_global_goals_plan_exactly_and_bound_holds(m3) -> None:  # noqa: ANN001

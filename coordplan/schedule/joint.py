@@ -81,8 +81,8 @@ class JointResult:
         find_ties: One model only (else None): other choices to plan exactly beside the answer,
             at most ``JointSettings.ties``, distinct. Proved optimal: the answer of the solve
             with CP-SAT's own probing from the same start (a tie where it reaches the optimum in
-            its limit; short of it, kept only where the model puts it before the answer's exact
-            makespan, the argument [s], since the model is a relaxation), then ties at the same
+            its limit; short of it, up to two, kept only where the model puts them before the
+            answer's exact makespan, the argument [s], since the model is a relaxation), then ties at the same
             model makespan (the base-stepping solve's earlier solutions, which step more, the
             newest first, and the first solve's; then more by no-good constraints, stepping no
             more than the answer). Not proved: the first solve's answer, where a later solve gave
@@ -373,8 +373,8 @@ def _least_stepping(data: JointData, choice: list[int], T1: int, js: JointSettin
     return [int(solver.value(p)) for p in P] if st in (cp_model.OPTIMAL, cp_model.FEASIBLE) else None
 
 
-def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings, optimum: int,
-                   shorter_than_s: float) -> list[int] | None:
+def _probed_answers(data: JointData, hint: list[int] | None, js: JointSettings, optimum: int,
+                    shorter_than_s: float) -> list[list[int]]:
     """The one model's answer with CP-SAT's own probing and in-processing (the schedule as it was
     before stop 39's quick solve): the makespan from ``hint`` in ``js.probed_tie_deterministic_time``,
     stopped at the first solution that reaches ``optimum`` (the quick solve's proved optimum [ms
@@ -382,24 +382,29 @@ def _probed_answer(data: JointData, hint: list[int] | None, js: JointSettings, o
     its choice's model makespan (:func:`evaluate`'s forward pass; at the optimum, the optimum) in
     ``js.deterministic_time / 2``, with the quick settings (stop 41: with probing, that step alone
     took 67 wall s on a 30-hole job's model; the reference jobs' plans are the same either way).
+
     Short of the optimum, CP-SAT's objective may stand slack above that makespan (stop 50: r712's
-    at twice it), and a least stepping bounded by it could return a later choice (a review's
-    finding): hence the forward pass's.
+    at twice it). The least stepping bounded by the objective instead is a second candidate: it
+    steps less and the model puts it later, and on r601 it was the one that planned shortest
+    (107.29 s against the answer's 111.77 s; the first, 111.16 s).
 
     Returns:
-        That choice, or None when it finds no schedule or its model makespan is ``shorter_than_s``
-        or more [s]: short of the optimum in its limit, its best may still plan shorter than the
-        answer (stop 50's r601: 107.29 s against the answer's 111.77 s), but the model is a
-        relaxation, so a choice it puts at or after that cannot.
+        Those choices, distinct, each whose model makespan is before ``shorter_than_s`` [s] (the
+        answer's exact makespan: the model is a relaxation, so a choice it puts at or after that
+        cannot plan shorter); none when the solve finds no schedule.
     """
     _st, choice, T1, _b = _solve_end(data, 0, len(data.cands), [], hint, js, js.probed_tie_deterministic_time,
                                      probing=True, optimum=optimum)
-    if choice is None or T1 is None:
-        return None
-    value = evaluate(data, choice)
-    if value is None or value * TIME_UNIT_S >= shorter_than_s:
-        return None
-    return _least_stepping(data, choice, min(T1, value), js, js.deterministic_time / 2) or choice
+    value = None if choice is None else evaluate(data, choice)
+    if choice is None or T1 is None or value is None:
+        return []
+    out: list[list[int]] = []
+    for bound in sorted({min(T1, value), T1}):
+        c = _least_stepping(data, choice, bound, js, js.deterministic_time / 2) or choice
+        v = evaluate(data, c)
+        if v is not None and v * TIME_UNIT_S < shorter_than_s and c not in out:
+            out.append(c)
+    return out
 
 
 def _more_ties(data: JointData, choice: list[int], known: list[list[int]], T1: int, js: JointSettings) -> list[list[int]]:
@@ -615,9 +620,7 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
                 # (the schedule before stop 39; its least stepping quick since stop 41), then
                 # more ties. (Unproved, the probed solve has run and its answer, if shorter, is
                 # the answer already.)
-                legacy = _probed_answer(data, h0, js, T_best, shorter_than_s)
-                if legacy is not None:
-                    out = [legacy] + out
+                out = _probed_answers(data, h0, js, T_best, shorter_than_s) + out
                 out += _more_ties(data, answer, out, T_best, js) if js.ties > len(out) else []
             return [goals_of(c) for c in _distinct(out, answer)[:js.ties]]
 

@@ -82,8 +82,8 @@ class JointSettings:
             measured on paper_sparse (51.686 s answer, 51.488 s that one) and mrroc_m3 (69.620 s,
             ties 69.576-69.612 s), each exact plan ~0.3 s.
         probed_tie_deterministic_time: The limit of the ties' probed answer, which stops at the
-            optimum the quick solve proved (schedule/joint.py, ``_probed_answer``); short of it,
-            its best is planned only if the model puts it before the answer's exact makespan
+            optimum the quick solve proved (schedule/joint.py, ``_probed_answers``); short of it,
+            its best is planned only where the model puts it before the answer's exact makespan
             [deterministic s] (measured, stop 50: it reaches that
             optimum in 3.15 on paper_sparse and 2.21 on mrroc_m3, whose plans are the same as with
             30; on r534, r601 and r675 of the 1000-job run, 15-30 holes and three of its five
