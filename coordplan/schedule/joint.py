@@ -54,6 +54,9 @@ from coordplan.status import Status
 
 if TYPE_CHECKING:
     from coordplan.fixture.placement import PlacementResult
+from coordplan.schedule.cpsat import Choices as _Choices
+from coordplan.schedule.cpsat import StopAt as _StopAt
+from coordplan.schedule.cpsat import solve as _solve
 from coordplan.schedule.joint_data import (
     TIME_UNIT_S,
     JointData,
@@ -102,44 +105,6 @@ class JointResult:
     build_time_s: float
     candidates: list[int] = field(default_factory=list)
     find_ties: Callable[[float], list[list[tuple[np.ndarray, int, float]]]] | None = None
-
-
-class _Choices:
-    """CP-SAT's solutions' choices, distinct, in the order found (a solution callback over the
-    support variables it is bound to)."""
-
-    def __init__(self) -> None:
-        from ortools.sat.python import cp_model
-
-        outer = self
-
-        class _CB(cp_model.CpSolverSolutionCallback):
-            def on_solution_callback(self) -> None:
-                c = [int(self.value(p)) for p in outer.bound_to]
-                if c not in outer.found:
-                    outer.found.append(c)
-
-        self.found: list[list[int]] = []
-        self.bound_to: list[Any] = []
-        self.callback = _CB()
-
-    def bind(self, P: list[Any]) -> None:
-        self.bound_to = P
-
-
-class _StopAt:
-    """A solution callback that stops CP-SAT's search at the first solution whose ``T`` is at most
-    ``value`` (a known optimum)."""
-
-    def __init__(self, T: Any, value: int) -> None:
-        from ortools.sat.python import cp_model
-
-        class _CB(cp_model.CpSolverSolutionCallback):
-            def on_solution_callback(self) -> None:
-                if int(self.value(T)) <= value:
-                    self.stop_search()
-
-        self.callback = _CB()
 
 
 def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int] | None,
@@ -267,24 +232,6 @@ def _build(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[int]
     if objective_bound is not None:
         md.add(T <= objective_bound)
     return md, [P[m] for m in range(lo, hi)], T, loco, [E[m] for m in range(lo, hi)]
-
-
-def _solve(md: Any, js: JointSettings, limit: float, callback: Any = None) -> tuple[Any, Any]:  # (CpSolver, status)
-    from ortools.sat.python import cp_model
-
-    solver = cp_model.CpSolver()
-    solver.parameters.num_workers = 1
-    solver.parameters.random_seed = js.seed
-    solver.parameters.max_deterministic_time = limit
-    solver.parameters.cp_model_presolve = js.presolve
-    solver.parameters.cp_model_probing_level = js.probing_level
-    solver.parameters.use_sat_inprocessing = js.inprocessing
-    # Ctrl-C is the caller's: CP-SAT's own handler stopped the solve as if at its limit (a worse
-    # plan, exit 0) and then left SIGINT at its default, so a later Ctrl-C killed the command with
-    # no cleanup (a review's finding, stop 46; the command line answers KeyboardInterrupt).
-    solver.parameters.catch_sigint_signal = False
-    status = solver.solve(md, callback)
-    return solver, status
 
 
 def first_choice(data: JointData, prefer: list[int] | None, width: int) -> list[int] | None:
