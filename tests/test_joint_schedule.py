@@ -125,12 +125,12 @@ def test_the_retry_reaches_the_probed_optimum(m3, monkeypatch) -> None:  # noqa:
     with the quick settings and a longer limit (stop 41) proves the optimum that the solve with
     CP-SAT's own probing (stop 39's, run alone with ``retry_deterministic_time=0``) proves, and
     the probed solve is then not run; the method says what ran."""
-    from coordplan.schedule import joint
+    from coordplan.schedule import cpsat, joint
 
     pr, robot, _base, _sched, placement = m3
     limits: list[tuple[float, bool]] = []
     levels: list[int] = []  # every CP-SAT solve's probing level (the least stepping's too)
-    solve_end, solve = joint._solve_end, joint._solve
+    solve_end, solve = joint._solve_end, cpsat.solve
 
     def record(data, lo, hi, prefix, hint, js, limit, probing=False, **kw):  # noqa: ANN001, ANN003, ANN202
         limits.append((limit, probing))
@@ -141,7 +141,7 @@ def test_the_retry_reaches_the_probed_optimum(m3, monkeypatch) -> None:  # noqa:
         return solve(md, js, limit, callback)
 
     monkeypatch.setattr(joint, "_solve_end", record)
-    monkeypatch.setattr(joint, "_solve", record_solve)
+    monkeypatch.setattr(cpsat, "solve", record_solve)
     cut = JointSettings(candidates=5, fast_deterministic_time=1e-6, retry_deterministic_time=2.0, deterministic_time=5.0)
     quick = solve_joint(pr, robot, placement, FixtureSettings(), js=cut)
     assert limits == [(1e-6, False), (2.0, False)]  # the retry ran, proved it, and nothing after it
@@ -164,7 +164,7 @@ def test_a_search_stopped_at_the_proved_optimum_gives_the_whole_searchs_answer(s
     after the start (a search stopped at its first solution would not reach it)."""
     from ortools.sat.python import cp_model
 
-    from coordplan.schedule import joint
+    from coordplan.schedule import cpsat, joint
 
     pr = load_problem(PROBLEMS / f"{stem}.toml")
     robot, placement = _robot(pr), place_supports(pr)
@@ -175,14 +175,14 @@ def test_a_search_stopped_at_the_proved_optimum_gives_the_whole_searchs_answer(s
     st, _c, T1, _b = joint._solve_end(data, 0, M, [], h0, js, js.fast_deterministic_time)
     assert st == cp_model.OPTIMAL and T1 is not None
     work: list[float] = []
-    solve = joint._solve
+    solve = cpsat.solve
 
     def record(md, js_, limit, callback=None):  # noqa: ANN001, ANN202
         solver, status = solve(md, js_, limit, callback)
         work.append(solver.deterministic_time)
         return solver, status
 
-    monkeypatch.setattr(joint, "_solve", record)
+    monkeypatch.setattr(cpsat, "solve", record)
     whole = joint._solve_end(data, 0, M, [], h0, js, js.deterministic_time, probing=True)
     stopped = joint._solve_end(data, 0, M, [], h0, js, js.deterministic_time, probing=True, optimum=T1)
     assert whole[1] == stopped[1] and whole[2] == stopped[2] == T1
@@ -197,25 +197,25 @@ def test_the_ties_probed_answer_has_its_own_limit(m3, monkeypatch) -> None:  # n
     """``find_ties`` runs the probed answer (CP-SAT's own probing) with
     ``probed_tie_deterministic_time``, not the one model's ``deterministic_time``, and stops it at
     the proved optimum."""
-    from coordplan.schedule import joint
+    from coordplan.schedule import cpsat
 
     pr, robot, _base, _sched, placement = m3
     calls: list[tuple[float, int, bool]] = []
-    solve = joint._solve
+    solve = cpsat.solve
 
     def record(md, js_, limit, callback=None):  # noqa: ANN001, ANN202
         calls.append((limit, js_.probing_level, callback is not None))
         return solve(md, js_, limit, callback)
 
     stops: list[int] = []
-    stop_at = joint._StopAt
+    stop_at = cpsat.StopAt
 
     def record_stop(T, value):  # noqa: ANN001, ANN202
         stops.append(value)
         return stop_at(T, value)
 
-    monkeypatch.setattr(joint, "_solve", record)
-    monkeypatch.setattr(joint, "_StopAt", record_stop)
+    monkeypatch.setattr(cpsat, "solve", record)
+    monkeypatch.setattr(cpsat, "StopAt", record_stop)
     js = JointSettings(candidates=5, ties=4, probed_tie_deterministic_time=0.75)
     res = solve_joint(pr, robot, placement, FixtureSettings(), js=js)
     assert res.status == Status.OPTIMAL and res.find_ties is not None

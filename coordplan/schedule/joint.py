@@ -54,9 +54,7 @@ from coordplan.status import Status
 
 if TYPE_CHECKING:
     from coordplan.fixture.placement import PlacementResult
-from coordplan.schedule.cpsat import Choices as _Choices
-from coordplan.schedule.cpsat import StopAt as _StopAt
-from coordplan.schedule.cpsat import solve as _solve
+from coordplan.schedule import cpsat
 from coordplan.schedule.joint_data import (
     TIME_UNIT_S,
     JointData,
@@ -283,7 +281,7 @@ def _solve_end(data: JointData, lo: int, hi: int, prefix: list[int], hint: list[
     params = _probed(js) if probing else js
     md, P, T, _loco, _E = _build(data, lo, hi, prefix, hint)
     md.minimize(T)
-    solver, st = _solve(md, params, limit, None if optimum is None else _StopAt(T, optimum).callback)
+    solver, st = cpsat.solve(md, params, limit, None if optimum is None else cpsat.StopAt(T, optimum).callback)
     if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         return st, [int(solver.value(p)) for p in P], int(solver.value(T)), float(solver.best_objective_bound)
     return st, None, None, float(solver.best_objective_bound)
@@ -305,7 +303,7 @@ def _distinct(choices: list[list[int]], exclude: list[int]) -> list[list[int]]:
 
 
 def _least_stepping(data: JointData, choice: list[int], T1: int, js: JointSettings, limit: float,
-                    found: _Choices | None = None) -> list[int] | None:
+                    found: cpsat.Choices | None = None) -> list[int] | None:
     """The least base stepping at model makespan T1 or less, from ``choice`` (None when there are
     no base steps to choose or CP-SAT found no solution; ``found`` collects its solutions)."""
     from ortools.sat.python import cp_model
@@ -316,7 +314,7 @@ def _least_stepping(data: JointData, choice: list[int], T1: int, js: JointSettin
     md.minimize(sum(loco))
     if found is not None:
         found.bind(P)
-    solver, st = _solve(md, js, limit, None if found is None else found.callback)
+    solver, st = cpsat.solve(md, js, limit, None if found is None else found.callback)
     return [int(solver.value(p)) for p in P] if st in (cp_model.OPTIMAL, cp_model.FEASIBLE) else None
 
 
@@ -377,7 +375,7 @@ def _more_ties(data: JointData, choice: list[int], known: list[list[int]], T1: i
         forbid(c)
     out: list[list[int]] = []
     while len(known) + len(out) < js.ties:
-        solver, st = _solve(md, js, js.fast_deterministic_time)
+        solver, st = cpsat.solve(md, js, js.fast_deterministic_time)
         if st not in (cp_model.OPTIMAL, cp_model.FEASIBLE):
             break
         c = [int(solver.value(p)) for p in P]
@@ -414,7 +412,7 @@ def solve_makespan(data: JointData, prefer: list[int] | None, js: JointSettings,
     start = first_choice(data, prefer, width)
     md, P, T, _loco, _E = _build(data, 0, M, [], start)
     md.minimize(T)
-    solver, st = _solve(md, js, deterministic_time)
+    solver, st = cpsat.solve(md, js, deterministic_time)
     if st in (cp_model.OPTIMAL, cp_model.FEASIBLE):
         choice = [int(solver.value(p)) for p in P]
         return (Status.OPTIMAL if st == cp_model.OPTIMAL else Status.FEASIBLE, choice,
@@ -494,7 +492,7 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         # keeps the makespan T1, so each is a tie of the model's (with the first solve's choice):
         # the model is a relaxation, and the ties can differ when planned exactly (global_schedule
         # plans them).
-        found = _Choices()
+        found = cpsat.Choices()
         fewer = _least_stepping(data, choice, T1, js if optimal else _probed(js),
                                 js.fast_deterministic_time if optimal else js.deterministic_time / 2, found)
         windows += 1 if found.bound_to else 0
