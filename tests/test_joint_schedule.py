@@ -155,6 +155,15 @@ def test_the_retry_reaches_the_probed_optimum(m3, monkeypatch) -> None:  # noqa:
     assert "then 2, then 5 with it on" in quick.method and "then 2," not in probed.method
 
 
+def _model_and_start(stem: str, js: JointSettings):  # noqa: ANN202
+    """The joint model's data of ``stem`` on the synthetic robot and turn by turn's choice in it."""
+    pr = load_problem(PROBLEMS / f"{stem}.toml")
+    robot, placement = _robot(pr), place_supports(pr)
+    base = plan_fixture(pr, placement=placement)
+    data = joint_data(pr, robot, placement, FixtureSettings(), js)
+    return data, _choice(data, _hint(pr, base))
+
+
 @pytest.mark.parametrize("stem", ["mrroc_50x100", "paper_sparse"])
 def test_a_search_stopped_at_the_proved_optimum_gives_the_whole_searchs_answer(stem: str, monkeypatch) -> None:  # noqa: ANN001
     """The ties' probed answer stops at the first solution that reaches the optimum the quick
@@ -166,12 +175,9 @@ def test_a_search_stopped_at_the_proved_optimum_gives_the_whole_searchs_answer(s
 
     from coordplan.schedule import cpsat, joint
 
-    pr = load_problem(PROBLEMS / f"{stem}.toml")
-    robot, placement = _robot(pr), place_supports(pr)
-    base = plan_fixture(pr, placement=placement)
     js = JointSettings()
-    data = joint_data(pr, robot, placement, FixtureSettings(), js)
-    h0, M = _choice(data, _hint(pr, base)), len(data.cands)
+    data, h0 = _model_and_start(stem, js)
+    M = len(data.cands)
     st, _c, T1, _b = joint._solve_end(data, 0, M, [], h0, js, js.fast_deterministic_time)
     assert st == cp_model.OPTIMAL and T1 is not None
     work: list[float] = []
@@ -261,12 +267,9 @@ def test_a_probed_answers_least_stepping_keeps_its_choices_makespan_and_tries_th
     shortest plan came from it)."""
     from coordplan.schedule import joint
 
-    pr = load_problem(PROBLEMS / "paper_sparse.toml")
-    robot, placement = _robot(pr), place_supports(pr)
-    base = plan_fixture(pr, placement=placement)
     js = JointSettings()
-    data = joint_data(pr, robot, placement, FixtureSettings(), js)
-    h0, M = _choice(data, _hint(pr, base)), len(data.cands)
+    data, h0 = _model_and_start("paper_sparse", js)
+    M = len(data.cands)
     _st, best, T1, _b = joint._solve_end(data, 0, M, [], h0, js, js.fast_deterministic_time)
     assert best is not None and T1 is not None and evaluate(data, best) == T1
     monkeypatch.setattr(joint, "_solve_end", lambda *a, **kw: (None, list(best), 2 * T1, 0.0))  # slack objective
