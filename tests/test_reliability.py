@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 import subprocess
 import sys
@@ -323,11 +324,19 @@ def test_progress_only_on_a_terminal(tmp_path: Path) -> None:
 
     # paper_close_even: the job a fast plan takes least time on (~4 s, against ~10-15 s for
     # paper_sparse); every stage runs and reports its progress the same way.
-    args = [sys.executable, "-m", "coordplan", "plan", str(PROBLEMS / "paper_close_even.toml"), "--mode", "fast"]
-    r = subprocess.run([*args, "--out", str(tmp_path / "a")], capture_output=True, text=True)
+    job = ["plan", str(PROBLEMS / "paper_close_even.toml"), "--mode", "fast"]
+    r = subprocess.run([sys.executable, "-m", "coordplan", *job, "--out", str(tmp_path / "a")],
+                       capture_output=True, text=True)
     assert r.returncode == 0 and r.stderr == ""
+    # On the terminal, the spinner from the first stage on: by default it waits for a run's first
+    # second, which a fast machine plans this job in nearly whole (CI's once showed one stage only).
+    # rich redraws at its own rate and once more when stopped, so the last stage is the line that is
+    # always drawn: the process physics.
+    shown_at_once = ("import sys, coordplan.cli as c; c._Status.AFTER_S = 0.0; "
+                     "sys.exit(c.main(sys.argv[1:]))")
     master, slave = pty.openpty()
-    p = subprocess.Popen([*args, "--out", str(tmp_path / "b")], stdout=subprocess.DEVNULL, stderr=slave)
+    p = subprocess.Popen([sys.executable, "-c", shown_at_once, *job, "--out", str(tmp_path / "b")],
+                         stdout=subprocess.DEVNULL, stderr=slave)
     os.close(slave)
     seen = b""
     while True:
@@ -340,4 +349,4 @@ def test_progress_only_on_a_terminal(tmp_path: Path) -> None:
         seen += chunk
     assert p.wait() == 0
     os.close(master)
-    assert b"whole-path NLP" in seen or b"fixture" in seen or b"validation" in seen, seen[-500:]
+    assert re.search(rb"\d+\.\d s  process physics \.\.\.", seen), seen[-500:]
