@@ -120,10 +120,12 @@ def test_the_time_limit_stops_exact_plans_and_is_recorded() -> None:
     assert b.skipped == ["exact plan of table"] and b.left() < 0
 
 
-def test_budget_arithmetic() -> None:
-    """left() nets the finishing reserve; no limit leaves infinite time."""
-    b = Budget(10.0, t0=time.perf_counter() - 2.0, reserve_s=3.0)
-    assert 4.0 < b.left() <= 5.0 and b.allows(4.0) and not b.allows(5.5)
+def test_budget_arithmetic(monkeypatch) -> None:
+    """left() nets the finishing reserve; no limit leaves infinite time. The clock is held still, so a
+    machine's stall between the lines cannot move the figures."""
+    monkeypatch.setattr(time, "perf_counter", lambda: 1000.0)
+    b = Budget(10.0, t0=998.0, reserve_s=3.0)
+    assert b.left() == pytest.approx(5.0) and b.allows(4.0) and not b.allows(5.5)
     assert math.isinf(Budget(None).left()) and Budget(None).allows(1e9)
     with pytest.raises(ProblemError, match="--time-limit"):
         PlanSettings(time_limit_s=0.0)

@@ -62,6 +62,41 @@ def test_the_same_seed_gives_the_same_path_and_an_impossible_end_gives_none() ->
     assert plan_joint_move(test, home, below, step) is None
 
 
+def test_the_search_budget_counts_validity_tests_not_seconds(monkeypatch) -> None:
+    """RRTConnect's budget is a number of validity tests, not a time: the same search on a machine
+    made 4 ms slower per test (a slow or busy one: its ~600 tests then take longer than the
+    budget's 2 s worth, where a clock would have stopped it) makes the same tests and finds the
+    same path; a budget too small for the way finds none, on both, after the same tests."""
+    import time
+
+    test, home, q, _, s = _case()
+    step = s.home_step_fraction * s.eta
+    made = [0]
+    quick = ClearTest.batch
+
+    def counted(self: ClearTest, Q: np.ndarray, all_or_none: bool = False) -> np.ndarray:
+        made[0] += 1
+        return quick(self, Q, all_or_none)
+
+    def slowed(self: ClearTest, Q: np.ndarray, all_or_none: bool = False) -> np.ndarray:
+        time.sleep(0.004)
+        return counted(self, Q, all_or_none)
+
+    runs = {}
+    for name, batch in (("quick", counted), ("slow", slowed)):
+        monkeypatch.setattr(ClearTest, "batch", batch)
+        for budget in (SamplingSettings().tests, 20):
+            made[0] = 0
+            P = plan_joint_move(test, home, q, step, SamplingSettings(tests=budget))
+            runs[name, budget] = (P, made[0])
+    (a, n_a), (b, n_b) = runs["quick", SamplingSettings().tests], runs["slow", SamplingSettings().tests]
+    assert a is not None and b is not None and n_a == n_b
+    np.testing.assert_array_equal(a, b)
+    (c, n_c), (d, n_d) = runs["quick", 20], runs["slow", 20]
+    assert c is None and d is None and n_c == n_d
+    assert n_c < n_a / 3  # the small budget stopped the search early (an iteration may overrun it a little)
+
+
 def _moved_job(tmp_path, holes: list[tuple[str, float, float]], moved: tuple[float, float, float] = (1.0, -6.0, -135.0)):
     """The default cell with its base moved by ``moved`` [mm] (default: random_jobs.py's variant 1,
     seed 28), with ``holes`` in their order."""
@@ -96,13 +131,13 @@ def test_a_hole_walled_off_from_home_is_refused_by_name_and_a_neighbour_is_not(t
     floor = path_floor(problem, s)
     rungs = ladder_rungs(problem, WaypointIK(problem.workcell.robot, floor, s.limit_margin), s)
     assert rungs[0].fallback and len(rungs[0].q) > 0 and len(rungs[1].q) > 0
-    # RRTConnect's budget per arm: 2 s for R9 (reached in 0.14-0.21 s under load, a review
-    # measured), 0.5 s for the refusal instead of 10 (the test's time: R6 is not reached in 30 s,
-    # docs/ladder.md).
-    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 2.0)
+    # RRTConnect's budget per arm, in validity tests worth seconds on the development machine (the
+    # same on any machine): 2 s's for R9 (reached in about 600 tests of its 12 000), 0.5 s's for
+    # the refusal instead of 10 (the test's time: R6 is not reached in 30 s, docs/ladder.md).
+    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_SEARCH_S", 2.0)
     reach = Reach(problem, s, floor)
     refuse_unreachable(reach, rungs[1])  # R9: reached, no refusal
-    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 0.5)
+    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_SEARCH_S", 0.5)
     with pytest.raises(InfeasibleError) as exc:
         refuse_unreachable(reach, rungs[0])
     line = exc.value.one_line()
@@ -137,8 +172,9 @@ def test_check_refuses_a_walled_off_hole_whose_rung_inside_the_table_is_empty(tm
     floor = path_floor(problem, s)
     inside = ladder_rungs(problem, WaypointIK(problem.workcell.robot, floor, s.limit_margin), s, only={1})[0]
     assert len(inside.q) == 0  # the case: no candidate where R4 is neither first nor last
-    # The test's time: 0.5 s per arm (10 s in use; a review ran it at 10 s: R4 refused, 2 arms, 21.5 s).
-    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_TIME_LIMIT_S", 0.5)
+    # The test's time: 0.5 s's budget per arm (10 s's in use; a review ran it at 10 s: R4 refused, 2
+    # arms, 21.5 s). R3 and R5 are reached in 230-500 validity tests of the walk's 12 000.
+    monkeypatch.setattr("coordplan.manipulator.reach.REFUSE_SEARCH_S", 0.5)
     with pytest.raises(InfeasibleError) as checked:
         screen(problem)
     line = checked.value.one_line()

@@ -8,6 +8,7 @@ import json
 import math
 import re
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,9 @@ from coordplan.view.frames import plan_frames, select
 from coordplan.view.kinematics import tcp
 
 VENDOR = Path(__file__).resolve().parent.parent / "coordplan" / "view" / "vendor"
+#: How long a test waits for the open page to take a new ``#t=`` hash: polls of the page's state,
+#: and the pause between them [s] (a hashchange is handled within a frame; 20 s on a busy machine).
+HASH_POLLS, HASH_POLL_S = 200, 0.1
 #: The vendored bundle's SHA-256 (coordplan/view/vendor/README.md says how it was made).
 THREE_SHA256 = "a77e68f13f04a7ee219344bbffbbedc9c97ea0ecfa466b0fb06a73693bd57eba"
 #: The issue's bound on mrroc_m3's page in fast mode [bytes].
@@ -201,7 +205,12 @@ def test_two_instants_differ_where_the_arm_is_and_not_elsewhere(m3: Path, browse
     s1 = _open(browser, m3.parent / VIEW_FILE, t1)
     a = browser.screenshot(tmp_path / "t1.png")
     browser.evaluate(f"location.hash = '#t={t2!r}'")  # a shared instant, opened in the open page
-    s2 = browser.evaluate("coordplanView.state()")
+    # The page takes the new hash in its own task (hashchange): wait for it, on a busy machine too.
+    for _ in range(HASH_POLLS):
+        s2 = browser.evaluate("coordplanView.state()")
+        if s2["t"] == pytest.approx(t2, abs=1e-9):
+            break
+        time.sleep(HASH_POLL_S)
     b = browser.screenshot(tmp_path / "t2.png")
     assert s2["t"] == pytest.approx(t2, abs=1e-9) and s2["errors"] == []
     for g1, g2 in zip(s1["agents"], s2["agents"]):  # the agents stand still between the two: only the arm moves

@@ -16,15 +16,14 @@ bit's: the arm's and the spindle's way is the question); both name the hole in t
 - :func:`refuse_unreachable`: for one such hole, every distinct arm configuration of its ladder
   rung (J1-J3 apart by ``DISTINCT_ARM_RAD``) and the pose solver's other arms (an empty rung's
   too: where the hole sits decides whether its lift point is asked for, so check's rung and the
-  plan's can differ) tried from home (``REFUSE_TIME_LIMIT_S`` each); when RRTConnect reaches none, an
-  InfeasibleError in one line, marked ``any_order`` (no other order is tried).
+  plan's can differ) tried from home (``REFUSE_SEARCH_S``'s budget each); when RRTConnect reaches
+  none, an InfeasibleError in one line, marked ``any_order`` (no other order is tried).
 
-RRTConnect's failure within its time is evidence, not proof: a way it misses would be refused.
+RRTConnect's failure within its budget is evidence, not proof: a way it misses would be refused.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import TYPE_CHECKING
 
@@ -44,16 +43,17 @@ if TYPE_CHECKING:
 #: Two candidate configurations of a hole count as one arm when J1-J3 agree within this [rad]
 #: (assumption: 5 deg; the roll samples are 15 deg apart).
 DISTINCT_ARM_RAD = math.radians(5.0)
-#: RRTConnect's time per arm configuration before a hole is refused [s] (assumption: measured in
-#: the default cell, one of hole R14's two arms took 6.1 s from home, the other 1.0 s; in the moved
-#: cell where it is refused, neither was reached in 30 s).
-REFUSE_TIME_LIMIT_S = 10.0
+#: RRTConnect's search per arm configuration before a hole is refused, as its worth on the
+#: development machine [s] (``SamplingSettings.worth``: a budget of validity tests, the same on any
+#: machine; assumption: measured in the default cell, one of hole R14's two arms took 6.1 s from
+#: home, the other 1.0 s; in the moved cell where it is refused, neither was reached in 30 s).
+REFUSE_SEARCH_S = 10.0
 #: Random pose-solver starts searched for arms beyond a rung's before a hole is refused [-]
 #: (assumption: the ladder's fallback's 40; the screen's pose of a 65 mm lower cell's hole was
 #: reached from home where its rung's one arm was not).
 EXTRA_STARTS = 40
 #: Arms beyond the rung's tried from home before a refusal [-] (assumption: each costs
-#: REFUSE_TIME_LIMIT_S when it is not reached).
+#: REFUSE_SEARCH_S when it is not reached).
 EXTRA_ARMS = 2
 #: Reached configurations a hole's straight joint line is tried from, the nearest first [-]
 #: (assumption: neighbouring holes' poses are near each other; more lines cost milliseconds each).
@@ -160,7 +160,7 @@ def refuse_unreachable(reach: Reach, rung: Rung) -> np.ndarray | None:
     the pose solver finds no arm either: the NLP's); the reached configuration [rad] when it is one
     of the others (a rung to be given it: ``plan`` plans again with it)."""
     arms = distinct_arms(rung.q)
-    confirm = dataclasses.replace(reach.sampling, time_limit=REFUSE_TIME_LIMIT_S)
+    confirm = reach.sampling.worth(REFUSE_SEARCH_S)
     if not reach.test(reach.home, reach.home)(reach.home) or any(
             reach.joins(reach.home, reach.lifted(rung.hole, q), confirm) for q in arms):
         return None
@@ -177,9 +177,9 @@ def refuse_unreachable(reach: Reach, rung: Rung) -> np.ndarray | None:
     hid = reach.problem.job.holes[rung.hole].id
     raise InfeasibleError(
         f"hole {hid}: no collision-free joint-space way from home found to any of its {len(arms) + len(extra)} "
-        f"clear arm configurations (OMPL's RRTConnect, {confirm.time_limit:g} s each)",
+        f"clear arm configurations (OMPL's RRTConnect, {confirm.tests} validity tests each)",
         culprits=[hid], constraint="clearance", details={"any_order": True})
 
 
-__all__ = ["DISTINCT_ARM_RAD", "EXTRA_ARMS", "EXTRA_STARTS", "REFUSE_TIME_LIMIT_S", "Reach", "distinct_arms",
+__all__ = ["DISTINCT_ARM_RAD", "EXTRA_ARMS", "EXTRA_STARTS", "REFUSE_SEARCH_S", "Reach", "distinct_arms",
            "other_arms", "refuse_unreachable", "walled_off"]

@@ -15,9 +15,14 @@ A sampling-based planner finds a way round first:
   keep where they keep less (an approach point's tip is at the approach height);
 - a motion is checked every ``check_step`` radians of its largest joint's travel, all its
   configurations in one mapped CasADi evaluation (a motion validator of this module's);
-- RRTConnect within ``time_limit`` seconds, then OMPL's simplifier (shortcuts, vertex
-  reduction, B-spline smoothing, each step kept valid) until nothing improves; OMPL's random
-  generator is seeded, and the simplifier runs without a clock, so a plan is repeatable;
+- RRTConnect within a budget of ``tests`` validity tests (a configuration's or a motion's), then
+  OMPL's simplifier (shortcuts, vertex reduction, B-spline smoothing, each step kept valid) until
+  nothing improves; OMPL's random generator is seeded, the budget counts work, not seconds, and
+  the simplifier runs without a clock, so a move, and whether one is found at all, is the same on
+  a fast machine, a slow one or a busy one (a wall-clock budget found a way on an idle machine
+  that it missed under load: a test's hole and ``check``'s verdict on it changed with the load);
+  ``time_ceiling`` seconds stop a search only where a machine is many times slower than the
+  budget's measure, a guard, not the budget;
 - the path is resampled so that no joint steps more than the caller's ``step`` and every
   configuration on it is tested again: a path is returned only when every one passes.
 
@@ -27,6 +32,7 @@ own checks, the timing's sample checks and the validator have the last word, as 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -40,23 +46,49 @@ from coordplan.kinematics.clearance import lowest_points_function
 from coordplan.manipulator.ik import Floor
 from coordplan.problem.workcell import Robot
 
+#: Validity tests RRTConnect makes per second of search on the development machine, idle [1/s]
+#: (measured, docs/ladder.md stop 51: searches that find nothing, from home to a hole walled off
+#: from it, 5200-8500 per s over six runs of 2 and 10 s); it turns a budget of seconds into one of
+#: work, the same on every machine.
+TESTS_PER_S = 6000
+#: The default search's worth on the development machine [s] (assumption: 2 s; measured: the
+#: moved cells' blocked transfers solve in 0.01-0.3 s, an impossible one uses it all).
+SEARCH_S = 2.0
+#: The wall-clock guard on a search, as a multiple of its worth [-] (assumption: 15; it stops a
+#: search only on a machine that much slower than the development machine, where the budget's
+#: outcome is then no longer the same as here).
+CEILING_FACTOR = 15.0
+
+
+def budget(seconds: float) -> int:
+    """RRTConnect's budget [validity tests] worth ``seconds`` [s] of search on the development
+    machine (TESTS_PER_S)."""
+    return max(1, round(seconds * TESTS_PER_S))
+
 
 @dataclass(frozen=True)
 class SamplingSettings:
     """OMPL's budget and resolution for one joint-space move.
 
     Attributes:
-        time_limit: RRTConnect's planning time per move [s] (assumption: 2 s; measured: the
-            moved cells' blocked transfers solve in 0.01-0.3 s, an impossible one uses it all).
+        tests: RRTConnect's budget per move [validity tests: a configuration's or a motion's]
+            (``budget(SEARCH_S)``).
+        time_ceiling: A wall-clock guard on the search [s] (``CEILING_FACTOR`` times its worth).
         check_step: The largest joint's travel between two checked configurations of a motion
             [rad] (assumption: 2 deg; a body 1.8 m from a joint axis leaves the chord between
             two checks by under 0.3 mm, well inside the planner's 3 mm clearance margin).
         seed: OMPL's random seed [-].
     """
 
-    time_limit: float = 2.0
+    tests: int = budget(SEARCH_S)
+    time_ceiling: float = CEILING_FACTOR * SEARCH_S
     check_step: float = math.radians(2.0)
     seed: int = 28
+
+    def worth(self, seconds: float) -> SamplingSettings:
+        """These settings with a budget worth ``seconds`` [s] on the development machine, and its
+        guard."""
+        return dataclasses.replace(self, tests=budget(seconds), time_ceiling=CEILING_FACTOR * seconds)
 
 
 @functools.lru_cache(maxsize=64)
@@ -134,8 +166,8 @@ def _resample(P: np.ndarray, step: float) -> np.ndarray:
 def plan_joint_move(test: ClearTest, qa: np.ndarray, qb: np.ndarray, step: float,
                     settings: SamplingSettings = SamplingSettings()) -> np.ndarray | None:
     """A clear joint-space path from ``qa`` to ``qb`` [rad] (both included, no joint step over
-    ``step`` [rad], every configuration passing ``test``), or None when OMPL finds none in its
-    time or the resampled path fails a test."""
+    ``step`` [rad], every configuration passing ``test``), or None when OMPL finds none within its
+    budget or the resampled path fails a test."""
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
@@ -156,16 +188,23 @@ def plan_joint_move(test: ClearTest, qa: np.ndarray, qb: np.ndarray, step: float
     def vec(s: Any) -> np.ndarray:
         return np.array([s[j] for j in range(6)])
 
+    tested = [0]  # validity tests so far (RRTConnect's budget)
+
+    def valid(s: Any) -> bool:
+        tested[0] += 1
+        return test(vec(s))
+
     class Motion(ob.MotionValidator):  # type: ignore[misc]
         """A motion is valid when its configurations every ``check_step`` of the largest joint's
         travel are (one mapped evaluation per motion)."""
 
         def checkMotion(self, s1: Any, s2: Any) -> bool:  # noqa: N802 (OMPL's name)
+            tested[0] += 1
             a, b = vec(s1), vec(s2)
             m = max(1, math.ceil(float(np.abs(b - a).max()) / settings.check_step))
             return bool(test.batch(a + np.outer(np.arange(1, m + 1) / m, b - a), all_or_none=True).all())
 
-    setup.setStateValidityChecker(lambda s: test(vec(s)))
+    setup.setStateValidityChecker(valid)
     info = setup.getSpaceInformation()
     motion = Motion(info)
     info.setMotionValidator(motion)
@@ -174,7 +213,9 @@ def plan_joint_move(test: ClearTest, qa: np.ndarray, qb: np.ndarray, step: float
         start[j], goal[j] = float(qa[j]), float(qb[j])
     setup.setStartAndGoalStates(start, goal)
     setup.setPlanner(og.RRTConnect(info))
-    solved = setup.solve(settings.time_limit)
+    spent = ob.PlannerTerminationCondition(lambda: tested[0] >= settings.tests)
+    solved = setup.solve(ob.plannerOrTerminationCondition(
+        spent, ob.timedPlannerTerminationCondition(settings.time_ceiling)))
     if not (bool(solved) and setup.haveExactSolutionPath()):
         return None
     path = setup.getSolutionPath()
@@ -188,4 +229,4 @@ def plan_joint_move(test: ClearTest, qa: np.ndarray, qb: np.ndarray, step: float
     return out
 
 
-__all__ = ["ClearTest", "SamplingSettings", "plan_joint_move"]
+__all__ = ["CEILING_FACTOR", "SEARCH_S", "TESTS_PER_S", "ClearTest", "SamplingSettings", "budget", "plan_joint_move"]
