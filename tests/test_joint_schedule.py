@@ -475,3 +475,34 @@ def test_relaxed_bound_is_below_every_choice(m3) -> None:  # noqa: ANN001
         assert low <= min(legal)
         if segs is quick:
             assert low > sum(lead + dur for row in data.strokes for lead, dur in row) + data.tail
+
+
+def test_the_one_models_retry_runs_without_the_lp_and_the_rest_with_it(m3, monkeypatch) -> None:  # noqa: ANN001
+    """The one model's retry, where the quick solve proved no optimum, runs at
+    ``retry_linearization_level`` (0: no LP relaxation, stop 51), every other solve at
+    ``linearization_level`` (CP-SAT's default 1), and CP-SAT is given the level it is asked for.
+    A quick limit too short to prove m3's optimum brings the retry in; the optimum is the same
+    at both levels."""
+    from coordplan.schedule import cpsat
+
+    pr, robot, _base, _, placement = m3
+    calls: list[tuple[float, int, int]] = []  # (limit, level asked, level CP-SAT ran with)
+    solve = cpsat.solve
+
+    def record(md, js_, limit, callback=None):  # noqa: ANN001, ANN202
+        solver, status = solve(md, js_, limit, callback)
+        calls.append((limit, js_.linearization_level, solver.parameters.linearization_level))
+        return solver, status
+
+    monkeypatch.setattr(cpsat, "solve", record)
+    cut = JointSettings(candidates=5, fast_deterministic_time=1e-4)
+    res = solve_joint(pr, robot, placement, FixtureSettings(), js=cut)
+    assert res.status == Status.OPTIMAL
+    assert all(asked == ran for _, asked, ran in calls)
+    assert calls[0][:2] == (cut.fast_deterministic_time, 1)  # the quick solve, with the LP
+    assert calls[1][:2] == (cut.retry_deterministic_time, 0)  # the retry, without it
+    assert {asked for _, asked, _ in calls[2:]} == {1}
+    calls.clear()
+    with_lp = solve_joint(pr, robot, placement, FixtureSettings(), js=dataclasses.replace(cut, retry_linearization_level=1))
+    assert calls[1][:2] == (cut.retry_deterministic_time, 1)
+    assert with_lp.model_makespan_s == pytest.approx(res.model_makespan_s, abs=tol.SCHEDULE_MODEL_S)

@@ -48,7 +48,7 @@ class StopAt:
 
 def solve(md: Any, js: JointSettings, limit: float, callback: Any = None) -> tuple[Any, Any]:  # (CpSolver, status)
     """Solve ``md`` with the joint schedule's CP-SAT settings (one worker, ``js``'s seed, presolve,
-    probing and in-processing) in ``limit`` deterministic s, ``callback`` on every solution."""
+    probing, in-processing and linearization level) in ``limit`` deterministic s, ``callback`` on every solution."""
     from ortools.sat.python import cp_model
 
     solver = cp_model.CpSolver()
@@ -58,6 +58,7 @@ def solve(md: Any, js: JointSettings, limit: float, callback: Any = None) -> tup
     solver.parameters.cp_model_presolve = js.presolve
     solver.parameters.cp_model_probing_level = js.probing_level
     solver.parameters.use_sat_inprocessing = js.inprocessing
+    solver.parameters.linearization_level = js.linearization_level
     # Ctrl-C is the caller's: CP-SAT's own handler stopped the solve as if at its limit (a worse
     # plan, exit 0) and then left SIGINT at its default, so a later Ctrl-C killed the command with
     # no cleanup (a review's finding, stop 46; the command line answers KeyboardInterrupt).

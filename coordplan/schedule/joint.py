@@ -467,6 +467,8 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         # 39 (CP-SAT's own probing, from the same start, ``deterministic_time``), the shorter
         # answer kept; its answer and the quick one are both planned exactly by the global
         # schedule (``find_ties``).
+        # The retry without the LP relaxation (``retry_linearization_level``).
+        no_lp = dataclasses.replace(js, linearization_level=js.retry_linearization_level)
         st, got, T1_or_none, bound_f = _solve_end(data, 0, M, [], h0, js, js.fast_deterministic_time)
         windows = 1
         optimal = st == cp_model.OPTIMAL
@@ -476,7 +478,8 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         for limit, probing in tries:
             if optimal or st == cp_model.INFEASIBLE:
                 break
-            st2, got2, T2_or_none, bound2 = _solve_end(data, 0, M, [], h0, js, limit, probing=probing)
+            st2, got2, T2_or_none, bound2 = _solve_end(data, 0, M, [], h0, js if probing else no_lp, limit,
+                                                       probing=probing)
             windows += 1
             bound_f = max(bound_f, bound2) if math.isfinite(bound2) else bound_f
             if got2 is not None and T2_or_none is not None and (T1_or_none is None or T2_or_none <= T1_or_none):

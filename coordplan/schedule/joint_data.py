@@ -89,6 +89,19 @@ class JointSettings:
             30; on r534, r601 and r675 of the 1000-job run, 15-30 holes and three of its five
             slowest fast-mode jobs, in 9.7-17.4, 55-154 wall s beside another run; r675's tie
             was 0.019 s shorter than its answer).
+        linearization_level: CP-SAT's ``linearization_level`` in every solve but the one model's
+            retry (its default, 1: the LP relaxation of the linear constraints).
+        retry_linearization_level: CP-SAT's ``linearization_level`` in the one model's retry, the
+            solve where the quick one proved no optimum (measured, stop 51, on the models of nine
+            jobs: at 0, without the LP, the one model's solves reach the same status and optimum
+            as at 1, or prove where 1 does not. r469 of the 1000-job run: its retry proves in 0.54
+            deterministic s, 7-11 wall s, where 1 took 3.47 and 78 wall s; r077's in 0.24, 1 wall
+            s, where 1 took 2.26 and 27 s. The LP's work is barely counted in CP-SAT's
+            deterministic time: 20-35 wall s per deterministic s there, against 1-4 elsewhere.
+            The quick solve keeps 1, so that every plan whose quick solve proves the optimum is the
+            same as before: at 0 its choice, an equal optimum, planned differently on 6 of 28
+            jobs, 3 shorter and 3 longer, by up to 3.9 s. The windows and the probed solves keep 1
+            too, where 0 found worse answers within their limits on some of the models).
         tie_gap_s: The ties are planned only when the answer's exact makespan lies more than this
             above the model's bound [s] (assumption: the model's times are floored to 1 ms per
             duration; random_25_s1-s3 plan within 0.013 s of it, where no tie can be shorter).
@@ -110,6 +123,8 @@ class JointSettings:
     ties: int = 3
     probed_tie_deterministic_time: float = 4.0
     tie_gap_s: float = 0.05
+    linearization_level: int = 1
+    retry_linearization_level: int = 0
 
 
 @dataclass(frozen=True)
