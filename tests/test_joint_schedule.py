@@ -122,7 +122,7 @@ def test_ties_are_distinct_legal_and_as_short(m3) -> None:  # noqa: ANN001
 
 def test_the_retry_reaches_the_probed_optimum(m3, monkeypatch) -> None:  # noqa: ANN001
     """Where the first, quick solve proves no optimum (its limit cut to nothing here), the retry
-    with the quick settings and a longer limit (stop 41) proves the optimum that the solve with
+    with the quick settings (but CP-SAT's LP, stop 51) and a longer limit (stop 41) proves the optimum that the solve with
     CP-SAT's own probing (stop 39's, run alone with ``retry_deterministic_time=0``) proves, and
     the probed solve is then not run; the method says what ran."""
     from coordplan.schedule import cpsat, joint
@@ -152,7 +152,7 @@ def test_the_retry_reaches_the_probed_optimum(m3, monkeypatch) -> None:  # noqa:
     assert 2 in levels
     assert quick.status == Status.OPTIMAL and probed.status == Status.OPTIMAL
     assert quick.model_makespan_s == pytest.approx(probed.model_makespan_s, abs=tol.SCHEDULE_MODEL_S)
-    assert "then 2, then 5 with it on" in quick.method and "then 2," not in probed.method
+    assert "then 2 at linearization level 0 (it ran), then 5 with it on" in quick.method and "then 2" not in probed.method
 
 
 def _model_and_start(stem: str, js: JointSettings):  # noqa: ANN202
@@ -495,6 +495,7 @@ def test_the_one_models_retry_runs_without_the_lp_and_the_rest_with_it(m3, monke
         return solver, status
 
     monkeypatch.setattr(cpsat, "solve", record)
+    # A quick limit of 1e-4 deterministic s proves nothing on m3: the retry runs (asserted below).
     cut = JointSettings(candidates=5, fast_deterministic_time=1e-4)
     res = solve_joint(pr, robot, placement, FixtureSettings(), js=cut)
     assert res.status == Status.OPTIMAL
@@ -502,7 +503,9 @@ def test_the_one_models_retry_runs_without_the_lp_and_the_rest_with_it(m3, monke
     assert calls[0][:2] == (cut.fast_deterministic_time, 1)  # the quick solve, with the LP
     assert calls[1][:2] == (cut.retry_deterministic_time, 0)  # the retry, without it
     assert {asked for _, asked, _ in calls[2:]} == {1}
+    assert "at linearization level 0 (it ran)" in res.method
     calls.clear()
-    with_lp = solve_joint(pr, robot, placement, FixtureSettings(), js=dataclasses.replace(cut, retry_linearization_level=1))
+    with_lp = solve_joint(pr, robot, placement, FixtureSettings(),
+                          js=dataclasses.replace(cut, retry_linearization_level=1))
     assert calls[1][:2] == (cut.retry_deterministic_time, 1)
     assert with_lp.model_makespan_s == pytest.approx(res.model_makespan_s, abs=tol.SCHEDULE_MODEL_S)

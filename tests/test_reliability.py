@@ -332,8 +332,7 @@ def test_progress_only_on_a_terminal(tmp_path: Path) -> None:
     # second, which a fast machine plans this job in nearly whole (CI's once showed one stage only).
     # rich redraws at its own rate and once more when stopped, so the last stage is the line that is
     # always drawn: the process physics.
-    shown_at_once = ("import sys, coordplan.cli as c; c._Status.AFTER_S = 0.0; "
-                     "sys.exit(c.main(sys.argv[1:]))")
+    shown_at_once = "import coordplan.cli as c; c._Status.AFTER_S = 0.0; c.run()"  # the command's own exit
     master, slave = pty.openpty()
     p = subprocess.Popen([sys.executable, "-c", shown_at_once, *job, "--out", str(tmp_path / "b")],
                          stdout=subprocess.DEVNULL, stderr=slave)

@@ -4,6 +4,8 @@ one, the same path from the same seed."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import plans
 import tolerances as tol
@@ -63,10 +65,12 @@ def test_the_same_seed_gives_the_same_path_and_an_impossible_end_gives_none() ->
 
 
 def test_the_search_budget_counts_validity_tests_not_seconds(monkeypatch) -> None:
-    """RRTConnect's budget is a number of validity tests, not a time: the same search on a machine
-    made 4 ms slower per test (a slow or busy one: its ~600 tests then take longer than the
-    budget's 2 s worth, where a clock would have stopped it) makes the same tests and finds the
-    same path; a budget too small for the way finds none, on both, after the same tests."""
+    """RRTConnect's budget is a number of validity tests, not a time. The same search on a machine
+    made 4 ms slower per test (a slow or busy one) makes the same tests and finds the same path
+    with a budget worth 0.5 s: its search alone makes about 300 tests, 1.2 s at that pace, where
+    a clock of 0.5 s would have stopped it. A budget of 20 tests, too small for the way, finds
+    none on both, after the same tests: the budget, an overrun of at most 2, and the two end
+    checks before the search."""
     import time
 
     test, home, q, _, s = _case()
@@ -82,19 +86,22 @@ def test_the_search_budget_counts_validity_tests_not_seconds(monkeypatch) -> Non
         time.sleep(0.004)
         return counted(self, Q, all_or_none)
 
+    half = SamplingSettings().worth(0.5)
     runs = {}
     for name, batch in (("quick", counted), ("slow", slowed)):
         monkeypatch.setattr(ClearTest, "batch", batch)
-        for budget in (SamplingSettings().tests, 20):
+        for budget in (half.tests, 20):
             made[0] = 0
-            P = plan_joint_move(test, home, q, step, SamplingSettings(tests=budget))
-            runs[name, budget] = (P, made[0])
-    (a, n_a), (b, n_b) = runs["quick", SamplingSettings().tests], runs["slow", SamplingSettings().tests]
+            t0 = time.perf_counter()
+            P = plan_joint_move(test, home, q, step, dataclasses.replace(half, tests=budget))
+            runs[name, budget] = (P, made[0], time.perf_counter() - t0)
+    (a, n_a, _), (b, n_b, t_b) = runs["quick", half.tests], runs["slow", half.tests]
     assert a is not None and b is not None and n_a == n_b
     np.testing.assert_array_equal(a, b)
-    (c, n_c), (d, n_d) = runs["quick", 20], runs["slow", 20]
+    assert t_b > 2 * 0.5  # the slowed search outlasted the budget's worth (its sleeps alone: ~2.4 s)
+    (c, n_c, _), (d, n_d, _) = runs["quick", 20], runs["slow", 20]
     assert c is None and d is None and n_c == n_d
-    assert n_c < n_a / 3  # the small budget stopped the search early (an iteration may overrun it a little)
+    assert n_c <= 20 + 2 + 2
 
 
 def _moved_job(tmp_path, holes: list[tuple[str, float, float]], moved: tuple[float, float, float] = (1.0, -6.0, -135.0)):

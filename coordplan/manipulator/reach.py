@@ -46,7 +46,8 @@ DISTINCT_ARM_RAD = math.radians(5.0)
 #: RRTConnect's search per arm configuration before a hole is refused, as its worth on the
 #: development machine [s] (``SamplingSettings.worth``: a budget of validity tests, the same on any
 #: machine; assumption: measured in the default cell, one of hole R14's two arms took 6.1 s from
-#: home, the other 1.0 s; in the moved cell where it is refused, neither was reached in 30 s).
+#: home, the other 1.0 s; in the moved cell where it is refused, neither was reached in 30 s;
+#: those are seconds of the old clock, 32 000-52 000 tests at the measured rates, not counted).
 REFUSE_SEARCH_S = 10.0
 #: Random pose-solver starts searched for arms beyond a rung's before a hole is refused [-]
 #: (assumption: the ladder's fallback's 40; the screen's pose of a 65 mm lower cell's hole was

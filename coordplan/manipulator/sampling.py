@@ -73,7 +73,8 @@ class SamplingSettings:
     Attributes:
         tests: RRTConnect's budget per move [validity tests: a configuration's or a motion's]
             (``budget(SEARCH_S)``).
-        time_ceiling: A wall-clock guard on the search [s] (``CEILING_FACTOR`` times its worth).
+        time_ceiling: A wall-clock guard on the search [s] (``CEILING_FACTOR`` times its worth;
+            :meth:`worth` sets both, while ``tests`` given alone keeps the default's guard).
         check_step: The largest joint's travel between two checked configurations of a motion
             [rad] (assumption: 2 deg; a body 1.8 m from a joint axis leaves the chord between
             two checks by under 0.3 mm, well inside the planner's 3 mm clearance margin).

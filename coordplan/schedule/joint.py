@@ -461,13 +461,13 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
     if M <= js.exact_supports:
         tb = time.perf_counter()
         # First with probing and in-processing off (measured: the reference jobs' models prove
-        # optimal 6-8 times sooner); where that proves no optimum, the same settings again with
+        # optimal 6-8 times sooner); where that proves no optimum, the same settings without
+        # CP-SAT's LP relaxation (``retry_linearization_level``, stop 51) and with
         # ``retry_deterministic_time`` (stop 41: the models that probing took up to a minute to
         # prove, proved in seconds), and where that proves none either, the solve as before stop
         # 39 (CP-SAT's own probing, from the same start, ``deterministic_time``), the shorter
         # answer kept; its answer and the quick one are both planned exactly by the global
         # schedule (``find_ties``).
-        # The retry without the LP relaxation (``retry_linearization_level``).
         no_lp = dataclasses.replace(js, linearization_level=js.retry_linearization_level)
         st, got, T1_or_none, bound_f = _solve_end(data, 0, M, [], h0, js, js.fast_deterministic_time)
         windows = 1
@@ -475,9 +475,11 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         quick = got
         tries = ([(js.retry_deterministic_time, False)] if js.retry_deterministic_time > 0 else []) + \
             [(js.deterministic_time, True)]
+        retried = False  # the retry without the LP ran (the method says so)
         for limit, probing in tries:
             if optimal or st == cp_model.INFEASIBLE:
                 break
+            retried = retried or not probing
             st2, got2, T2_or_none, bound2 = _solve_end(data, 0, M, [], h0, js if probing else no_lp, limit,
                                                        probing=probing)
             windows += 1
@@ -507,6 +509,7 @@ def solve_joint(problem: Problem, robot: list[RobotSeg], placement: PlacementRes
         method = (f"CP-SAT, one model over {M} supports (agents in turn; 1 worker, seed {js.seed}, "
                   f"deterministic limit {js.fast_deterministic_time:g} with probing off"
                   + (f", then {js.retry_deterministic_time:g}" if js.retry_deterministic_time > 0 else "")
+                  + (f" at linearization level {js.retry_linearization_level} (it ran)" if retried else "")
                   + f", then {js.deterministic_time:g} with it on where that did not prove the optimum)")
         status = Status.OPTIMAL if optimal else Status.FEASIBLE
         bound_s: float | None = bound * TIME_UNIT_S

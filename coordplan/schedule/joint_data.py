@@ -67,13 +67,15 @@ class JointSettings:
             off, in 0.22-0.30 s, the same optimum).
         inprocessing: CP-SAT's ``use_sat_inprocessing`` (the same measurement).
         retry_deterministic_time: The one model's second solve, with ``probing_level`` and
-            ``inprocessing`` again, where the first proved no optimum; where this one proves none
+            ``inprocessing`` again (and ``retry_linearization_level``), where the first proved no
+            optimum; where this one proves none
             either, the solve with CP-SAT's own probing (``deterministic_time``) runs as before
             stop 41, the shorter answer kept; 0: no retry [deterministic s] (measured, stop 41:
             of seven such models of random 24-30-hole jobs, the four the probed solve proved were
             proved with these settings in 0.16-3.6 deterministic s (0.7-3.7 wall s, against
             2.0-67.4 s with probing); the three unproved ones, in 30, gave the probed objective
-            on two and 1.4 % more on one: hence a short retry, then the probed solve).
+            on two and 1.4 % more on one: hence a short retry, then the probed solve; measured
+            at CP-SAT's default linearization level 1).
         ties: Most of the one model's other choices planned exactly beside its answer [-] (the
             model is a relaxation: it does not see, e.g., a PKM turned the long way round its
             range, so choices it ties differ when planned). Where the optimum is proved, the first
@@ -92,16 +94,17 @@ class JointSettings:
         linearization_level: CP-SAT's ``linearization_level`` in every solve but the one model's
             retry (its default, 1: the LP relaxation of the linear constraints).
         retry_linearization_level: CP-SAT's ``linearization_level`` in the one model's retry, the
-            solve where the quick one proved no optimum (measured, stop 51, on the models of nine
-            jobs: at 0, without the LP, the one model's solves reach the same status and optimum
-            as at 1, or prove where 1 does not. r469 of the 1000-job run: its retry proves in 0.54
-            deterministic s, 7-11 wall s, where 1 took 3.47 and 78 wall s; r077's in 0.24, 1 wall
-            s, where 1 took 2.26 and 27 s. The LP's work is barely counted in CP-SAT's
-            deterministic time: 20-35 wall s per deterministic s there, against 1-4 elsewhere.
-            The quick solve keeps 1, so that every plan whose quick solve proves the optimum is the
-            same as before: at 0 its choice, an equal optimum, planned differently on 6 of 28
-            jobs, 3 shorter and 3 longer, by up to 3.9 s. The windows and the probed solves keep 1
-            too, where 0 found worse answers within their limits on some of the models).
+            solve where the quick one proved no optimum (measured, stop 51, on the 70 models of
+            nine jobs' fast plans: at 0, without the LP, the one model's solves reach the same
+            status and optimum as at 1, or prove where 1 does not. r469 of the 1000-job run: its
+            retry proves in 0.54 deterministic s, 7-11 wall s, where 1 took 3.47, 78 wall s in
+            its plan; r077's in 0.24, 1-2 wall s, where 1 took 2.26, 27 s. The LP's work is
+            barely counted in CP-SAT's deterministic time: 12-35 wall s per deterministic s in
+            those solves, against 1-4 in the others. The quick solve keeps 1, so a plan none of
+            whose one-model solves reaches the retry is the same as before: with the quick solve
+            at 0 too, another of its equal optima was taken, and 3 of 28 jobs planned shorter
+            and 3 longer, by up to 3.9 s. The windows and the probed solves keep 1 too, where 0
+            found worse answers within their limits on some of the models).
         tie_gap_s: The ties are planned only when the answer's exact makespan lies more than this
             above the model's bound [s] (assumption: the model's times are floored to 1 ms per
             duration; random_25_s1-s3 plan within 0.013 s of it, where no tie can be shorter).
