@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import logging
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -45,6 +46,8 @@ from coordplan.kinematics.casadi_fk import evaluate
 from coordplan.kinematics.clearance import lowest_points_function
 from coordplan.manipulator.ik import Floor
 from coordplan.problem.workcell import Robot
+
+log = logging.getLogger(__name__)
 
 #: Validity tests RRTConnect makes per second of search on the development machine, idle [1/s]
 #: (measured, docs/ladder.md stop 51: searches that find nothing, from home to a hole walled off
@@ -218,6 +221,10 @@ def plan_joint_move(test: ClearTest, qa: np.ndarray, qb: np.ndarray, step: float
     solved = setup.solve(ob.plannerOrTerminationCondition(
         spent, ob.timedPlannerTerminationCondition(settings.time_ceiling)))
     if not (bool(solved) and setup.haveExactSolutionPath()):
+        if tested[0] < settings.tests:  # the guard, not the budget, ended it: say so
+            log.warning("RRTConnect stopped by its %g s wall-clock guard after %d of its %d validity tests: "
+                        "this machine is too slow for the budget, and the answer may differ elsewhere",
+                        settings.time_ceiling, tested[0], settings.tests)
         return None
     path = setup.getSolutionPath()
     setup.getPathSimplifier().simplifyMax(path)  # until nothing improves (no clock: repeatable)

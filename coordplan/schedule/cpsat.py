@@ -48,7 +48,8 @@ class StopAt:
 
 def solve(md: Any, js: JointSettings, limit: float, callback: Any = None) -> tuple[Any, Any]:  # (CpSolver, status)
     """Solve ``md`` with the joint schedule's CP-SAT settings (one worker, ``js``'s seed, presolve,
-    probing, in-processing and linearization level) in ``limit`` deterministic s, ``callback`` on every solution."""
+    probing, in-processing and linearization level) in ``limit`` deterministic s, ``callback`` on
+    every solution."""
     from ortools.sat.python import cp_model
 
     solver = cp_model.CpSolver()

@@ -49,11 +49,6 @@ import numpy as np
 
 from coordplan.fixture.settings import FixtureSettings
 from coordplan.problem.job import Problem
-from coordplan.schedule.timeplan import RobotSeg
-from coordplan.status import Status
-
-if TYPE_CHECKING:
-    from coordplan.fixture.placement import PlacementResult
 from coordplan.schedule import cpsat
 from coordplan.schedule.joint_data import (
     TIME_UNIT_S,
@@ -67,6 +62,11 @@ from coordplan.schedule.joint_data import (
     joint_data,
     start_choice,
 )
+from coordplan.schedule.timeplan import RobotSeg
+from coordplan.status import Status
+
+if TYPE_CHECKING:
+    from coordplan.fixture.placement import PlacementResult
 
 
 @dataclass(frozen=True)
@@ -83,11 +83,11 @@ class JointResult:
             at most ``JointSettings.ties``, distinct. Proved optimal: the answer of the solve
             with CP-SAT's own probing from the same start (a tie where it reaches the optimum in
             its limit; short of it, up to two, kept only where the model puts them before the
-            answer's exact makespan, the argument [s], since the model is a relaxation), then ties at the same
-            model makespan (the base-stepping solve's earlier solutions, which step more, the
-            newest first, and the first solve's; then more by no-good constraints, stepping no
-            more than the answer). Not proved: the first solve's answer, where a later solve gave
-            another. Called only when they may plan shorter.
+            answer's exact makespan, the argument [s], since the model is a relaxation), then
+            ties at the same model makespan (the base-stepping solve's earlier solutions, which
+            step more, the newest first, and the first solve's; then more by no-good
+            constraints, stepping no more than the answer). Not proved: the first solve's
+            answer, where a later solve gave another. Called only when they may plan shorter.
         method: How it was solved (for the plan's diagnostics).
         windows: Number of models solved.
         solve_time_s: Seconds in CP-SAT; build_time_s: seconds building the data and models.

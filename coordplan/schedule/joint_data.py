@@ -68,14 +68,14 @@ class JointSettings:
         inprocessing: CP-SAT's ``use_sat_inprocessing`` (the same measurement).
         retry_deterministic_time: The one model's second solve, with ``probing_level`` and
             ``inprocessing`` again (and ``retry_linearization_level``), where the first proved no
-            optimum; where this one proves none
-            either, the solve with CP-SAT's own probing (``deterministic_time``) runs as before
-            stop 41, the shorter answer kept; 0: no retry [deterministic s] (measured, stop 41:
-            of seven such models of random 24-30-hole jobs, the four the probed solve proved were
-            proved with these settings in 0.16-3.6 deterministic s (0.7-3.7 wall s, against
-            2.0-67.4 s with probing); the three unproved ones, in 30, gave the probed objective
-            on two and 1.4 % more on one: hence a short retry, then the probed solve; measured
-            at CP-SAT's default linearization level 1).
+            optimum; where this one proves none either, the solve with CP-SAT's own probing
+            (``deterministic_time``) runs as before stop 41, the shorter answer kept; 0: no
+            retry [deterministic s] (measured, stop 41: of seven such models of random
+            24-30-hole jobs, the four the probed solve proved were proved with these settings
+            in 0.16-3.6 deterministic s (0.7-3.7 wall s, against 2.0-67.4 s with probing); the
+            three unproved ones, in 30, gave the probed objective on two and 1.4 % more on one:
+            hence a short retry, then the probed solve; measured at CP-SAT's default
+            linearization level 1).
         ties: Most of the one model's other choices planned exactly beside its answer [-] (the
             model is a relaxation: it does not see, e.g., a PKM turned the long way round its
             range, so choices it ties differ when planned). Where the optimum is proved, the first
